@@ -1,0 +1,93 @@
+"""arbiter-toolbox: analysis of the controllers of a differential-drive mobile robot.
+
+One CasADi model (SPEC (1)-(5)) drives the RK4 simulation, the linearisations and the
+stability analysis; four navigation controllers, reactive obstacle avoidance and a simulated
+72-ray LiDAR close the loop.
+"""
+
+from toolbox.avoidance import FILTERS, make_filter
+from toolbox.controllers import (
+    CONTROLLERS,
+    PController,
+    PIDController,
+    PurePursuit,
+    StateMachine,
+    clamp,
+    make_controller,
+)
+from toolbox.geometry import Input, State, tracking_errors, wrap_angle
+from toolbox.model import BatchStep, Model, build_model, euler, linearize, linearize_discrete, rk4
+from toolbox.params import (
+    LidarParams,
+    PIDParams,
+    PParams,
+    PurePursuitParams,
+    RobotParams,
+    SimParams,
+    StateMachineParams,
+    ZoneParams,
+    gain_box,
+)
+from toolbox.sensors import Scan, lidar_scan
+from toolbox.simulate import OUTCOMES, RunResult, simulate
+from toolbox.trajectories import curvature, figure_eight, lookahead_index, speed_profile
+from toolbox.world import (
+    Scenario,
+    clearance,
+    clutter,
+    collides,
+    load_scenario,
+    scenario_names,
+    validate_scenario,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CONTROLLERS",
+    "FILTERS",
+    "OUTCOMES",
+    "BatchStep",
+    "Input",
+    "LidarParams",
+    "Model",
+    "PController",
+    "PIDController",
+    "PIDParams",
+    "PParams",
+    "PurePursuit",
+    "PurePursuitParams",
+    "RobotParams",
+    "RunResult",
+    "Scan",
+    "Scenario",
+    "SimParams",
+    "State",
+    "StateMachine",
+    "StateMachineParams",
+    "ZoneParams",
+    "__version__",
+    "build_model",
+    "clamp",
+    "clearance",
+    "clutter",
+    "collides",
+    "curvature",
+    "euler",
+    "figure_eight",
+    "gain_box",
+    "lidar_scan",
+    "linearize",
+    "linearize_discrete",
+    "load_scenario",
+    "lookahead_index",
+    "make_controller",
+    "make_filter",
+    "rk4",
+    "scenario_names",
+    "simulate",
+    "speed_profile",
+    "tracking_errors",
+    "validate_scenario",
+    "wrap_angle",
+]

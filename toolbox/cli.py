@@ -1,0 +1,341 @@
+"""The ``arbiter`` command: simulate a scenario, run a comparison, write or check reports.
+
+Bad arguments and bad input files print one line and exit with code 2; a failed ``--check``
+lists what moved and exits with code 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, NoReturn, TextIO
+
+import numpy as np
+
+from toolbox.reporting import Report, Tolerance, compare_numbers, load_numbers, write_report
+
+__all__ = ["Progress", "main", "report_main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+class Progress:
+    """A one-line progress bar on stderr, silent when stderr is not a terminal.
+
+    Parameters
+    ----------
+    total : int
+        Number of steps.
+    label : str
+        Text in front of the bar.
+    stream : file, optional
+        Where to draw; ``sys.stderr`` when omitted.
+    enabled : bool, optional
+        Force the bar on or off; on exactly when ``stream`` is a terminal by default.
+    """
+
+    def __init__(
+        self, total: int, label: str = "", stream: TextIO | None = None, enabled: bool | None = None
+    ) -> None:
+        self.total = max(int(total), 1)
+        self.label = label
+        self.stream = stream or sys.stderr
+        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.done = 0
+        self.t0 = time.perf_counter()
+
+    def __call__(self, steps: int = 1) -> None:
+        """Advance by ``steps`` and redraw."""
+        self.done = min(self.done + steps, self.total)
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        width = 30
+        bar = "#" * round(width * frac) + "-" * (width - round(width * frac))
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed / frac - elapsed if frac > 0 else 0.0
+        self.stream.write(
+            f"\r{self.label} [{bar}] {self.done}/{self.total} "
+            f"{elapsed:5.1f}s elapsed, {eta:5.1f}s left"
+        )
+        if self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _report_modules() -> dict[str, str]:
+    from analysis import REPORTS
+
+    return dict(REPORTS)
+
+
+def report_main(
+    name: str,
+    build: Callable[[argparse.Namespace], Report],
+    tolerances: Mapping[str, Tolerance],
+    argv: Sequence[str] | None = None,
+    description: str = "",
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> int:
+    """Command-line entry of one report driver: write ``reports/<name>/`` or ``--check`` it.
+
+    Parameters
+    ----------
+    name : str
+        Report name (the folder under ``reports/``).
+    build : callable
+        ``build(args) -> Report``: computes everything; writes nothing.
+    tolerances : mapping of str to Tolerance
+        Declared once in the driver: how far a regenerated number may move before ``--check``
+        fails (glob patterns of dotted keys, first match wins, exact otherwise).
+    argv : sequence of str, optional
+        Arguments; ``sys.argv[1:]`` when omitted.
+    description : str
+        Help text.
+    add_arguments : callable, optional
+        Adds the driver's own options to the parser.
+
+    Returns
+    -------
+    int
+        0 on success, 1 when ``--check`` finds differences, 2 on bad input.
+    """
+    parser = _Parser(prog=f"arbiter report {name}", description=description)
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="regenerate in memory and compare numbers.json with the committed one within the "
+        "driver's declared tolerances; writes nothing; exit code 1 on any difference",
+    )
+    parser.add_argument(
+        "--reports",
+        type=Path,
+        default=Path("reports"),
+        metavar="DIR",
+        help="parent folder of the report folders (default: %(default)s)",
+    )
+    if add_arguments is not None:
+        add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        t0 = time.perf_counter()
+        report = build(args)
+        report.seconds = time.perf_counter() - t0
+        if args.check:
+            committed = load_numbers(args.reports / name / "numbers.json")
+            problems = compare_numbers(report.numbers, committed, tolerances)
+            if problems:
+                print(f"{name}: {len(problems)} number(s) moved beyond tolerance:", file=sys.stderr)
+                for line in problems:
+                    print(f"  {line}", file=sys.stderr)
+                return 1
+            print(f"{name}: numbers.json matches the committed report ({report.seconds:.1f} s)")
+            return 0
+        path = write_report(report, args.reports)
+        print(f"{name}: wrote {path} ({report.seconds:.1f} s)")
+        return 0
+    except ValueError as exc:
+        print(f"arbiter report {name}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
+    modules = _report_modules()
+    names = list(modules) if args.name == "all" else [args.name]
+    if args.name != "all" and args.name not in modules:
+        print(
+            f"arbiter report: error: report must be one of {', '.join(modules)} or all, "
+            f"got {args.name!r}",
+            file=sys.stderr,
+        )
+        return 2
+    worst = 0
+    for name in names:
+        module = importlib.import_module(modules[name])
+        worst = max(worst, int(module.main(rest)))
+    return worst
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from toolbox.avoidance import make_filter
+    from toolbox.controllers import make_controller
+    from toolbox.metrics import min_clearance, path_length
+    from toolbox.params import LidarParams, SimParams
+    from toolbox.plotting import plot_run
+    from toolbox.reporting import FIGURE_DPI, FIGURE_METADATA
+    from toolbox.simulate import simulate
+    from toolbox.world import load_scenario
+
+    scenario = load_scenario(args.scenario, seed=args.seed)
+    lidar = LidarParams(noise_std=args.noise)
+    result = simulate(
+        scenario,
+        make_controller(args.controller),
+        make_filter(args.filter),
+        lidar=lidar,
+        sim=SimParams(),
+    )
+    lengths, gaps = path_length(result), min_clearance(result)
+    for i in range(result.n):
+        gap = "inf" if np.isinf(gaps[i]) else f"{gaps[i]:.3f} m"
+        print(
+            f"{result.scenario_names[i]} {result.controller}/{result.filter}: "
+            f"{result.outcome[i]} at t = {result.end_time[i]:.2f} s, "
+            f"path {lengths[i]:.2f} m, min clearance {gap}"
+        )
+    if args.out is not None:
+        out: Path = args.out
+        out.mkdir(parents=True, exist_ok=True)
+        arrays: dict[str, Any] = {
+            "t": result.t,
+            "states": result.states,
+            "targets": result.targets,
+            "commands_raw": result.commands_raw,
+            "commands_filtered": result.commands_filtered,
+            "commands": result.commands,
+            "target_index": result.target_index,
+            "scan_ticks": result.scan_ticks,
+            "outcome": result.outcome,
+            "end_tick": result.end_tick,
+            "obstacles": result.obstacles,
+            "goals": result.goals,
+        }
+        if result.scans is not None:
+            arrays["scans"] = result.scans
+        arrays |= {f"controller_memory.{k}": v for k, v in result.controller_memory.items()}
+        arrays |= {f"filter_memory.{k}": v for k, v in result.filter_memory.items()}
+        stem = f"{scenario.name}_{result.controller}_{result.filter}"
+        np.savez_compressed(out / f"{stem}.npz", **arrays)
+        fig = plot_run(result)
+        fig.savefig(out / f"{stem}.png", dpi=FIGURE_DPI, metadata=FIGURE_METADATA)
+        print(f"wrote {out / stem}.npz and {out / stem}.png")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    from toolbox.avoidance import FILTERS
+    from toolbox.controllers import CONTROLLERS
+    from toolbox.world import scenario_names
+
+    parser = _Parser(
+        prog="arbiter",
+        description="Analysis toolbox for the controllers of a differential-drive robot: "
+        "closed-loop simulation with LiDAR and obstacle avoidance, comparison, stability and "
+        "Bode reports. Every subcommand has its own --help.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    sim = sub.add_parser(
+        "simulate",
+        help="run one controller on one scenario and print its outcome",
+        description="Run the closed loop of SPEC §7 (controller → filter → clamp → RK4 at 50 Hz, "
+        "LiDAR at 10 Hz) and print one line per robot: outcome, time, path length, minimum "
+        "clearance between the robot disc and any obstacle.",
+    )
+    sim.add_argument(
+        "--scenario",
+        required=True,
+        metavar="NAME|FILE",
+        help=f"a shipped scenario ({', '.join(scenario_names())}) or a scenario TOML file",
+    )
+    sim.add_argument(
+        "--controller",
+        required=True,
+        choices=list(CONTROLLERS),
+        help="p: proportional; pid: PID with anti-windup; pp: pure pursuit; sm: TURN/DRIVE "
+        "state machine (SPEC §3, default gains)",
+    )
+    sim.add_argument(
+        "--filter",
+        default="none",
+        choices=list(FILTERS),
+        help="obstacle-avoidance filter between controller and clamp (default: %(default)s)",
+    )
+    sim.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="override the scenario's seed (for clutter it picks the world; it also seeds the "
+        "LiDAR noise)",
+    )
+    sim.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
+    )
+    sim.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write the run's arrays (.npz) and a figure of world, path and final scan (.png)",
+    )
+
+    rep = sub.add_parser(
+        "report",
+        help="regenerate a report in reports/, or --check it against the committed one",
+        description="Regenerate reports/NAME/ (report.md, numbers.json, manifest.json, figures), "
+        "written to a temporary folder and renamed into place. With --check, regenerate in "
+        "memory and compare numbers.json with the committed one. Options after NAME go to the "
+        "report's driver: `arbiter report NAME --help` lists them.",
+        add_help=True,
+    )
+    rep.add_argument(
+        "name", metavar="NAME", help="one of: " + ", ".join(_report_modules()) + ", all"
+    )
+
+    sub.add_parser("scenarios", help="list the shipped scenarios")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``arbiter`` command.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments; ``sys.argv[1:]`` when omitted.
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 1 failed check, 2 bad input.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = _parser()
+    # `arbiter report NAME ...`: everything after NAME belongs to the driver.
+    if argv[:1] == ["report"] and len(argv) >= 2 and not argv[1].startswith("-"):
+        args, rest = parser.parse_args(argv[:2]), argv[2:]
+    else:
+        args, rest = parser.parse_args(argv), []
+    try:
+        if args.command == "report":
+            return _cmd_report(args, rest)
+        if args.command == "simulate":
+            return _cmd_simulate(args)
+        if args.command == "scenarios":
+            from toolbox.world import load_scenario, scenario_names
+
+            for name in scenario_names():
+                print(f"{name:16s} {load_scenario(name).description}")
+            return 0
+    except ValueError as exc:
+        print(f"arbiter {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    parser.error(f"unknown command {args.command!r}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

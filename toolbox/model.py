@@ -1,0 +1,344 @@
+"""The one symbolic model of the robot, its integrators and its linearisations.
+
+The dynamics of SPEC (1)-(5) are written here, once, in CasADi. The RK4 and Euler steps,
+the batched stepping of the simulator and the linearisations of the stability analysis are
+all derived from :func:`build_model`; no other file writes ``v cos θ`` again.
+
+Examples
+--------
+>>> model = build_model()
+>>> step = rk4(model, dt=0.02)
+>>> x = step([0, 0, 0, 1.0, 0], [1.0, 0], RobotParams().model_parameters)
+>>> round(float(x[0]), 6)  # 1 m/s for 20 ms, the speed decaying slightly by drag
+0.019981
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, cast
+
+import casadi as ca
+import control
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from toolbox.geometry import Input, State
+from toolbox.params import RobotParams, check_dt
+
+__all__ = [
+    "BatchStep",
+    "Model",
+    "build_model",
+    "euler",
+    "linearize",
+    "linearize_discrete",
+    "rk4",
+]
+
+STATE_NAMES = ("x", "y", "theta", "v", "omega")
+INPUT_NAMES = ("v_cmd", "omega_cmd")
+PARAM_NAMES = ("k_act", "beta_lin", "beta_ang")
+
+
+@dataclass(frozen=True)
+class Model:
+    """The continuous-time model ``ẋ = f(x, u, p)`` of SPEC (1)-(5).
+
+    Attributes
+    ----------
+    x, u, p : casadi.SX
+        State (5), input (2) and parameter (3) symbols.
+    xdot : casadi.SX
+        The right-hand side, shape (5, 1).
+    f : casadi.Function
+        ``f(x, u, p) -> xdot``.
+    state_names, input_names, param_names : tuple of str
+        Names of the entries of ``x``, ``u`` and ``p``.
+    """
+
+    x: ca.SX
+    u: ca.SX
+    p: ca.SX
+    xdot: ca.SX
+    f: ca.Function
+    state_names: tuple[str, ...] = STATE_NAMES
+    input_names: tuple[str, ...] = INPUT_NAMES
+    param_names: tuple[str, ...] = PARAM_NAMES
+
+
+def build_model() -> Model:
+    """Build the CasADi model of the differential-drive robot, SPEC (1)-(5).
+
+    Unicycle kinematics with first-order velocity dynamics and linear drag::
+
+        ẋ = v cos θ,  ẏ = v sin θ,  θ̇ = ω,
+        v̇ = k_act (v_cmd - v) - β_lin v,  ω̇ = k_act (ω_cmd - ω) - β_ang ω.
+
+    Returns
+    -------
+    Model
+        Symbols, right-hand side and the function ``f(x, u, p) -> xdot`` with
+        ``x = [x, y, θ, v, ω]``, ``u = [v_cmd, ω_cmd]``, ``p = [k_act, β_lin, β_ang]``.
+
+    Examples
+    --------
+    >>> model = build_model()
+    >>> model.f([0, 0, 0, 0, 0], [1.0, 0.0], [5.0, 0.1, 0.1])  # v̇ = k_act v_cmd at rest
+    DM([0, 0, 0, 5, 0])
+    """
+    x = ca.SX.sym("x", len(STATE_NAMES))
+    u = ca.SX.sym("u", len(INPUT_NAMES))
+    p = ca.SX.sym("p", len(PARAM_NAMES))
+    k_act, beta_lin, beta_ang = p[0], p[1], p[2]
+    theta, v, omega = x[State.THETA], x[State.V], x[State.OMEGA]
+    xdot = ca.vertcat(
+        v * ca.cos(theta),  # (1)
+        v * ca.sin(theta),  # (2)
+        omega,  # (3)
+        k_act * (u[Input.V_CMD] - v) - beta_lin * v,  # (4)
+        k_act * (u[Input.OMEGA_CMD] - omega) - beta_ang * omega,  # (5)
+    )
+    f = ca.Function("f", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
+    return Model(x=x, u=u, p=p, xdot=xdot, f=f)
+
+
+def rk4(model: Model, dt: float) -> ca.Function:
+    """Classic fourth-order Runge-Kutta step with zero-order-hold input, SPEC (6).
+
+    Parameters
+    ----------
+    model : Model
+        From :func:`build_model`.
+    dt : float
+        Step [s] (SPEC: 0.02).
+
+    Returns
+    -------
+    casadi.Function
+        ``rk4(x, u, p) -> x_next``, ``u`` held constant over the step.
+
+    Examples
+    --------
+    >>> step = rk4(build_model(), 0.02)
+    >>> step.name(), step.name_in(), step.name_out()
+    ('rk4', ['x', 'u', 'p'], ['x_next'])
+    """
+    h = check_dt(dt)
+    x, u, p, f = model.x, model.u, model.p, model.f
+    k1 = f(x, u, p)
+    k2 = f(x + h / 2 * k1, u, p)
+    k3 = f(x + h / 2 * k2, u, p)
+    k4 = f(x + h * k3, u, p)
+    x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
+
+
+def euler(model: Model, dt: float) -> ca.Function:
+    """Explicit Euler step ``x + dt f(x, u, p)``, for comparison with :func:`rk4`.
+
+    Parameters
+    ----------
+    model : Model
+        From :func:`build_model`.
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    casadi.Function
+        ``euler(x, u, p) -> x_next``.
+
+    Examples
+    --------
+    >>> step = euler(build_model(), 0.5)
+    >>> step([0, 0, 0, 1.0, 0], [1.0, 0], [5.0, 0.0, 0.0])
+    DM([0.5, 0, 0, 1, 0])
+    """
+    h = check_dt(dt)
+    x, u, p = model.x, model.u, model.p
+    x_next = x + h * model.f(x, u, p)
+    return ca.Function("euler", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
+
+
+class BatchStep:
+    """Evaluate a step function on a batch of robots without copies through CasADi matrices.
+
+    CasADi's ``Function.map(n)`` evaluates ``n`` robots in one call; its buffer interface reads
+    and writes NumPy memory directly, which removes the DM conversions that otherwise dominate
+    the cost of a small batched call. CasADi buffers are column-major, so a C-ordered
+    ``(n, 5)`` array is exactly the ``(5, n)`` matrix the mapped function expects.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``(x, u, p) -> x_next`` as from :func:`rk4` or :func:`euler`.
+    n : int
+        Batch size.
+
+    Examples
+    --------
+    >>> model = build_model()
+    >>> batch = BatchStep(rk4(model, 0.02), n=2)
+    >>> x = np.zeros((2, 5))
+    >>> u = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> p = np.tile(RobotParams().model_parameters, (2, 1))
+    >>> batch(x, u, p).shape
+    (2, 5)
+    """
+
+    def __init__(self, step: ca.Function, n: int) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"BatchStep n must be an integer >= 1, got {n!r}")
+        self.n = int(n)
+        self.function = step.map(self.n)
+        self._x = np.zeros((self.n, step.size1_in(0)))
+        self._u = np.zeros((self.n, step.size1_in(1)))
+        self._p = np.zeros((self.n, step.size1_in(2)))
+        self._out = np.zeros((self.n, step.size1_out(0)))
+        # CasADi's stubs declare a ``size`` argument that the binding itself does not accept
+        # (it reads the size off the buffer), hence the untyped handle.
+        buffer: Any
+        buffer, self._evaluate = self.function.buffer()
+        arrays: list[Any] = [self._x, self._u, self._p]
+        for i, array in enumerate(arrays):
+            buffer.set_arg(i, memoryview(array))
+        buffer.set_res(0, memoryview(cast(Any, self._out)))
+        self._buffer = buffer
+
+    def __call__(
+        self, x: NDArray[np.float64], u: NDArray[np.float64], p: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Step every robot once.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n, 5)
+            States.
+        u : ndarray, shape (n, 2)
+            Inputs, held over the step.
+        p : ndarray, shape (n, 3) or (3,)
+            Model parameters ``[k_act, β_lin, β_ang]`` per robot or shared.
+
+        Returns
+        -------
+        ndarray, shape (n, 5)
+            The next states (a new array).
+        """
+        self._x[...] = x
+        self._u[...] = u
+        self._p[...] = p
+        self._evaluate()
+        return self._out.copy()
+
+
+def _operating_point(
+    x0: ArrayLike, u0: ArrayLike, robot: RobotParams
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    x = np.asarray(x0, dtype=float).reshape(-1)
+    u = np.asarray(u0, dtype=float).reshape(-1)
+    if x.shape != (len(STATE_NAMES),) or not np.all(np.isfinite(x)):
+        raise ValueError(f"x0 must be 5 finite numbers [x, y, theta, v, omega], got {x0!r}")
+    if u.shape != (len(INPUT_NAMES),) or not np.all(np.isfinite(u)):
+        raise ValueError(f"u0 must be 2 finite numbers [v_cmd, omega_cmd], got {u0!r}")
+    return x, u, robot.model_parameters
+
+
+def _state_space(
+    a: ca.DM, b: ca.DM, dt: float | None, names: Sequence[str], inputs: Sequence[str]
+) -> control.StateSpace:
+    n = len(names)
+    kwargs = {"states": list(names), "inputs": list(inputs), "outputs": list(names)}
+    if dt is None:
+        return control.ss(
+            np.asarray(a), np.asarray(b), np.eye(n), np.zeros((n, len(inputs))), **kwargs
+        )
+    return control.ss(
+        np.asarray(a), np.asarray(b), np.eye(n), np.zeros((n, len(inputs))), dt, **kwargs
+    )
+
+
+def linearize(
+    model: Model, x0: ArrayLike, u0: ArrayLike, robot: RobotParams | None = None
+) -> control.StateSpace:
+    """Continuous-time linearisation ``δẋ = A δx + B δu`` from CasADi Jacobians.
+
+    Parameters
+    ----------
+    model : Model
+        From :func:`build_model`.
+    x0 : array_like, shape (5,)
+        Operating state ``[x, y, θ, v, ω]``.
+    u0 : array_like, shape (2,)
+        Operating input ``[v_cmd, ω_cmd]``.
+    robot : RobotParams, optional
+        Supplies ``k_act``, ``β_lin`` and ``β_ang``; SPEC defaults when omitted.
+
+    Returns
+    -------
+    control.StateSpace
+        ``A = ∂f/∂x``, ``B = ∂f/∂u``, ``C = I``, ``D = 0``, with named states and inputs.
+
+    Examples
+    --------
+    >>> sys = linearize(build_model(), [0, 0, 0, 0, 0], [0, 0])
+    >>> float(sys.A[3, 3])  # -(k_act + beta_lin)
+    -5.1
+    """
+    x, u, p = _operating_point(x0, u0, robot or RobotParams())
+    jac = ca.Function(
+        "jac_f",
+        [model.x, model.u, model.p],
+        [ca.jacobian(model.xdot, model.x), ca.jacobian(model.xdot, model.u)],
+    )
+    a, b = jac(x, u, p)
+    return _state_space(a, b, None, model.state_names, model.input_names)
+
+
+def linearize_discrete(
+    step: ca.Function,
+    x0: ArrayLike,
+    u0: ArrayLike,
+    robot: RobotParams | None = None,
+    *,
+    dt: float,
+) -> control.StateSpace:
+    """Discrete-time linearisation of the very step that the simulator uses.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``(x, u, p) -> x_next`` from :func:`rk4` or :func:`euler`.
+    x0 : array_like, shape (5,)
+        Operating state.
+    u0 : array_like, shape (2,)
+        Operating input.
+    robot : RobotParams, optional
+        Model parameters; SPEC defaults when omitted.
+    dt : float
+        The step's sample time [s], recorded in the returned system (a CasADi function
+        does not carry it).
+
+    Returns
+    -------
+    control.StateSpace
+        ``A_d = ∂step/∂x``, ``B_d = ∂step/∂u``, ``C = I``, ``D = 0``, sample time ``dt``.
+
+    Examples
+    --------
+    >>> model = build_model()
+    >>> sys = linearize_discrete(rk4(model, 0.02), [0] * 5, [0, 0], dt=0.02)
+    >>> sys.dt, round(float(sys.A[3, 3]), 6)  # ≈ exp(-(k_act + beta_lin) dt)
+    (0.02, 0.90303)
+    """
+    x, u, p = _operating_point(x0, u0, robot or RobotParams())
+    h = check_dt(dt)
+    sizes = tuple(step.size1_in(i) for i in range(step.n_in()))
+    if sizes != (len(STATE_NAMES), len(INPUT_NAMES), len(PARAM_NAMES)):
+        raise ValueError(f"step must take (x[5], u[2], p[3]), got input sizes {sizes}")
+    xs, us, ps = (ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x", "u", "p")))
+    out = step(xs, us, ps)
+    jac = ca.Function("jac_step", [xs, us, ps], [ca.jacobian(out, xs), ca.jacobian(out, us)])
+    a, b = jac(x, u, p)
+    return _state_space(a, b, h, STATE_NAMES, INPUT_NAMES)

@@ -1,0 +1,393 @@
+"""Validated, frozen parameter sets of the robot, its sensor, the simulation and the controllers.
+
+Every number here is a default of SPEC (``shared/spec/SPEC.md``) or one of its decisions; none
+is buried in code elsewhere. A field's allowed values live in its metadata, once: validation
+on construction and the gain boxes of the stability analysis both read them from there.
+
+Fields are checked on construction: finite, positive where physics says so, inside SPEC's
+range where SPEC gives one. A violation raises :class:`ValueError` naming the class, the
+field, the value and what is allowed::
+
+    >>> PIDParams(kp_lin=7.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: PIDParams.kp_lin must be in [0.1, 5.0], got 7.0
+
+Variants come from :func:`dataclasses.replace`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "ControllerParams",
+    "LidarParams",
+    "PIDParams",
+    "PParams",
+    "PurePursuitParams",
+    "RobotParams",
+    "SimParams",
+    "StateMachineParams",
+    "ZoneParams",
+    "check_dt",
+    "gain_box",
+]
+
+
+def _positive(default: float, unit: str) -> Any:
+    """Field that must be finite and > 0."""
+    return field(default=default, metadata={"lo": 0.0, "lo_open": True, "unit": unit})
+
+
+def _nonnegative(default: float, unit: str) -> Any:
+    """Field that must be finite and >= 0."""
+    return field(default=default, metadata={"lo": 0.0, "unit": unit})
+
+
+def _ranged(default: float, lo: float, hi: float, unit: str, *, lo_open: bool = False) -> Any:
+    """Field that must lie in SPEC's closed range ``[lo, hi]`` (or ``(lo, hi]``)."""
+    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "unit": unit})
+
+
+def _choice(default: str, *allowed: str) -> Any:
+    """Field that must be one of a few strings."""
+    return field(default=default, metadata={"choices": allowed})
+
+
+def _interval_text(meta: dict[str, Any]) -> str:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    left = "(" if meta.get("lo_open") else "["
+    if hi is None:
+        return f"finite and {'>' if meta.get('lo_open') else '>='} {lo:g}"
+    return f"in {left}{lo!r}, {hi!r}]"
+
+
+def check_dt(dt: object, who: str = "dt") -> float:
+    """Validate a sample time: a finite number > 0 [s].
+
+    Examples
+    --------
+    >>> check_dt(0.02)
+    0.02
+    """
+    if (
+        isinstance(dt, bool)
+        or not isinstance(dt, (int, float, np.floating))
+        or not (math.isfinite(dt) and dt > 0)
+    ):
+        raise ValueError(f"{who} must be finite and > 0 [s], got {dt!r}")
+    return float(dt)
+
+
+class _Validated:
+    """Mixin: check every field against its metadata after construction."""
+
+    __slots__ = ()
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        for f in fields(self):  # type: ignore[arg-type]
+            meta = f.metadata
+            value = getattr(self, f.name)
+            if "choices" in meta:
+                if value not in meta["choices"]:
+                    raise ValueError(
+                        f"{name}.{f.name} must be one of {', '.join(map(repr, meta['choices']))}, "
+                        f"got {value!r}"
+                    )
+                continue
+            if "bool" in meta:
+                if not isinstance(value, (bool, np.bool_)):
+                    raise ValueError(f"{name}.{f.name} must be True or False, got {value!r}")
+                continue
+            if "int" in meta:
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise ValueError(f"{name}.{f.name} must be an integer, got {value!r}")
+                if value < meta["int"]:
+                    raise ValueError(f"{name}.{f.name} must be >= {meta['int']}, got {value!r}")
+                continue
+            if "lo" not in meta:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+                raise ValueError(
+                    f"{name}.{f.name} must be a real number, got {type(value).__name__} {value!r}"
+                )
+            lo, hi, lo_open = meta["lo"], meta.get("hi"), meta.get("lo_open", False)
+            ok = math.isfinite(value) and (value > lo if lo_open else value >= lo)
+            ok = ok and (hi is None or value <= hi)
+            if not ok:
+                raise ValueError(
+                    f"{name}.{f.name} must be {_interval_text(dict(meta))}, got {value!r}"
+                )
+        self._check_relations()
+
+    def _check_relations(self) -> None:
+        """Cross-field checks; overridden where fields constrain each other."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RobotParams(_Validated):
+    """Physical parameters of the differential-drive robot (SPEC §1).
+
+    Parameters
+    ----------
+    k_act : float
+        Actuator gain of eqs. (4)-(5) [1/s]; the seed calls it ``Kp``.
+    beta_lin, beta_ang : float
+        Linear and angular drag [1/s].
+    v_max : float
+        Symmetric clamp of the linear command [m/s].
+    omega_max : float
+        Symmetric clamp of the angular command [rad/s].
+    wheel_base : float
+        Distance ``b`` between the wheels [m], for wheel speeds ``v ∓ ω b/2``.
+    robot_radius : float
+        Radius of the disc used for collision checks [m].
+    goal_tolerance : float
+        A point-to-point run ends when the distance to the goal falls below it [m].
+    """
+
+    k_act: float = _positive(5.0, "1/s")
+    beta_lin: float = _nonnegative(0.1, "1/s")
+    beta_ang: float = _nonnegative(0.1, "1/s")
+    v_max: float = _positive(1.0, "m/s")
+    omega_max: float = _positive(2.0, "rad/s")
+    wheel_base: float = _positive(0.30, "m")
+    robot_radius: float = _positive(0.20, "m")
+    goal_tolerance: float = _positive(0.05, "m")
+
+    @property
+    def model_parameters(self) -> NDArray[np.float64]:
+        """The CasADi model's parameter vector ``p = [k_act, beta_lin, beta_ang]``, shape (3,)."""
+        return np.array([self.k_act, self.beta_lin, self.beta_ang], dtype=float)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class LidarParams(_Validated):
+    """The simulated 72-ray LiDAR (SPEC §5).
+
+    Parameters
+    ----------
+    n_rays : int
+        Number of rays over the full circle; ray ``k`` points at ``-π + 2π k / n_rays``.
+    range_min, range_max : float
+        Range limits [m]; a hit nearer than ``range_min`` reads ``range_min``, no hit reads
+        ``range_max`` and is flagged as no return.
+    rate : float
+        Scan rate [Hz]; the simulator takes a new scan every ``1 / (rate dt)`` ticks.
+    noise_std : float
+        Standard deviation of additive Gaussian range noise [m]; 0 turns noise off.
+    """
+
+    n_rays: int = field(default=72, metadata={"int": 1})
+    range_min: float = _positive(0.1, "m")
+    range_max: float = _positive(10.0, "m")
+    rate: float = _positive(10.0, "Hz")
+    noise_std: float = _nonnegative(0.0, "m")
+
+    def _check_relations(self) -> None:
+        if self.range_max <= self.range_min:
+            raise ValueError(
+                f"LidarParams.range_max must be > range_min = {self.range_min!r}, "
+                f"got {self.range_max!r}"
+            )
+
+    @property
+    def angles(self) -> NDArray[np.float64]:
+        """Body-frame ray angles ``φ_k = -π + 2π k / n_rays`` [rad], shape (n_rays,)."""
+        return -np.pi + 2.0 * np.pi * np.arange(self.n_rays) / self.n_rays
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ZoneParams(_Validated):
+    """Avoidance zones, measured as LiDAR range, and the emergency-stop cone (SPEC §4).
+
+    Parameters
+    ----------
+    r_det, r_warn, r_crit : float
+        Detection, warning and critical radii [m], ``r_crit < r_warn < r_det``.
+    stop_half_angle : float
+        A return inside ``r_crit`` with ``|φ| <= stop_half_angle`` stops forward motion, one with
+        ``|φ| >= π - stop_half_angle`` stops backward motion [rad] (SPEC: 30°).
+    """
+
+    r_det: float = _positive(2.0, "m")
+    r_warn: float = _positive(0.7, "m")
+    r_crit: float = _positive(0.3, "m")
+    stop_half_angle: float = _ranged(math.radians(30.0), 0.0, math.pi / 2, "rad", lo_open=True)
+
+    def _check_relations(self) -> None:
+        if not self.r_crit < self.r_warn < self.r_det:
+            raise ValueError(
+                "ZoneParams must satisfy r_crit < r_warn < r_det, got "
+                f"r_crit={self.r_crit!r}, r_warn={self.r_warn!r}, r_det={self.r_det!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SimParams(_Validated):
+    """Closed-loop simulation settings (SPEC §7).
+
+    Parameters
+    ----------
+    dt : float
+        Control period and RK4 step [s] (SPEC: 0.02 s, 50 Hz).
+    record_scans : bool
+        Keep every scan in the result (``(scans, n, n_rays)``); turn off for large sweeps.
+    stall_window : float
+        A run that has come less than ``stall_progress`` closer to its goal over the last
+        ``stall_window`` seconds ends as ``stalled`` [s].
+    stall_progress : float
+        Progress toward the goal that counts as moving over one ``stall_window`` [m].
+    stall_fraction : float
+        ... or, near the goal, this share of the distance still to go at the window's start:
+        a run stalls only when its progress is below both, so that a slow exponential approach
+        (progress proportional to the distance left) is never mistaken for a stall [-].
+    """
+
+    dt: float = _positive(0.02, "s")
+    record_scans: bool = field(default=True, metadata={"bool": True})
+    stall_window: float = _positive(5.0, "s")
+    stall_progress: float = _positive(0.05, "m")
+    stall_fraction: float = _ranged(0.1, 0.0, 1.0, "-", lo_open=True)
+
+
+class ControllerParams(_Validated):
+    """Base of the controllers' gain sets; ``name`` is the registry key."""
+
+    __slots__ = ()
+    name: ClassVar[str]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PParams(ControllerParams):
+    """Gains of the proportional controller ``v = Kp_lin d``, ``ω = Kp_ang α`` (SPEC §3).
+
+    Parameters
+    ----------
+    kp_lin : float
+        Linear gain [1/s], SPEC range 0.1-5.0.
+    kp_ang : float
+        Angular gain [1/s], SPEC range 0.5-8.0.
+    """
+
+    name: ClassVar[str] = "p"
+    kp_lin: float = _ranged(0.8, 0.1, 5.0, "1/s")
+    kp_ang: float = _ranged(2.5, 0.5, 8.0, "1/s")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PIDParams(ControllerParams):
+    """Gains of the two independent PID loops of SPEC (9).
+
+    Parameters
+    ----------
+    kp_lin, ki_lin, kd_lin : float
+        Linear channel (error ``d``): ``Kp`` [1/s] 0.1-5.0, ``Ki`` [1/s²] 0-1, ``Kd`` [-] 0-1.
+    kp_ang, ki_ang, kd_ang : float
+        Angular channel (error ``α``): ``Kp`` [1/s] 0.5-8.0, ``Ki`` [1/s²] 0-1, ``Kd`` [-] 0-1.
+    integral_limit : float
+        Anti-windup clamp of each integral ``∫e dt`` (SPEC: ±0.5) [m s or rad s].
+    """
+
+    name: ClassVar[str] = "pid"
+    kp_lin: float = _ranged(0.8, 0.1, 5.0, "1/s")
+    ki_lin: float = _ranged(0.05, 0.0, 1.0, "1/s^2")
+    kd_lin: float = _ranged(0.15, 0.0, 1.0, "-")
+    kp_ang: float = _ranged(2.5, 0.5, 8.0, "1/s")
+    ki_ang: float = _ranged(0.03, 0.0, 1.0, "1/s^2")
+    kd_ang: float = _ranged(0.2, 0.0, 1.0, "-")
+    integral_limit: float = _positive(0.5, "m s | rad s")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PurePursuitParams(ControllerParams):
+    """Pure pursuit, SPEC (10)-(11).
+
+    Parameters
+    ----------
+    lookahead : float
+        Look-ahead distance ``L_d`` [m], SPEC range 0.1-2.0.
+    kp : float
+        Speed gain of ``v = Kp d`` [1/s], SPEC range 0.1-3.0; ``v`` is halved when ``d < L_d``.
+    steering : {"seed", "curvature"}
+        ``"seed"``: ``ω = 2 sin(α) / L_d`` as SPEC (10) is written; ``"curvature"``:
+        ``ω = v κ`` with ``κ = 2 sin(α) / L_d``, the geometry the seed derives it from.
+    """
+
+    name: ClassVar[str] = "pp"
+    lookahead: float = _ranged(0.5, 0.1, 2.0, "m")
+    kp: float = _ranged(0.6, 0.1, 3.0, "1/s")
+    steering: Literal["seed", "curvature"] = _choice("seed", "seed", "curvature")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class StateMachineParams(ControllerParams):
+    """The TURN/DRIVE state machine of SPEC §3.
+
+    TURN (``ω = k_turn α``, ``v = 0``) while ``|α| > tol``, DRIVE (``v = k_drive_lin d``,
+    ``ω = k_drive_ang α``) otherwise. With ``hysteresis = h > 0`` the machine enters TURN
+    above ``tol + h`` and leaves it below ``tol - h``.
+
+    Parameters
+    ----------
+    tol : float
+        Heading-error threshold [rad] (SPEC decision: 0.3).
+    hysteresis : float
+        Half-width of the switching band [rad] (SPEC decision: 0, as the seed).
+    k_turn : float
+        TURN-mode heading gain [1/s] (seed: 2).
+    k_drive_lin, k_drive_ang : float
+        DRIVE-mode distance and heading gains [1/s] (seed: 0.8 and 1).
+    """
+
+    name: ClassVar[str] = "sm"
+    tol: float = _ranged(0.3, 0.0, math.pi, "rad", lo_open=True)
+    hysteresis: float = _nonnegative(0.0, "rad")
+    k_turn: float = _positive(2.0, "1/s")
+    k_drive_lin: float = _positive(0.8, "1/s")
+    k_drive_ang: float = _positive(1.0, "1/s")
+
+    def _check_relations(self) -> None:
+        if self.hysteresis >= self.tol:
+            raise ValueError(
+                f"StateMachineParams.hysteresis must be < tol = {self.tol!r}, "
+                f"got {self.hysteresis!r}"
+            )
+
+
+def gain_box(params_type: type[ControllerParams], *names: str) -> dict[str, tuple[float, float]]:
+    """SPEC's range of each named gain, read from the parameter class.
+
+    Parameters
+    ----------
+    params_type : type
+        A controller parameter class such as :class:`PIDParams`.
+    *names : str
+        Field names; all ranged fields when none are given.
+
+    Returns
+    -------
+    dict
+        ``{name: (low, high)}`` in field order.
+
+    Examples
+    --------
+    >>> gain_box(PIDParams, "kp_ang", "ki_ang")
+    {'kp_ang': (0.5, 8.0), 'ki_ang': (0.0, 1.0)}
+    """
+    ranged = {f.name: f for f in fields(params_type) if "hi" in f.metadata}  # type: ignore[arg-type]
+    unknown = [n for n in names if n not in ranged]
+    if unknown:
+        raise ValueError(
+            f"gain_box: {params_type.__name__} has no ranged gain {unknown[0]!r}; "
+            f"allowed: {', '.join(ranged)}"
+        )
+    chosen = names or tuple(ranged)
+    return {n: (float(ranged[n].metadata["lo"]), float(ranged[n].metadata["hi"])) for n in chosen}

@@ -1,0 +1,119 @@
+"""Figures: each ``plot_*(data, ax=None)`` returns a Figure; nothing here shows or saves."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from toolbox.simulate import RunResult
+
+__all__ = ["plot_obstacles", "plot_run", "plot_runs_grid"]
+
+
+def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.0, 5.0)) -> tuple[Figure, Axes]:
+    if ax is not None:
+        fig = ax.figure
+        assert isinstance(fig, Figure)
+        return fig, ax
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.add_subplot()
+
+
+def plot_obstacles(obstacles: np.ndarray, ax: Axes, **style: Any) -> None:
+    """Draw circles ``[x, y, radius]`` (radius 0 is padding) on ``ax``."""
+    kw = {"facecolor": "0.55", "edgecolor": "0.25", "linewidth": 0.8} | style
+    for x, y, r in np.asarray(obstacles).reshape(-1, 3):
+        if r > 0:
+            ax.add_patch(Circle((x, y), r, **kw))
+
+
+def plot_run(
+    result: RunResult,
+    robot: int = 0,
+    ax: Axes | None = None,
+    *,
+    scan: bool = True,
+    title: str | None = None,
+) -> Figure:
+    """World, obstacles, path, start, goal and final LiDAR scan of one robot's run.
+
+    Parameters
+    ----------
+    result : RunResult
+        A simulation result.
+    robot : int
+        Which robot of the batch.
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure when omitted.
+    scan : bool
+        Draw the final scan's returns.
+    title : str, optional
+        Axes title; scenario, controller, filter and outcome when omitted.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = _axes(ax)
+    one = result.robot(robot)
+    plot_obstacles(one.obstacles[0] if one.obstacles.ndim == 3 else one.obstacles, ax)
+    xy = one.states[:, 0, :2]
+    ax.plot(xy[:, 0], xy[:, 1], color="C0", linewidth=1.6, label="path")
+    if scan:
+        pts = one.final_scan.points[0][~one.final_scan.no_return[0]]
+        if pts.size:
+            ax.scatter(pts[:, 0], pts[:, 1], s=6, color="C3", label="final scan", zorder=3)
+    ax.plot(*xy[0], marker="o", color="C2", linestyle="none", label="start")
+    ax.plot(*one.goals[0], marker="*", markersize=12, color="C1", linestyle="none", label="goal")
+    ax.add_patch(Circle(tuple(xy[-1]), float(one.robot_radius[0]), fill=False, edgecolor="C0"))
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, linewidth=0.4, alpha=0.6)
+    ax.set_title(
+        title
+        or f"{one.scenario_names[0]}: {one.controller}/{one.filter}, {one.outcome[0]} "
+        f"at {one.end_time[0]:.2f} s"
+    )
+    ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def plot_runs_grid(
+    results: dict[tuple[str, str], RunResult], rows: list[str], cols: list[str], title: str = ""
+) -> Figure:
+    """A grid of single-robot runs: ``results[(row, col)]`` in row ``row``, column ``col``.
+
+    Parameters
+    ----------
+    results : dict
+        Runs keyed by (row label, column label).
+    rows, cols : list of str
+        Row and column labels in order.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = Figure(figsize=(3.2 * len(cols), 2.9 * len(rows)), layout="constrained")
+    axes = fig.subplots(len(rows), len(cols), squeeze=False, sharex=True, sharey=True)
+    for i, r in enumerate(rows):
+        for j, c in enumerate(cols):
+            ax = axes[i, j]
+            res = results[(r, c)]
+            plot_run(res, ax=ax, scan=False, title=f"{r} / {c}: {res.outcome[0]}")
+            ax.get_legend().remove()
+            ax.title.set_fontsize("small")
+            if i < len(rows) - 1:
+                ax.set_xlabel("")
+            if j:
+                ax.set_ylabel("")
+    if title:
+        fig.suptitle(title)
+    return fig

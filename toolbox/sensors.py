@@ -1,0 +1,177 @@
+"""The simulated 72-ray LiDAR: ray-circle intersection for a batch of robots, SPEC §5."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from toolbox.geometry import State
+from toolbox.params import LidarParams
+
+__all__ = ["Scan", "check_obstacles", "lidar_scan"]
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One LiDAR scan per robot.
+
+    Attributes
+    ----------
+    ranges : ndarray, shape (n, n_rays)
+        Measured range per ray [m], in ``[range_min, range_max]``.
+    no_return : ndarray of bool, shape (n, n_rays)
+        True where the ray hit nothing within ``range_max`` (its range reads ``range_max``).
+    angles : ndarray, shape (n_rays,)
+        Body-frame ray angles ``φ_k`` [rad].
+    poses : ndarray, shape (n, 3)
+        Sensor poses ``[x, y, θ]`` the scan was taken from [m, m, rad].
+    """
+
+    ranges: NDArray[np.float64]
+    no_return: NDArray[np.bool_]
+    angles: NDArray[np.float64]
+    poses: NDArray[np.float64]
+
+    @property
+    def points(self) -> NDArray[np.float64]:
+        """World-frame end points of the rays, SPEC §5's transform, shape (n, n_rays, 2) [m].
+
+        ``x_w = x_r + r cos φ cos θ_r - r sin φ sin θ_r`` and
+        ``y_w = y_r + r cos φ sin θ_r + r sin φ cos θ_r``; a ray with no return ends at
+        ``range_max``.
+        """
+        r = self.ranges
+        cphi, sphi = np.cos(self.angles), np.sin(self.angles)
+        x, y, th = (self.poses[:, i, None] for i in range(3))
+        cth, sth = np.cos(th), np.sin(th)
+        xw = x + r * cphi * cth - r * sphi * sth
+        yw = y + r * cphi * sth + r * sphi * cth
+        return np.stack([xw, yw], axis=-1)
+
+    def __len__(self) -> int:
+        return int(self.ranges.shape[0])
+
+
+def check_obstacles(obstacles: ArrayLike, name: str = "obstacles") -> NDArray[np.float64]:
+    """Validate circular obstacles ``[x, y, radius]``.
+
+    Parameters
+    ----------
+    obstacles : array_like, shape (m, 3) or (n, m, 3)
+        Circles shared by all robots, or one set per robot. A row with radius 0 is padding
+        (so that worlds with different numbers of obstacles stack into one array) and is
+        ignored.
+    name : str
+        Name used in error messages.
+
+    Returns
+    -------
+    ndarray, shape (m, 3) or (n, m, 3)
+        The obstacles as floats.
+
+    Raises
+    ------
+    ValueError
+        On a wrong shape, a non-finite value or a negative radius.
+    """
+    obs = np.asarray(obstacles, dtype=float)
+    if obs.size == 0:
+        return obs.reshape((*obs.shape[:-2], 0, 3)) if obs.ndim >= 2 else np.zeros((0, 3))
+    if obs.ndim not in (2, 3) or obs.shape[-1] != 3:
+        raise ValueError(
+            f"{name} must have shape (m, 3) or (n, m, 3) as [x, y, radius], got {obs.shape}"
+        )
+    if not np.all(np.isfinite(obs)):
+        raise ValueError(f"{name} must be finite, got a non-finite value in {name}")
+    if np.any(obs[..., 2] < 0):
+        raise ValueError(f"{name} radii must be >= 0 (0 marks padding), got {obs[..., 2].min()!r}")
+    return obs
+
+
+def lidar_scan(
+    poses: ArrayLike,
+    obstacles: ArrayLike,
+    params: LidarParams | None = None,
+    rng: np.random.Generator | Sequence[np.random.Generator] | None = None,
+) -> Scan:
+    """Simulate one LiDAR scan for each robot pose against circular obstacles, SPEC §5.
+
+    Every ray is intersected with every circle; its range is the nearest non-negative
+    intersection distance. SPEC decisions: no hit within ``range_max`` reads ``range_max`` and is
+    flagged as no return; a hit nearer than ``range_min`` reads ``range_min``. Decision of our
+    own: a sensor inside an obstacle sees it at distance 0 on every ray (the solid surrounds
+    it), so every ray reads ``range_min``, the conservative reading; a tangent ray hits.
+
+    Parameters
+    ----------
+    poses : array_like, shape (n, 3) or (n, 5)
+        Sensor poses ``[x, y, θ, ...]`` [m, m, rad]; extra state columns are ignored.
+    obstacles : array_like, shape (m, 3) or (n, m, 3)
+        Circles ``[x, y, radius]`` [m], shared or per robot; radius 0 marks padding.
+    params : LidarParams, optional
+        Ray count and range limits; SPEC defaults when omitted.
+    rng : numpy.random.Generator or sequence of them, optional
+        Source of the Gaussian range noise when ``params.noise_std > 0``, required then: one
+        generator for the whole batch, or one per robot (each draws its own row, so a robot's
+        noise does not depend on the rest of the batch).
+
+    Returns
+    -------
+    Scan
+        Ranges ``(n, n_rays)``, no-return mask, ray angles and the poses.
+
+    Examples
+    --------
+    >>> scan = lidar_scan([[0.0, 0.0, 0.0]], [[3.0, 0.0, 1.0]])
+    >>> k = int(np.argmin(np.abs(scan.angles)))  # the ray straight ahead
+    >>> float(scan.ranges[0, k]), bool(scan.no_return[0, 0])
+    (2.0, True)
+    """
+    params = params or LidarParams()
+    pose = np.asarray(poses, dtype=float)
+    if pose.ndim != 2 or pose.shape[1] < 3:
+        raise ValueError(f"poses must have shape (n, 3) or (n, 5), got {pose.shape}")
+    if not np.all(np.isfinite(pose[:, :3])):
+        raise ValueError("poses must be finite")
+    pose = pose[:, : State.THETA + 1]
+    obs = check_obstacles(obstacles)
+    n = pose.shape[0]
+    angles = params.angles
+    if obs.ndim == 2:
+        obs = obs[None]
+    if obs.shape[0] not in (1, n):
+        raise ValueError(f"obstacles per robot must be {n} sets to match poses, got {obs.shape[0]}")
+
+    # Ray directions in the world frame, (n, k, 1); circles relative to the sensor, (n, 1, m).
+    heading = pose[:, 2, None] + angles[None, :]
+    ux, uy = np.cos(heading)[..., None], np.sin(heading)[..., None]
+    wx = (obs[..., 0] - pose[:, 0, None])[:, None, :]
+    wy = (obs[..., 1] - pose[:, 1, None])[:, None, :]
+    radius = obs[..., 2][:, None, :]
+    along = wx * ux + wy * uy  # distance along the ray to the point nearest the centre
+    across = wx * uy - wy * ux  # perpendicular miss distance (no cancellation for far circles)
+    disc = radius**2 - across**2
+    real = (radius > 0) & (disc >= 0)
+    t_near = along - np.sqrt(np.where(real, disc, 0.0))
+    inside = (radius > 0) & (wx**2 + wy**2 <= radius**2)
+    # Ahead and outside: the entry point; inside: 0 (the solid surrounds the sensor).
+    hit_t = np.where(inside, 0.0, np.where(real & (t_near >= 0), t_near, np.inf))
+    nearest = hit_t.min(axis=2) if hit_t.shape[2] else np.full((n, angles.size), np.inf)
+
+    no_return = nearest > params.range_max
+    ranges = np.where(no_return, params.range_max, np.maximum(nearest, params.range_min))
+    if params.noise_std > 0:
+        if rng is None:
+            raise ValueError("lidar_scan: rng is required when LidarParams.noise_std > 0")
+        if isinstance(rng, np.random.Generator):
+            noise = rng.normal(0.0, params.noise_std, size=ranges.shape)
+        else:
+            if len(rng) != n:
+                raise ValueError(f"lidar_scan: rng must be one generator or {n}, got {len(rng)}")
+            noise = np.stack([g.normal(0.0, params.noise_std, size=angles.size) for g in rng])
+        noisy = ranges + noise
+        ranges = np.where(no_return, ranges, np.clip(noisy, params.range_min, params.range_max))
+    return Scan(ranges=ranges, no_return=no_return, angles=angles, poses=pose.copy())

@@ -1,0 +1,154 @@
+"""Paths: the figure-eight of SPEC §6, its curvature, and the forward look-ahead search."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["curvature", "figure_eight", "lookahead_index", "remaining_length", "speed_profile"]
+
+
+def figure_eight(
+    a: float = 2.0, b: float = 1.0, n: int = 200
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Waypoints of the lemniscate of Gerono ``x = a sin t``, ``y = b sin t cos t``, SPEC (18).
+
+    Parameters
+    ----------
+    a, b : float
+        Half-width and height scale [m] (SPEC: 2.0 and 1.0).
+    n : int
+        Number of waypoints over ``t ∈ [0, 2π)`` (SPEC: 200).
+
+    Returns
+    -------
+    points : ndarray, shape (n, 2)
+        Waypoints [m].
+    t : ndarray, shape (n,)
+        Their parameter values [rad].
+
+    Examples
+    --------
+    >>> points, t = figure_eight(n=4)
+    >>> points.round(3)
+    array([[ 0.,  0.],
+           [ 2.,  0.],
+           [ 0., -0.],
+           [-2., -0.]])
+    """
+    if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
+        raise ValueError(f"figure_eight a and b must be finite and > 0 [m], got a={a!r}, b={b!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
+        raise ValueError(f"figure_eight n must be an integer >= 3, got {n!r}")
+    t = 2.0 * np.pi * np.arange(n) / n
+    return np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], axis=1), t
+
+
+def curvature(t: ArrayLike, a: float = 2.0, b: float = 1.0) -> NDArray[np.float64]:
+    """Curvature of the lemniscate of Gerono, SPEC (19) [1/m].
+
+    ``κ = |ẋ ÿ - ẏ ẍ| / (ẋ² + ẏ²)^(3/2)`` with ``ẋ = a cos t``, ``ẏ = b cos 2t``,
+    ``ẍ = -a sin t``, ``ÿ = -2b sin 2t``. It is zero at the crossover ``t = 0, π`` (an
+    inflection point) and peaks near the ends of the lobes.
+
+    Parameters
+    ----------
+    t : array_like
+        Parameter values [rad].
+    a, b : float
+        Shape of the figure-eight [m].
+
+    Returns
+    -------
+    ndarray
+        Curvature [1/m], the shape of ``t``.
+
+    Examples
+    --------
+    >>> curvature([0.0, np.pi / 2]).round(3)  # crossover, lobe tip
+    array([0., 2.])
+    """
+    t = np.asarray(t, dtype=float)
+    xd, yd = a * np.cos(t), b * (np.cos(t) ** 2 - np.sin(t) ** 2)
+    xdd, ydd = -a * np.sin(t), -4.0 * b * np.sin(t) * np.cos(t)
+    return np.asarray(np.abs(xd * ydd - yd * xdd) / (xd**2 + yd**2) ** 1.5)
+
+
+def speed_profile(
+    kappa: ArrayLike, v_nom: float = 0.3, c_kappa: float = 1.0
+) -> NDArray[np.float64]:
+    """Reference speed falling with curvature, ``v_ref = v_nom / (1 + c_κ κ)`` (SPEC §6 decision).
+
+    Parameters
+    ----------
+    kappa : array_like
+        Curvature [1/m].
+    v_nom : float
+        Nominal speed [m/s] (SPEC: 0.3).
+    c_kappa : float
+        Slow-down length [m] (SPEC decision: 1.0).
+
+    Returns
+    -------
+    ndarray
+        Reference speed [m/s].
+
+    Examples
+    --------
+    >>> speed_profile([0.0, 1.0])
+    array([0.3 , 0.15])
+    """
+    return v_nom / (1.0 + c_kappa * np.asarray(kappa, dtype=float))
+
+
+def lookahead_index(
+    path: NDArray[np.float64],
+    positions: NDArray[np.float64],
+    start: NDArray[np.int_],
+    lookahead: ArrayLike,
+) -> NDArray[np.int_]:
+    """Index of the look-ahead waypoint, searched forward along a path (SPEC §3).
+
+    For each robot, the first waypoint at index ``>= start`` that is at least ``lookahead``
+    from the robot; the last waypoint when none is. Searching forward from the index found
+    on the previous tick keeps the robot progressing along the path where it crosses itself.
+
+    Parameters
+    ----------
+    path : ndarray, shape (k, 2)
+        Waypoints [m].
+    positions : ndarray, shape (n, 2) or (n, 5)
+        Robot positions [m].
+    start : ndarray of int, shape (n,)
+        Index found on the previous tick (0 at first).
+    lookahead : float or array_like, shape (n,)
+        Look-ahead distance ``L_d`` [m].
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+
+    Examples
+    --------
+    >>> path = np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [1.5, 0.0]])
+    >>> lookahead_index(path, np.array([[0.1, 0.0]]), np.array([0]), 0.6).tolist()
+    [2]
+    """
+    pos = np.asarray(positions, dtype=float)[:, :2]
+    dist = np.hypot(path[None, :, 0] - pos[:, 0, None], path[None, :, 1] - pos[:, 1, None])
+    ahead = np.arange(path.shape[0])[None, :] >= np.asarray(start)[:, None]
+    far = ahead & (dist >= np.asarray(lookahead, dtype=float).reshape(-1, 1))
+    return np.where(far.any(axis=1), far.argmax(axis=1), path.shape[0] - 1)
+
+
+def remaining_length(path: NDArray[np.float64], index: NDArray[np.int_]) -> NDArray[np.float64]:
+    """Arc length of the path from waypoint ``index`` to its end [m], shape of ``index``.
+
+    Examples
+    --------
+    >>> remaining_length(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]]), np.array([0, 1, 2]))
+    array([6., 1., 0.])
+    """
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    tail = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+    return np.asarray(tail[np.asarray(index)])

@@ -1,0 +1,442 @@
+"""Worlds of circular obstacles, the robot-disc collision test, and scenarios.
+
+A :class:`Scenario` is a start pose, a goal or a path, obstacles, a time limit and a seed. The
+shipped scenarios live as TOML files in ``toolbox/scenarios/`` and load by name with
+:func:`load_scenario`; ``clutter`` there is a seeded generator of cluttered worlds
+(:func:`clutter`).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from toolbox.params import RobotParams
+from toolbox.sensors import check_obstacles
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "Scenario",
+    "clearance",
+    "clutter",
+    "collides",
+    "load_scenario",
+    "scenario_names",
+    "validate_scenario",
+]
+
+
+def clearance(
+    positions: ArrayLike, obstacles: ArrayLike, robot_radius: ArrayLike
+) -> NDArray[np.float64]:
+    """Gap between each robot disc and the nearest obstacle surface [m].
+
+    Parameters
+    ----------
+    positions : array_like, shape (n, 2) or (n, 5)
+        Robot centres ``[x, y, ...]`` [m].
+    obstacles : array_like, shape (m, 3) or (n, m, 3)
+        Circles ``[x, y, radius]`` [m]; radius 0 is padding.
+    robot_radius : float or array_like, shape (n,)
+        Radius of the robot disc [m], shared or per robot.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``min_j |p - c_j| - R_j - robot_radius``; negative means overlap, ``inf`` with no
+        obstacles.
+
+    Examples
+    --------
+    >>> clearance([[0.0, 0.0]], [[1.0, 0.0, 0.5]], 0.2)
+    array([0.3])
+    """
+    pos = np.asarray(positions, dtype=float)[:, :2]
+    obs = check_obstacles(obstacles)
+    if obs.shape[-2] == 0:
+        return np.full(pos.shape[0], np.inf)
+    if obs.ndim == 2:
+        obs = obs[None]
+    gap = np.hypot(obs[..., 0] - pos[:, 0, None], obs[..., 1] - pos[:, 1, None]) - obs[..., 2]
+    gap = np.where(obs[..., 2] > 0, gap, np.inf)
+    return np.asarray(gap.min(axis=1) - robot_radius)
+
+
+def collides(positions: ArrayLike, obstacles: ArrayLike, robot_radius: float) -> NDArray[np.bool_]:
+    """Whether each robot disc overlaps an obstacle circle (SPEC §7).
+
+    Touching (zero clearance) is not a collision; any overlap is.
+
+    Parameters
+    ----------
+    positions : array_like, shape (n, 2) or (n, 5)
+        Robot centres [m].
+    obstacles : array_like, shape (m, 3) or (n, m, 3)
+        Circles ``[x, y, radius]`` [m].
+    robot_radius : float
+        Radius of the robot disc [m].
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+
+    Examples
+    --------
+    >>> collides([[0.0, 0.0], [0.6, 0.0]], [[1.0, 0.0, 0.5]], 0.2)
+    array([False,  True])
+    """
+    return clearance(positions, obstacles, robot_radius) < 0
+
+
+def _array(value: Any, shape_text: str, who: str, ndim: int, width: int) -> NDArray[np.float64]:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{who} must be {shape_text}, got {value!r}") from None
+    if arr.size == 0 and ndim == 2:
+        arr = arr.reshape(0, width)
+    if arr.ndim != ndim or arr.shape[-1] != width:
+        raise ValueError(f"{who} must be {shape_text}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{who} must be finite, got {value!r}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A world and a task for the robot.
+
+    Parameters
+    ----------
+    name : str
+        Identifier used in reports.
+    start : array_like, shape (3,)
+        Start pose ``[x, y, θ]`` [m, m, rad]; the robot starts at rest.
+    obstacles : array_like, shape (m, 3)
+        Circles ``[x, y, radius]`` [m], radius > 0.
+    goal : array_like, shape (2,), optional
+        Goal point [m] of a point-to-point run.
+    path : array_like, shape (k, 2), optional
+        Waypoints [m] of a path-following run; exactly one of ``goal`` and ``path`` is given.
+    t_max : float
+        Time limit [s].
+    seed : int
+        Seed of the run's random numbers (LiDAR noise).
+    lookahead : float
+        Look-ahead distance [m] along a path for controllers without one of their own
+        (pure pursuit uses its ``L_d``).
+    description : str
+        One line for humans.
+    """
+
+    name: str
+    start: NDArray[np.float64]
+    obstacles: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    goal: NDArray[np.float64] | None = None
+    path: NDArray[np.float64] | None = None
+    t_max: float = 30.0
+    seed: int = 0
+    lookahead: float = 0.5
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        who = f"scenario {self.name!r}"
+        set_ = object.__setattr__
+        set_(self, "start", _array(self.start, "[x, y, theta]", f"{who}: start", 1, 3))
+        obstacles = _array(self.obstacles, "a list of [x, y, radius]", f"{who}: obstacles", 2, 3)
+        if np.any(obstacles[:, 2] <= 0):
+            raise ValueError(f"{who}: obstacle radii must be > 0, got {obstacles[:, 2].min()!r}")
+        set_(self, "obstacles", obstacles)
+        if (self.goal is None) == (self.path is None):
+            raise ValueError(f"{who}: give exactly one of goal and path")
+        if self.goal is not None:
+            set_(self, "goal", _array(self.goal, "[x, y]", f"{who}: goal", 1, 2))
+        if self.path is not None:
+            path = _array(self.path, "a list of [x, y] waypoints", f"{who}: path", 2, 2)
+            if path.shape[0] < 2:
+                raise ValueError(f"{who}: path needs at least 2 waypoints, got {path.shape[0]}")
+            set_(self, "path", path)
+        if (
+            isinstance(self.t_max, bool)
+            or not isinstance(self.t_max, (int, float))
+            or not (math.isfinite(self.t_max) and self.t_max > 0)
+        ):
+            raise ValueError(f"{who}: t_max must be finite and > 0 [s], got {self.t_max!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"{who}: seed must be an integer >= 0, got {self.seed!r}")
+        if not (isinstance(self.lookahead, (int, float)) and 0 < self.lookahead < math.inf):
+            raise ValueError(f"{who}: lookahead must be finite and > 0 [m], got {self.lookahead!r}")
+
+    @property
+    def final_point(self) -> NDArray[np.float64]:
+        """The goal, or the last waypoint of the path [m], shape (2,)."""
+        if self.goal is not None:
+            return self.goal
+        assert self.path is not None
+        return self.path[-1]
+
+
+def validate_scenario(scenario: Scenario, robot: RobotParams | None = None) -> Scenario:
+    """Refuse a start where the robot overlaps an obstacle, or a goal it cannot reach.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    robot : RobotParams, optional
+        Supplies the robot radius; SPEC defaults when omitted.
+
+    Returns
+    -------
+    Scenario
+        The same scenario.
+
+    Raises
+    ------
+    ValueError
+        When the robot disc at the start, or at the goal (the last waypoint of a path),
+        overlaps an obstacle.
+    """
+    robot = robot or RobotParams()
+    obs = scenario.obstacles
+    checks = (("start", scenario.start[:2]), ("goal", scenario.final_point))
+    for what, point in checks:
+        gap = clearance(point[None], obs, robot.robot_radius)[0]
+        if gap < 0:
+            j = int(np.argmin(np.hypot(*(obs[:, :2] - point).T) - obs[:, 2]))
+            x, y, r = obs[j]
+            raise ValueError(
+                f"scenario {scenario.name!r}: the robot disc (radius {robot.robot_radius:g} m) at "
+                f"the {what} ({point[0]:g}, {point[1]:g}) overlaps obstacle {j} at "
+                f"({x:g}, {y:g}) with radius {r:g} m"
+            )
+    return scenario
+
+
+# Keys a scenario file may hold; anything else is refused so that a typo is never ignored.
+_SCENARIO_KEYS = {
+    "name",
+    "description",
+    "start",
+    "goal",
+    "path",
+    "obstacles",
+    "t_max",
+    "seed",
+    "lookahead",
+    "clutter",
+}
+_CLUTTER_KEYS = {"n_obstacles", "radius_min", "radius_max", "area", "min_gap", "keep_out"}
+
+
+def clutter(
+    seed: int,
+    *,
+    start: ArrayLike = (0.0, 0.0, 0.0),
+    goal: ArrayLike = (8.0, 0.0),
+    n_obstacles: int = 12,
+    radius_min: float = 0.15,
+    radius_max: float = 0.4,
+    area: ArrayLike = (1.0, 7.0, -2.5, 2.5),
+    min_gap: float = 0.5,
+    keep_out: float = 0.6,
+    t_max: float = 40.0,
+    name: str = "clutter",
+    robot: RobotParams | None = None,
+) -> Scenario:
+    """A seeded random world of circular obstacles between a start and a goal.
+
+    Circles are drawn uniformly in ``area`` with radii uniform in ``[radius_min, radius_max]``
+    and kept when their surface is at least ``min_gap`` from every other circle and at least
+    ``keep_out`` from the start and the goal. With ``min_gap`` above the robot's diameter the
+    inflated obstacles are disjoint, so the free space is connected and the goal is always
+    reachable; a failure to reach it is the controller's or the filter's, never the world's.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the generator; the same seed gives the same world.
+    start : array_like, shape (3,)
+        Start pose [m, m, rad].
+    goal : array_like, shape (2,)
+        Goal [m].
+    n_obstacles : int
+        Circles to place; fewer when the area fills up (after a bounded number of draws).
+    radius_min, radius_max : float
+        Radius range [m].
+    area : array_like, shape (4,)
+        ``[x_min, x_max, y_min, y_max]`` of the centres [m].
+    min_gap : float
+        Smallest surface-to-surface gap between circles [m]; must exceed the robot diameter.
+    keep_out : float
+        Smallest gap between a circle and the robot disc at the start and at the goal [m].
+    t_max : float
+        Time limit [s].
+    name : str
+        Scenario name; the seed is appended.
+    robot : RobotParams, optional
+        Supplies the robot radius.
+
+    Returns
+    -------
+    Scenario
+
+    Examples
+    --------
+    >>> world = clutter(3)
+    >>> world.name, world.obstacles.shape[1]
+    ('clutter-3', 3)
+    """
+    robot = robot or RobotParams()
+    if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, int) or n_obstacles < 0:
+        raise ValueError(f"clutter n_obstacles must be an integer >= 0, got {n_obstacles!r}")
+    if not 0 < radius_min <= radius_max:
+        raise ValueError(
+            f"clutter needs 0 < radius_min <= radius_max, got {radius_min!r}, {radius_max!r}"
+        )
+    if not min_gap > 2 * robot.robot_radius:
+        raise ValueError(
+            f"clutter min_gap must exceed the robot diameter {2 * robot.robot_radius:g} m so the "
+            f"goal stays reachable, got {min_gap!r}"
+        )
+    box = np.asarray(area, dtype=float)
+    if box.shape != (4,) or not (box[0] < box[1] and box[2] < box[3]):
+        raise ValueError(f"clutter area must be [x_min, x_max, y_min, y_max], got {area!r}")
+    start_a = np.asarray(start, dtype=float)
+    goal_a = np.asarray(goal, dtype=float)
+    rng = np.random.default_rng(seed)
+    placed: list[tuple[float, float, float]] = []
+    keep = np.array([start_a[:2], goal_a])
+    for _ in range(50 * max(n_obstacles, 1)):
+        if len(placed) == n_obstacles:
+            break
+        x, y = rng.uniform(box[0], box[1]), rng.uniform(box[2], box[3])
+        r = rng.uniform(radius_min, radius_max)
+        if np.any(np.hypot(keep[:, 0] - x, keep[:, 1] - y) - r - robot.robot_radius < keep_out):
+            continue
+        if any(math.hypot(x - px, y - py) - r - pr < min_gap for px, py, pr in placed):
+            continue
+        placed.append((x, y, r))
+    return Scenario(
+        name=f"{name}-{seed}",
+        start=start_a,
+        goal=goal_a,
+        obstacles=np.array(placed).reshape(-1, 3),
+        t_max=t_max,
+        seed=seed,
+        description=f"random clutter, seed {seed}",
+    )
+
+
+def _scenario_dir() -> Path:
+    return Path(str(resources.files("toolbox") / "scenarios"))
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped with the toolbox.
+
+    Examples
+    --------
+    >>> "open_field" in scenario_names()
+    True
+    """
+    return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
+
+
+def _from_mapping(data: dict[str, Any], source: str, seed: int | None) -> Scenario:
+    unknown = sorted(set(data) - _SCENARIO_KEYS)
+    if unknown:
+        raise ValueError(
+            f"{source}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(_SCENARIO_KEYS))}"
+        )
+    for key in ("name", "start"):
+        if key not in data:
+            raise ValueError(f"{source}: missing key {key!r}")
+    if "clutter" in data:
+        gen = data["clutter"]
+        if not isinstance(gen, dict):
+            raise ValueError(f"{source}: 'clutter' must be a table of generator settings")
+        bad = sorted(set(gen) - _CLUTTER_KEYS)
+        if bad:
+            raise ValueError(
+                f"{source}: unknown key 'clutter.{bad[0]}'; "
+                f"allowed: {', '.join(sorted(_CLUTTER_KEYS))}"
+            )
+        if "obstacles" in data or "path" in data:
+            raise ValueError(
+                f"{source}: a clutter scenario generates its obstacles; drop 'obstacles'"
+            )
+        extra = {k: data[k] for k in ("t_max",) if k in data}
+        return clutter(
+            data.get("seed", 0) if seed is None else seed,
+            start=data["start"],
+            goal=data.get("goal", (8.0, 0.0)),
+            name=data["name"],
+            **gen,
+            **extra,
+        )
+    kwargs = {k: v for k, v in data.items() if k != "clutter"}
+    if seed is not None:
+        kwargs["seed"] = seed
+    try:
+        return Scenario(**kwargs)
+    except TypeError as exc:  # wrong value types in the file
+        raise ValueError(f"{source}: {exc}") from None
+
+
+def load_scenario(name_or_file: str | Path, *, seed: int | None = None) -> Scenario:
+    """Load a shipped scenario by name, or a scenario file.
+
+    Parameters
+    ----------
+    name_or_file : str or Path
+        A shipped name (see :func:`scenario_names`) or the path of a TOML file.
+    seed : int, optional
+        Overrides the file's seed (for ``clutter``, it picks the world).
+
+    Returns
+    -------
+    Scenario
+        Validated against the default robot (start and goal clear of obstacles).
+
+    Raises
+    ------
+    ValueError
+        On an unknown name, an unreadable or malformed file, an unknown key, or a start or
+        goal inside an obstacle.
+
+    Examples
+    --------
+    >>> load_scenario("single_obstacle").obstacles.shape
+    (1, 3)
+    """
+    text = str(name_or_file)
+    path = Path(text)
+    if path.suffix != ".toml" and not path.exists():
+        if text not in scenario_names():
+            raise ValueError(
+                f"scenario must be one of {', '.join(scenario_names())} or a .toml file, "
+                f"got {text!r}"
+            )
+        path = _scenario_dir() / f"{text}.toml"
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"scenario file {text!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"scenario file {text!r} cannot be read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"scenario file {text!r} is not valid TOML: {exc}") from None
+    return validate_scenario(_from_mapping(data, f"scenario file {path.name}", seed))
