@@ -34,29 +34,34 @@ __all__ = [
     "RobotParams",
     "SimParams",
     "StateMachineParams",
+    "Validated",
     "ZoneParams",
     "check_dt",
+    "choice",
     "gain_box",
+    "nonnegative",
+    "positive",
+    "ranged",
 ]
 
 
-def _positive(default: float, unit: str) -> Any:
-    """Field that must be finite and > 0."""
+def positive(default: float, unit: str) -> Any:
+    """Dataclass field that must be finite and > 0 (``unit`` documents it)."""
     return field(default=default, metadata={"lo": 0.0, "lo_open": True, "unit": unit})
 
 
-def _nonnegative(default: float, unit: str) -> Any:
-    """Field that must be finite and >= 0."""
+def nonnegative(default: float, unit: str) -> Any:
+    """Dataclass field that must be finite and >= 0."""
     return field(default=default, metadata={"lo": 0.0, "unit": unit})
 
 
-def _ranged(default: float, lo: float, hi: float, unit: str, *, lo_open: bool = False) -> Any:
-    """Field that must lie in SPEC's closed range ``[lo, hi]`` (or ``(lo, hi]``)."""
+def ranged(default: float, lo: float, hi: float, unit: str, *, lo_open: bool = False) -> Any:
+    """Dataclass field that must lie in SPEC's closed range ``[lo, hi]`` (or ``(lo, hi]``)."""
     return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "unit": unit})
 
 
-def _choice(default: str, *allowed: str) -> Any:
-    """Field that must be one of a few strings."""
+def choice(default: str, *allowed: str) -> Any:
+    """Dataclass field that must be one of a few strings."""
     return field(default=default, metadata={"choices": allowed})
 
 
@@ -85,8 +90,12 @@ def check_dt(dt: object, who: str = "dt") -> float:
     return float(dt)
 
 
-class _Validated:
-    """Mixin: check every field against its metadata after construction."""
+class Validated:
+    """Mixin of the frozen parameter dataclasses: check every field against its metadata.
+
+    Declare fields with :func:`positive`, :func:`nonnegative`, :func:`ranged` or
+    :func:`choice`; override ``_check_relations`` for constraints between fields.
+    """
 
     __slots__ = ()
 
@@ -132,7 +141,7 @@ class _Validated:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class RobotParams(_Validated):
+class RobotParams(Validated):
     """Physical parameters of the differential-drive robot (SPEC §1).
 
     Parameters
@@ -153,14 +162,14 @@ class RobotParams(_Validated):
         A point-to-point run ends when the distance to the goal falls below it [m].
     """
 
-    k_act: float = _positive(5.0, "1/s")
-    beta_lin: float = _nonnegative(0.1, "1/s")
-    beta_ang: float = _nonnegative(0.1, "1/s")
-    v_max: float = _positive(1.0, "m/s")
-    omega_max: float = _positive(2.0, "rad/s")
-    wheel_base: float = _positive(0.30, "m")
-    robot_radius: float = _positive(0.20, "m")
-    goal_tolerance: float = _positive(0.05, "m")
+    k_act: float = positive(5.0, "1/s")
+    beta_lin: float = nonnegative(0.1, "1/s")
+    beta_ang: float = nonnegative(0.1, "1/s")
+    v_max: float = positive(1.0, "m/s")
+    omega_max: float = positive(2.0, "rad/s")
+    wheel_base: float = positive(0.30, "m")
+    robot_radius: float = positive(0.20, "m")
+    goal_tolerance: float = positive(0.05, "m")
 
     @property
     def model_parameters(self) -> NDArray[np.float64]:
@@ -169,7 +178,7 @@ class RobotParams(_Validated):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class LidarParams(_Validated):
+class LidarParams(Validated):
     """The simulated 72-ray LiDAR (SPEC §5).
 
     Parameters
@@ -186,10 +195,10 @@ class LidarParams(_Validated):
     """
 
     n_rays: int = field(default=72, metadata={"int": 1})
-    range_min: float = _positive(0.1, "m")
-    range_max: float = _positive(10.0, "m")
-    rate: float = _positive(10.0, "Hz")
-    noise_std: float = _nonnegative(0.0, "m")
+    range_min: float = positive(0.1, "m")
+    range_max: float = positive(10.0, "m")
+    rate: float = positive(10.0, "Hz")
+    noise_std: float = nonnegative(0.0, "m")
 
     def _check_relations(self) -> None:
         if self.range_max <= self.range_min:
@@ -205,7 +214,7 @@ class LidarParams(_Validated):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class ZoneParams(_Validated):
+class ZoneParams(Validated):
     """Avoidance zones, measured as LiDAR range, and the emergency-stop cone (SPEC §4).
 
     Parameters
@@ -217,10 +226,10 @@ class ZoneParams(_Validated):
         ``|φ| >= π - stop_half_angle`` stops backward motion [rad] (SPEC: 30°).
     """
 
-    r_det: float = _positive(2.0, "m")
-    r_warn: float = _positive(0.7, "m")
-    r_crit: float = _positive(0.3, "m")
-    stop_half_angle: float = _ranged(math.radians(30.0), 0.0, math.pi / 2, "rad", lo_open=True)
+    r_det: float = positive(2.0, "m")
+    r_warn: float = positive(0.7, "m")
+    r_crit: float = positive(0.3, "m")
+    stop_half_angle: float = ranged(math.radians(30.0), 0.0, math.pi / 2, "rad", lo_open=True)
 
     def _check_relations(self) -> None:
         if not self.r_crit < self.r_warn < self.r_det:
@@ -231,7 +240,7 @@ class ZoneParams(_Validated):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class SimParams(_Validated):
+class SimParams(Validated):
     """Closed-loop simulation settings (SPEC §7).
 
     Parameters
@@ -251,14 +260,14 @@ class SimParams(_Validated):
         (progress proportional to the distance left) is never mistaken for a stall [-].
     """
 
-    dt: float = _positive(0.02, "s")
+    dt: float = positive(0.02, "s")
     record_scans: bool = field(default=True, metadata={"bool": True})
-    stall_window: float = _positive(5.0, "s")
-    stall_progress: float = _positive(0.05, "m")
-    stall_fraction: float = _ranged(0.1, 0.0, 1.0, "-", lo_open=True)
+    stall_window: float = positive(5.0, "s")
+    stall_progress: float = positive(0.05, "m")
+    stall_fraction: float = ranged(0.1, 0.0, 1.0, "-", lo_open=True)
 
 
-class ControllerParams(_Validated):
+class ControllerParams(Validated):
     """Base of the controllers' gain sets; ``name`` is the registry key."""
 
     __slots__ = ()
@@ -278,8 +287,8 @@ class PParams(ControllerParams):
     """
 
     name: ClassVar[str] = "p"
-    kp_lin: float = _ranged(0.8, 0.1, 5.0, "1/s")
-    kp_ang: float = _ranged(2.5, 0.5, 8.0, "1/s")
+    kp_lin: float = ranged(0.8, 0.1, 5.0, "1/s")
+    kp_ang: float = ranged(2.5, 0.5, 8.0, "1/s")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -297,13 +306,13 @@ class PIDParams(ControllerParams):
     """
 
     name: ClassVar[str] = "pid"
-    kp_lin: float = _ranged(0.8, 0.1, 5.0, "1/s")
-    ki_lin: float = _ranged(0.05, 0.0, 1.0, "1/s^2")
-    kd_lin: float = _ranged(0.15, 0.0, 1.0, "-")
-    kp_ang: float = _ranged(2.5, 0.5, 8.0, "1/s")
-    ki_ang: float = _ranged(0.03, 0.0, 1.0, "1/s^2")
-    kd_ang: float = _ranged(0.2, 0.0, 1.0, "-")
-    integral_limit: float = _positive(0.5, "m s | rad s")
+    kp_lin: float = ranged(0.8, 0.1, 5.0, "1/s")
+    ki_lin: float = ranged(0.05, 0.0, 1.0, "1/s^2")
+    kd_lin: float = ranged(0.15, 0.0, 1.0, "-")
+    kp_ang: float = ranged(2.5, 0.5, 8.0, "1/s")
+    ki_ang: float = ranged(0.03, 0.0, 1.0, "1/s^2")
+    kd_ang: float = ranged(0.2, 0.0, 1.0, "-")
+    integral_limit: float = positive(0.5, "m s | rad s")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -322,9 +331,9 @@ class PurePursuitParams(ControllerParams):
     """
 
     name: ClassVar[str] = "pp"
-    lookahead: float = _ranged(0.5, 0.1, 2.0, "m")
-    kp: float = _ranged(0.6, 0.1, 3.0, "1/s")
-    steering: Literal["seed", "curvature"] = _choice("seed", "seed", "curvature")
+    lookahead: float = ranged(0.5, 0.1, 2.0, "m")
+    kp: float = ranged(0.6, 0.1, 3.0, "1/s")
+    steering: Literal["seed", "curvature"] = choice("seed", "seed", "curvature")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -348,11 +357,11 @@ class StateMachineParams(ControllerParams):
     """
 
     name: ClassVar[str] = "sm"
-    tol: float = _ranged(0.3, 0.0, math.pi, "rad", lo_open=True)
-    hysteresis: float = _nonnegative(0.0, "rad")
-    k_turn: float = _positive(2.0, "1/s")
-    k_drive_lin: float = _positive(0.8, "1/s")
-    k_drive_ang: float = _positive(1.0, "1/s")
+    tol: float = ranged(0.3, 0.0, math.pi, "rad", lo_open=True)
+    hysteresis: float = nonnegative(0.0, "rad")
+    k_turn: float = positive(2.0, "1/s")
+    k_drive_lin: float = positive(0.8, "1/s")
+    k_drive_ang: float = positive(1.0, "1/s")
 
     def _check_relations(self) -> None:
         if self.hysteresis >= self.tol:
