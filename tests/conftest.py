@@ -1,0 +1,11 @@
+"""Shared test configuration: headless matplotlib, the shipped defaults."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
