@@ -58,7 +58,7 @@ def build(args: argparse.Namespace) -> Report:
         runs[scen] = {}
         for ctrl in CONTROLLERS:
             res = simulate(scenario, make_controller(ctrl))
-            results[(ctrl, scen)] = res
+            results[(scen, ctrl)] = res
             runs[scen][ctrl] = {
                 "outcome": str(res.outcome[0]),
                 "time_s": float(res.end_time[0]),
@@ -69,11 +69,11 @@ def build(args: argparse.Namespace) -> Report:
     figures = {
         "runs": plot_runs_grid(
             results,
-            list(CONTROLLERS),
             list(SCENARIOS),
+            list(CONTROLLERS),
             "Closed loop, default gains, no obstacle avoidance",
         ),
-        "errors": _time_series({c: results[(c, "open_field")] for c in CONTROLLERS}),
+        "errors": _time_series({c: results[("open_field", c)] for c in CONTROLLERS}),
     }
     rk, eu = errors["rk4"], errors["euler"]
     lines = [
@@ -93,11 +93,13 @@ def build(args: argparse.Namespace) -> Report:
         f"| RK4 (6) | {format_number(rk['arc_error_m'])} | {format_number(rk['order'])} |",
         f"| Euler | {format_number(eu['arc_error_m'])} | {format_number(eu['order'])} |",
         "",
-        f"Euler's error is {format_number(errors['euler_over_rk4_arc'])} times RK4's on the arc. "
-        "The seed's claim of a factor of about 10⁸ is not borne out at this step: the ratio "
-        "depends on the motion, and it is the measured figure that matters.",
-        f"From rest, after a step of the commands (an actuator transient; the reference is "
-        f"SciPy's DOP853 at rtol 1e-12), the errors after {errors['transient']['duration_s']} s "
+        f"Euler's error is {format_number(errors['euler_over_rk4_arc'])} times RK4's on the "
+        f"steady arc and {format_number(errors['euler_over_rk4_transient'])} times during the "
+        'transient from rest below: the seed\'s "about 10⁸ times smaller" holds in order of '
+        "magnitude only on the smooth arc, where RK4's error is near rounding level; with the "
+        "actuator's 0.2 s time constant in play it is a few times 10⁵. From rest, after a step "
+        "of both commands to 1 (the reference is SciPy's DOP853 at rtol 1e-12 on the same "
+        f"CasADi right-hand side), the position errors after {errors['transient']['duration_s']} s "
         f"are {format_number(rk['transient_error_m'])} m (RK4) and "
         f"{format_number(eu['transient_error_m'])} m (Euler).",
         "",

@@ -46,7 +46,9 @@ def wrap_angle(angle: ArrayLike) -> NDArray[np.float64]:
     array([-1.5708, -1.5708, -3.1416])
     """
     a = np.asarray(angle, dtype=float)
-    return np.mod(a + np.pi, 2.0 * np.pi) - np.pi
+    # Angles already in range are returned exactly (the shift by π would round them).
+    inside = (a >= -np.pi) & (a < np.pi)
+    return np.where(inside, a, np.mod(a + np.pi, 2.0 * np.pi) - np.pi)
 
 
 def tracking_errors(

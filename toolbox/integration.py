@@ -139,7 +139,8 @@ def integrator_errors(
     dict
         ``rk4`` and ``euler``: ``arc_error_m`` (position error at the end of the arc, dt =
         0.02), ``order`` (fitted over ``dts``), ``transient_error_m`` (from rest after a step of
-        the commands, against DOP853 at rtol 1e-12); ``euler_over_rk4_arc``; the settings.
+        the commands, against DOP853 at rtol 1e-12); ``euler_over_rk4_arc`` and
+        ``euler_over_rk4_transient``; the settings.
     """
     robot = robot or RobotParams()
     model = build_model()
@@ -166,4 +167,7 @@ def integrator_errors(
             "transient_error_m": float(np.hypot(*(xs[-1, :2] - ref.y[:2, -1]))),
         }
     out["euler_over_rk4_arc"] = out["euler"]["arc_error_m"] / out["rk4"]["arc_error_m"]
+    out["euler_over_rk4_transient"] = (
+        out["euler"]["transient_error_m"] / out["rk4"]["transient_error_m"]
+    )
     return out

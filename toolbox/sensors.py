@@ -91,6 +91,55 @@ def check_obstacles(obstacles: ArrayLike, name: str = "obstacles") -> NDArray[np
     return obs
 
 
+def _nearest_hits(
+    pose: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    angles: NDArray[np.float64],
+    range_max: float,
+) -> NDArray[np.float64]:
+    """Nearest intersection distance per ray, ``inf`` for no hit, shape (n, n_rays).
+
+    Only the rays that can touch a circle are intersected with it: a circle of radius R at
+    distance D subtends ``±asin(R / D)`` about its bearing, so each (robot, circle) pair gets
+    the few rays of that window (widened by one ray either side; the exact discriminant test
+    decides). Circles beyond ``range_max`` are skipped. For a batch this is several times
+    cheaper than intersecting every ray with every circle, with identical results.
+    """
+    n, k = pose.shape[0], angles.size
+    step = 2.0 * np.pi / k
+    wx = obs[..., 0] - pose[:, 0, None]  # circle centres relative to the sensor, (n, m)
+    wy = obs[..., 1] - pose[:, 1, None]
+    radius = np.broadcast_to(obs[..., 2], wx.shape)
+    dist2 = wx * wx + wy * wy
+    real = radius > 0  # radius 0 is padding
+    inside = real & (dist2 <= radius * radius)
+    dist = np.sqrt(dist2)
+    robot, circle = np.nonzero(real & ~inside & (dist - radius <= range_max))
+    bearing = np.arctan2(wy[robot, circle], wx[robot, circle]) - pose[robot, 2]
+    half = np.arcsin(np.minimum(radius[robot, circle] / dist[robot, circle], 1.0))
+    first = np.floor((bearing - half + np.pi) / step).astype(np.int64)
+    last = np.ceil((bearing + half + np.pi) / step).astype(np.int64)
+    count = np.minimum(last - first + 1, k)
+    pair = np.repeat(np.arange(robot.size), count)  # one entry per (pair, candidate ray)
+    offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
+    ray = (first[pair] + offset) % k
+    r_of, c_of = robot[pair], circle[pair]
+    heading = pose[r_of, 2] + angles[ray]
+    ux, uy = np.cos(heading), np.sin(heading)
+    cx, cy = wx[r_of, c_of], wy[r_of, c_of]
+    along = cx * ux + cy * uy  # distance along the ray to the point nearest the centre
+    across = cx * uy - cy * ux  # perpendicular miss distance (no cancellation for far circles)
+    disc = radius[r_of, c_of] ** 2 - across**2
+    t_near = along - np.sqrt(np.maximum(disc, 0.0))
+    hit = (disc >= 0) & (t_near >= 0)  # outside the circle, t_near >= 0 means ahead
+    nearest = np.full(n * k, np.inf)
+    np.minimum.at(nearest, (r_of * k + ray)[hit], t_near[hit])
+    nearest = nearest.reshape(n, k)
+    # Inside a circle: the solid surrounds the sensor, distance 0 on every ray.
+    nearest[inside.any(axis=1)] = 0.0
+    return nearest
+
+
 def lidar_scan(
     poses: ArrayLike,
     obstacles: ArrayLike,
@@ -145,22 +194,7 @@ def lidar_scan(
     if obs.shape[0] not in (1, n):
         raise ValueError(f"obstacles per robot must be {n} sets to match poses, got {obs.shape[0]}")
 
-    # Ray directions in the world frame, (n, k, 1); circles relative to the sensor, (n, 1, m).
-    heading = pose[:, 2, None] + angles[None, :]
-    ux, uy = np.cos(heading)[..., None], np.sin(heading)[..., None]
-    wx = (obs[..., 0] - pose[:, 0, None])[:, None, :]
-    wy = (obs[..., 1] - pose[:, 1, None])[:, None, :]
-    radius = obs[..., 2][:, None, :]
-    along = wx * ux + wy * uy  # distance along the ray to the point nearest the centre
-    across = wx * uy - wy * ux  # perpendicular miss distance (no cancellation for far circles)
-    disc = radius**2 - across**2
-    real = (radius > 0) & (disc >= 0)
-    t_near = along - np.sqrt(np.where(real, disc, 0.0))
-    inside = (radius > 0) & (wx**2 + wy**2 <= radius**2)
-    # Ahead and outside: the entry point; inside: 0 (the solid surrounds the sensor).
-    hit_t = np.where(inside, 0.0, np.where(real & (t_near >= 0), t_near, np.inf))
-    nearest = hit_t.min(axis=2) if hit_t.shape[2] else np.full((n, angles.size), np.inf)
-
+    nearest = _nearest_hits(pose, obs, angles, params.range_max)
     no_return = nearest > params.range_max
     ranges = np.where(no_return, params.range_max, np.maximum(nearest, params.range_min))
     if params.noise_std > 0:

@@ -30,7 +30,6 @@ from numpy.typing import NDArray
 
 from toolbox.avoidance.base import PassThrough
 from toolbox.controllers.base import clamp
-from toolbox.geometry import tracking_errors
 from toolbox.model import BatchStep, build_model, rk4
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.sensors import Scan, lidar_scan
@@ -41,6 +40,7 @@ __all__ = ["OUTCOMES", "RunResult", "simulate"]
 
 #: Outcome of a run; ``running`` only inside the loop.
 OUTCOMES = ("running", "goal", "collision", "stalled", "timeout")
+_RUNNING, _GOAL, _COLLISION, _STALLED, _TIMEOUT = range(len(OUTCOMES))
 
 
 @dataclass(frozen=True, eq=False)
@@ -351,13 +351,13 @@ def simulate(
         assert path is not None
         return remaining_length(path, index) + np.hypot(*(path[index] - st[:, :2]).T)
 
-    outcome = np.full(size, "running", dtype="<U9")
+    outcome = np.full(size, _RUNNING, dtype=np.int8)  # codes into OUTCOMES
     end_tick = np.zeros(size, dtype=int)
     togo[0] = distance_to_go(state)
     # A point-to-point run may start inside the goal tolerance; a path run never ends at k = 0.
     if not is_path:
-        outcome[np.hypot(*(goals - state[:, :2]).T) < tolerance] = "goal"
-    active = outcome == "running"
+        outcome[np.hypot(*(goals - state[:, :2]).T) < tolerance] = _GOAL
+    active = outcome == _RUNNING
     scan = lidar_scan(state, obstacles, lidar, rngs)
 
     k = 0
@@ -384,9 +384,8 @@ def simulate(
         # Checks on the new state, in order of precedence: collision, goal, stall, time limit.
         k += 1
         togo[k] = np.where(active, distance_to_go(state), togo[k - 1])
-        d_goal, _ = tracking_errors(state, goals)
         collided = clearance(state, obstacles, radius) < 0
-        reached = d_goal < tolerance
+        reached = np.hypot(*(goals - state[:, :2]).T) < tolerance
         if is_path:
             assert path is not None
             reached &= index == path.shape[0] - 1
@@ -398,12 +397,14 @@ def simulate(
         else:
             stalled = np.zeros(size, dtype=bool)
         timeout = k >= limit_ticks
-        new = np.select(
-            [collided, reached, stalled, timeout],
-            ["collision", "goal", "stalled", "timeout"],
-            default="running",
+        new = np.where(
+            collided,
+            _COLLISION,
+            np.where(
+                reached, _GOAL, np.where(stalled, _STALLED, np.where(timeout, _TIMEOUT, _RUNNING))
+            ),
         )
-        ended = active & (new != "running")
+        ended = active & (new != _RUNNING)
         outcome[ended] = new[ended]
         end_tick[ended] = k
 
@@ -415,7 +416,7 @@ def simulate(
         index_log[k - 1] = index
         c_log.put(k - 1, c_mem)
         f_log.put(k - 1, f_mem)
-        active = outcome == "running"
+        active = outcome == _RUNNING
         tick_seconds[k - 1] = time.perf_counter() - t0
 
     return RunResult(
@@ -431,7 +432,7 @@ def simulate(
         scan_ticks=np.array(scan_ticks, dtype=int),
         scans=np.array(scans).reshape(-1, size, lidar.n_rays) if sim.record_scans else None,
         final_scan=scan,
-        outcome=outcome,
+        outcome=np.array(OUTCOMES)[outcome],
         end_tick=end_tick,
         obstacles=obstacles,
         goals=goals,

@@ -70,7 +70,9 @@ def plot_run(
     ax.plot(*xy[0], marker="o", color="C2", linestyle="none", label="start")
     ax.plot(*one.goals[0], marker="*", markersize=12, color="C1", linestyle="none", label="goal")
     ax.add_patch(Circle(tuple(xy[-1]), float(one.robot_radius[0]), fill=False, edgecolor="C0"))
-    ax.set_aspect("equal", adjustable="datalim")
+    # Shared axes (a grid of runs) cannot adjust their data limits to the aspect.
+    shared = len(ax.get_shared_x_axes().get_siblings(ax)) > 1
+    ax.set_aspect("equal", adjustable="box" if shared else "datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, linewidth=0.4, alpha=0.6)
@@ -101,7 +103,7 @@ def plot_runs_grid(
     -------
     matplotlib.figure.Figure
     """
-    fig = Figure(figsize=(3.2 * len(cols), 2.9 * len(rows)), layout="constrained")
+    fig = Figure(figsize=(3.4 * len(cols), 2.4 * len(rows) + 0.6), layout="constrained")
     axes = fig.subplots(len(rows), len(cols), squeeze=False, sharex=True, sharey=True)
     for i, r in enumerate(rows):
         for j, c in enumerate(cols):

@@ -1,0 +1,125 @@
+"""Benchmarks of the closed loop, printed side by side from one run: `make bench`.
+
+Speed targets live here, never in tests. The machine is shared and noisy, so every figure is
+the median of several repeats measured in the same process, and ratios are quoted between
+figures measured side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from toolbox.controllers import PIDController
+from toolbox.model import BatchStep, build_model, rk4
+from toolbox.params import PIDParams, RobotParams, SimParams
+from toolbox.simulate import simulate
+from toolbox.world import Scenario, clutter
+
+
+def world_20() -> Scenario:
+    """A cluttered world of exactly 20 circles, 10 m from start to goal."""
+    w = clutter(0, n_obstacles=20, goal=(10.0, 0.0), area=(1.0, 9.0, -4.0, 4.0), t_max=30.0)
+    assert w.obstacles.shape[0] == 20, w.obstacles.shape
+    return w
+
+
+def repeat(fn: Callable[[], float], n: int) -> list[float]:
+    return [fn() for _ in range(n)]
+
+
+def bench_single_tick(world: Scenario, repeats: int) -> dict[str, float]:
+    """Median wall time of one tick for one robot (PID, LiDAR every fifth tick)."""
+    all_ticks: list[float] = []
+    scan_ticks: list[float] = []
+    for _ in range(repeats):
+        r = simulate(world, PIDController(), sim=SimParams(record_scans=False))
+        ticks = r.tick_seconds
+        all_ticks.append(float(np.median(ticks)))
+        scan_ticks.append(float(np.median(ticks[r.scan_ticks])))
+    return {
+        "tick": statistics.median(all_ticks),
+        "scan_tick": statistics.median(scan_ticks),
+        "ticks": float(len(ticks)),
+    }
+
+
+def bench_batch(world: Scenario, n: int, repeats: int) -> dict[str, float]:
+    """Robot-ticks per second for a batch of n PID robots with different gains."""
+    rng = np.random.default_rng(0)
+    sets = [PIDParams(kp_lin=rng.uniform(0.1, 5.0), kp_ang=rng.uniform(0.5, 8.0)) for _ in range(n)]
+    ctrl = PIDController(sets)
+    rates: list[float] = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = simulate(world, ctrl, sim=SimParams(record_scans=False))
+        elapsed = time.perf_counter() - t0
+        rates.append(r.tick_seconds.size * n / elapsed)
+    return {"robot_ticks_per_s": statistics.median(rates)}
+
+
+def bench_step(n: int, repeats: int) -> dict[str, float]:
+    """The RK4 step alone: CasADi's buffer interface against a plain call with conversions."""
+    step = rk4(build_model(), 0.02)
+    batch = BatchStep(step, n)
+    mapped = step.map(n)
+    x = np.zeros((n, 5))
+    u = np.ones((n, 2))
+    p = np.tile(RobotParams().model_parameters, (n, 1))
+
+    def timed(fn: Callable[[], object], calls: int = 200) -> float:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        return (time.perf_counter() - t0) / calls
+
+    buffered = statistics.median(repeat(lambda: timed(lambda: batch(x, u, p)), repeats))
+    converted = statistics.median(
+        repeat(lambda: timed(lambda: np.asarray(mapped(x.T, u.T, p.T)).T), repeats)
+    )
+    return {"buffer": buffered, "dm": converted}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
+    parser.add_argument("--repeats", type=int, default=5, help="repeats per figure (default 5)")
+    parser.add_argument("--batch", type=int, default=1000, help="batch size (default 1000)")
+    args = parser.parse_args()
+    world = world_20()
+    single = bench_single_tick(world, args.repeats)
+    batch = bench_batch(world, args.batch, max(args.repeats // 2, 1))
+    step1 = bench_step(1, args.repeats)
+    stepn = bench_step(args.batch, args.repeats)
+    single_rate = 1.0 / single["tick"]
+    print(
+        "closed loop, PID, LiDAR (72 rays, 10 Hz) on a 20-circle world; "
+        f"medians of {args.repeats} repeats"
+    )
+    print(f"{'measure':58s} {'value':>14s}")
+    print(f"{'one tick, one robot (median over the run)':58s} {single['tick'] * 1e6:11.1f} us")
+    print(f"{'one tick with a new scan, one robot':58s} {single['scan_tick'] * 1e6:11.1f} us")
+    print(f"{'robot-ticks per second, one robot':58s} {single_rate:14,.0f}")
+    print(
+        f"{f'robot-ticks per second, batch of {args.batch}':58s} "
+        f"{batch['robot_ticks_per_s']:14,.0f}"
+    )
+    print(
+        f"{'batch speed-up per robot-tick':58s} {batch['robot_ticks_per_s'] / single_rate:13.1f}x"
+    )
+    print(
+        f"{'RK4 step, 1 robot: buffer interface / DM call':58s} "
+        f"{step1['buffer'] * 1e6:6.2f} / {step1['dm'] * 1e6:.2f} us"
+    )
+    print(
+        f"{f'RK4 step, {args.batch} robots: buffer interface / DM call':58s} "
+        f"{stepn['buffer'] * 1e6:6.0f} / {stepn['dm'] * 1e6:.0f} us"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,98 @@
+"""Properties every registered controller must have."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from toolbox.controllers import CONTROLLERS, clamp, make_controller
+
+NAMES = list(CONTROLLERS)
+
+
+def random_batch(n, seed=0):
+    rng = np.random.default_rng(seed)
+    state = np.column_stack(
+        [rng.uniform(-3, 3, (n, 2)), rng.uniform(-np.pi, np.pi, n), rng.normal(size=(n, 2))]
+    )
+    target = rng.uniform(-3, 3, (n, 2))
+    return state, target
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_registry_names_and_defaults(name):
+    ctrl = make_controller(name)
+    assert ctrl.name == name and ctrl.dt == 0.02 and ctrl.batch_size is None
+    _, params_type = CONTROLLERS[name]
+    assert ctrl.params == (params_type(),)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_batched_gains_equal_one_robot_at_a_time(name):
+    _, params_type = CONTROLLERS[name]
+    rng = np.random.default_rng(1)
+    import dataclasses
+
+    from toolbox.params import gain_box
+
+    box = gain_box(params_type)
+    sets = [
+        params_type(**{k: rng.uniform(lo, hi) for k, (lo, hi) in box.items()}) for _ in range(6)
+    ]
+    if not box:  # the state machine has no SPEC-ranged gains; vary its thresholds instead
+        sets = [dataclasses.replace(params_type(), tol=rng.uniform(0.1, 1.0)) for _ in range(6)]
+    batch = make_controller(name, sets)
+    assert batch.batch_size == 6
+    state, target = random_batch(6)
+    mem = batch.init(6)
+    singles = [make_controller(name, s) for s in sets]
+    single_mem = [c.init(1) for c in singles]
+    for _ in range(4):  # several ticks, so that memory matters
+        cmd, mem = batch.step(state, target, mem)
+        for i, c in enumerate(singles):
+            one, single_mem[i] = c.step(state[i : i + 1], target[i : i + 1], single_mem[i])
+            np.testing.assert_array_equal(cmd[i : i + 1], one)
+        state = state + 0.01
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_outputs_are_finite_and_memory_is_not_mutated(name):
+    ctrl = make_controller(name)
+    state, target = random_batch(50)
+    target[0] = state[0, :2]  # a robot exactly at its target
+    mem = ctrl.init(50)
+    before = [np.array(m, copy=True) for m in mem]
+    cmd, new = ctrl.step(state, target, mem)
+    assert cmd.shape == (50, 2) and np.all(np.isfinite(cmd))
+    for b, m in zip(before, mem, strict=True):
+        np.testing.assert_array_equal(b, m)
+    assert type(new) is type(mem)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_bad_construction(name):
+    with pytest.raises(ValueError, match="dt must be finite and > 0"):
+        make_controller(name, dt=0.0)
+    with pytest.raises(ValueError, match="params must be a"):
+        make_controller(name, params=[])
+    other = "pid" if name != "pid" else "p"
+    _, wrong = CONTROLLERS[other]
+    with pytest.raises(ValueError, match="params must"):
+        make_controller(name, params=wrong())
+
+
+def test_unknown_controller():
+    with pytest.raises(ValueError, match="controller must be one of p, pid, pp, sm, got 'lqr'"):
+        make_controller("lqr")
+
+
+def test_clamp_by_hand():
+    cmd = np.array([[1.5, -3.0], [-2.0, 0.5], [0.3, 2.0]])
+    np.testing.assert_array_equal(clamp(cmd, 1.0, 2.0), [[1.0, -2.0], [-1.0, 0.5], [0.3, 2.0]])
+    # Per-robot limits.
+    np.testing.assert_array_equal(
+        clamp(cmd, [1.0, 3.0, 0.1], 2.0), [[1.0, -2.0], [-2.0, 0.5], [0.1, 2.0]]
+    )
+    assert math.isfinite(clamp([[1e300, -1e300]], 1.0, 2.0).sum())

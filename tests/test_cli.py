@@ -1,0 +1,140 @@
+"""The `arbiter` command: every controller on every shipped scenario, errors, outputs."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from toolbox.cli import Progress, main
+from toolbox.controllers import CONTROLLERS
+from toolbox.world import scenario_names
+
+
+@pytest.mark.parametrize("scenario", scenario_names())
+def test_simulate_every_controller_on_every_scenario(scenario, capsys):
+    for ctrl in CONTROLLERS:
+        assert main(["simulate", "--scenario", scenario, "--controller", ctrl]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == len(CONTROLLERS)
+    for line in lines:
+        assert any(f" {o} at t = " in line for o in ("goal", "collision", "stalled", "timeout"))
+        assert "path" in line and "min clearance" in line
+
+
+def test_open_field_reaches_the_goal_for_every_controller(capsys):
+    for ctrl in CONTROLLERS:
+        main(["simulate", "--scenario", "open_field", "--controller", ctrl])
+    out = capsys.readouterr().out
+    assert out.count(": goal at t = ") == len(CONTROLLERS)
+
+
+def test_out_writes_arrays_and_a_figure(tmp_path, capsys):
+    assert (
+        main(
+            ["simulate", "--scenario", "goal_behind", "--controller", "sm", "--out", str(tmp_path)]
+        )
+        == 0
+    )
+    npz = np.load(tmp_path / "goal_behind_sm_none.npz")
+    assert npz["states"].shape[1:] == (1, 5)
+    assert "controller_memory.mode" in npz.files
+    assert (tmp_path / "goal_behind_sm_none.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["simulate", "--scenario", "nowhere", "--controller", "pid"], "scenario must be one of"),
+        (["simulate", "--scenario", "open_field", "--controller", "lqr"], "invalid choice: 'lqr'"),
+        (
+            ["simulate", "--scenario", "open_field"],
+            "the following arguments are required: --controller",
+        ),
+        (
+            ["simulate", "--scenario", "open_field", "--controller", "p", "--noise", "-1"],
+            "noise_std must be finite and >= 0",
+        ),
+        (["report", "nothing"], "report must be one of"),
+        (["frobnicate"], "invalid choice: 'frobnicate'"),
+        ([], "the following arguments are required: COMMAND"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_2(argv, fragment, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse errors exit from inside parse_args
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0], err
+    assert "Traceback" not in err[0]
+
+
+def test_bad_scenario_file_gives_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nstart = [0, 0, 0]\ngoal = [1, 0]\nwind = 3\n')
+    assert main(["simulate", "--scenario", str(bad), "--controller", "p"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown key 'wind'" in err[0]
+
+
+def test_help_explains_every_subcommand():
+    for argv in (
+        ["--help"],
+        ["simulate", "--help"],
+        ["report", "--help"],
+        ["report", "simulation", "--help"],
+    ):
+        out = subprocess.run(
+            [sys.executable, "-m", "toolbox.cli", *argv],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        assert out.returncode == 0, out.stderr
+        assert "usage:" in out.stdout
+    sim_help = subprocess.run(
+        [sys.executable, "-m", "toolbox.cli", "simulate", "--help"],
+        capture_output=True,
+        text=True,
+        check=False,
+    ).stdout
+    for option in ("--scenario", "--controller", "--filter", "--seed", "--noise", "--out"):
+        assert option in sim_help
+
+
+def test_scenarios_lists_the_shipped_worlds(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    for name in scenario_names():
+        assert name in out
+
+
+class FakeTTY:
+    def __init__(self, tty):
+        self.tty, self.text = tty, ""
+
+    def isatty(self):
+        return self.tty
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_progress_bar_only_on_a_terminal():
+    quiet = FakeTTY(False)
+    bar = Progress(3, "sweep", stream=quiet)
+    for _ in range(3):
+        bar()
+    assert quiet.text == ""
+    tty = FakeTTY(True)
+    bar = Progress(2, "sweep", stream=tty)
+    bar()
+    bar()
+    assert "sweep [" in tty.text and "2/2" in tty.text and tty.text.endswith("\n")

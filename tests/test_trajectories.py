@@ -1,0 +1,89 @@
+"""The figure-eight, its curvature and the forward look-ahead search."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from toolbox.trajectories import (
+    curvature,
+    figure_eight,
+    lookahead_index,
+    remaining_length,
+    speed_profile,
+)
+
+
+def test_figure_eight_points():
+    pts, t = figure_eight(2.0, 1.0, 200)
+    assert pts.shape == (200, 2) and t[1] - t[0] == pytest.approx(2 * math.pi / 200)
+    np.testing.assert_allclose(pts[:, 0], 2 * np.sin(t))
+    np.testing.assert_allclose(pts[:, 1], np.sin(t) * np.cos(t))
+
+
+def test_curvature_zero_at_crossover_and_lobe_tips():
+    # Crossover t = 0, π: an inflection point. Lobe tip t = π/2: κ = a / b² = 2 by hand.
+    assert curvature([0.0, math.pi]) == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert curvature(math.pi / 2) == pytest.approx(2.0)
+
+
+def test_curvature_matches_a_finite_difference_of_the_curve_and_peaks_near_2_15():
+    t = np.linspace(0, 2 * math.pi, 20001)
+    h = 1e-4
+
+    def p(tt):
+        return np.stack([2 * np.sin(tt), np.sin(tt) * np.cos(tt)])
+
+    d1 = (p(t + h) - p(t - h)) / (2 * h)
+    d2 = (p(t + h) - 2 * p(t) + p(t - h)) / h**2
+    numeric = np.abs(d1[0] * d2[1] - d1[1] * d2[0]) / (d1[0] ** 2 + d1[1] ** 2) ** 1.5
+    np.testing.assert_allclose(curvature(t), numeric, atol=1e-5)
+    peak = curvature(t).max()
+    assert peak == pytest.approx(2.15, abs=0.01)  # SPEC §6: ≈ 2.15 1/m near the lobe ends
+    assert (
+        abs(abs(t[np.argmax(curvature(t))] - math.pi / 2) % math.pi) > 0.05
+    )  # not at the tip itself
+
+
+def test_speed_profile():
+    np.testing.assert_allclose(
+        speed_profile([0.0, 1.0, 3.0], v_nom=0.3, c_kappa=1.0), [0.3, 0.15, 0.075]
+    )
+
+
+def brute_lookahead(path, pos, start, L):
+    for j in range(start, len(path)):
+        if math.dist(path[j], pos) >= L:
+            return j
+    return len(path) - 1
+
+
+def test_lookahead_index_against_brute_force():
+    rng = np.random.default_rng(0)
+    path, _ = figure_eight()
+    pos = rng.uniform(-2, 2, size=(50, 2))
+    start = rng.integers(0, 200, 50)
+    L = rng.uniform(0.1, 2.0, 50)
+    got = lookahead_index(path, pos, start, L)
+    want = [brute_lookahead(path, pos[i], start[i], L[i]) for i in range(50)]
+    assert got.tolist() == want
+
+
+def test_lookahead_never_goes_back():
+    path = np.column_stack([np.linspace(0, 5, 51), np.zeros(51)])
+    # A robot near the start but with the index already at 30 stays at 30.
+    assert lookahead_index(path, np.array([[0.0, 0.0]]), np.array([30]), 0.5).tolist() == [30]
+
+
+def test_remaining_length():
+    path = np.column_stack([np.linspace(0, 5, 51), np.zeros(51)])
+    np.testing.assert_allclose(remaining_length(path, np.array([0, 25, 50])), [5.0, 2.5, 0.0])
+
+
+def test_bad_figure_eight():
+    with pytest.raises(ValueError, match="a and b must be finite and > 0"):
+        figure_eight(a=0.0)
+    with pytest.raises(ValueError, match="n must be an integer >= 3"):
+        figure_eight(n=2)
