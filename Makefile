@@ -23,13 +23,14 @@ install: $(STAMP)  ## create .venv and install the toolbox with its dev tools
 report: $(STAMP)  ## regenerate every report in reports/
 	$(BIN)/arbiter report all
 
-test: lint types pytest check  ## lint, types, the tests, and the regression check of reports/
+test: lint pytest check  ## lint and types, the tests, and the regression check of reports/
 
-lint: $(STAMP)  ## ruff
+lint: $(STAMP)  ## ruff (lint and format) and mypy
 	$(BIN)/ruff check toolbox analysis tests bench
 	$(BIN)/ruff format --check toolbox analysis tests bench
+	$(BIN)/mypy
 
-types: $(STAMP)  ## mypy
+types: $(STAMP)  ## mypy alone
 	$(BIN)/mypy
 
 pytest: $(STAMP)  ## the test suite
