@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -113,7 +113,6 @@ class RunResult:
     controller: str
     filter: str
     dt: float
-    extras: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
