@@ -8,13 +8,16 @@ import math
 import pytest
 
 from toolbox.params import (
+    DWAParams,
     LidarParams,
     PIDParams,
+    PotentialFieldParams,
     PParams,
     PurePursuitParams,
     RobotParams,
     SimParams,
     StateMachineParams,
+    VFHParams,
     ZoneParams,
     check_dt,
     gain_box,
@@ -29,6 +32,9 @@ ALL = [
     PIDParams,
     PurePursuitParams,
     StateMachineParams,
+    PotentialFieldParams,
+    DWAParams,
+    VFHParams,
 ]
 
 

@@ -50,13 +50,20 @@ def test_commands_are_clamped_and_raw_ones_are_logged():
     assert np.abs(r.commands_raw[..., 0]).max() > 0.5
     assert np.abs(r.commands[..., 0]).max() == pytest.approx(0.5)
     assert np.abs(r.commands[..., 1]).max() == pytest.approx(1.0)
-    np.testing.assert_array_equal(r.commands_filtered, r.commands_raw)  # identity filter
-    np.testing.assert_array_equal(
-        r.commands,
-        np.stack(
-            [np.clip(r.commands_raw[..., 0], -0.5, 0.5), np.clip(r.commands_raw[..., 1], -1, 1)], -1
-        ),
+    clamped = np.stack(
+        [np.clip(r.commands_raw[..., 0], -0.5, 0.5), np.clip(r.commands_raw[..., 1], -1, 1)], -1
     )
+    # The controller's output is clamped before the (identity) filter and again after it.
+    np.testing.assert_array_equal(r.commands_filtered, clamped)
+    np.testing.assert_array_equal(r.commands, clamped)
+    off = simulate(
+        OPEN,
+        PController(PParams(kp_lin=5.0, kp_ang=8.0)),
+        robot=robot,
+        sim=SimParams(clamp_before_filter=False),
+    )
+    np.testing.assert_array_equal(off.commands_filtered, off.commands_raw)
+    np.testing.assert_array_equal(off.commands, r.commands)
 
 
 def test_the_plant_integrates_the_clamped_command():

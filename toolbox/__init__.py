@@ -5,7 +5,7 @@ stability analysis; four navigation controllers, reactive obstacle avoidance and
 72-ray LiDAR close the loop.
 """
 
-from toolbox.avoidance import FILTERS, make_filter
+from toolbox.avoidance import DWA, FILTERS, VFH, PotentialField, emergency_stop, make_filter
 from toolbox.controllers import (
     CONTROLLERS,
     PController,
@@ -18,13 +18,16 @@ from toolbox.controllers import (
 from toolbox.geometry import Input, State, tracking_errors, wrap_angle
 from toolbox.model import BatchStep, Model, build_model, euler, linearize, linearize_discrete, rk4
 from toolbox.params import (
+    DWAParams,
     LidarParams,
     PIDParams,
+    PotentialFieldParams,
     PParams,
     PurePursuitParams,
     RobotParams,
     SimParams,
     StateMachineParams,
+    VFHParams,
     ZoneParams,
     gain_box,
 )
@@ -45,9 +48,12 @@ __version__ = "0.1.0"
 
 __all__ = [
     "CONTROLLERS",
+    "DWA",
     "FILTERS",
     "OUTCOMES",
+    "VFH",
     "BatchStep",
+    "DWAParams",
     "Input",
     "LidarParams",
     "Model",
@@ -55,6 +61,8 @@ __all__ = [
     "PIDController",
     "PIDParams",
     "PParams",
+    "PotentialField",
+    "PotentialFieldParams",
     "PurePursuit",
     "PurePursuitParams",
     "RobotParams",
@@ -65,6 +73,7 @@ __all__ = [
     "State",
     "StateMachine",
     "StateMachineParams",
+    "VFHParams",
     "ZoneParams",
     "__version__",
     "build_model",
@@ -73,6 +82,7 @@ __all__ = [
     "clutter",
     "collides",
     "curvature",
+    "emergency_stop",
     "euler",
     "figure_eight",
     "gain_box",

@@ -221,6 +221,58 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _csv(text: str, allowed: Sequence[str], option: str) -> list[str]:
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    bad = [item for item in items if item not in allowed]
+    if not items or bad:
+        raise ValueError(
+            f"{option} must be a comma-separated list of {', '.join(allowed)}, got {text!r}"
+        )
+    if len(set(items)) != len(items):
+        raise ValueError(f"{option} lists a name twice: {text!r}")
+    return items
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from toolbox.avoidance import FILTERS
+    from toolbox.compare import clutter_worlds, compare, format_table
+    from toolbox.controllers import CONTROLLERS
+    from toolbox.params import LidarParams, SimParams
+    from toolbox.world import load_scenario
+
+    controllers = _csv(args.controllers, list(CONTROLLERS), "--controllers")
+    filters = _csv(args.filters, list(FILTERS), "--filters")
+    lidar = LidarParams(noise_std=args.noise)
+    if args.seeds is None:
+        worlds = [load_scenario(args.scenario)]
+    else:
+        if args.seeds < 1 or args.first_seed < 0:
+            raise ValueError(
+                f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and "
+                f"{args.first_seed}"
+            )
+        worlds = clutter_worlds(range(args.first_seed, args.first_seed + args.seeds), args.scenario)
+        generated = worlds[0].name != worlds[-1].name or len(worlds) == 1
+        if not generated and lidar.noise_std == 0:
+            print(
+                f"arbiter compare: note: {args.scenario!r} is a fixed world and --noise is off, "
+                "so every seed repeats the same run",
+                file=sys.stderr,
+            )
+    progress = Progress(len(controllers) * len(filters), label="compare")
+    comparison = compare(
+        worlds,
+        controllers,
+        filters,
+        lidar=lidar,
+        sim=SimParams(record_scans=False, clamp_before_filter=args.pre_clamp),
+        keep_results=False,
+        progress=progress,
+    )
+    print(format_table(comparison))
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     from toolbox.avoidance import FILTERS
     from toolbox.controllers import CONTROLLERS
@@ -283,6 +335,69 @@ def _parser() -> argparse.ArgumentParser:
         help="write the run's arrays (.npz) and a figure of world, path and final scan (.png)",
     )
 
+    cmp_ = sub.add_parser(
+        "compare",
+        help="run controllers × avoidance filters on a scenario or many seeded worlds; print "
+        "the table",
+        description="Run every chosen controller with every chosen obstacle-avoidance filter "
+        "(SPEC §4) on the same world(s), each combination as one batch, and print a table. One "
+        "world: outcome, time to goal, path length and its ratio to the straight line, minimum "
+        "clearance, mean and peak jerk and angular acceleration, control effort, the share of "
+        "ticks the filter changed the command, and wall time per tick. With --seeds N: N "
+        "seeded worlds (for clutter, N random worlds), outcome rates and medians [interquartile "
+        "range]. A progress bar on stderr shows the sweep when stderr is a terminal.",
+    )
+    cmp_.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLERS),
+        metavar="LIST",
+        help=f"comma-separated controllers among {', '.join(CONTROLLERS)} (default: all)",
+    )
+    cmp_.add_argument(
+        "--filters",
+        default=",".join(FILTERS),
+        metavar="LIST",
+        help=f"comma-separated filters among {', '.join(FILTERS)} (default: all)",
+    )
+    cmp_.add_argument(
+        "--scenario",
+        default="clutter",
+        metavar="NAME|FILE",
+        help=f"a shipped scenario ({', '.join(scenario_names())}) or a scenario TOML file "
+        "(default: %(default)s)",
+    )
+    cmp_.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run N seeded variants of the scenario as one batch per combination (for clutter "
+        "each seed is a new random world; for a fixed world the seed only drives --noise) and "
+        "print rates and medians; default: the scenario's own seed, one run per combination",
+    )
+    cmp_.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="first seed of --seeds: seeds S .. S+N-1 (default: %(default)s)",
+    )
+    cmp_.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
+    )
+    cmp_.add_argument(
+        "--pre-clamp",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="clamp each controller output to the robot's limits before the filter sees it, as "
+        "SPEC §2 says of every controller output (default: on); --no-pre-clamp hands the "
+        "filter the raw controller output",
+    )
+
     rep = sub.add_parser(
         "report",
         help="regenerate a report in reports/, or --check it against the committed one",
@@ -325,6 +440,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_report(args, rest)
         if args.command == "simulate":
             return _cmd_simulate(args)
+        if args.command == "compare":
+            return _cmd_compare(args)
         if args.command == "scenarios":
             from toolbox.world import load_scenario, scenario_names
 

@@ -27,13 +27,16 @@ from numpy.typing import NDArray
 
 __all__ = [
     "ControllerParams",
+    "DWAParams",
     "LidarParams",
     "PIDParams",
     "PParams",
+    "PotentialFieldParams",
     "PurePursuitParams",
     "RobotParams",
     "SimParams",
     "StateMachineParams",
+    "VFHParams",
     "Validated",
     "ZoneParams",
     "check_dt",
@@ -258,6 +261,12 @@ class SimParams(Validated):
         ... or, near the goal, this share of the distance still to go at the window's start:
         a run stalls only when its progress is below both, so that a slow exponential approach
         (progress proportional to the distance left) is never mistaken for a stall [-].
+    clamp_before_filter : bool
+        Clamp the controller's output to the robot's limits before the avoidance filter sees
+        it (SPEC §2: every controller output goes through the clamp), as well as after the
+        filter (SPEC §7). A filter's speed factor only means something on a command the robot
+        can execute: P at gain 0.8 asks 4.8 m/s of a goal 6 m away, and halving that still
+        leaves the 1 m/s clamp. Off hands the filter the raw output (an ablation).
     """
 
     dt: float = positive(0.02, "s")
@@ -265,6 +274,7 @@ class SimParams(Validated):
     stall_window: float = positive(5.0, "s")
     stall_progress: float = positive(0.05, "m")
     stall_fraction: float = ranged(0.1, 0.0, 1.0, "-", lo_open=True)
+    clamp_before_filter: bool = field(default=True, metadata={"bool": True})
 
 
 class ControllerParams(Validated):
@@ -400,3 +410,109 @@ def gain_box(params_type: type[ControllerParams], *names: str) -> dict[str, tupl
         )
     chosen = names or tuple(ranged)
     return {n: (float(ranged[n].metadata["lo"]), float(ranged[n].metadata["hi"])) for n in chosen}
+
+
+# Parameters of the obstacle-avoidance filters (SPEC §4). They live here, beside the
+# controllers' gains, so that every SPEC default is in one file and validated the same way.
+
+
+class _FilterParams(Validated):
+    """Base of the filters' parameter sets: the zones must be a :class:`ZoneParams`."""
+
+    __slots__ = ()
+
+    def _check_relations(self) -> None:
+        zones = getattr(self, "zones", None)
+        if not isinstance(zones, ZoneParams):
+            raise ValueError(
+                f"{type(self).__name__}.zones must be a ZoneParams, got {type(zones).__name__}"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PotentialFieldParams(_FilterParams):
+    """The potential-field filter, SPEC (12)-(13).
+
+    Parameters
+    ----------
+    zones : ZoneParams
+        Detection, warning and critical radii and the emergency-stop cone.
+    k_steer : float
+        Steering gain of ``ω_safe = ω_cmd + k_steer angle(F_rep)`` [1/s] (SPEC decision: 1).
+    """
+
+    zones: ZoneParams = field(default_factory=ZoneParams)
+    k_steer: float = nonnegative(1.0, "1/s")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DWAParams(_FilterParams):
+    """The sector filter SPEC calls DWA, eqs. (14)-(15).
+
+    Parameters
+    ----------
+    zones : ZoneParams
+        Detection, warning and critical radii and the emergency-stop cone.
+    k_turn : float
+        Numerator of the turn term ``± k_turn / max(r_front, r_floor)`` of (15) [m rad/s]
+        (seed: 1.5).
+    r_floor : float
+        Floor of the front range in (15), bounding the turn rate [m] (seed: 0.1).
+    front_half_angle : float
+        The front sector is ``|φ| <= front_half_angle`` [rad] (SPEC: 30°).
+    side_angle : float
+        The side sectors reach from ``front_half_angle`` to ``side_angle`` on either side [rad]
+        (SPEC: 90°).
+    """
+
+    zones: ZoneParams = field(default_factory=ZoneParams)
+    k_turn: float = positive(1.5, "m rad/s")
+    r_floor: float = positive(0.1, "m")
+    front_half_angle: float = ranged(math.radians(30.0), 0.0, math.pi / 2, "rad", lo_open=True)
+    side_angle: float = ranged(math.radians(90.0), 0.0, math.pi, "rad", lo_open=True)
+
+    def _check_relations(self) -> None:
+        _FilterParams._check_relations(self)
+        if self.side_angle <= self.front_half_angle:
+            raise ValueError(
+                f"DWAParams.side_angle must be > front_half_angle = {self.front_half_angle!r}, "
+                f"got {self.side_angle!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class VFHParams(_FilterParams):
+    """The vector-field-histogram filter, SPEC (16)-(17).
+
+    Parameters
+    ----------
+    zones : ZoneParams
+        ``r_det`` bounds the returns that enter the histogram; ``r_crit`` and the cone are the
+        emergency stop's.
+    n_bins : int
+        Histogram bins over the full circle; bin ``k`` covers
+        ``[-π + 2π k / n_bins, -π + 2π (k + 1) / n_bins)`` (SPEC: 36 bins of 10°).
+    h_free : float
+        A bin is free when its density ``h[k] = Σ 1/r_i`` is below it [1/m] (SPEC: 1.0).
+    k_gap : float
+        Gain of ``ω = k_gap θ_gap`` [1/s] (seed: 0.8).
+    speed_factor : float
+        ``v = speed_factor v_cmd`` while avoiding [-] (seed: 0.7).
+    front_half_angle : float
+        Avoidance is active when a bin overlapping ``|φ| <= front_half_angle`` is not free
+        [rad] (SPEC: 30°).
+    gap_rule : {"widest", "nearest_to_target"}
+        ``"widest"``: steer to the centre of the widest gap (the seed's rule; ties to the gap
+        nearest the target direction); ``"nearest_to_target"``: the gap nearest the target
+        direction (VFH+-style; ties to the wider).
+    """
+
+    zones: ZoneParams = field(default_factory=ZoneParams)
+    n_bins: int = field(default=36, metadata={"int": 4})
+    h_free: float = positive(1.0, "1/m")
+    k_gap: float = positive(0.8, "1/s")
+    speed_factor: float = ranged(0.7, 0.0, 1.0, "-")
+    front_half_angle: float = ranged(math.radians(30.0), 0.0, math.pi, "rad", lo_open=True)
+    gap_rule: Literal["widest", "nearest_to_target"] = choice(
+        "widest", "widest", "nearest_to_target"
+    )

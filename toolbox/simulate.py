@@ -2,7 +2,7 @@
 
 Each tick (dt = 0.02 s)::
 
-    target → controller → avoidance filter → clamp → RK4 step → collision, goal, stall checks
+    target → controller → clamp → avoidance filter → clamp → RK4 step → collision, goal, stall
     LiDAR scan every ``1 / (rate dt)`` ticks (every fifth at 10 Hz), held in between
 
 A batch may mix gain sets (a controller built from a sequence of parameter sets), worlds (a
@@ -59,7 +59,8 @@ class RunResult:
     targets : ndarray, shape (T, n, 2)
         Target handed to the controller on each tick (goal or look-ahead point) [m].
     commands_raw, commands_filtered, commands : ndarray, shape (T, n, 2)
-        Controller output, avoidance output, and the clamped command applied to the plant.
+        Controller output (before any clamp), avoidance output, and the clamped command
+        applied to the plant.
     controller_memory, filter_memory : dict of str to ndarray
         Each memory field logged after every tick, shape ``(T, n, ...)`` (for example the state
         machine's ``mode``).
@@ -81,6 +82,11 @@ class RunResult:
         Final goal of each robot [m].
     robot_radius : ndarray, shape (n,)
         Disc radius per robot [m].
+    limits : ndarray, shape (n, 2)
+        ``[v_max, omega_max]`` per robot, the clamp's limits [m/s, rad/s].
+    clamp_before_filter : bool
+        Whether the filter was handed the clamped controller output
+        (``SimParams.clamp_before_filter``); see :attr:`filter_inputs`.
     tick_seconds : ndarray, shape (T,)
         Wall time of each batch tick [s] (not deterministic; not part of the result's identity).
     scenario_names : tuple of str
@@ -108,6 +114,8 @@ class RunResult:
     obstacles: NDArray[np.float64]
     goals: NDArray[np.float64]
     robot_radius: NDArray[np.float64]
+    limits: NDArray[np.float64]
+    clamp_before_filter: bool
     tick_seconds: NDArray[np.float64]
     scenario_names: tuple[str, ...]
     controller: str
@@ -118,6 +126,18 @@ class RunResult:
     def n(self) -> int:
         """Batch size."""
         return int(self.states.shape[1])
+
+    @property
+    def filter_inputs(self) -> NDArray[np.float64]:
+        """The commands the avoidance filter was handed, shape (T, n, 2).
+
+        The controller's output clamped to :attr:`limits` (or as it was, when the run did not
+        clamp before the filter); compare with :attr:`commands_filtered` to see what the
+        filter changed.
+        """
+        if not self.clamp_before_filter:
+            return self.commands_raw
+        return np.clip(self.commands_raw, -self.limits[None], self.limits[None])
 
     @property
     def end_time(self) -> NDArray[np.float64]:
@@ -166,6 +186,7 @@ class RunResult:
             obstacles=self.obstacles if self.obstacles.ndim == 2 else self.obstacles[s],
             goals=self.goals[s],
             robot_radius=self.robot_radius[s],
+            limits=self.limits[s],
             tick_seconds=self.tick_seconds[:k],
             scenario_names=(self.scenario_names[i],),
         )
@@ -374,7 +395,10 @@ def simulate(
         else:
             target = goals
         raw, c_mem = controller.step(state, target, c_mem)
-        filtered, f_mem = avoidance.step(raw, scan, state, target, f_mem)
+        # SPEC §2: every controller output goes through the clamp, so the filter works on a
+        # command the robot can execute; SPEC §7: the filter's output is clamped again.
+        seen = clamp(raw, v_max, omega_max) if sim.clamp_before_filter else raw
+        filtered, f_mem = avoidance.step(seen, scan, state, target, f_mem)
         command = clamp(filtered, v_max, omega_max)
         live = active[:, None]
         command = np.where(live, command, 0.0)
@@ -436,6 +460,8 @@ def simulate(
         obstacles=obstacles,
         goals=goals,
         robot_radius=radius,
+        limits=np.column_stack([v_max, omega_max]),
+        clamp_before_filter=sim.clamp_before_filter,
         tick_seconds=tick_seconds[:k],
         scenario_names=tuple(s.name for s in scenarios),
         controller=str(controller.name),

@@ -5,13 +5,52 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from toolbox.avoidance.base import Filter, PassThrough, PassThroughMemory
+from toolbox.avoidance.base import (
+    Filter,
+    PassThrough,
+    PassThroughMemory,
+    check_filter_inputs,
+    emergency_stop,
+)
+from toolbox.avoidance.dwa import DWA, DWAMemory, sector_ranges
+from toolbox.avoidance.potential_field import PotentialField, PotentialFieldMemory
+from toolbox.avoidance.vfh import VFH, Gaps, VFHMemory, find_gap, polar_histogram
 
-__all__ = ["FILTERS", "Filter", "PassThrough", "PassThroughMemory", "make_filter"]
+__all__ = [
+    "DWA",
+    "FILTERS",
+    "VFH",
+    "DWAMemory",
+    "Filter",
+    "Gaps",
+    "PassThrough",
+    "PassThroughMemory",
+    "PotentialField",
+    "PotentialFieldMemory",
+    "VFHMemory",
+    "check_filter_inputs",
+    "emergency_stop",
+    "find_gap",
+    "make_filter",
+    "polar_histogram",
+    "sector_ranges",
+]
 
-#: Registry: name -> filter factory taking optional parameters.
+
+def _pass_through(params: Any = None) -> PassThrough:
+    if params is not None:
+        raise ValueError(f"filter 'none' takes no parameters, got {type(params).__name__}")
+    return PassThrough()
+
+
+#: Registry: name -> filter factory taking its optional parameter set. A new filter (the
+#: OSQP safety filter) registers here and every comparison, CLI choice and registry-wide test
+#: picks it up.
 FILTERS: dict[str, Callable[..., Any]] = {
-    "none": lambda params=None: PassThrough(),
+    "none": _pass_through,
+    "pf": PotentialField,
+    "dwa": DWA,
+    "vfh": VFH,
 }
 
 
@@ -21,19 +60,26 @@ def make_filter(name: str, params: Any = None) -> Any:
     Parameters
     ----------
     name : str
-        Registry key, one of :data:`FILTERS`.
+        Registry key, one of :data:`FILTERS` (``none``, ``pf``, ``dwa``, ``vfh``).
     params : optional
-        The filter's parameter set; its defaults when omitted.
+        The filter's parameter set (:class:`~toolbox.params.PotentialFieldParams`,
+        :class:`~toolbox.params.DWAParams`, :class:`~toolbox.params.VFHParams`); its SPEC
+        defaults when omitted.
 
     Returns
     -------
     Filter
         The filter.
 
+    Raises
+    ------
+    ValueError
+        On an unknown name or a parameter set of the wrong type.
+
     Examples
     --------
-    >>> make_filter("none").name
-    'none'
+    >>> make_filter("none").name, make_filter("vfh").params.n_bins
+    ('none', 36)
     """
     if name not in FILTERS:
         raise ValueError(f"filter must be one of {', '.join(FILTERS)}, got {name!r}")

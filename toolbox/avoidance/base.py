@@ -1,4 +1,8 @@
-"""What every obstacle-avoidance filter shares: the protocol and the identity filter."""
+"""What every obstacle-avoidance filter shares: the protocol, input checks, the emergency stop.
+
+Every filter of SPEC §4 ends with the same rule, :func:`emergency_stop`: inside the critical
+zone, in the direction of travel, the linear command is zeroed while the angular one passes.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +11,26 @@ from typing import NamedTuple, Protocol, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.geometry import Input, State
+from toolbox.params import ZoneParams
 from toolbox.sensors import Scan
 
-__all__ = ["Filter", "PassThrough", "PassThroughMemory"]
+__all__ = [
+    "ANGLE_EPS",
+    "Filter",
+    "PassThrough",
+    "PassThroughMemory",
+    "check_filter_inputs",
+    "emergency_stop",
+]
 
 M = TypeVar("M")
+
+#: Slack on angle comparisons [rad]. Ray angles are ``-π + 2π k / n_rays`` in floating point,
+#: so the ray SPEC puts exactly on a boundary (±30°, ±90°, a bin edge) can land 1e-16 rad on
+#: either side of it; every boundary test gives it this much room so the boundary ray is
+#: classified as SPEC says (closed ``|φ| <= 30°`` includes the ±30° rays).
+ANGLE_EPS = 1e-9
 
 
 class Filter(Protocol[M]):
@@ -75,3 +94,102 @@ class PassThrough:
     ) -> tuple[NDArray[np.float64], PassThroughMemory]:
         """Return the command unchanged."""
         return command, memory
+
+
+def check_filter_inputs(
+    who: str,
+    command: NDArray[np.float64],
+    scan: Scan,
+    state: NDArray[np.float64],
+    target: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Check the shapes a filter's ``step`` receives; return the command as floats.
+
+    Parameters
+    ----------
+    who : str
+        The filter's name, for error messages.
+    command : ndarray, shape (n, 2)
+        ``[v_cmd, ω_cmd]`` [m/s, rad/s].
+    scan : Scan
+        Ranges ``(n, n_rays)``.
+    state : ndarray, shape (n, 5)
+        States (at least ``[x, y, θ]``).
+    target : ndarray, shape (n, 2)
+        Targets [m].
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+        The command.
+
+    Raises
+    ------
+    ValueError
+        On a shape that does not match, naming the argument.
+    """
+    cmd = np.asarray(command, dtype=float)
+    if cmd.ndim != 2 or cmd.shape[1] != 2:
+        raise ValueError(f"{who}: command must have shape (n, 2), got {cmd.shape}")
+    n = cmd.shape[0]
+    if not isinstance(scan, Scan):
+        raise ValueError(f"{who}: scan must be a toolbox.sensors.Scan, got {type(scan).__name__}")
+    if scan.ranges.shape != (n, scan.angles.size):
+        raise ValueError(
+            f"{who}: scan.ranges must have shape ({n}, {scan.angles.size}) to match the "
+            f"commands, got {scan.ranges.shape}"
+        )
+    if np.shape(state)[:1] != (n,) or np.shape(state)[1] < State.THETA + 1:
+        raise ValueError(f"{who}: state must have shape ({n}, 5), got {np.shape(state)}")
+    if np.shape(target) != (n, 2):
+        raise ValueError(f"{who}: target must have shape ({n}, 2), got {np.shape(target)}")
+    return cmd
+
+
+def emergency_stop(
+    command: NDArray[np.float64], scan: Scan, zones: ZoneParams
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The emergency stop of SPEC §4, the last step of every filter.
+
+    ``v = 0`` while the (already filtered) ``v`` would move toward a return inside the
+    critical zone: a return with ``r < r_crit`` and ``|φ| <= stop_half_angle`` when ``v > 0``,
+    or with ``|φ| >= π - stop_half_angle`` when ``v < 0``. ``ω`` passes unchanged so that the
+    robot can turn away. Rays with no return are never obstacles. "Inside" is strict: a
+    return exactly at ``r_crit`` does not stop the robot (as in every zone test of SPEC §4,
+    ``r_i < r_det`` and ``r_front < r_det``).
+
+    Parameters
+    ----------
+    command : ndarray, shape (n, 2)
+        Filtered ``[v, ω]`` [m/s, rad/s].
+    scan : Scan
+        The latest scan, ranges ``(n, n_rays)``.
+    zones : ZoneParams
+        ``r_crit`` and ``stop_half_angle``.
+
+    Returns
+    -------
+    command : ndarray, shape (n, 2)
+        The command with ``v`` zeroed where the stop holds (a new array).
+    stopped : ndarray of bool, shape (n,)
+        Where the stop zeroed a nonzero ``v``.
+
+    Examples
+    --------
+    >>> from toolbox.sensors import lidar_scan
+    >>> scan = lidar_scan([[0.0, 0.0, 0.0]], [[0.45, 0.0, 0.2]])  # surface 0.25 m ahead
+    >>> cmd, stopped = emergency_stop(np.array([[0.5, 0.3]]), scan, ZoneParams())
+    >>> cmd, stopped
+    (array([[0. , 0.3]]), array([ True]))
+    >>> emergency_stop(np.array([[-0.5, 0.3]]), scan, ZoneParams())[0]  # reversing away
+    array([[-0.5,  0.3]])
+    """
+    cmd = np.array(command, dtype=float)
+    close = (~scan.no_return) & (scan.ranges < zones.r_crit)  # (n, n_rays)
+    phi = np.abs(scan.angles)
+    ahead = phi <= zones.stop_half_angle + ANGLE_EPS
+    behind = phi >= np.pi - zones.stop_half_angle - ANGLE_EPS
+    v = cmd[:, Input.V_CMD]
+    stopped = ((v > 0) & np.any(close & ahead, axis=1)) | ((v < 0) & np.any(close & behind, axis=1))
+    cmd[:, Input.V_CMD] = np.where(stopped, 0.0, v)
+    return cmd, stopped

@@ -3,6 +3,24 @@
 One module per subject (runs, linear analysis, avoidance internals), re-exported here.
 """
 
+from toolbox.plotting.avoidance import (
+    plot_comparison_grid,
+    plot_dwa_internals,
+    plot_filter_internals,
+    plot_outcome_rates,
+    plot_pf_internals,
+    plot_vfh_internals,
+)
 from toolbox.plotting.runs import plot_obstacles, plot_run, plot_runs_grid
 
-__all__ = ["plot_obstacles", "plot_run", "plot_runs_grid"]
+__all__ = [
+    "plot_comparison_grid",
+    "plot_dwa_internals",
+    "plot_filter_internals",
+    "plot_obstacles",
+    "plot_outcome_rates",
+    "plot_pf_internals",
+    "plot_run",
+    "plot_runs_grid",
+    "plot_vfh_internals",
+]

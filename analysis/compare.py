@@ -1,0 +1,859 @@
+"""Driver of ``reports/compare/``: every controller beside every avoidance filter (SPEC §4).
+
+Wires :mod:`toolbox.compare` to one report: a table per shipped scenario (and one probe of the
+U-trap), the Monte-Carlo sweep over seeded clutter worlds, two variants (VFH's VFH+-style gap
+rule; filters fed the raw controller output), a check of the stall rule, figures, and the
+analysis text. Every number the text quotes is in ``numbers.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from toolbox.avoidance import FILTERS, VFH
+from toolbox.cli import Progress, report_main
+from toolbox.compare import (
+    RESULT_OUTCOMES,
+    Comparison,
+    braking_distance,
+    compare,
+    failure_diagnostics,
+    monte_carlo,
+)
+from toolbox.controllers import CONTROLLERS
+from toolbox.params import (
+    DWAParams,
+    LidarParams,
+    PotentialFieldParams,
+    PParams,
+    RobotParams,
+    SimParams,
+    StateMachineParams,
+    VFHParams,
+    ZoneParams,
+)
+from toolbox.plotting import plot_comparison_grid, plot_filter_internals, plot_outcome_rates
+from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.world import Scenario, clearance, load_scenario, scenario_names
+
+NAME = "compare"
+#: Seeds of the Monte-Carlo worlds (``clutter``): 100 per combination.
+SEEDS = range(100)
+#: The probe: the U-trap started at x = 1 m instead of 0, closer to the U's mouth (its arms
+#: begin at x = 2 m), where the robot meets
+#: the inside of the U instead of skirting its outside.
+PROBE = "u_trap_mouth"
+PROBE_START = (1.0, 0.0, 0.0)
+#: Metrics quoted per run: everything of toolbox.metrics.METRICS except wall time.
+TABLE_METRICS = (
+    "outcome",
+    "time_to_goal_s",
+    "end_time_s",
+    "path_length_m",
+    "path_ratio",
+    "min_clearance_m",
+    "jerk_mean_m_s3",
+    "jerk_peak_m_s3",
+    "ang_acc_mean_rad_s2",
+    "ang_acc_peak_rad_s2",
+    "effort_m2_s",
+    "filter_share",
+)
+#: Declared once. Everything outside ``timing`` is deterministic floating point on one
+#: platform (the same worlds, seeds and code give the same bits); the tolerances only absorb
+#: last-digit differences between NumPy/CasADi builds. Wall-clock times under ``timing`` are
+#: recorded for the reader and never compared (infinite tolerance): they depend on the machine
+#: and on what else runs on it.
+TOLERANCES = {
+    "timing.*": Tolerance(atol=math.inf),
+    "*": Tolerance(rtol=1e-6, atol=1e-9),
+}
+
+
+def _probe(u_trap: Scenario) -> Scenario:
+    return Scenario(
+        name=PROBE,
+        start=np.asarray(PROBE_START),
+        obstacles=u_trap.obstacles,
+        goal=u_trap.goal,
+        t_max=u_trap.t_max,
+        seed=u_trap.seed,
+        description="u_trap started at x = 1 m, closer to the mouth of the U (a probe)",
+    )
+
+
+def _fmt(value: Any, digits: int = 3) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, str) and value not in ("inf", "-inf"):
+        return value
+    return format_number(value, digits)
+
+
+def _pct(rate: float) -> str:
+    return f"{100.0 * rate:.0f} %"
+
+
+def _and(items: Sequence[str]) -> str:
+    items = list(items)
+    if not items:
+        return "none"
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+# ---------------------------------------------------------------------------------- numbers
+
+
+def _run_numbers(comp: Comparison) -> dict[str, Any]:
+    """``[world][controller][filter][metric]``."""
+    return {
+        w: {
+            c: {
+                f: {k: v for k, v in comp.run(c, f, w).items() if k in TABLE_METRICS}
+                for f in comp.filters
+            }
+            for c in comp.controllers
+        }
+        for w in comp.scenarios
+    }
+
+
+def _mc_numbers(comp: Comparison) -> dict[str, Any]:
+    """``[controller][filter]``: rates, counts, Wilson interval, medians, diagnostics."""
+    summary = comp.summary()
+    out: dict[str, Any] = {}
+    for c in comp.controllers:
+        out[c] = {}
+        for f in comp.filters:
+            s = summary[c][f]
+            entry = {k: s[k] for k in ("n", "counts", "rates", "success_ci95")}
+            entry["medians"] = {k: v for k, v in s["medians"].items() if k in TABLE_METRICS}
+            if (c, f) in comp.extras:
+                entry["diagnostics"] = comp.extras[(c, f)]
+            out[c][f] = entry
+    return out
+
+
+def _timing(comp: Comparison) -> dict[str, Any]:
+    # Two significant digits: enough for a reader, and less churn in the committed file.
+    def two(x: float) -> float:
+        return float(f"{x:.2g}")
+
+    return {
+        "tick_ms_per_robot": {
+            c: {
+                f: two(1e3 * float(np.mean(comp.metrics[(c, f)]["tick_time_s"])))
+                for f in comp.filters
+            }
+            for c in comp.controllers
+        },
+        "batch_s": {
+            c: {f: two(comp.seconds[(c, f)]) for f in comp.filters} for c in comp.controllers
+        },
+    }
+
+
+def _stall_check(
+    comp: Comparison,
+    worlds: Sequence[Scenario],
+    pairs: Sequence[tuple[str, str]],
+    progress: Progress,
+) -> dict[str, Any]:
+    """Rerun the stalled runs of ``pairs`` with stall detection off, to see what they become."""
+    never = SimParams(record_scans=False, stall_window=1e4)  # longer than any time limit
+    by_name = {w.name: w for w in worlds}
+    out: dict[str, Any] = {}
+    for c, f in pairs:
+        m = comp.metrics[(c, f)]
+        stalled = np.flatnonzero(m["outcome"] == "stalled")
+        entry: dict[str, Any] = {"stalled": int(stalled.size)}
+        if stalled.size:
+            again = compare(
+                [by_name[comp.scenarios[i]] for i in stalled],
+                [c],
+                [f],
+                sim=never,
+                keep_results=False,
+            )
+            outcome = again.metrics[(c, f)]["outcome"]
+            entry["without_stall_detection"] = {
+                o: int(np.sum(outcome == o)) for o in RESULT_OUTCOMES
+            }
+            entry["stalled_at_median_s"] = float(np.median(m["end_time_s"][stalled]))
+            entry["ended_without_median_s"] = float(np.median(again.metrics[(c, f)]["end_time_s"]))
+        out.setdefault(c, {})[f] = entry
+        progress(1)
+    return out
+
+
+def _closed_gap_share(worlds: Sequence[Scenario], width: float) -> float:
+    """Share of circles whose nearest neighbour's surface is closer than ``width`` [-]."""
+    closed = total = 0
+    for w in worlds:
+        obs = w.obstacles
+        if obs.shape[0] < 2:
+            total += obs.shape[0]
+            continue
+        d = np.hypot(*(obs[:, None, :2] - obs[None, :, :2]).transpose(2, 0, 1))
+        gap = d - obs[:, None, 2] - obs[None, :, 2]
+        np.fill_diagonal(gap, np.inf)
+        closed += int(np.sum(gap.min(axis=1) < width))
+        total += obs.shape[0]
+    return closed / max(total, 1)
+
+
+def _collision_totals(comp: Comparison, filters: Sequence[str]) -> dict[str, Any]:
+    """Collisions of the avoiding filters in ``comp`` and the share outside the stop cone."""
+    hits = outside = 0
+    for (_, f), d in comp.extras.items():
+        if f in filters:
+            hits += d["collisions"]
+            outside += d["impact_outside_stop_cone"]
+    return {"collisions": hits, "outside": outside, "outside_share": outside / max(hits, 1)}
+
+
+def _winners(runs: dict[str, Any]) -> dict[str, Any]:
+    """Per world: how many combinations reached the goal, and the fastest of them."""
+    out: dict[str, Any] = {}
+    for w, per in runs.items():
+        ctrl_order = {c: i for i, c in enumerate(per)}
+        filt_order = {f: i for i, f in enumerate(next(iter(per.values())))}
+        # Fastest first; equal times (a filter that never acted) go to the registry order, so
+        # "none" wins a tie with a filter that changed nothing.
+        goal = [
+            (r["time_to_goal_s"], ctrl_order[c], filt_order[f], c, f)
+            for c, fs in per.items()
+            for f, r in fs.items()
+            if r["outcome"] == "goal"
+        ]
+        entry: dict[str, Any] = {
+            "goal_count": len(goal),
+            "combinations": sum(len(fs) for fs in per.values()),
+        }
+        entry["without_filter"] = sorted(
+            c for c, fs in per.items() if "none" in fs and fs["none"]["outcome"] == "goal"
+        )
+        entry["filters_never_acted"] = all(
+            r["filter_share"] == 0 for fs in per.values() for r in fs.values()
+        )
+        if goal:
+            t, _, _, c, f = min(goal)
+            entry |= {
+                "fastest": f"{c}/{f}",
+                "fastest_time_s": t,
+                "fastest_clearance_m": per[c][f]["min_clearance_m"],
+            }
+            entry["with_filter"] = sorted(f"{c}/{f}" for *_, c, f in goal if f != "none")
+        else:
+            entry |= {"fastest": None, "fastest_time_s": None, "fastest_clearance_m": None}
+            entry["with_filter"] = []
+        out[w] = entry
+    return out
+
+
+# ------------------------------------------------------------------------------------- text
+
+
+def _scenario_table(w: str, per: dict[str, Any]) -> list[str]:
+    lines = [
+        "| controller | filter | outcome | time [s] | path [m] | path / line | min clearance [m] "
+        "| jerk mean / peak [m/s³] | dω/dt mean / peak [rad/s²] | effort [m²/s] | filtered |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c, fs in per.items():
+        for f, r in fs.items():
+            lines.append(
+                f"| {c} | {f} | {r['outcome']} | {_fmt(r['end_time_s'], 4)} | "
+                f"{_fmt(r['path_length_m'])} | {_fmt(r['path_ratio'])} | "
+                f"{_fmt(r['min_clearance_m'], 2)} | {_fmt(r['jerk_mean_m_s3'])} / "
+                f"{_fmt(r['jerk_peak_m_s3'])} | {_fmt(r['ang_acc_mean_rad_s2'])} / "
+                f"{_fmt(r['ang_acc_peak_rad_s2'])} | {_fmt(r['effort_m2_s'])} | "
+                f"{_pct(r['filter_share'])} |"
+            )
+    return lines
+
+
+def _median_cell(m: dict[str, Any], digits: int = 3) -> str:
+    if m["median"] is None:
+        return "—"
+    return f"{_fmt(m['median'], digits)} [{_fmt(m['q25'], digits)}, {_fmt(m['q75'], digits)}]"
+
+
+def _mc_table(mc: dict[str, Any]) -> list[str]:
+    lines = [
+        "| controller | filter | goal (95 % CI) | collision | stalled | timeout | time to goal [s] "
+        "| path / line | min clearance [m] | jerk mean [m/s³] | filtered |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c, fs in mc.items():
+        for f, s in fs.items():
+            r, ci, med = s["rates"], s["success_ci95"], s["medians"]
+            lines.append(
+                f"| {c} | {f} | {_pct(r['goal'])} ({_pct(ci[0])}–{_pct(ci[1])}) | "
+                f"{_pct(r['collision'])} | {_pct(r['stalled'])} | {_pct(r['timeout'])} | "
+                f"{_median_cell(med['time_to_goal_s'])} | {_median_cell(med['path_ratio'])} | "
+                f"{_median_cell(med['min_clearance_m'], 2)} | "
+                f"{_median_cell(med['jerk_mean_m_s3'])} | {_median_cell(med['filter_share'], 2)} |"
+            )
+    return lines
+
+
+def _rate_list(mc: dict[str, Any], f: str, outcome: str) -> str:
+    return ", ".join(f"{c} {_pct(mc[c][f]['rates'][outcome])}" for c in mc)
+
+
+def _outcomes_of(runs: dict[str, Any], w: str, f: str) -> str:
+    return ", ".join(f"{c} {per[f]['outcome']}" for c, per in runs[w].items())
+
+
+def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
+    setup, runs, mc, win = n["setup"], n["scenarios"], n["monte_carlo"], n["winners"]
+    stall, var = n["stall_check"], n["variants"]
+    zones = setup["zones"]
+    avoiding = [f for f in filters if f != "none"]
+    lines = [
+        "# Obstacle avoidance: every controller beside every filter",
+        "",
+        "Generated by `arbiter report compare` (driver `analysis/compare.py`). Every number below",
+        "is in `numbers.json`; the wall-clock times under `timing` are recorded but not compared",
+        "by `--check`.",
+        "",
+        f"**What was run.** The {len(controllers)} controllers ({_and(controllers)}, SPEC "
+        f"default gains) with every filter of the registry ({_and(filters)}; SPEC §4 defaults: "
+        f"r_det = {zones['r_det']:g} m, r_warn = {zones['r_warn']:g} m, r_crit = "
+        f"{zones['r_crit']:g} m, emergency stop within ±{setup['stop_half_angle_deg']:g}°), "
+        f"on the {len(setup['scenarios'])} shipped scenarios (`clutter` is its seed-0 world, "
+        f"`clutter-0`), on one probe (`{PROBE}`: the "
+        f"U-trap started at x = {setup['probe_start'][0]:g} m instead of 0, closer to the "
+        f"mouth of the U, whose arms begin at x = {_fmt(setup['u_trap_arms_start_x_m'])} m) and on "
+        f"{setup['mc_worlds']} seeded `clutter` worlds (seeds {setup['mc_seeds'][0]}–"
+        f"{setup['mc_seeds'][1]}) per combination, each combination stepped as one batch. A run "
+        "ends at the goal, in a collision, `stalled` (less than "
+        f"{setup['stall_progress_m']:g} m, and less than {_pct(setup['stall_fraction'])} of the "
+        f"distance left, closer to the goal over {setup['stall_window_s']:g} s) or at its time "
+        "limit (`timeout`).",
+        "",
+        "**Pipeline.** controller → clamp → filter → clamp → RK4. SPEC §2 clamps every "
+        "controller output and SPEC §7 clamps after the filter; the simulator does both "
+        "(`SimParams.clamp_before_filter`). Without the first a filter scales the raw command: "
+        "P asks for "
+        f"{setup['p_kp_lin']:g} m/s per metre to the goal, {_fmt(setup['p_raw_command_6m'])} "
+        f"m/s at 6 m, and a speed factor only slows the robot once it falls below "
+        f"{_fmt(setup['p_factor_that_bites_6m'], 2)} (v_max over that command). The variant "
+        "below shows what that costs.",
+        "",
+        "## Verdict",
+        "",
+    ]
+    best_mc = max(
+        ((mc[c][f]["rates"]["goal"], c, f) for c in controllers for f in filters),
+        key=lambda t: t[0],
+    )
+    rate, bc, bf = best_mc
+    ci = mc[bc][bf]["success_ci95"]
+    lines += [
+        f"- **No combination is safe with SPEC's parameters.** In the {setup['mc_worlds']} "
+        f"clutter worlds (always solvable) the best, {bc}/{bf}, reaches the goal in "
+        f"{_pct(rate)} (95 % CI {_pct(ci[0])}–{_pct(ci[1])}) and collides in "
+        f"{_pct(mc[bc][bf]['rates']['collision'])}. Without a filter the goal rates are "
+        + ", ".join(f"{c} {_pct(mc[c]['none']['rates']['goal'])}" for c in controllers)
+        + (
+            ": the goal lies straight ahead, so every controller drives the same straight line "
+            "and arrives only in the worlds where that line is free."
+            if len({mc[c]["none"]["rates"]["goal"] for c in controllers}) == 1
+            else "."
+        ),
+    ]
+
+    def best_controllers(f: str) -> str:
+        top = max(float(mc[c][f]["rates"]["goal"]) for c in controllers)
+        tied = [c for c in controllers if float(mc[c][f]["rates"]["goal"]) == top]
+        return f"{_and(tied)} ({_pct(top)})"
+
+    lines.append(
+        "- Best controller per filter in clutter (goal rate): "
+        + "; ".join(f"{f}: {best_controllers(f)}" for f in avoiding)
+        + "."
+    )
+    lines.append("- Per scenario, the fastest combination that reaches the goal:")
+    lines.append("")
+    lines.append("| scenario | combinations at the goal | fastest | time [s] | min clearance [m] |")
+    lines.append("|---|---|---|---|---|")
+    for w, e in win.items():
+        lines.append(
+            f"| {w} | {e['goal_count']} of {e['combinations']} | {_fmt(e['fastest'])} | "
+            f"{_fmt(e['fastest_time_s'], 4)} | {_fmt(e['fastest_clearance_m'], 2)} |"
+        )
+    quiet = [w for w, e in win.items() if e["filters_never_acted"]]
+    blocked = [w for w, e in win.items() if not e["without_filter"]]
+    unaided = [w for w, e in win.items() if e["without_filter"] and not e["with_filter"]]
+    lines += [
+        "",
+        f"Where nothing is in the way ({_and(quiet)}) no filter ever changes a command, and "
+        "every combination arrives exactly as its controller does alone. Where no controller "
+        f"arrives without a filter ({_and(blocked)}), the combinations that do arrive are: "
+        + "; ".join(f"{w}: {_and(win[w]['with_filter'])}" for w in blocked)
+        + ".",
+    ]
+    if unaided:
+        lines.append(
+            f"In {_and(unaided)} only the unfiltered controllers arrive: the straight line "
+            "threads the gap in the wall, while every filter sees the wall within r_det and turns "
+            "away from it, or stops in the gap."
+        )
+    lines += [
+        "",
+        "## Why the filters fail",
+        "",
+        "### The emergency stop is too short and looks only ahead",
+        "",
+    ]
+    lines += [
+        f"The stop trips at r_crit = {zones['r_crit']:g} m from the sensor, which leaves "
+        f"{_fmt(setup['stop_margin_m'])} m between the robot disc (radius "
+        f"{setup['robot_radius_m']:g} m) and the obstacle. From v_max the actuator of SPEC (4) "
+        f"rolls {_fmt(setup['braking_distance_m'])} m after the command drops to zero (the "
+        f"model's own RK4 step), and the scan it acts on may be up to "
+        f"{_fmt(setup['scan_latency_distance_m'])} m of travel old: the stop can prevent a "
+        f"collision only below about {_fmt(setup['stop_safe_speed_m_s'])} m/s. And it looks "
+        f"only within ±{setup['stop_half_angle_deg']:g}°: a disc of radius R driving straight "
+        "sweeps a corridor of half-width R, and every point of that corridor nearer than "
+        f"R / sin {setup['stop_half_angle_deg']:g}° = {_fmt(setup['corridor_outside_cone_m'])} m "
+        "lies outside the cone. The collisions in clutter show both:",
+        "",
+        "| controller | filter | collisions | median impact speed [m/s] | obstacle outside the "
+        "stop cone |",
+        "|---|---|---|---|---|",
+    ]
+    for c in controllers:
+        for f in avoiding:
+            d = mc[c][f]["diagnostics"]
+            if d["collisions"]:
+                share = d["impact_outside_stop_cone_share"]
+                lines.append(
+                    f"| {c} | {f} | {d['collisions']} | {_fmt(d['impact_speed_median_m_s'])} | "
+                    f"{_pct(share)} |"
+                )
+    lines += [
+        "",
+        f"Over these runs {_pct(n['collision_totals']['outside_share'])} of the "
+        f"{n['collision_totals']['collisions']} collisions are with an obstacle outside the "
+        "cone: flank contacts at speed. DWA scales the speed only by the front sector's range "
+        f"and VFH only by the constant {setup['vfh_speed_factor']:g}, so a robot passing an "
+        "obstacle off its bow keeps its speed while the controller cuts the corner back "
+        "toward the goal.",
+        "",
+        "### Potential field: a local minimum where the robot cannot move",
+        "",
+    ]
+    pf = "pf"
+    if pf in filters:
+        d_pf = {c: mc[c][pf]["diagnostics"] for c in controllers}
+        lines += [
+            "SPEC's field does not push the robot: the repulsion only steers "
+            "(ω_safe = ω_cmd + k_steer angle(F_rep)) and the speed factor "
+            "clip((r_min − r_crit)/(r_warn − r_crit), 0, 1) uses the nearest return in any "
+            "direction. Once anything, even behind the robot, is within r_crit the robot cannot "
+            "drive at all, and it comes to rest where the controller's turn toward the goal and "
+            "the repulsive steering cancel: the field's local minimum.",
+            "",
+            f"- u_trap as shipped: {_outcomes_of(runs, 'u_trap', pf)}."
+            + (
+                f" The field sees the arms of the U from {zones['r_det']:g} m, before the "
+                "robot enters; their symmetric push points straight back (angle(F_rep) = −π, "
+                "our tie decision), turns the robot hard right, and it skirts the outside of "
+                "the U instead of entering it."
+                if any(runs["u_trap"][c][pf]["outcome"] == "goal" for c in controllers)
+                else ""
+            ),
+            f"- {PROBE} (started with the U already within r_det): "
+            f"{_outcomes_of(runs, PROBE, pf)}.",
+        ]
+        near_goal = [
+            c for c in controllers if c != "sm" and runs["slalom"][c][pf]["outcome"] != "goal"
+        ]
+        if near_goal:
+            lines.append(
+                f"- slalom: {_outcomes_of(runs, 'slalom', pf)}. Its goal is "
+                f"{_fmt(setup['goal_to_surface_m']['slalom'])} m from the last circle's surface, "
+                "inside r_det, so near the goal the steering term k_steer angle(F_rep), up to "
+                f"{_fmt(setup['pf_max_steer_rad_s'])} rad/s whatever the force's size, cancels "
+                "the controller's turn toward the goal, which the clamp holds at "
+                f"{setup['omega_max_rad_s']:g} rad/s: {_and(near_goal)} drive past the goal "
+                "and away."
+            )
+        lines += [
+            f"- clutter: stalled in {_rate_list(mc, pf, 'stalled')} of the worlds; of the "
+            "stalled runs, the share that ended with the speed factor at 0 (inside r_crit): "
+            + ", ".join(
+                f"{c} {_pct(d['stalled_speed_factor_zero_share'])}"
+                for c, d in d_pf.items()
+                if d["stalled_speed_factor_zero_share"] is not None
+            )
+            + "; median |ω| applied on their last tick: "
+            + ", ".join(
+                f"{c} {_fmt(d['stalled_final_abs_omega_median_rad_s'])} rad/s"
+                for c, d in d_pf.items()
+                if d["stalled_final_abs_omega_median_rad_s"] is not None
+            )
+            + f". A gap narrower than 2 r_crit = {2 * zones['r_crit']:g} m is closed to it: in "
+            f"these worlds {_pct(setup['mc_circles_with_closed_gap_share'])} of the circles "
+            "have a neighbour that close (surface to surface).",
+            "",
+        ]
+    if "dwa" in filters:
+        d_dwa = {c: mc[c]["dwa"]["diagnostics"] for c in controllers}
+        lines += [
+            "### DWA: the dead end",
+            "",
+            "(14)-(15) turn toward the side sector with the larger minimum range while the front "
+            f"is within r_det, with a turn rate of {setup['dwa_k_turn']:g} / r_front. Inside the "
+            "U both sides are "
+            "walls: the robot turns toward one, the front closes, the other side is now the "
+            "freer one, and it turns back. It never turns round, because nothing in the rule "
+            "points backwards.",
+            "",
+            f"- u_trap: {_outcomes_of(runs, 'u_trap', 'dwa')}; {PROBE}: "
+            f"{_outcomes_of(runs, PROBE, 'dwa')}.",
+            "- clutter: median left-right reversals of the turn term in the stalled runs: "
+            + ", ".join(
+                f"{c} {_fmt(d['stalled_side_reversals_median'])}"
+                for c, d in d_dwa.items()
+                if d["stalled_side_reversals_median"] is not None
+            )
+            + f"; stalled in {_rate_list(mc, 'dwa', 'stalled')} of the worlds.",
+            "",
+        ]
+    if "vfh" in filters:
+        d_vfh = {c: mc[c]["vfh"]["diagnostics"] for c in controllers}
+        nearest = var["vfh_nearest"]["monte_carlo"]
+        lines += [
+            "### VFH: the widest gap is behind the robot",
+            "",
+            "With one obstacle ahead, the free bins run all the way round the back: the widest "
+            "gap is centred near ±180°, and (17) turns the robot away from its goal at "
+            f"{setup['vfh_k_gap']:g} θ_gap ≈ {_fmt(setup['vfh_turn_rate_behind_rad_s'], 2)} "
+            f"rad/s (clamped to {setup['omega_max_rad_s']:g}). As soon as the front bins clear, "
+            "the command passes again and the controller turns back; the robot zig-zags at "
+            f"{setup['vfh_speed_factor']:g} v_cmd, with no slow-down near obstacles, into "
+            "whatever is beside it.",
+            "",
+            "- Median share of VFH's active ticks whose chosen gap pointed more than "
+            f"{setup['gap_away_threshold_deg']:g}° from "
+            "the target, in clutter: "
+            + ", ".join(
+                f"{c} {_pct(d['gap_away_share_median'])}"
+                for c, d in d_vfh.items()
+                if d["gap_away_share_median"] is not None
+            )
+            + ".",
+            f"- u_trap: {_outcomes_of(runs, 'u_trap', 'vfh')}; single_obstacle: "
+            f"{_outcomes_of(runs, 'single_obstacle', 'vfh')}.",
+            "- The VFH+-style rule SPEC offers as a parameter (`gap_rule = "
+            '"nearest_to_target"`), goal rate in clutter with the widest gap → the nearest: '
+            + "; ".join(
+                f"{c} {_pct(mc[c]['vfh']['rates']['goal'])} → "
+                f"{_pct(nearest[c]['vfh-nearest']['rates']['goal'])}"
+                for c in controllers
+            )
+            + "; collision rate "
+            + "; ".join(
+                f"{c} {_pct(mc[c]['vfh']['rates']['collision'])} → "
+                f"{_pct(nearest[c]['vfh-nearest']['rates']['collision'])}"
+                for c in controllers
+            )
+            + ". Steering toward the goal's side of the obstacle fixes the turn-away, not the "
+            "missing slow-down.",
+            "",
+        ]
+    if "sm" in controllers:
+        lines += [
+            "### The state machine vetoes every detour",
+            "",
+            f"Its TURN mode sets v = 0 whenever |α| > {setup['sm_tol_rad']:g} rad, so a filter "
+            f"that steers the robot more than {setup['sm_tol_deg']:.0f}° off the goal "
+            "direction stops it, the machine turns it back, the filter steers it off again: in "
+            "clutter sm is stalled in "
+            + "; ".join(f"{f} {_pct(mc['sm'][f]['rates']['stalled'])}" for f in avoiding)
+            + " of the worlds.",
+            "",
+        ]
+    raw = var["raw_command"]["monte_carlo"]
+    lines += [
+        "## Variant: filters fed the raw controller output",
+        "",
+        "The ablation `SimParams(clamp_before_filter=False)` (the clamp only after the filter, "
+        f"as SPEC §7's diagram alone would have it), in the same {setup['mc_worlds']} worlds; "
+        "goal / collision / stalled with the first clamp → without it:",
+        "",
+        "| controller | filter | with the first clamp | raw command |",
+        "|---|---|---|---|",
+    ]
+    for c in controllers:
+        for f in avoiding:
+            a, b = mc[c][f]["rates"], raw[c][f]["rates"]
+            lines.append(
+                f"| {c} | {f} | {_pct(a['goal'])} / {_pct(a['collision'])} / "
+                f"{_pct(a['stalled'])} | {_pct(b['goal'])} / {_pct(b['collision'])} / "
+                f"{_pct(b['stalled'])} |"
+            )
+    lines += [
+        "",
+        "Fed the raw command, the potential field collides in "
+        + ", ".join(f"{c} {_pct(raw[c]['pf']['rates']['collision'])}" for c in controllers)
+        + " of the worlds instead of "
+        + ", ".join(f"{c} {_pct(mc[c]['pf']['rates']['collision'])}" for c in controllers)
+        + ": its speed factor multiplies a command of several m/s and the robot stays at the "
+        "clamp until it is almost within r_crit."
+        if "pf" in avoiding
+        else "",
+        "",
+        "## Stall detection",
+        "",
+        "Every stalled run was run again with stall detection off (the window longer than any "
+        "time limit): what it would have become instead.",
+        "",
+        "| where | controller | filter | stalled | at (median) [s] | goal / collision / "
+        "timeout without the rule | ended (median) [s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for where, per in stall.items():
+        for c, fs in per.items():
+            for f, e in fs.items():
+                if not e["stalled"]:
+                    continue
+                w = e["without_stall_detection"]
+                lines.append(
+                    f"| {where} | {c} | {f} | {e['stalled']} | "
+                    f"{_fmt(e['stalled_at_median_s'])} | {w['goal']} / {w['collision']} / "
+                    f"{w['timeout']} | {_fmt(e['ended_without_median_s'])} |"
+                )
+    totals = n["stall_totals"]
+    lines += [
+        "",
+        f"Of {totals['stalled_runs']} stalled runs, {totals['timeout']} would have run into the "
+        f"time limit, {totals['collision']} would have collided later and {totals['goal']} "
+        "would have reached the goal late: the rule ends runs that are stuck, typically long "
+        "before their time limit, and "
+        + ("rarely" if totals["goal"] <= 0.05 * max(totals["stalled_runs"], 1) else "not always")
+        + " one that would still have arrived.",
+        "",
+        "## Monte Carlo: clutter worlds",
+        "",
+        "Rates over the worlds; medians [interquartile range] over the runs that reached the "
+        "goal (time, path / line) or over all runs (the rest). `filtered` is the share of "
+        "ticks in which the filter changed the command.",
+        "",
+        *_mc_table(mc),
+        "",
+        "![outcome rates](fig_monte_carlo.png)",
+        "",
+        "## Filter internals",
+        "",
+        "VFH on single_obstacle (pid): the histogram over time, the chosen gap (red) and the "
+        "target direction (blue); the potential field on the probe (pid): its force and "
+        "where the speed factor is 0; DWA on u_trap (pid): the sector ranges and the side "
+        "its turn term chose.",
+        "",
+        "![filter internals](fig_internals.png)",
+        "",
+        "## Scenario tables",
+        "",
+        "`time` is the end of the run (the goal, the collision, the stall or the time limit); "
+        "`path / line` the path length over the straight line from start to goal; jerk and "
+        "dω/dt are finite differences of the logged v and ω at dt = 0.02 s; effort is "
+        "∫ (v_L² + v_R²)/2 dt of the applied wheel-speed commands; `filtered` the share of "
+        "ticks in which the filter changed the command. Each figure: controllers as rows, "
+        "filters as columns, with the zones drawn around the robot's final position.",
+        "",
+    ]
+    for w, per in runs.items():
+        lines += [f"### {w}", "", *_scenario_table(w, per), "", f"![{w}](fig_grid_{w}.png)", ""]
+    tick = n["timing"]["monte_carlo"]["tick_ms_per_robot"]
+    lines += [
+        "## Compute time",
+        "",
+        "Wall time per tick and robot in the Monte-Carlo batches (the batch's tick shared "
+        "among its robots; the whole closed loop, not the filter alone; not compared by "
+        "`--check`): "
+        + "; ".join(
+            f"{f} " + ", ".join(f"{c} {_fmt(tick[c][f], 2)} ms" for c in controllers)
+            for f in filters
+        )
+        + ".",
+        "",
+        "Regenerate with `arbiter report compare`; check with `arbiter report compare --check`; "
+        "any subset from the command line with `arbiter compare --controllers pid,pp "
+        "--filters vfh,dwa --scenario clutter --seeds 100`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------ build
+
+
+def build(args: argparse.Namespace) -> Report:
+    """Compute the comparison report."""
+    robot, lidar, zones, sim = RobotParams(), LidarParams(), ZoneParams(), SimParams()
+    controllers, filters = list(CONTROLLERS), list(FILTERS)
+    shipped = [load_scenario(name) for name in scenario_names()]
+    worlds = [*shipped, _probe(load_scenario("u_trap"))]
+    avoiding = [f for f in filters if f != "none"]
+    combos = len(controllers) * len(filters)
+    nearest = {"vfh-nearest": VFH(VFHParams(gap_rule="nearest_to_target"))}
+    progress = Progress(
+        # table, sweep; VFH+ table and sweep; raw-command sweep; two stall checks
+        2 * combos + 2 * len(controllers) + len(controllers) * len(avoiding) + 2 * combos,
+        label="compare report",
+    )
+
+    table = compare(worlds, controllers, filters, extra=failure_diagnostics, progress=progress)
+    mc = monte_carlo(SEEDS, controllers, filters, extra=failure_diagnostics, progress=progress)
+    nearest_table = compare(worlds, controllers, nearest, keep_results=False, progress=progress)
+    nearest_mc = monte_carlo(SEEDS, controllers, nearest, progress=progress)
+    raw_mc = monte_carlo(
+        SEEDS,
+        controllers,
+        avoiding,
+        progress=progress,
+        sim=SimParams(record_scans=False, clamp_before_filter=False),
+    )
+    mc_worlds = [load_scenario("clutter", seed=s) for s in SEEDS]
+    pairs = [(c, f) for c in controllers for f in filters]
+    stall = {
+        "scenarios": _stall_check(table, worlds, pairs, progress),
+        "monte_carlo": _stall_check(mc, mc_worlds, pairs, progress),
+    }
+    # What the stalled runs became without stall detection (they can no longer stall).
+    totals = {"stalled_runs": 0, **{o: 0 for o in RESULT_OUTCOMES if o != "stalled"}}
+    for per in stall.values():
+        for fs in per.values():
+            for e in fs.values():
+                totals["stalled_runs"] += e["stalled"]
+                for o, k in e.get("without_stall_detection", {}).items():
+                    if o != "stalled":
+                        totals[o] += k
+
+    p_gain, sm_tol, vfh = PParams().kp_lin, StateMachineParams().tol, VFHParams()
+    braking = braking_distance(robot, sim.dt)
+    latency = robot.v_max / lidar.rate
+    margin = zones.r_crit - robot.robot_radius
+    # Largest speed v whose stop fits the margin: v / (k_act + beta_lin) + v / rate <= margin
+    # (the exponential braking distance scales with v; the braking distance from v_max was
+    # measured with the model, so the ratio braking / v_max is the model's, not retyped).
+    safe_speed = margin / (braking / robot.v_max + 1.0 / lidar.rate)
+    runs = _run_numbers(table)
+    numbers: dict[str, Any] = {
+        "setup": {
+            "controllers": controllers,
+            "filters": filters,
+            "scenarios": [w.name for w in shipped],
+            "probe": PROBE,
+            "probe_start": list(PROBE_START),
+            "u_trap_arms_start_x_m": float(
+                np.min(worlds[-1].obstacles[:, 0] - worlds[-1].obstacles[:, 2])
+            ),
+            "gap_away_threshold_deg": 90.0,
+            "mc_worlds": len(SEEDS),
+            "mc_seeds": [SEEDS[0], SEEDS[-1]],
+            "pre_clamp": True,
+            "zones": {"r_det": zones.r_det, "r_warn": zones.r_warn, "r_crit": zones.r_crit},
+            "stop_half_angle_deg": math.degrees(zones.stop_half_angle),
+            "robot_radius_m": robot.robot_radius,
+            "stop_margin_m": margin,
+            "braking_distance_m": braking,
+            "scan_latency_distance_m": latency,
+            "stop_safe_speed_m_s": safe_speed,
+            "corridor_outside_cone_m": robot.robot_radius / math.sin(zones.stop_half_angle),
+            "p_kp_lin": p_gain,
+            "p_raw_command_6m": p_gain * 6.0,
+            "p_factor_that_bites_6m": robot.v_max / (p_gain * 6.0),
+            "omega_max_rad_s": robot.omega_max,
+            "pf_max_steer_rad_s": PotentialFieldParams().k_steer * math.pi,
+            "goal_to_surface_m": {
+                w.name: float(clearance(w.final_point[None], w.obstacles, 0.0)[0]) for w in shipped
+            },
+            "dwa_k_turn": DWAParams().k_turn,
+            "vfh_k_gap": vfh.k_gap,
+            "vfh_speed_factor": vfh.speed_factor,
+            "vfh_turn_rate_behind_rad_s": vfh.k_gap * math.pi,
+            "sm_tol_rad": sm_tol,
+            "sm_tol_deg": math.degrees(sm_tol),
+            "mc_circles_with_closed_gap_share": _closed_gap_share(mc_worlds, 2 * zones.r_crit),
+            "stall_window_s": sim.stall_window,
+            "stall_progress_m": sim.stall_progress,
+            "stall_fraction": sim.stall_fraction,
+        },
+        "scenarios": runs,
+        "winners": _winners(runs),
+        "diagnostics": {f"{c}/{f}": table.extras[(c, f)] for c in controllers for f in avoiding},
+        "monte_carlo": _mc_numbers(mc),
+        "variants": {
+            "vfh_nearest": {
+                "scenarios": {
+                    w: {c: nearest_table.run(c, "vfh-nearest", w)["outcome"] for c in controllers}
+                    for w in nearest_table.scenarios
+                },
+                "monte_carlo": _mc_numbers(nearest_mc),
+            },
+            "raw_command": {"monte_carlo": _mc_numbers(raw_mc)},
+        },
+        "collision_totals": _collision_totals(mc, avoiding),
+        "stall_check": stall,
+        "stall_totals": totals,
+        "timing": {"scenarios": _timing(table), "monte_carlo": _timing(mc)},
+    }
+
+    figures: dict[str, Any] = {
+        f"grid_{w}": plot_comparison_grid(
+            table, w, zones, title=f"{w}: controllers (rows) × filters (columns)"
+        )
+        for w in table.scenarios
+    }
+    figures["monte_carlo"] = plot_outcome_rates(
+        mc.summary(), title=f"Outcomes in {len(SEEDS)} seeded clutter worlds per combination"
+    )
+    internals: dict[str, Any] = {}
+    if "vfh" in filters:
+        internals["vfh"] = (table.results[("pid", "vfh")], table.scenarios.index("single_obstacle"))
+    if "pf" in filters:
+        internals["pf"] = (table.results[("pid", "pf")], table.scenarios.index(PROBE))
+    if "dwa" in filters:
+        internals["dwa"] = (table.results[("pid", "dwa")], table.scenarios.index("u_trap"))
+    figures["internals"] = plot_filter_internals(internals, title="Filter internals over a run")
+
+    return Report(
+        name=NAME,
+        text=_text(numbers, filters, controllers),
+        numbers=numbers,
+        figures=figures,
+        parameters={
+            "controllers": controllers,
+            "filters": filters,
+            "scenarios": [w.name for w in worlds],
+            "seeds": [SEEDS[0], SEEDS[-1]],
+            "gains": "SPEC defaults",
+            "filter_parameters": "SPEC defaults",
+            "pre_clamp": True,
+            "dt": sim.dt,
+        },
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Write ``reports/compare/`` or check it."""
+    return report_main(
+        NAME,
+        build,
+        TOLERANCES,
+        argv,
+        description="Every controller beside every obstacle-avoidance filter of the registry: "
+        "a table per shipped scenario, 100 seeded clutter worlds per combination, variants, a "
+        "check of the stall rule, figures and the analysis.",
+    )
