@@ -7,4 +7,6 @@ Each wires toolbox computations to one report and exposes ``main(argv) -> int``.
 REPORTS: dict[str, str] = {
     "simulation": "analysis.simulation",
     "compare": "analysis.compare",
+    "stability": "analysis.stability",
+    "bode": "analysis.bode",
 }

@@ -16,6 +16,7 @@ from toolbox.controllers import (
     make_controller,
 )
 from toolbox.geometry import Input, State, tracking_errors, wrap_angle
+from toolbox.linear import approach_model, channel_plant, controller_tf, loop_tf
 from toolbox.model import BatchStep, Model, build_model, euler, linearize, linearize_discrete, rk4
 from toolbox.params import (
     DWAParams,
@@ -33,6 +34,14 @@ from toolbox.params import (
 )
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.simulate import OUTCOMES, RunResult, simulate
+from toolbox.stability import (
+    approach_equilibrium,
+    box_fraction,
+    margins_control,
+    margins_sweep,
+    pid_stable,
+    validate,
+)
 from toolbox.trajectories import curvature, figure_eight, lookahead_index, speed_profile
 from toolbox.world import (
     Scenario,
@@ -76,11 +85,16 @@ __all__ = [
     "VFHParams",
     "ZoneParams",
     "__version__",
+    "approach_equilibrium",
+    "approach_model",
+    "box_fraction",
     "build_model",
+    "channel_plant",
     "clamp",
     "clearance",
     "clutter",
     "collides",
+    "controller_tf",
     "curvature",
     "emergency_stop",
     "euler",
@@ -91,13 +105,18 @@ __all__ = [
     "linearize_discrete",
     "load_scenario",
     "lookahead_index",
+    "loop_tf",
     "make_controller",
     "make_filter",
+    "margins_control",
+    "margins_sweep",
+    "pid_stable",
     "rk4",
     "scenario_names",
     "simulate",
     "speed_profile",
     "tracking_errors",
+    "validate",
     "validate_scenario",
     "wrap_angle",
 ]
