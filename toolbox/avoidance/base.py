@@ -22,9 +22,11 @@ __all__ = [
     "PassThroughMemory",
     "check_filter_inputs",
     "emergency_stop",
+    "filter_params",
 ]
 
 M = TypeVar("M")
+P = TypeVar("P")
 
 #: Slack on angle comparisons [rad]. Ray angles are ``-π + 2π k / n_rays`` in floating point,
 #: so the ray SPEC puts exactly on a boundary (±30°, ±90°, a bin edge) can land 1e-16 rad on
@@ -94,6 +96,23 @@ class PassThrough:
     ) -> tuple[NDArray[np.float64], PassThroughMemory]:
         """Return the command unchanged."""
         return command, memory
+
+
+def filter_params(params: P | None, params_type: type[P], who: str) -> P:
+    """A filter's parameter set: the defaults when None, else it must be ``params_type``.
+
+    Examples
+    --------
+    >>> filter_params(None, ZoneParams, "demo").r_crit
+    0.3
+    """
+    if params is None:
+        return params_type()
+    if not isinstance(params, params_type):
+        raise ValueError(
+            f"{who} params must be {params_type.__name__}, got {type(params).__name__}"
+        )
+    return params
 
 
 def check_filter_inputs(

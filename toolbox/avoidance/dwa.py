@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop
+from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop, filter_params
 from toolbox.geometry import Input
 from toolbox.params import DWAParams
 from toolbox.sensors import Scan
@@ -119,11 +119,7 @@ class DWA:
     name = "dwa"
 
     def __init__(self, params: DWAParams | None = None) -> None:
-        if params is None:
-            params = DWAParams()
-        if not isinstance(params, DWAParams):
-            raise ValueError(f"DWA params must be DWAParams, got {type(params).__name__}")
-        self.params = params
+        self.params = filter_params(params, DWAParams, "DWA")
 
     def init(self, n: int) -> DWAMemory:
         """Memory of ``n`` robots before their first tick: empty sectors, inactive."""

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import check_filter_inputs, emergency_stop
+from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
 from toolbox.geometry import Input, wrap_angle
 from toolbox.params import PotentialFieldParams
 from toolbox.sensors import Scan
@@ -81,13 +81,7 @@ class PotentialField:
     name = "pf"
 
     def __init__(self, params: PotentialFieldParams | None = None) -> None:
-        if params is None:
-            params = PotentialFieldParams()
-        if not isinstance(params, PotentialFieldParams):
-            raise ValueError(
-                f"PotentialField params must be PotentialFieldParams, got {type(params).__name__}"
-            )
-        self.params = params
+        self.params = filter_params(params, PotentialFieldParams, "PotentialField")
 
     def init(self, n: int) -> PotentialFieldMemory:
         """Memory of ``n`` robots before their first tick: no force, full speed."""

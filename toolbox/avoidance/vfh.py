@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop
+from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop, filter_params
 from toolbox.geometry import Input, tracking_errors, wrap_angle
 from toolbox.params import VFHParams
 from toolbox.sensors import Scan
@@ -230,11 +230,7 @@ class VFH:
     name = "vfh"
 
     def __init__(self, params: VFHParams | None = None) -> None:
-        if params is None:
-            params = VFHParams()
-        if not isinstance(params, VFHParams):
-            raise ValueError(f"VFH params must be VFHParams, got {type(params).__name__}")
-        self.params = params
+        self.params = params = filter_params(params, VFHParams, "VFH")
         m = params.n_bins
         w = 2.0 * np.pi / m
         lo = -np.pi + w * np.arange(m)

@@ -17,6 +17,7 @@ from matplotlib.patches import Circle, Patch
 from toolbox.compare import RESULT_OUTCOMES, Comparison
 from toolbox.geometry import tracking_errors
 from toolbox.params import VFHParams, ZoneParams
+from toolbox.plotting.base import figure_axes
 from toolbox.plotting.runs import plot_run
 from toolbox.simulate import RunResult
 
@@ -37,15 +38,6 @@ _ZONE_STYLE: dict[str, tuple[str, Any]] = {
     "r_warn": ("C1", "--"),
     "r_det": ("C0", "-."),
 }
-
-
-def _axes(ax: Axes | None, figsize: tuple[float, float] = (7.0, 3.0)) -> tuple[Figure, Axes]:
-    if ax is not None:
-        fig = ax.figure
-        assert isinstance(fig, Figure)
-        return fig, ax
-    fig = Figure(figsize=figsize, layout="constrained")
-    return fig, fig.add_subplot()
 
 
 def _draw_zones(ax: Axes, centre: tuple[float, float], zones: ZoneParams) -> None:
@@ -210,7 +202,7 @@ def plot_vfh_internals(
     """
     params = params or VFHParams()
     one = _one(result, robot, ("histogram", "gap_angle", "active"), "plot_vfh_internals")
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (7.0, 3.0))
     hist = one.filter_memory["histogram"][:, 0]  # (T, n_bins)
     t_end = one.t[-1] if one.t.size > 1 else one.dt
     image = ax.imshow(
@@ -266,7 +258,7 @@ def plot_pf_internals(result: RunResult, robot: int = 0, ax: Axes | None = None)
     matplotlib.figure.Figure
     """
     one = _one(result, robot, ("force", "force_angle", "speed_factor"), "plot_pf_internals")
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (7.0, 3.0))
     t = one.t[:-1]
     mem = one.filter_memory
     magnitude = np.hypot(mem["force"][:, 0, 0], mem["force"][:, 0, 1])
@@ -335,7 +327,7 @@ def plot_dwa_internals(
     """
     zones = zones or ZoneParams()
     one = _one(result, robot, ("r_front", "r_left", "r_right", "side"), "plot_dwa_internals")
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (7.0, 3.0))
     t = one.t[:-1]
     mem = one.filter_memory
     top = 1.25 * zones.r_det  # an empty sector (inf) is drawn at the top of the axes

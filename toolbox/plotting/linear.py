@@ -14,6 +14,7 @@ from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from toolbox.plotting.base import figure_axes
 from toolbox.stability import LABELS, FrequencyData, Locus, Slice, StabilityMap, Validation
 
 __all__ = [
@@ -32,15 +33,6 @@ CLASS_COLOURS = {
     "oscillating": "tab:purple",
     "diverged": "tab:red",
 }
-
-
-def _axes(ax: Axes | None, figsize: tuple[float, float] = (5.5, 4.5)) -> tuple[Figure, Axes]:
-    if ax is not None:
-        fig = ax.figure
-        assert isinstance(fig, Figure)
-        return fig, ax
-    fig = Figure(figsize=figsize, layout="constrained")
-    return fig, fig.add_subplot()
 
 
 def plot_stability_map(data: StabilityMap, ax: Axes | None = None) -> Figure:
@@ -69,7 +61,7 @@ def plot_stability_map(data: StabilityMap, ax: Axes | None = None) -> Figure:
     >>> fig.axes[0].get_xlabel(), fig.axes[0].get_ylabel()
     ('Kp_lin [1/s]', 'Ki_lin [1/s²]')
     """
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (5.5, 4.5))
     z = np.ma.masked_invalid(data.measure)
     if z.count():
         lo, hi = float(z.min()), float(z.max())
@@ -142,7 +134,7 @@ def plot_slice(data: Slice, ax: Axes | None = None) -> Figure:
     >>> len(fig.axes[0].get_lines()), fig.axes[0].get_ylabel()
     (4, 'slowest mode Re λ [1/s]')
     """
-    fig, ax = _axes(ax, (5.0, 3.5))
+    fig, ax = figure_axes(ax, (5.0, 3.5))
     ax.plot(data.values, data.continuous, label="continuous")
     ax.plot(data.values, data.discrete, linestyle="--", label="discrete, as implemented")
     ax.axhline(0.0, color="k", linewidth=0.8)
@@ -240,7 +232,7 @@ def plot_nyquist(data: Sequence[FrequencyData], ax: Axes | None = None) -> Figur
     >>> fig.axes[0].get_xlabel()
     'Re L [-]'
     """
-    fig, ax = _axes(ax, (5.5, 5.0))
+    fig, ax = figure_axes(ax, (5.5, 5.0))
     for i, fd in enumerate(data):
         tag = "continuous" if fd.dt is None else f"dt = {fd.dt:g} s"
         colour = f"C{i}"
@@ -282,7 +274,7 @@ def plot_locus(data: Locus, ax: Axes | None = None) -> Figure:
     >>> fig.axes[0].get_xlabel()
     'Re λ [1/s]'
     """
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (5.5, 4.5))
     n = data.roots.shape[1]
     vals = np.repeat(data.values, n)
     sc = ax.scatter(
@@ -344,7 +336,7 @@ def plot_validation(
     >>> fig.axes[0].get_xlabel()
     'tol'
     """
-    fig, ax = _axes(ax, (6.5, 5.0))
+    fig, ax = figure_axes(ax, (6.5, 5.0))
     names = list(data.points)
     x = x or names[0]
     y = y or (names[1] if len(names) > 1 else names[0])

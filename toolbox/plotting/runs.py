@@ -9,18 +9,10 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from toolbox.plotting.base import figure_axes
 from toolbox.simulate import RunResult
 
 __all__ = ["plot_obstacles", "plot_run", "plot_runs_grid"]
-
-
-def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.0, 5.0)) -> tuple[Figure, Axes]:
-    if ax is not None:
-        fig = ax.figure
-        assert isinstance(fig, Figure)
-        return fig, ax
-    fig = Figure(figsize=figsize, layout="constrained")
-    return fig, fig.add_subplot()
 
 
 def plot_obstacles(obstacles: np.ndarray, ax: Axes, **style: Any) -> None:
@@ -58,7 +50,7 @@ def plot_run(
     -------
     matplotlib.figure.Figure
     """
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (6.0, 5.0))
     one = result.robot(robot)
     plot_obstacles(one.obstacles[0] if one.obstacles.ndim == 3 else one.obstacles, ax)
     xy = one.states[:, 0, :2]
