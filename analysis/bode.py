@@ -17,17 +17,22 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from toolbox.cli import report_main
-from toolbox.linear import loop_tf
+from toolbox.linear import CHANNELS, loop_tf
 from toolbox.params import PIDParams, PParams, PurePursuitParams, StateMachineParams
 from toolbox.plotting import plot_bode, plot_locus, plot_nyquist
 from toolbox.reporting import Report, Tolerance, format_number
 from toolbox.stability import (
-    compare_margins,
+    MarginCheck,
+    check_margins,
+    dt_convergence,
     frequency_data,
-    margins_control,
     margins_control_default,
-    margins_sweep,
     parameter_loci,
+    python_control_drift,
+    sensitivity_peak,
+    spurious_crossovers,
+    weakest_delay_margin,
+    worst_difference,
 )
 
 NAME = "bode"
@@ -60,7 +65,6 @@ LOOPS: tuple[tuple[str, Any, str | None, tuple[str, ...]], ...] = (
     ("sm_drive", StateMachineParams(), "drive", ("linear", "angular")),
     ("sm_turn", StateMachineParams(), "turn", ("angular",)),
 )
-KEYS = ("gain_margin_db", "phase_margin_deg", "crossover_rad_s", "delay_margin_s")
 
 
 def _loop(params: Any, channel: str, mode: str | None, dt: float | None) -> Any:
@@ -69,15 +73,7 @@ def _loop(params: Any, channel: str, mode: str | None, dt: float | None) -> Any:
 
 def _pc_small_dt_text(conv: dict[str, Any]) -> str:
     """One paragraph on where python-control's phase margin leaves the sweep's as dt shrinks."""
-    worst = max(
-        (
-            (abs(r["python_control_phase_margin_deg"] - r["phase_margin_deg"]), ch, dt)
-            for ch, c in conv.items()
-            for dt, r in c["discrete"].items()
-        ),
-        key=lambda t: t[0],
-    )
-    gap, ch, dt = worst
+    gap, ch, dt = python_control_drift(conv)
     if gap < 0.01:
         return (
             "python-control's polynomial method agrees with the sweep's phase margin to "
@@ -97,89 +93,51 @@ def build(args: argparse.Namespace) -> Report:
     """Compute the Bode report."""
     numbers: dict[str, Any] = {"linear": {}, "angular": {}}
     figures: dict[str, Figure] = {}
-    worst = 0.0
     notes: list[str] = []
     freq: dict[tuple[str, str], list[Any]] = {}
+    # checks["<controller> <channel>"][domain]: the margins of every loop, two ways.
+    checks: dict[str, dict[str, MarginCheck]] = {}
     for key, params, mode, channels in LOOPS:
         for ch in channels:
             entry: dict[str, Any] = {}
             for dt in (None, DT):
                 domain = "continuous" if dt is None else "discrete"
                 loop = _loop(params, ch, mode, dt)
-                sweep = margins_sweep(loop)
-                pc = margins_control(loop)
-                diff = compare_margins(sweep, pc)
-                worst = max(worst, *diff.values())
-                excluded = [n for n in pc.notes if n.startswith("phase crossover")]
-                warned = [n for n in pc.notes if n.startswith("python-control warned")]
-                entry[domain] = {
-                    **sweep.as_dict(),
-                    "python_control": pc.as_dict(),
-                    "relative_difference": diff,
-                    "python_control_excluded_crossovers": [
-                        {"omega_rad_s": w, "abs_L": a} for w, a in pc.excluded
-                    ],
-                    "python_control_warnings": len(warned),
-                }
+                check = check_margins(loop)
+                checks.setdefault(f"{key} {ch}", {})[domain] = check
+                entry[domain] = check.as_dict()
                 if dt is not None:
                     entry[domain]["python_control_default"] = margins_control_default(loop)
-                notes += [f"{key} {ch} {domain}: {n}" for n in excluded + warned]
+                notes += [f"{key} {ch} {domain}: {n}" for n in check.exclusions + check.warnings]
                 freq.setdefault((key, ch), []).append(frequency_data(loop, f"{key}, {ch}"))
             numbers[ch][key] = {"default": entry}
-    numbers["max_relative_difference"] = worst
+    numbers["max_relative_difference"] = worst_difference(
+        c for per in checks.values() for c in per.values()
+    )
     for domain in ("continuous", "discrete"):
-        numbers[f"max_relative_difference_{domain}"] = max(
-            v
-            for key, _, _, channels in LOOPS
-            for ch in channels
-            for v in numbers[ch][key]["default"][domain]["relative_difference"].values()
+        numbers[f"max_relative_difference_{domain}"] = worst_difference(
+            per[domain] for per in checks.values()
         )
-    peaks = {
-        f"{key} {ch} {domain}": -20.0
-        * math.log10(numbers[ch][key]["default"][domain]["stability_margin"])
-        for key, _, _, channels in LOOPS
-        for ch in channels
-        for domain in ("continuous", "discrete")
-    }
-    top = max(peaks, key=lambda k: peaks[k])
-    numbers["max_sensitivity_peak"] = {"loop": top, "db": peaks[top]}
+    top, peak = sensitivity_peak(
+        {f"{label} {d}": c.sweep for label, per in checks.items() for d, c in per.items()}
+    )
+    numbers["max_sensitivity_peak"] = {"loop": top, "db": peak}
     numbers["nyquist_rad_s"] = math.pi / DT
-    delays = {
-        f"{key} {ch}": numbers[ch][key]["default"]["discrete"]["delay_margin_s"]
-        for key, _, _, channels in LOOPS
-        for ch in channels
-    }
-    weakest = min(delays, key=lambda k: delays[k])
-    numbers["min_delay_margin"] = {"loop": weakest, "delay_margin_s": delays[weakest]}
-    spurious = [
-        x
-        for key, _, _, channels in LOOPS
-        for ch in channels
-        for x in numbers[ch][key]["default"]["discrete"]["python_control_excluded_crossovers"]
-    ]
-    numbers["python_control_spurious"] = {
-        "count": len(spurious),
-        "lowest_omega_rad_s": min((x["omega_rad_s"] for x in spurious), default=math.inf),
-        "highest_omega_rad_s": max((x["omega_rad_s"] for x in spurious), default=0.0),
-        "smallest_abs_L": min((x["abs_L"] for x in spurious), default=math.inf),
-    }
+    # The delay margin and the spurious crossovers of the loops as implemented (discrete).
+    weakest, delay = weakest_delay_margin(
+        {label: per["discrete"].sweep for label, per in checks.items()}
+    )
+    numbers["min_delay_margin"] = {"loop": weakest, "delay_margin_s": delay}
+    numbers["python_control_spurious"] = spurious_crossovers(
+        per["discrete"].python_control for per in checks.values()
+    )
 
     conv: dict[str, Any] = {}
-    for ch in ("linear", "angular"):
-        cont = margins_sweep(_loop(PIDParams(), ch, None, None))
-        rows = {}
-        for dt in DTS:
-            loop = _loop(PIDParams(), ch, None, dt)
-            m = margins_sweep(loop)
-            rows[f"{dt:g}"] = {k: v for k, v in m.as_dict().items() if k in KEYS}
-            # python-control's polynomial method beside the sweep: its crossovers are roots of
-            # a polynomial with a multiple root at z = 1, which loses digits as dt shrinks.
-            rows[f"{dt:g}"]["python_control_phase_margin_deg"] = margins_control(
-                loop
-            ).phase_margin_deg
+    for ch in CHANNELS:
+        study = dt_convergence(PIDParams(), ch, DTS)
         conv[ch] = {
-            "continuous": {k: v for k, v in cont.as_dict().items() if k in KEYS},
-            "discrete": rows,
+            "continuous": study["continuous"],
+            "discrete": {f"{dt:g}": row for dt, row in study["discrete"].items()},
         }
     numbers["dt_convergence"] = conv
 
@@ -210,8 +168,8 @@ def build(args: argparse.Namespace) -> Report:
     figures["root_loci"] = fig
     numbers["root_loci"] = {
         f"{lc.name} vs {lc.parameter}": {
-            "max_real_part": float(np.max(lc.roots.real)),
-            "parameter_at_max": float(lc.values[int(np.argmax(np.max(lc.roots.real, axis=1)))]),
+            "max_real_part": lc.max_real_part,
+            "parameter_at_max": lc.parameter_at_max,
         }
         for lc in loci
     }

@@ -18,12 +18,17 @@ import numpy as np
 from toolbox.avoidance import FILTERS, VFH
 from toolbox.cli import Progress, report_main
 from toolbox.compare import (
-    RESULT_OUTCOMES,
     Comparison,
-    braking_distance,
+    clutter_worlds,
+    collision_totals,
     compare,
+    emergency_stop_budget,
     failure_diagnostics,
+    mean_tick_time,
     monte_carlo,
+    stall_check,
+    stall_totals,
+    winners,
 )
 from toolbox.controllers import CONTROLLERS
 from toolbox.params import (
@@ -39,7 +44,14 @@ from toolbox.params import (
 )
 from toolbox.plotting import plot_comparison_grid, plot_filter_internals, plot_outcome_rates
 from toolbox.reporting import Report, Tolerance, format_number
-from toolbox.world import Scenario, clearance, load_scenario, scenario_names
+from toolbox.world import (
+    Scenario,
+    clearance,
+    closed_gap_share,
+    load_scenario,
+    scenario_names,
+    surface_bounds,
+)
 
 NAME = "compare"
 #: Seeds of the Monte-Carlo worlds (``clutter``): 100 per combination.
@@ -144,116 +156,15 @@ def _timing(comp: Comparison) -> dict[str, Any]:
     def two(x: float) -> float:
         return float(f"{x:.2g}")
 
+    tick = mean_tick_time(comp)
     return {
         "tick_ms_per_robot": {
-            c: {
-                f: two(1e3 * float(np.mean(comp.metrics[(c, f)]["tick_time_s"])))
-                for f in comp.filters
-            }
-            for c in comp.controllers
+            c: {f: two(1e3 * tick[c][f]) for f in comp.filters} for c in comp.controllers
         },
         "batch_s": {
             c: {f: two(comp.seconds[(c, f)]) for f in comp.filters} for c in comp.controllers
         },
     }
-
-
-def _stall_check(
-    comp: Comparison,
-    worlds: Sequence[Scenario],
-    pairs: Sequence[tuple[str, str]],
-    progress: Progress,
-) -> dict[str, Any]:
-    """Rerun the stalled runs of ``pairs`` with stall detection off, to see what they become."""
-    never = SimParams(record_scans=False, stall_window=1e4)  # longer than any time limit
-    by_name = {w.name: w for w in worlds}
-    out: dict[str, Any] = {}
-    for c, f in pairs:
-        m = comp.metrics[(c, f)]
-        stalled = np.flatnonzero(m["outcome"] == "stalled")
-        entry: dict[str, Any] = {"stalled": int(stalled.size)}
-        if stalled.size:
-            again = compare(
-                [by_name[comp.scenarios[i]] for i in stalled],
-                [c],
-                [f],
-                sim=never,
-                keep_results=False,
-            )
-            outcome = again.metrics[(c, f)]["outcome"]
-            entry["without_stall_detection"] = {
-                o: int(np.sum(outcome == o)) for o in RESULT_OUTCOMES
-            }
-            entry["stalled_at_median_s"] = float(np.median(m["end_time_s"][stalled]))
-            entry["ended_without_median_s"] = float(np.median(again.metrics[(c, f)]["end_time_s"]))
-        out.setdefault(c, {})[f] = entry
-        progress(1)
-    return out
-
-
-def _closed_gap_share(worlds: Sequence[Scenario], width: float) -> float:
-    """Share of circles whose nearest neighbour's surface is closer than ``width`` [-]."""
-    closed = total = 0
-    for w in worlds:
-        obs = w.obstacles
-        if obs.shape[0] < 2:
-            total += obs.shape[0]
-            continue
-        d = np.hypot(*(obs[:, None, :2] - obs[None, :, :2]).transpose(2, 0, 1))
-        gap = d - obs[:, None, 2] - obs[None, :, 2]
-        np.fill_diagonal(gap, np.inf)
-        closed += int(np.sum(gap.min(axis=1) < width))
-        total += obs.shape[0]
-    return closed / max(total, 1)
-
-
-def _collision_totals(comp: Comparison, filters: Sequence[str]) -> dict[str, Any]:
-    """Collisions of the avoiding filters in ``comp`` and the share outside the stop cone."""
-    hits = outside = 0
-    for (_, f), d in comp.extras.items():
-        if f in filters:
-            hits += d["collisions"]
-            outside += d["impact_outside_stop_cone"]
-    return {"collisions": hits, "outside": outside, "outside_share": outside / max(hits, 1)}
-
-
-def _winners(runs: dict[str, Any]) -> dict[str, Any]:
-    """Per world: how many combinations reached the goal, and the fastest of them."""
-    out: dict[str, Any] = {}
-    for w, per in runs.items():
-        ctrl_order = {c: i for i, c in enumerate(per)}
-        filt_order = {f: i for i, f in enumerate(next(iter(per.values())))}
-        # Fastest first; equal times (a filter that never acted) go to the registry order, so
-        # "none" wins a tie with a filter that changed nothing.
-        goal = [
-            (r["time_to_goal_s"], ctrl_order[c], filt_order[f], c, f)
-            for c, fs in per.items()
-            for f, r in fs.items()
-            if r["outcome"] == "goal"
-        ]
-        entry: dict[str, Any] = {
-            "goal_count": len(goal),
-            "combinations": sum(len(fs) for fs in per.values()),
-        }
-        entry["without_filter"] = sorted(
-            c for c, fs in per.items() if "none" in fs and fs["none"]["outcome"] == "goal"
-        )
-        entry["filters_never_acted"] = all(
-            r["filter_share"] == 0 for fs in per.values() for r in fs.values()
-        )
-        if goal:
-            t, _, _, c, f = min(goal)
-            entry |= {
-                "fastest": f"{c}/{f}",
-                "fastest_time_s": t,
-                "fastest_clearance_m": per[c][f]["min_clearance_m"],
-            }
-            entry["with_filter"] = sorted(f"{c}/{f}" for *_, c, f in goal if f != "none")
-        else:
-            entry |= {"fastest": None, "fastest_time_s": None, "fastest_clearance_m": None}
-            entry["with_filter"] = []
-        out[w] = entry
-    return out
 
 
 # ------------------------------------------------------------------------------------- text
@@ -724,30 +635,14 @@ def build(args: argparse.Namespace) -> Report:
         progress=progress,
         sim=SimParams(record_scans=False, clamp_before_filter=False),
     )
-    mc_worlds = [load_scenario("clutter", seed=s) for s in SEEDS]
-    pairs = [(c, f) for c in controllers for f in filters]
-    stall = {
-        "scenarios": _stall_check(table, worlds, pairs, progress),
-        "monte_carlo": _stall_check(mc, mc_worlds, pairs, progress),
+    mc_worlds = clutter_worlds(SEEDS)
+    stall = {  # every combination's stalled runs, again without stall detection
+        "scenarios": stall_check(table, worlds, progress=progress),
+        "monte_carlo": stall_check(mc, mc_worlds, progress=progress),
     }
-    # What the stalled runs became without stall detection (they can no longer stall).
-    totals = {"stalled_runs": 0, **{o: 0 for o in RESULT_OUTCOMES if o != "stalled"}}
-    for per in stall.values():
-        for fs in per.values():
-            for e in fs.values():
-                totals["stalled_runs"] += e["stalled"]
-                for o, k in e.get("without_stall_detection", {}).items():
-                    if o != "stalled":
-                        totals[o] += k
 
     p_gain, sm_tol, vfh = PParams().kp_lin, StateMachineParams().tol, VFHParams()
-    braking = braking_distance(robot, sim.dt)
-    latency = robot.v_max / lidar.rate
-    margin = zones.r_crit - robot.robot_radius
-    # Largest speed v whose stop fits the margin: v / (k_act + beta_lin) + v / rate <= margin
-    # (the exponential braking distance scales with v; the braking distance from v_max was
-    # measured with the model, so the ratio braking / v_max is the model's, not retyped).
-    safe_speed = margin / (braking / robot.v_max + 1.0 / lidar.rate)
+    stop = emergency_stop_budget(robot, lidar, zones, sim.dt)
     runs = _run_numbers(table)
     numbers: dict[str, Any] = {
         "setup": {
@@ -756,9 +651,7 @@ def build(args: argparse.Namespace) -> Report:
             "scenarios": [w.name for w in shipped],
             "probe": PROBE,
             "probe_start": list(PROBE_START),
-            "u_trap_arms_start_x_m": float(
-                np.min(worlds[-1].obstacles[:, 0] - worlds[-1].obstacles[:, 2])
-            ),
+            "u_trap_arms_start_x_m": surface_bounds(worlds[-1].obstacles)[0],
             "gap_away_threshold_deg": 90.0,
             "mc_worlds": len(SEEDS),
             "mc_seeds": [SEEDS[0], SEEDS[-1]],
@@ -766,11 +659,7 @@ def build(args: argparse.Namespace) -> Report:
             "zones": {"r_det": zones.r_det, "r_warn": zones.r_warn, "r_crit": zones.r_crit},
             "stop_half_angle_deg": math.degrees(zones.stop_half_angle),
             "robot_radius_m": robot.robot_radius,
-            "stop_margin_m": margin,
-            "braking_distance_m": braking,
-            "scan_latency_distance_m": latency,
-            "stop_safe_speed_m_s": safe_speed,
-            "corridor_outside_cone_m": robot.robot_radius / math.sin(zones.stop_half_angle),
+            **stop,
             "p_kp_lin": p_gain,
             "p_raw_command_6m": p_gain * 6.0,
             "p_factor_that_bites_6m": robot.v_max / (p_gain * 6.0),
@@ -785,13 +674,13 @@ def build(args: argparse.Namespace) -> Report:
             "vfh_turn_rate_behind_rad_s": vfh.k_gap * math.pi,
             "sm_tol_rad": sm_tol,
             "sm_tol_deg": math.degrees(sm_tol),
-            "mc_circles_with_closed_gap_share": _closed_gap_share(mc_worlds, 2 * zones.r_crit),
+            "mc_circles_with_closed_gap_share": closed_gap_share(mc_worlds, 2 * zones.r_crit),
             "stall_window_s": sim.stall_window,
             "stall_progress_m": sim.stall_progress,
             "stall_fraction": sim.stall_fraction,
         },
         "scenarios": runs,
-        "winners": _winners(runs),
+        "winners": winners(table),
         "diagnostics": {f"{c}/{f}": table.extras[(c, f)] for c in controllers for f in avoiding},
         "monte_carlo": _mc_numbers(mc),
         "variants": {
@@ -804,9 +693,10 @@ def build(args: argparse.Namespace) -> Report:
             },
             "raw_command": {"monte_carlo": _mc_numbers(raw_mc)},
         },
-        "collision_totals": _collision_totals(mc, avoiding),
+        "collision_totals": collision_totals(mc, avoiding),
         "stall_check": stall,
-        "stall_totals": totals,
+        # What the stalled runs became without stall detection (they can no longer stall).
+        "stall_totals": stall_totals(stall.values()),
         "timing": {"scenarios": _timing(table), "monte_carlo": _timing(mc)},
     }
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -33,19 +33,27 @@ from toolbox.stability import (
     VALIDATED,
     FractionEstimate,
     approach_equilibrium,
+    approach_indicator,
+    approach_limit,
     approach_map,
     box_fraction,
+    classifier_crosscheck,
+    critical_distance,
+    integral_gain_limit,
     margins_sweep,
     pid_map,
-    pid_measure,
     pid_slices,
-    pid_stable,
+    pid_unstable_indicator,
     robustness_map,
+    static_unstable_indicator,
     validate,
+    validation_summary,
 )
 
 NAME = "stability"
 DT = 0.02
+#: Random gain points per map on which the classifiers are checked against eigenvalues.
+CROSSCHECK_POINTS = 20000
 #: Declared once. Every number is deterministic floating point on one machine: the fractions
 #: come from bisection to 2^-40 of a line and sums over fixed grids, the eigenvalues from
 #: LAPACK, the validation from the seeded batch simulation; the tolerances only absorb
@@ -61,108 +69,9 @@ def _fr(est: FractionEstimate) -> dict[str, Any]:
     return est.as_dict()
 
 
-def _pid_indicator(channel: str, dt: float | None) -> Callable[[dict[str, Any]], Any]:
-    suffix = "lin" if channel == "linear" else "ang"
-
-    def unstable(p: dict[str, Any]) -> Any:
-        return ~pid_stable(
-            channel,  # type: ignore[arg-type]
-            p[f"kp_{suffix}"],
-            p[f"ki_{suffix}"],
-            p[f"kd_{suffix}"],
-            dt=dt,
-        )
-
-    return unstable
-
-
-def _static_indicator(controller: str, dt: float | None) -> Callable[[dict[str, Any]], Any]:
-    """Either decoupled channel unstable, for controllers whose channels are static gains."""
-
-    def unstable(p: dict[str, Any]) -> Any:
-        if controller == "p":
-            lin, ang = p["kp_lin"], p["kp_ang"]
-        else:
-            lin = p["kp"] / 2.0
-            ang = 2.0 / p["lookahead"] if controller == "pp_seed" else p["kp"]
-        zero = np.zeros_like(lin)
-        return ~(
-            pid_stable("linear", lin, zero, zero, dt=dt)
-            & pid_stable("angular", ang, zero, zero, dt=dt)
-        )
-
-    return unstable
-
-
-def _approach_indicator(law: str, which: str) -> Callable[[dict[str, Any]], Any]:
-    def ind(p: dict[str, Any]) -> Any:
-        res = approach_equilibrium(law, p)
-        return ~res.exists if which == "none" else res.unstable
-
-    return ind
-
-
-def _crosscheck(rng: np.random.Generator, n: int = 20000) -> dict[str, Any]:
-    """Closed-form classifiers against batched companion-matrix eigenvalues on random points."""
-    out: dict[str, Any] = {}
-    box = gain_box(PIDParams)
-    for channel, suffix in (("linear", "lin"), ("angular", "ang")):
-        names = [f"kp_{suffix}", f"ki_{suffix}", f"kd_{suffix}"]
-        g = [rng.uniform(*box[k], n) for k in names]
-        g[1][: n // 10] = 0.0  # a tenth of the points on the reduced loop Ki = 0
-        for dt in (None, DT):
-            domain = "continuous" if dt is None else "discrete"
-            verdict = pid_stable(channel, *g, dt=dt)  # type: ignore[arg-type]
-            measure = pid_measure(channel, *g, dt=dt)  # type: ignore[arg-type]
-            out[f"{channel}_pid_{domain}"] = {
-                "points": n,
-                "disagreements": int(np.sum(verdict != (measure < 0))),
-                "unstable_points": int(np.sum(~verdict)),
-            }
-    # The approach classifier (Routh-Hurwitz on the Jacobian) against its eigenvalues.
-    for law, params_type in (("p", PParams), ("pp_seed", PurePursuitParams)):
-        b = gain_box(params_type)
-        pts = {k: rng.uniform(*v, n) for k, v in b.items()}
-        res = approach_equilibrium(law, pts)
-        eig_stable = res.exists & (np.max(res.eigenvalues.real, axis=-1) < 0)
-        out[f"approach_{law}"] = {
-            "points": n,
-            "disagreements": int(np.sum(eig_stable != res.stable)),
-            "unstable_points": int(np.sum(res.unstable)),
-        }
-    return out
-
-
 def _eig(values: Any) -> dict[str, list[float]]:
     v = np.sort_complex(np.asarray(values).reshape(-1))
     return {"real": [float(x) for x in v.real], "imag": [float(x) for x in v.imag]}
-
-
-def _critical_distance(params: PurePursuitParams) -> float:
-    """Curvature steering: the distance below which the heading loop loses [m] (bisection)."""
-    law, gains = approach_gains(params)
-    g = dict(zip(("lookahead", "kp"), gains, strict=True))
-    lo, hi = 1e-6, params.lookahead
-    if approach_equilibrium(law, g, distance=hi).unstable:
-        return hi
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if bool(approach_equilibrium(law, g, distance=mid).unstable):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
-def _bisect(flag: Callable[[float], bool], lo: float, hi: float) -> float:
-    """The point in [lo, hi] where ``flag`` changes from True (at lo) to False (at hi)."""
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if flag(mid):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
 
 
 def _grid(maps: list[tuple[str, Any]], cols: int, title: str) -> Figure:
@@ -209,19 +118,20 @@ def build(args: argparse.Namespace) -> Report:
 
     # ---- decoupled maps over the gain boxes -----------------------------------------------
     pid_box = gain_box(PIDParams)
-    for ch, suffix in (("linear", "lin"), ("angular", "ang")):
+    for ch in CHANNELS:
+        suffix = "lin" if ch == "linear" else "ang"
         box = {k: pid_box[k] for k in (f"kp_{suffix}", f"ki_{suffix}", f"kd_{suffix}")}
         entry: dict[str, Any] = {"unstable_fraction": {}, "fraction_estimate": {}}
         for dt in (None, DT):
             domain = "continuous" if dt is None else "discrete"
-            est = box_fraction(_pid_indicator(ch, dt), box, line=f"kp_{suffix}")
+            est = box_fraction(pid_unstable_indicator(ch, dt), box, line=f"kp_{suffix}")
             entry["unstable_fraction"][domain] = est.value
             entry["fraction_estimate"][domain] = _fr(est)
         numbers[ch] = {"pid": entry}
     # Where the linear channel's integral gain becomes too large, at Kd = 0 and the lowest Kp:
     # the bound Ki/Kp read off the classifier (Routh gives k + β).
     kp0 = pid_box["kp_lin"][0]
-    ki_crit = _bisect(lambda ki: bool(pid_stable("linear", kp0, ki, 0.0)), 1e-9, 1.0)
+    ki_crit = integral_gain_limit("linear", kp0)
     numbers["linear"]["pid"]["critical_ki_over_kp_at_kd0"] = ki_crit / kp0
     decoupled: dict[str, Any] = {}
     for ctrl, params_type, line in (
@@ -233,7 +143,7 @@ def build(args: argparse.Namespace) -> Report:
         decoupled[ctrl] = {}
         for dt in (None, DT):
             domain = "continuous" if dt is None else "discrete"
-            est = box_fraction(_static_indicator(ctrl, dt), box, line=line)
+            est = box_fraction(static_unstable_indicator(ctrl, dt), box, line=line)
             decoupled[ctrl][domain] = _fr(est)
     numbers["decoupled"] = decoupled
 
@@ -254,14 +164,14 @@ def build(args: argparse.Namespace) -> Report:
         plot_slice(s, ax=ax)
     fig.suptitle("Slices through the SPEC defaults: slowest closed-loop mode along each gain")
     figures["slices"] = fig
-    numbers["slices"] = {
-        f"{s.channel}.{s.name}": {
-            "default_continuous": float(np.interp(s.default, s.values, s.continuous)),
-            "default_discrete": float(np.interp(s.default, s.values, s.discrete)),
+    numbers["slices"] = {}
+    for s in slices:
+        cont, disc = s.at_default()
+        numbers["slices"][f"{s.channel}.{s.name}"] = {
+            "default_continuous": cont,
+            "default_discrete": disc,
         }
-        for s in slices
-    }
-    numbers["crosscheck"] = _crosscheck(rng)
+    numbers["crosscheck"] = classifier_crosscheck(rng, CROSSCHECK_POINTS, dt=DT)
 
     # ---- coupled approach phase -----------------------------------------------------------
     coupled: dict[str, Any] = {}
@@ -277,8 +187,8 @@ def build(args: argparse.Namespace) -> Report:
         # Lines along the speed gain cross both boundaries: the existence of the equilibrium
         # (a limit on the speed gain) and the heading condition.
         speed = "kp_lin" if law == "p" else "kp"
-        none = box_fraction(_approach_indicator(law, "none"), box, line=speed)
-        uns = box_fraction(_approach_indicator(law, "unstable"), box, line=speed)
+        none = box_fraction(approach_indicator(law, "no_equilibrium"), box, line=speed)
+        uns = box_fraction(approach_indicator(law, "unstable"), box, line=speed)
         _, gains = approach_gains(params)
         res = approach_equilibrium(law, dict(zip(names, gains, strict=True)))
         coupled[law] = {
@@ -294,16 +204,10 @@ def build(args: argparse.Namespace) -> Report:
         }
         amaps.append((law, approach_map(law)))
     curvature = PurePursuitParams(steering="curvature")
-    coupled["pp_curvature"]["default"]["critical_distance_m"] = _critical_distance(curvature)
+    coupled["pp_curvature"]["default"]["critical_distance_m"] = critical_distance(curvature)
     # The largest speed gain with an approach equilibrium (the distance loop not underdamped).
-    coupled["p"]["kp_lin_limit"] = _bisect(
-        lambda g: bool(approach_equilibrium("p", {"kp_lin": g, "kp_ang": 4.0}).exists), 0.1, 5.0
-    )
-    coupled["pp_seed"]["kp_limit"] = _bisect(
-        lambda g: bool(approach_equilibrium("pp_seed", {"lookahead": 0.5, "kp": g}).exists),
-        0.1,
-        3.0,
-    )
+    coupled["p"]["kp_lin_limit"] = approach_limit("p", "kp_lin", {"kp_ang": 4.0}, 0.1, 5.0)
+    coupled["pp_seed"]["kp_limit"] = approach_limit("pp_seed", "kp", {"lookahead": 0.5}, 0.1, 3.0)
     sm = StateMachineParams()
     law, gains = approach_gains(sm)
     res = approach_equilibrium(law, {"k_drive_lin": gains[0], "k_drive_ang": gains[1]})
@@ -332,13 +236,9 @@ def build(args: argparse.Namespace) -> Report:
     ):
         m = robustness_map(loop, dt=dt)
         key = loop if dt is None else f"{loop}_discrete"
-        robust[key] = {
-            "grid": list(m.stable.shape),
-            "unstable_share": float(np.mean(~m.stable)),
-        }
+        robust[key] = {"grid": list(m.stable.shape), "unstable_share": m.unstable_share}
         if m.exists is not None:
-            robust[key]["no_equilibrium_share"] = float(np.mean(~m.exists))
-            robust[key]["unstable_share"] = float(np.mean(m.exists & ~m.stable))
+            robust[key]["no_equilibrium_share"] = m.no_equilibrium_share
         rmaps.append((key, m))
     numbers["robustness"] = robust
     figures["robustness"] = _grid(
@@ -347,28 +247,8 @@ def build(args: argparse.Namespace) -> Report:
 
     # ---- nonlinear validation -------------------------------------------------------------
     vals = {c: validate(c, seed=11) for c in VALIDATED}
-    vnum: dict[str, Any] = {}
-    total = agree = 0
-    unexplained = 0
-    for c, v in vals.items():
-        pairs = Counter(zip(v.prediction.cls.tolist(), v.runs.cls.tolist(), strict=True))
-        why = Counter(v.explanation[~v.agree].tolist())
-        vnum[c] = {
-            "reached_goal_tolerance": float(np.mean(v.runs.reached)),
-            "points": int(v.agree.size),
-            "near_boundary": int(np.sum(v.near_boundary)),
-            "agreement": v.agreement,
-            "predicted_vs_observed": {f"{p}->{o}": n for (p, o), n in sorted(pairs.items())},
-            "explanations": dict(sorted(why.items())),
-        }
-        total += v.agree.size
-        agree += int(np.sum(v.agree))
-        unexplained += why.get("unexplained", 0)
-    conv_pred = sum(int(np.sum(v.prediction.cls == "converged")) for v in vals.values())
-    conv_ok = sum(int(np.sum((v.prediction.cls == "converged") & v.agree)) for v in vals.values())
     numbers["validation"] = {
-        "predicted_converged": conv_pred,
-        "predicted_converged_confirmed": conv_ok,
+        **validation_summary(vals),
         "settings": {
             "goal_distance_m": 3.0,
             "initial_heading_error_deg": 60.0,
@@ -376,13 +256,8 @@ def build(args: argparse.Namespace) -> Report:
             "final_window_s": 10.0,
             "simulator_goal_tolerance_m": 1e-6,
             "boundary_neighbourhood_share": 0.025,
-            "crosscheck_points": 20000,
+            "crosscheck_points": CROSSCHECK_POINTS,
         },
-        "points": total,
-        "agreement": agree / total,
-        "disagreements": total - agree,
-        "unexplained": unexplained,
-        "per_controller": vnum,
     }
     fig = Figure(figsize=(17.0, 9.5), layout="constrained")
     axes = fig.subplots(2, 3)

@@ -11,10 +11,12 @@ from toolbox.params import RobotParams
 from toolbox.world import (
     Scenario,
     clearance,
+    closed_gap_share,
     clutter,
     collides,
     load_scenario,
     scenario_names,
+    surface_bounds,
     validate_scenario,
 )
 
@@ -41,6 +43,28 @@ def test_clearance_and_collision_by_hand():
     np.testing.assert_allclose(clearance([[0.0, 0.0], [0.0, 0.0]], obs, [0.2, 0.1]), [0.3, 0.4])
     worlds = np.array([[[1.0, 0.0, 0.5], [0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0], [0.0, 2.0, 0.5]]])
     np.testing.assert_allclose(clearance([[0.0, 0.0], [0.0, 0.0]], worlds, 0.2), [0.3, 1.3])
+
+
+def test_surface_bounds_by_hand_and_padding_ignored():
+    obs = [[2.0, 0.0, 0.5], [4.0, 1.0, 1.0], [100.0, 100.0, 0.0]]
+    assert surface_bounds(obs) == (1.5, 5.0, -0.5, 2.0)
+    with pytest.raises(ValueError, match="radius > 0"):
+        surface_bounds(np.zeros((0, 3)))
+
+
+def test_closed_gap_share_by_hand():
+    def world(obstacles):
+        return Scenario(name="w", start=[0.0, 0.0, 0.0], goal=[20.0, 0.0], obstacles=obstacles)
+
+    # Surface gaps: 0.2 m between the first two, 1.5 m to the third; a lone circle elsewhere.
+    three = world([[3.0, 0.0, 0.5], [4.2, 0.0, 0.5], [4.2, 2.5, 0.5]])
+    lone = world([[10.0, 0.0, 1.0]])
+    assert closed_gap_share([three, lone], 0.6) == pytest.approx(2 / 4)
+    assert closed_gap_share([three, lone], 2.0) == pytest.approx(3 / 4)
+    assert closed_gap_share([three], 0.1) == 0.0
+    assert closed_gap_share([world(np.zeros((0, 3)))], 1.0) == 0.0
+    with pytest.raises(ValueError, match="width"):
+        closed_gap_share([three], -1.0)
 
 
 @pytest.mark.parametrize("name", SHIPPED)

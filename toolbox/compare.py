@@ -4,7 +4,10 @@
 (the shipped scenarios, or many seeded clutter worlds) and keeps each robot's metrics;
 :func:`monte_carlo` is that over ``clutter`` worlds, one batch of all worlds per combination;
 :func:`summarize` turns a combination's metrics into outcome rates and medians with their
-spread; :func:`format_table` renders either as text. Nothing here prints.
+spread; :func:`format_table` renders either as text. What the comparison report reads off the
+runs is here too: the fastest combination per world (:func:`winners`), collision and stall
+tallies (:func:`collision_totals`, :func:`stall_check`, :func:`stall_totals`), and what the
+emergency stop has to work with (:func:`emergency_stop_budget`). Nothing here prints.
 
 The simulator clamps each controller output before the filter sees it and again after
 (:attr:`toolbox.params.SimParams.clamp_before_filter`); turning that off is the ablation the
@@ -15,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,15 +38,21 @@ __all__ = [
     "Comparison",
     "braking_distance",
     "clutter_worlds",
+    "collision_totals",
     "compare",
+    "emergency_stop_budget",
     "end_contact",
     "failure_diagnostics",
     "format_table",
     "gap_turn_away_share",
+    "mean_tick_time",
     "monte_carlo",
     "side_reversals",
+    "stall_check",
+    "stall_totals",
     "summarize",
     "wilson_interval",
+    "winners",
 ]
 
 #: Outcomes a finished run can have, in table order.
@@ -584,6 +593,301 @@ def failure_diagnostics(result: RunResult, zones: ZoneParams | None = None) -> d
         had_active = np.any(mem["active"], axis=0)
         out["gap_away_share_median"] = _median(share[had_active])
     return out
+
+
+def emergency_stop_budget(
+    robot: RobotParams | None = None,
+    lidar: LidarParams | None = None,
+    zones: ZoneParams | None = None,
+    dt: float = 0.02,
+) -> dict[str, float]:
+    """What the emergency stop has to work with, and the fastest speed it can stop from.
+
+    The stop trips at ``r_crit`` from the sensor, which leaves ``r_crit - R`` between the robot
+    disc (radius ``R``) and the obstacle. From speed ``v`` the robot rolls ``v / (k_act +
+    β_lin)`` after the command drops to zero (the exponential braking of SPEC (4), which
+    scales with ``v``; its size from ``v_max`` is measured with the model by
+    :func:`braking_distance`, not retyped), and the scan it acts on may be up to
+    ``v / rate`` of travel old; the stop prevents a collision only when both fit the margin.
+    Looking only within ``±stop_half_angle``, it misses every point of the robot's swept
+    corridor (half-width ``R``) nearer than ``R / sin(stop_half_angle)``.
+
+    Parameters
+    ----------
+    robot : RobotParams, optional
+        SPEC defaults when omitted.
+    lidar : LidarParams, optional
+        Supplies the scan rate; SPEC defaults when omitted.
+    zones : ZoneParams, optional
+        Supplies ``r_crit`` and the cone; SPEC defaults when omitted.
+    dt : float
+        Step of the braking integration [s].
+
+    Returns
+    -------
+    dict
+        ``stop_margin_m`` (``r_crit - R``), ``braking_distance_m`` (from ``v_max``),
+        ``scan_latency_distance_m`` (``v_max / rate``), ``stop_safe_speed_m_s`` (the largest
+        ``v`` with ``v / (k_act + β_lin) + v / rate <= r_crit - R``) and
+        ``corridor_outside_cone_m`` (``R / sin(stop_half_angle)``).
+
+    Examples
+    --------
+    >>> b = emergency_stop_budget()
+    >>> round(b["stop_margin_m"], 3), round(b["stop_safe_speed_m_s"], 3)  # 0.1 / (1/5.1 + 1/10)
+    (0.1, 0.338)
+    """
+    robot = robot or RobotParams()
+    lidar = lidar or LidarParams()
+    zones = zones or ZoneParams()
+    braking = braking_distance(robot, dt)
+    margin = zones.r_crit - robot.robot_radius
+    return {
+        "stop_margin_m": margin,
+        "braking_distance_m": braking,
+        "scan_latency_distance_m": robot.v_max / lidar.rate,
+        # Largest speed v whose stop fits the margin: v / (k_act + beta_lin) + v / rate <=
+        # margin; the braking distance scales with v, so braking / v_max is the model's ratio.
+        "stop_safe_speed_m_s": margin / (braking / robot.v_max + 1.0 / lidar.rate),
+        "corridor_outside_cone_m": robot.robot_radius / math.sin(zones.stop_half_angle),
+    }
+
+
+def stall_check(
+    comparison: Comparison,
+    worlds: Sequence[Scenario],
+    pairs: Sequence[tuple[str, str]] | None = None,
+    *,
+    robot: RobotParams | None = None,
+    lidar: LidarParams | None = None,
+    progress: Callable[[int], object] | None = None,
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """Run the stalled runs again with stall detection off, to see what they would become.
+
+    For each (controller, filter) pair, the worlds whose run ended ``stalled`` are run again
+    as one batch with a stall window longer than any time limit (the clamp before the filter
+    as in the comparison): each then ends at the goal, in a collision or at its time limit.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        From :func:`compare` or :func:`monte_carlo`, with registry names as labels.
+    worlds : sequence of Scenario
+        The comparison's worlds, by name (``comparison.scenarios``).
+    pairs : sequence of (str, str), optional
+        ``(controller, filter)`` pairs to check; all combinations when omitted.
+    robot, lidar : optional
+        As the comparison ran them; SPEC defaults when omitted.
+    progress : callable, optional
+        Called with ``1`` after each pair.
+
+    Returns
+    -------
+    dict
+        ``[controller][filter]``: ``stalled`` (count); where any stalled also
+        ``without_stall_detection`` (outcome to count, :data:`RESULT_OUTCOMES`),
+        ``stalled_at_median_s`` (median end time of the stalled runs) and
+        ``ended_without_median_s`` (median end time of their reruns) [s].
+
+    Examples
+    --------
+    >>> from toolbox.world import load_scenario
+    >>> world = load_scenario("open_field")
+    >>> c = compare(world, ["pid"], ["none"], keep_results=False)
+    >>> stall_check(c, [world])  # nothing stalled, nothing to rerun
+    {'pid': {'none': {'stalled': 0}}}
+    """
+    by_name = {w.name: w for w in worlds}
+    missing = [name for name in comparison.scenarios if name not in by_name]
+    if missing:
+        raise ValueError(f"stall_check: worlds must include every scenario, missing {missing[0]!r}")
+    if pairs is None:
+        pairs = [(c, f) for c in comparison.controllers for f in comparison.filters]
+    never = SimParams(  # a stall window longer than any time limit
+        record_scans=False, stall_window=1e4, clamp_before_filter=comparison.saturate
+    )
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for c, f in pairs:
+        m = comparison.metrics[(c, f)]
+        stalled = np.flatnonzero(m["outcome"] == "stalled")
+        entry: dict[str, Any] = {"stalled": int(stalled.size)}
+        if stalled.size:
+            again = compare(
+                [by_name[comparison.scenarios[i]] for i in stalled],
+                [c],
+                [f],
+                robot=robot,
+                lidar=lidar,
+                sim=never,
+                keep_results=False,
+            )
+            outcome = again.metrics[(c, f)]["outcome"]
+            entry["without_stall_detection"] = {
+                o: int(np.sum(outcome == o)) for o in RESULT_OUTCOMES
+            }
+            entry["stalled_at_median_s"] = float(np.median(m["end_time_s"][stalled]))
+            entry["ended_without_median_s"] = float(np.median(again.metrics[(c, f)]["end_time_s"]))
+        out.setdefault(c, {})[f] = entry
+        if progress is not None:
+            progress(1)
+    return out
+
+
+def stall_totals(checks: Iterable[Mapping[str, Mapping[str, Mapping[str, Any]]]]) -> dict[str, int]:
+    """What all stalled runs of several :func:`stall_check` results became, in total.
+
+    Parameters
+    ----------
+    checks : iterable of dict
+        :func:`stall_check` results.
+
+    Returns
+    -------
+    dict
+        ``stalled_runs``, and the count of each outcome other than ``stalled`` (the reruns can
+        no longer stall).
+
+    Examples
+    --------
+    >>> a = {"pid": {"pf": {"stalled": 2, "without_stall_detection": {"goal": 1, "collision": 0,
+    ...      "stalled": 0, "timeout": 1}}}}
+    >>> stall_totals([a, {"pid": {"none": {"stalled": 0}}}])
+    {'stalled_runs': 2, 'goal': 1, 'collision': 0, 'timeout': 1}
+    """
+    totals = {"stalled_runs": 0, **{o: 0 for o in RESULT_OUTCOMES if o != "stalled"}}
+    for per in checks:
+        for fs in per.values():
+            for e in fs.values():
+                totals["stalled_runs"] += e["stalled"]
+                for o, k in e.get("without_stall_detection", {}).items():
+                    if o != "stalled":
+                        totals[o] += k
+    return totals
+
+
+def collision_totals(
+    comparison: Comparison, filters: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """Collisions of some filters' runs, and the share with an obstacle outside the stop cone.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        Run with ``extra=failure_diagnostics``.
+    filters : sequence of str, optional
+        Filter labels counted; every filter but ``"none"`` when omitted.
+
+    Returns
+    -------
+    dict
+        ``collisions``, ``outside`` (of those, the obstacle outside the emergency-stop cone)
+        and ``outside_share`` (0 without collisions).
+
+    Examples
+    --------
+    >>> c = Comparison(("w",), ("pid",), ("dwa",), {}, extras={("pid", "dwa"): {
+    ...     "collisions": 4, "impact_outside_stop_cone": 3}})
+    >>> collision_totals(c)
+    {'collisions': 4, 'outside': 3, 'outside_share': 0.75}
+    """
+    if not comparison.extras:
+        raise ValueError("collision_totals needs a comparison run with extra=failure_diagnostics")
+    chosen = [f for f in comparison.filters if f != "none"] if filters is None else filters
+    hits = outside = 0
+    for (_, f), d in comparison.extras.items():
+        if f in chosen:
+            hits += d["collisions"]
+            outside += d["impact_outside_stop_cone"]
+    return {"collisions": hits, "outside": outside, "outside_share": outside / max(hits, 1)}
+
+
+def winners(comparison: Comparison) -> dict[str, dict[str, Any]]:
+    """Per world: how many combinations reached the goal, and the fastest of them.
+
+    Equal times (a filter that never acted) go to the earlier controller and filter in the
+    comparison's order, so ``"none"`` (first in the registry) wins a tie with a filter that
+    changed nothing.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        From :func:`compare`.
+
+    Returns
+    -------
+    dict
+        ``[world]``: ``goal_count`` of ``combinations``; ``without_filter``, the controllers
+        that arrive with filter ``"none"``; ``filters_never_acted`` (no filter changed a
+        command there); ``fastest`` (``"controller/filter"``), ``fastest_time_s`` and
+        ``fastest_clearance_m`` (None where nothing arrived); ``with_filter``, the
+        combinations with a filter that arrive.
+
+    Examples
+    --------
+    >>> from toolbox.world import load_scenario
+    >>> c = compare(load_scenario("single_obstacle"), ["pid"], ["none", "dwa"])
+    >>> w = winners(c)["single_obstacle"]
+    >>> w["goal_count"], w["fastest"], w["without_filter"]
+    (1, 'pid/dwa', [])
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for w in comparison.scenarios:
+        per = {
+            c: {f: comparison.run(c, f, w) for f in comparison.filters}
+            for c in comparison.controllers
+        }
+        ctrl_order = {c: i for i, c in enumerate(per)}
+        filt_order = {f: i for i, f in enumerate(comparison.filters)}
+        goal = [
+            (r["time_to_goal_s"], ctrl_order[c], filt_order[f], c, f)
+            for c, fs in per.items()
+            for f, r in fs.items()
+            if r["outcome"] == "goal"
+        ]
+        entry: dict[str, Any] = {
+            "goal_count": len(goal),
+            "combinations": sum(len(fs) for fs in per.values()),
+        }
+        entry["without_filter"] = sorted(
+            c for c, fs in per.items() if "none" in fs and fs["none"]["outcome"] == "goal"
+        )
+        entry["filters_never_acted"] = all(
+            r["filter_share"] == 0 for fs in per.values() for r in fs.values()
+        )
+        if goal:
+            t, _, _, c, f = min(goal)
+            entry |= {
+                "fastest": f"{c}/{f}",
+                "fastest_time_s": t,
+                "fastest_clearance_m": per[c][f]["min_clearance_m"],
+            }
+            entry["with_filter"] = sorted(f"{c}/{f}" for *_, c, f in goal if f != "none")
+        else:
+            entry |= {"fastest": None, "fastest_time_s": None, "fastest_clearance_m": None}
+            entry["with_filter"] = []
+        out[w] = entry
+    return out
+
+
+def mean_tick_time(comparison: Comparison) -> dict[str, dict[str, float]]:
+    """Mean wall time per tick and robot of each combination's batch [s], ``[controller][filter]``.
+
+    The batch's tick shared among its robots (the metric ``tick_time_s``), averaged over the
+    worlds: the whole closed loop, not the filter alone. Not deterministic.
+
+    Examples
+    --------
+    >>> c = Comparison(("a", "b"), ("pid",), ("none",),
+    ...                {("pid", "none"): {"tick_time_s": np.array([1e-4, 3e-4])}})
+    >>> mean_tick_time(c)
+    {'pid': {'none': 0.0002}}
+    """
+    return {
+        c: {
+            f: float(np.mean(comparison.metrics[(c, f)]["tick_time_s"])) for f in comparison.filters
+        }
+        for c in comparison.controllers
+    }
 
 
 #: Column headers of :func:`format_table` (units in brackets).

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -29,10 +30,12 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 __all__ = [
     "Scenario",
     "clearance",
+    "closed_gap_share",
     "clutter",
     "collides",
     "load_scenario",
     "scenario_names",
+    "surface_bounds",
     "validate_scenario",
 ]
 
@@ -97,6 +100,80 @@ def collides(positions: ArrayLike, obstacles: ArrayLike, robot_radius: float) ->
     array([False,  True])
     """
     return clearance(positions, obstacles, robot_radius) < 0
+
+
+def surface_bounds(obstacles: ArrayLike) -> tuple[float, float, float, float]:
+    """The smallest axis-aligned box holding every obstacle circle [m].
+
+    Parameters
+    ----------
+    obstacles : array_like, shape (m, 3)
+        Circles ``[x, y, radius]`` [m], at least one; rows of radius 0 (padding) are ignored.
+
+    Returns
+    -------
+    x_min, x_max, y_min, y_max : float
+
+    Examples
+    --------
+    >>> surface_bounds([[2.0, 0.0, 0.5], [4.0, 1.0, 1.0]])
+    (1.5, 5.0, -0.5, 2.0)
+    """
+    obs = check_obstacles(obstacles)
+    if obs.ndim != 2:
+        raise ValueError(f"obstacles must have shape (m, 3), got {obs.shape}")
+    obs = obs[obs[:, 2] > 0]
+    if obs.shape[0] == 0:
+        raise ValueError("obstacles must hold at least one circle of radius > 0")
+    x, y, r = obs[:, 0], obs[:, 1], obs[:, 2]
+    return (
+        float(np.min(x - r)),
+        float(np.max(x + r)),
+        float(np.min(y - r)),
+        float(np.max(y + r)),
+    )
+
+
+def closed_gap_share(worlds: Sequence[Scenario], width: float) -> float:
+    """Share of the circles whose nearest neighbour's surface is closer than ``width`` [-].
+
+    Over all circles of all worlds: a circle counts when the surface-to-surface gap to the
+    nearest other circle of its world is below ``width`` (a robot that needs ``width`` of
+    free space cannot pass between them). A circle alone in its world never counts.
+
+    Parameters
+    ----------
+    worlds : sequence of Scenario
+        The worlds.
+    width : float
+        Gap that counts as closed [m], >= 0.
+
+    Returns
+    -------
+    float
+        0 when the worlds hold no circle.
+
+    Examples
+    --------
+    >>> w = Scenario(name="w", start=[0.0, 0.0, 0.0], goal=[9.0, 0.0],
+    ...              obstacles=[[3.0, 0.0, 0.5], [4.2, 0.0, 0.5], [8.0, 3.0, 0.5]])
+    >>> closed_gap_share([w], 0.6)  # the first two are 0.2 m apart
+    0.6666666666666666
+    """
+    if not (math.isfinite(width) and width >= 0):
+        raise ValueError(f"width must be finite and >= 0 [m], got {width!r}")
+    closed = total = 0
+    for w in worlds:
+        obs = w.obstacles
+        if obs.shape[0] < 2:
+            total += obs.shape[0]
+            continue
+        d = np.hypot(*(obs[:, None, :2] - obs[None, :, :2]).transpose(2, 0, 1))
+        gap = d - obs[:, None, 2] - obs[None, :, 2]
+        np.fill_diagonal(gap, np.inf)
+        closed += int(np.sum(gap.min(axis=1) < width))
+        total += obs.shape[0]
+    return closed / max(total, 1)
 
 
 def _array(value: Any, shape_text: str, who: str, ndim: int, width: int) -> NDArray[np.float64]:

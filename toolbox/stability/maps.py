@@ -1,0 +1,286 @@
+"""Stability maps over two parameters: a PID channel's gains, a law's gains, the plant.
+
+Data for heat maps (:class:`StabilityMap`): the spectral abscissa or the approach eigenvalue
+over a grid, the classifier's verdict as the boundary, and the defaults to mark.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from toolbox.linear import Channel, approach_model
+from toolbox.params import RobotParams
+from toolbox.stability.approach import approach_equilibrium
+from toolbox.stability.channels import pid_measure, pid_stable
+
+__all__ = [
+    "DRAG_RANGE",
+    "K_ACT_RANGE",
+    "LABELS",
+    "StabilityMap",
+    "approach_map",
+    "pid_map",
+    "robustness_map",
+]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class StabilityMap:
+    """A stability measure over a 2-D grid of two parameters, for a heat map.
+
+    Attributes
+    ----------
+    x_name, y_name : str
+        Parameter names (with units in ``x_label``, ``y_label``).
+    x, y : ndarray
+        Grid axes.
+    measure : ndarray, shape (len(y), len(x))
+        Spectral abscissa [1/s] (negative where stable), or for approach maps the largest
+        real part of the approach eigenvalues.
+    stable : ndarray of bool, shape (len(y), len(x))
+        The classifier's verdict (Routh-Hurwitz / Jury / approach), drawn as the boundary.
+    title : str
+        What the map shows.
+    x_label, y_label : str
+        Axis labels with units.
+    marker : tuple of float or None
+        A point to mark (the defaults).
+    exists : ndarray of bool or None
+        For approach maps: where an approach equilibrium exists.
+    """
+
+    x_name: str
+    y_name: str
+    x: Array
+    y: Array
+    measure: Array
+    stable: NDArray[np.bool_]
+    title: str
+    x_label: str
+    y_label: str
+    marker: tuple[float, float] | None = None
+    exists: NDArray[np.bool_] | None = None
+
+    @property
+    def unstable_share(self) -> float:
+        """Share of the grid points that are unstable [-].
+
+        For approach maps, the points where an equilibrium exists but is unstable (points
+        without one are :attr:`no_equilibrium_share`).
+        """
+        if self.exists is None:
+            return float(np.mean(~self.stable))
+        return float(np.mean(self.exists & ~self.stable))
+
+    @property
+    def no_equilibrium_share(self) -> float | None:
+        """Share of the grid points without an approach equilibrium [-]; None for loop maps."""
+        return None if self.exists is None else float(np.mean(~self.exists))
+
+
+#: Axis labels with units of the gains and parameters the maps use.
+LABELS = {
+    "kp_lin": "Kp_lin [1/s]",
+    "ki_lin": "Ki_lin [1/s²]",
+    "kd_lin": "Kd_lin [-]",
+    "kp_ang": "Kp_ang [1/s]",
+    "ki_ang": "Ki_ang [1/s²]",
+    "kd_ang": "Kd_ang [-]",
+    "lookahead": "look-ahead L_d [m]",
+    "kp": "pure-pursuit Kp [1/s]",
+    "k_act": "actuator gain k_act [1/s]",
+    "drag": "drag β [1/s]",
+    "k_drive_lin": "k_drive_lin [1/s]",
+    "k_drive_ang": "k_drive_ang [1/s]",
+}
+
+
+def pid_map(
+    channel: Channel,
+    x_name: str,
+    y_name: str,
+    *,
+    dt: float | None = None,
+    n: int = 121,
+    robot: RobotParams | None = None,
+) -> StabilityMap:
+    """Stability of a PID channel over two of its gains, the third at its SPEC default.
+
+    Examples
+    --------
+    >>> m = pid_map("linear", "kp_lin", "ki_lin", n=11)
+    >>> m.measure.shape, bool(m.stable[-1, -1])
+    ((11, 11), True)
+    """
+    from toolbox.params import PIDParams, gain_box
+
+    defaults = PIDParams()
+    box = gain_box(PIDParams)
+    suffix = "lin" if channel == "linear" else "ang"
+    names = [f"kp_{suffix}", f"ki_{suffix}", f"kd_{suffix}"]
+    if x_name not in names or y_name not in names or x_name == y_name:
+        raise ValueError(f"x_name and y_name must be two of {', '.join(names)}")
+    x = np.linspace(*box[x_name], n)
+    y = np.linspace(*box[y_name], n)
+    xx, yy = np.meshgrid(x, y)
+    g = {k: np.full(xx.shape, getattr(defaults, k)) for k in names}
+    g[x_name], g[y_name] = xx, yy
+    args = (g[names[0]], g[names[1]], g[names[2]])
+    measure = pid_measure(channel, *args, dt=dt, robot=robot)
+    stable = pid_stable(channel, *args, dt=dt, robot=robot)
+    domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
+    third = next(k for k in names if k not in (x_name, y_name))
+    return StabilityMap(
+        x_name,
+        y_name,
+        x,
+        y,
+        measure,
+        stable,
+        f"PID {channel} channel ({domain}), {third} = {getattr(defaults, third):g}",
+        LABELS[x_name],
+        LABELS[y_name],
+        (getattr(defaults, x_name), getattr(defaults, y_name)),
+    )
+
+
+def approach_map(
+    law: str,
+    *,
+    n: int = 121,
+    robot: RobotParams | None = None,
+    distance: float | None = None,
+) -> StabilityMap:
+    """Approach equilibrium and its stability over a controller's 2-D SPEC gain box.
+
+    Examples
+    --------
+    >>> m = approach_map("p", n=11)
+    >>> bool(m.exists[0, 0]), bool(m.exists[0, -1])  # Kp_lin = 0.1 yes, 5.0 no (underdamped)
+    (True, False)
+    """
+    from toolbox.params import PParams, PurePursuitParams, gain_box
+
+    params_type: Any = PParams if law == "p" else PurePursuitParams
+    if law not in ("p", "pp_seed", "pp_curvature"):
+        raise ValueError(f"law must be 'p', 'pp_seed' or 'pp_curvature', got {law!r}")
+    names = approach_model(law).gain_names
+    box = gain_box(params_type, *names)
+    x = np.linspace(*box[names[0]], n)
+    y = np.linspace(*box[names[1]], n)
+    xx, yy = np.meshgrid(x, y)
+    res = approach_equilibrium(law, {names[0]: xx, names[1]: yy}, robot, distance)
+    measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
+    defaults = params_type()
+    where = "at the goal" if distance is None else f"at d = {distance:g} m"
+    return StabilityMap(
+        names[0],
+        names[1],
+        x,
+        y,
+        measure,
+        res.stable,
+        f"approach phase, {law} ({where})",
+        LABELS[names[0]],
+        LABELS[names[1]],
+        (getattr(defaults, names[0]), getattr(defaults, names[1])),
+        exists=res.exists,
+    )
+
+
+#: Robustness ranges of SPEC's guessed plant (issue): actuator gain and drag [1/s].
+K_ACT_RANGE = (1.0, 20.0)
+DRAG_RANGE = (0.0, 1.0)
+
+
+def robustness_map(
+    loop: str,
+    *,
+    dt: float | None = None,
+    n: int = 81,
+    k_act: tuple[float, float] = K_ACT_RANGE,
+    drag: tuple[float, float] = DRAG_RANGE,
+) -> StabilityMap:
+    """Stability at the default gains over the actuator gain and drag of the plant.
+
+    Both drags (``β_lin = β_ang``) take the map's value; each loop sees only its own.
+
+    Parameters
+    ----------
+    loop : str
+        ``"pid_linear"``, ``"pid_angular"`` (decoupled PID channels, continuous or discrete),
+        or an approach law ``"p"``, ``"pp_seed"``, ``"sm_drive"`` (continuous approach phase
+        at the goal).
+    dt : float, optional
+        Sample time for the PID channels.
+    n : int
+        Grid points per axis.
+    k_act, drag : tuple of float
+        Ranges [1/s].
+
+    Returns
+    -------
+    StabilityMap
+
+    Examples
+    --------
+    >>> m = robustness_map("sm_drive", n=5)
+    >>> m.x_name, m.y_name, m.stable.shape
+    ('k_act', 'drag', (5, 5))
+    """
+    from toolbox.params import PIDParams, PParams, PurePursuitParams, StateMachineParams
+
+    x = np.linspace(*k_act, n)
+    y = np.linspace(*drag, n)
+    if x[0] <= 0 or y[0] < 0:
+        raise ValueError(f"k_act must be > 0 and drag >= 0, got ranges {k_act!r}, {drag!r}")
+    kk, bb = np.meshgrid(x, y)
+    pm = np.stack([kk, bb, bb], axis=-1)
+    exists = None
+    if loop in ("pid_linear", "pid_angular"):
+        ch: Channel = "linear" if loop == "pid_linear" else "angular"
+        pid = PIDParams()
+        suffix = "lin" if ch == "linear" else "ang"
+        g = [getattr(pid, f"{k}_{suffix}") for k in ("kp", "ki", "kd")]
+        measure = pid_measure(ch, *g, dt=dt, parameters=pm)
+        stable = measure < 0
+        domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
+        title = f"PID {ch} channel at default gains ({domain})"
+    elif loop in ("p", "pp_seed", "sm_drive"):
+        if loop == "p":
+            gains = {"kp_lin": PParams().kp_lin, "kp_ang": PParams().kp_ang}
+        elif loop == "pp_seed":
+            gains = {"lookahead": PurePursuitParams().lookahead, "kp": PurePursuitParams().kp}
+        else:
+            sm = StateMachineParams()
+            gains = {"k_drive_lin": sm.k_drive_lin, "k_drive_ang": sm.k_drive_ang}
+        res = approach_equilibrium(loop, gains, parameters=pm)
+        measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
+        stable = res.stable
+        exists = res.exists
+        title = f"approach phase, {loop}, default gains"
+    else:
+        raise ValueError(
+            "loop must be one of 'pid_linear', 'pid_angular', 'p', 'pp_seed', 'sm_drive', "
+            f"got {loop!r}"
+        )
+    marker = (RobotParams().k_act, RobotParams().beta_lin)
+    return StabilityMap(
+        "k_act",
+        "drag",
+        x,
+        y,
+        measure,
+        stable,
+        title,
+        LABELS["k_act"],
+        LABELS["drag"],
+        marker,
+        exists=exists,
+    )
