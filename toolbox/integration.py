@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 from toolbox.model import Model, build_model, euler, rk4
 from toolbox.params import RobotParams
 
-__all__ = ["arc_solution", "integrator_errors", "measured_order", "rollout"]
+__all__ = ["arc_solution", "integrator_errors", "measured_order", "rollout", "steady_input"]
 
 
 def rollout(
@@ -91,15 +91,34 @@ def _arc_error(
     robot: RobotParams,
 ) -> float:
     n = round(duration / dt)
-    # Commands that hold exactly this (v, ω) in steady state: v = k v_cmd / (k + β).
-    u = [
-        v * (robot.k_act + robot.beta_lin) / robot.k_act,
-        omega * (robot.k_act + robot.beta_ang) / robot.k_act,
-    ]
+    u = steady_input(model, v, omega, robot)
     step = rk4(model, dt) if method == "rk4" else euler(model, dt)
     xs = rollout(step, [0.0, 0.0, 0.0, v, omega], u, robot.model_parameters, n)
     exact = arc_solution(v, omega, n * dt)
     return float(np.hypot(*(xs[-1, :2] - exact[:2])))
+
+
+def steady_input(model: Model, v: float, omega: float, robot: RobotParams) -> NDArray[np.float64]:
+    """The command that holds the speeds ``(v, ω)`` constant, solved from the model.
+
+    The speed rows of ``f`` are affine in ``u``, so one Newton step from ``u = 0`` on
+    ``f_v(x, u, p) = 0`` is exact; for SPEC (4)-(5) it gives ``v_cmd = v (k_act + β) / k_act``.
+
+    Examples
+    --------
+    >>> steady_input(build_model(), 0.5, 0.0, RobotParams()).tolist()
+    [0.51, 0.0]
+    """
+    x = np.array([0.0, 0.0, 0.0, v, omega])
+    rows = [model.state_names.index("v"), model.state_names.index("omega")]
+    speeds = ca.Function("speeds", [model.x, model.u, model.p], [model.xdot[rows]])
+    jac = ca.Function(
+        "speeds_u", [model.x, model.u, model.p], [ca.jacobian(model.xdot[rows], model.u)]
+    )
+    p = robot.model_parameters
+    u0 = np.zeros(len(model.input_names))
+    residual = np.asarray(speeds(x, u0, p)).ravel()
+    return np.asarray(u0 - np.linalg.solve(np.asarray(jac(x, u0, p)), residual))
 
 
 def measured_order(dts: ArrayLike, errors: ArrayLike) -> float:
