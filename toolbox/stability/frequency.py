@@ -51,7 +51,7 @@ def frequency_data(
     omega_max: float = 1e3,
     points: int = 2000,
 ) -> FrequencyData:
-    """Evaluate ``L``, ``S`` and ``T`` of a loop (python-control's frequency response).
+    """Evaluate ``L``, ``S`` and ``T`` of a loop on a logarithmic frequency grid.
 
     Examples
     --------
@@ -62,8 +62,10 @@ def frequency_data(
     loop = _check_siso(loop)
     top = omega_max if loop.isctime() else min(omega_max, math.pi / loop.dt)
     w = np.geomspace(omega_min, top, points)
-    resp = control.frequency_response(loop, w)
-    h = np.asarray(resp.complex, dtype=complex).reshape(-1)
+    # python-control evaluates the loop at s = jω or z = e^{jω dt} (``TransferFunction.__call__``
+    # is the same in every supported release; ``FrequencyResponseData.complex`` is not).
+    x = 1j * w if loop.isctime() else np.exp(1j * w * loop.dt)
+    h = np.asarray(loop(x), dtype=complex).reshape(-1)
     sens = np.asarray(1.0 / (1.0 + h), dtype=complex)
     comp = np.asarray(h * sens, dtype=complex)
     dt = None if loop.isctime() else float(loop.dt)
