@@ -20,17 +20,19 @@ from toolbox.cli import Progress, report_main
 from toolbox.compare import (
     Comparison,
     clutter_worlds,
-    collision_totals,
     compare,
-    emergency_stop_budget,
-    failure_diagnostics,
     mean_tick_time,
     monte_carlo,
-    stall_check,
-    stall_totals,
     winners,
 )
 from toolbox.controllers import CONTROLLERS
+from toolbox.diagnostics import (
+    collision_totals,
+    emergency_stop_budget,
+    failure_diagnostics,
+    stall_check,
+    stall_totals,
+)
 from toolbox.params import (
     DWAParams,
     LidarParams,
