@@ -200,3 +200,14 @@ def test_bad_input():
         lidar_scan([[0.0, 0.0, 0.0]], [], LidarParams(noise_std=0.1))
     with pytest.raises(ValueError, match="obstacles per robot must be 2 sets"):
         lidar_scan(np.zeros((2, 3)), np.ones((3, 1, 3)))
+
+
+def test_hand_placed_scan_helpers():
+    from toolbox.sensors import ray_index, scan_from_returns
+
+    assert [ray_index(d) for d in (-180.0, -90.0, 0.0, 90.0, 180.0)] == [0, 18, 36, 54, 0]
+    with pytest.raises(ValueError, match="must be a ray's angle"):
+        ray_index(2.5)
+    s = scan_from_returns({30.0: 0.5}, params=LidarParams(n_rays=12, range_max=4.0))
+    assert s.ranges.shape == (1, 12) and s.ranges[0, 7] == 0.5 and s.ranges[0, 0] == 4.0
+    assert s.no_return.sum() == 11

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from toolbox.geometry import State
 from toolbox.params import LidarParams
 
-__all__ = ["Scan", "check_obstacles", "lidar_scan"]
+__all__ = ["Scan", "check_obstacles", "lidar_scan", "ray_index", "scan_from_returns"]
 
 
 @dataclass(frozen=True)
@@ -209,3 +209,61 @@ def lidar_scan(
         noisy = ranges + noise
         ranges = np.where(no_return, ranges, np.clip(noisy, params.range_min, params.range_max))
     return Scan(ranges=ranges, no_return=no_return, angles=angles, poses=pose.copy())
+
+
+def ray_index(angle_deg: float, params: LidarParams | None = None) -> int:
+    """Index of the ray pointing at a body-frame angle in degrees.
+
+    Raises
+    ------
+    ValueError
+        When no ray points at that angle (within 1e-9 of a ray's angle).
+
+    Examples
+    --------
+    >>> ray_index(0.0), ray_index(-180.0), ray_index(175.0)
+    (36, 0, 71)
+    """
+    params = params or LidarParams()
+    step = 360.0 / params.n_rays
+    k = (angle_deg + 180.0) / step
+    if abs(k - round(k)) > 1e-9:
+        raise ValueError(
+            f"angle_deg must be a ray's angle (multiples of {step:g} deg from -180), "
+            f"got {angle_deg!r}"
+        )
+    return round(k) % params.n_rays
+
+
+def scan_from_returns(*rows: dict[float, float], params: LidarParams | None = None) -> Scan:
+    """A scan with returns placed by hand, one robot per ``{angle in degrees: range}``.
+
+    Every other ray has no return (it reads ``range_max``); the poses are at the origin.
+    Meant for exercising filters at chosen scans.
+
+    Parameters
+    ----------
+    *rows : dict of float to float
+        Per robot, body-frame ray angle [deg] to range [m]; no rows means one empty scan.
+    params : LidarParams, optional
+        The sensor; SPEC defaults when omitted.
+
+    Returns
+    -------
+    Scan
+
+    Examples
+    --------
+    >>> s = scan_from_returns({0.0: 1.5}, {-90.0: 0.4, 90.0: 2.0})
+    >>> s.ranges.shape, float(s.ranges[0, 36]), int((~s.no_return).sum())
+    ((2, 72), 1.5, 3)
+    """
+    params = params or LidarParams()
+    n = max(len(rows), 1)
+    ranges = np.full((n, params.n_rays), params.range_max)
+    no_return = np.ones((n, params.n_rays), dtype=bool)
+    for i, row in enumerate(rows):
+        for deg, r in row.items():
+            k = ray_index(deg, params)
+            ranges[i, k], no_return[i, k] = r, False
+    return Scan(ranges, no_return, params.angles, np.zeros((n, 3)))

@@ -11,25 +11,14 @@ from toolbox.avoidance import DWA, sector_ranges
 from toolbox.controllers import PIDController
 from toolbox.params import DWAParams, LidarParams, SimParams
 from toolbox.sensors import Scan
+from toolbox.sensors import ray_index as ray
+from toolbox.sensors import scan_from_returns as scan
 from toolbox.simulate import simulate
 from toolbox.world import load_scenario
 
 ANGLES = LidarParams().angles
 STATE, TARGET = np.zeros((1, 5)), np.array([[5.0, 0.0]])
 F30, S90 = math.radians(30), math.radians(90)
-
-
-def ray(deg: float) -> int:
-    return round((deg + 180.0) / 5.0) % 72
-
-
-def scan(*rows: dict[float, float]) -> Scan:
-    n = max(len(rows), 1)
-    ranges, no_return = np.full((n, 72), 10.0), np.ones((n, 72), dtype=bool)
-    for i, row in enumerate(rows):
-        for deg, r in row.items():
-            ranges[i, ray(deg)], no_return[i, ray(deg)] = r, False
-    return Scan(ranges, no_return, ANGLES.copy(), np.zeros((n, 3)))
 
 
 @pytest.mark.parametrize(

@@ -12,27 +12,12 @@ from hypothesis import strategies as st
 from toolbox.avoidance import FILTERS, emergency_stop, make_filter
 from toolbox.params import LidarParams, ZoneParams
 from toolbox.sensors import Scan
+from toolbox.sensors import ray_index as ray
+from toolbox.sensors import scan_from_returns as scan
 
 ANGLES = LidarParams().angles  # φ_k = -π + 5° k
 Z = ZoneParams()
 AVOIDING = [name for name in FILTERS if name != "none"]
-
-
-def ray(deg: float) -> int:
-    """Index of the ray at ``deg`` degrees (rays every 5° from -180°)."""
-    return round((deg + 180.0) / 5.0) % 72
-
-
-def scan(*rows: dict[float, float], range_max: float = 10.0) -> Scan:
-    """One robot per dict ``{angle in degrees: range}``; every other ray has no return."""
-    n = max(len(rows), 1)
-    ranges = np.full((n, 72), range_max)
-    no_return = np.ones((n, 72), dtype=bool)
-    for i, row in enumerate(rows):
-        for deg, r in row.items():
-            ranges[i, ray(deg)] = r
-            no_return[i, ray(deg)] = False
-    return Scan(ranges, no_return, ANGLES.copy(), np.zeros((n, 3)))
 
 
 @pytest.mark.parametrize(

@@ -11,24 +11,12 @@ from toolbox.avoidance import PotentialField
 from toolbox.controllers import PIDController
 from toolbox.params import LidarParams, PotentialFieldParams, SimParams
 from toolbox.sensors import Scan
+from toolbox.sensors import scan_from_returns as scan
 from toolbox.simulate import simulate
 from toolbox.world import Scenario, load_scenario
 
 ANGLES = LidarParams().angles
 STATE, TARGET = np.zeros((1, 5)), np.array([[5.0, 0.0]])
-
-
-def ray(deg: float) -> int:
-    return round((deg + 180.0) / 5.0) % 72
-
-
-def scan(*rows: dict[float, float]) -> Scan:
-    n = max(len(rows), 1)
-    ranges, no_return = np.full((n, 72), 10.0), np.ones((n, 72), dtype=bool)
-    for i, row in enumerate(rows):
-        for deg, r in row.items():
-            ranges[i, ray(deg)], no_return[i, ray(deg)] = r, False
-    return Scan(ranges, no_return, ANGLES.copy(), np.zeros((n, 3)))
 
 
 def wrapped(angle: float) -> float:

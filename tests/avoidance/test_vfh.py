@@ -12,22 +12,10 @@ from hypothesis import strategies as st
 from toolbox.avoidance import VFH, find_gap, polar_histogram
 from toolbox.params import LidarParams, VFHParams
 from toolbox.sensors import Scan
+from toolbox.sensors import scan_from_returns as scan
 
 ANGLES = LidarParams().angles
 STATE, TARGET = np.zeros((1, 5)), np.array([[5.0, 0.0]])
-
-
-def ray(deg: float) -> int:
-    return round((deg + 180.0) / 5.0) % 72
-
-
-def scan(*rows: dict[float, float]) -> Scan:
-    n = max(len(rows), 1)
-    ranges, no_return = np.full((n, 72), 10.0), np.ones((n, 72), dtype=bool)
-    for i, row in enumerate(rows):
-        for deg, r in row.items():
-            ranges[i, ray(deg)], no_return[i, ray(deg)] = r, False
-    return Scan(ranges, no_return, ANGLES.copy(), np.zeros((n, 3)))
 
 
 def test_histogram_against_a_brute_force_loop():
