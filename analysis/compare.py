@@ -15,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from toolbox.avoidance import FILTERS, VFH
+from toolbox.avoidance import FILTERS, VFH, SafetyFilter
+from toolbox.avoidance.invariance import invariance_check
+from toolbox.avoidance.safety_filter import qp_plane
 from toolbox.cli import Progress, report_main
 from toolbox.compare import (
     Comparison,
@@ -25,27 +27,37 @@ from toolbox.compare import (
     monte_carlo,
     winners,
 )
-from toolbox.controllers import CONTROLLERS
+from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.diagnostics import (
     collision_totals,
     emergency_stop_budget,
     failure_diagnostics,
+    filter_statistics,
     stall_check,
     stall_totals,
+    tick_time_stats,
 )
 from toolbox.params import (
     DWAParams,
     LidarParams,
     PotentialFieldParams,
     PParams,
+    QPParams,
     RobotParams,
     SimParams,
     StateMachineParams,
     VFHParams,
     ZoneParams,
 )
-from toolbox.plotting import plot_comparison_grid, plot_filter_internals, plot_outcome_rates
+from toolbox.plotting import (
+    plot_barrier_history,
+    plot_comparison_grid,
+    plot_filter_internals,
+    plot_outcome_rates,
+    plot_qp_plane,
+)
 from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.simulate import simulate
 from toolbox.world import (
     Scenario,
     clearance,
@@ -56,8 +68,12 @@ from toolbox.world import (
 )
 
 NAME = "compare"
-#: Seeds of the Monte-Carlo worlds (``clutter``): 100 per combination.
-SEEDS = range(100)
+#: Seeds of the Monte-Carlo worlds (``clutter``): 200 per combination.
+SEEDS = range(200)
+#: SPEC §4's filters of the seed: the variants (VFH+ rule, raw command) are about them.
+SEED_FILTERS = ("pf", "dwa", "vfh")
+#: States of the invariance check of the ``qp`` filter.
+INVARIANCE_STATES = 100_000
 #: The probe: the U-trap started at x = 1 m instead of 0, closer to the U's mouth (its arms
 #: begin at x = 2 m), where the robot meets
 #: the inside of the U instead of skirting its outside.
@@ -137,6 +153,20 @@ def _run_numbers(comp: Comparison) -> dict[str, Any]:
     }
 
 
+def _extra(result: Any) -> dict[str, Any]:
+    """What every batch keeps besides its metrics: diagnostics, filter statistics, timing."""
+    return {
+        **failure_diagnostics(result),
+        "filter": filter_statistics(result),
+        "timing": tick_time_stats(result),
+    }
+
+
+def _diagnostics(extras: dict[str, Any]) -> dict[str, Any]:
+    # Wall-clock times go under `timing`, which --check does not compare.
+    return {k: v for k, v in extras.items() if k != "timing"}
+
+
 def _mc_numbers(comp: Comparison) -> dict[str, Any]:
     """``[controller][filter]``: rates, counts, Wilson interval, medians, diagnostics."""
     summary = comp.summary()
@@ -148,7 +178,7 @@ def _mc_numbers(comp: Comparison) -> dict[str, Any]:
             entry = {k: s[k] for k in ("n", "counts", "rates", "success_ci95")}
             entry["medians"] = {k: v for k, v in s["medians"].items() if k in TABLE_METRICS}
             if (c, f) in comp.extras:
-                entry["diagnostics"] = comp.extras[(c, f)]
+                entry["diagnostics"] = _diagnostics(comp.extras[(c, f)])
             out[c][f] = entry
     return out
 
@@ -159,12 +189,59 @@ def _timing(comp: Comparison) -> dict[str, Any]:
         return float(f"{x:.2g}")
 
     tick = mean_tick_time(comp)
-    return {
+
+    def ms(c: str, f: str, key: str) -> float | None:
+        value = comp.extras.get((c, f), {}).get("timing", {}).get(key)
+        return None if value is None else two(1e3 * value)
+
+    out: dict[str, Any] = {
         "tick_ms_per_robot": {
             c: {f: two(1e3 * tick[c][f]) for f in comp.filters} for c in comp.controllers
         },
         "batch_s": {
             c: {f: two(comp.seconds[(c, f)]) for f in comp.filters} for c in comp.controllers
+        },
+    }
+    if comp.extras:
+        for key in ("tick_median", "tick_p99", "solve_median", "solve_p99"):
+            out[f"{key}_ms"] = {
+                c: {f: ms(c, f, f"{key}_s") for f in comp.filters} for c in comp.controllers
+            }
+    return out
+
+
+def _qp_numbers(p: QPParams, inv: Any) -> dict[str, Any]:
+    """The safety filter's stated parameters and its invariance check."""
+    return {
+        "gamma": p.gamma,
+        "w_omega": p.w_omega,
+        "margin_m": p.margin,
+        "d_safe_m": p.robot.robot_radius + p.margin,
+        "capsule_m": [p.capsule_min, p.capsule_max],
+        "capsule_time_s": p.capsule_time,
+        "relief_m": p.relief,
+        "relief_floor_m": -p.relief / p.gamma,
+        "slack_penalty": p.slack_penalty,
+        "eps": p.eps_abs,
+        "check_tol": p.check_tol,
+        "max_rows": p.max_rows,
+        "rule": {
+            "held_ratio": p.held_ratio,
+            "turn_rate_rad_s": p.turn_rate,
+            "side_memory_s": p.side_memory,
+            "stuck_time_s": p.stuck_time,
+            "back_off_time_s": p.back_off_time,
+            "back_off_speed_m_s": p.back_off_speed,
+        },
+        "invariance": {
+            "states": inv.n,
+            "drawn": inv.drawn,
+            "violated": inv.violated,
+            "violated_by_status": inv.violated_by_status,
+            "status_counts": inv.status_counts,
+            "min_h_after_m": inv.min_h_after,
+            "collisions": inv.collisions,
+            "max_clearance_m": 0.5,
         },
     }
 
@@ -224,6 +301,141 @@ def _outcomes_of(runs: dict[str, Any], w: str, f: str) -> str:
     return ", ".join(f"{c} {per[f]['outcome']}" for c, per in runs[w].items())
 
 
+def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
+    """The section on the OSQP safety filter."""
+    q, mc, runs = n["qp"], n["monte_carlo"], n["scenarios"]
+    strict = n["variants"]["qp_strict"]["monte_carlo"]
+    strict_runs = n["variants"]["qp_strict"]["scenarios"]
+    inv, rule = q["invariance"], q["rule"]
+    worlds = n["setup"]["mc_worlds"]
+    collisions = sum(mc[c]["qp"]["counts"]["collision"] for c in controllers) + sum(
+        runs[w][c]["qp"]["outcome"] == "collision" for w in runs for c in controllers
+    )
+    lines = [
+        "## The OSQP safety filter `qp`",
+        "",
+        "Each tick the filter solves min (v − v_nom)² + w_ω (ω − ω_nom)² over the clamp's box "
+        f"(w_ω = {q['w_omega']:g}) subject to one row per return within r_det: "
+        f"h_i(x⁺(u)) ≥ (1 − γ) h_i(x), γ = {q['gamma']:g}, with x⁺ the model's RK4 step. "
+        "The barrier is the clearance of the point where the robot comes to rest under u = 0 "
+        "(it still rolls v / (k_act + β_lin) and turns ω / (k_act + β_ang)), extended by a "
+        f"capsule of {q['capsule_m'][0]:g}–{q['capsule_m'][1]:g} m along the heading at rest "
+        f"(length growing {q['capsule_time_s']:g} s × v), less d_safe = "
+        f"{q['d_safe_m']:g} m (robot radius plus a {q['margin_m']:g} m margin for the arc "
+        "between two 5° rays and the sampled-data error). A distance-only barrier has relative "
+        "degree two (the command reaches v only through (4)); the rest point moves about "
+        "0.019 m per tick and m/s of v_cmd, and the stop leaves it where it is, so the stop "
+        "is always feasible. The rows are linearised at u = 0 from CasADi's Jacobian of the "
+        "RK4 step and gradient of the barrier, each bound capped at what the stop achieves "
+        f"and relieved by {_fmt(q['relief_m'])} m (so h can sink at most to "
+        f"{_fmt(q['relief_floor_m'])} m). One OSQP problem per robot, updated and "
+        f"warm-started, eps {q['eps']:g} with polishing, every solution post-checked "
+        f"({q['check_tol']:g}); fallbacks: the slack QP (penalty {q['slack_penalty']:g}), "
+        "then the stop. The derivation in full is the docstring of "
+        "`toolbox/avoidance/safety_filter.py`.",
+        "",
+        f"- **Collisions: {collisions}** over every controller on every scenario and in the "
+        f"{worlds} clutter worlds.",
+        "- Goal rate in clutter with the symmetry rule → without it (strictly minimal "
+        "intervention): "
+        + "; ".join(
+            f"{c} {_pct(mc[c]['qp']['rates']['goal'])} → "
+            f"{_pct(strict[c]['qp-strict']['rates']['goal'])}"
+            for c in controllers
+        )
+        + "; collisions without it: "
+        + ", ".join(f"{c} {strict[c]['qp-strict']['counts']['collision']}" for c in controllers)
+        + ".",
+        f"- The rule: when the QP cut v below {rule['held_ratio']:g} v_nom, the nominal ω "
+        f"becomes {rule['turn_rate_rad_s']:g} rad/s toward the side whose nearest return is "
+        f"farther (kept {rule['side_memory_s']:g} s); held {rule['stuck_time_s']:g} s, it "
+        f"backs off at {rule['back_off_speed_m_s']:g} m/s for {rule['back_off_time_s']:g} s. "
+        "Share of clutter ticks it acted on: "
+        + ", ".join(
+            f"{c} {_pct(mc[c]['qp']['diagnostics']['filter']['rule_share'])}" for c in controllers
+        )
+        + ". It is why the filter is no longer strictly minimal-intervention on those ticks.",
+        "- Without the rule, single_obstacle (the obstacle dead ahead, a symmetric approach): "
+        + ", ".join(
+            f"{c} {strict_runs['single_obstacle'][c]['qp-strict']['outcome']}" for c in controllers
+        )
+        + "; with it: "
+        + ", ".join(f"{c} {runs['single_obstacle'][c]['qp']['outcome']}" for c in controllers)
+        + ".",
+    ]
+    if "sm" in controllers:
+        lines.append(
+            f"- The state machine reaches the goal in {_pct(mc['sm']['qp']['rates']['goal'])} "
+            "of the clutter worlds: each time the QP steers it more than its tolerance off the "
+            "goal direction its TURN mode sets v = 0 and turns it back into the obstacle, "
+            "where the QP holds it; the rule acts only on a forward nominal command (v_nom > 0), "
+            "which TURN never gives. It stalls by design, never collides."
+        )
+    stalled = {c: mc[c]["qp"]["counts"]["stalled"] for c in controllers if c != "sm"}
+    seeds = sorted({s for c in stalled for s in q["stalled_seeds"][c]})
+    lines += [
+        "- u_trap ("
+        + ", ".join(f"{c} {runs['u_trap'][c]['qp']['outcome']}" for c in controllers)
+        + ") is a local minimum: the goal lies behind the U's closed end, and a filter only "
+        "changes the command near the robot; leaving the U needs a planner in front of it. "
+        "The clutter stalls that remain ("
+        + ", ".join(f"{c} {k}" for c, k in stalled.items())
+        + f" of {worlds}; seeds {', '.join(map(str, seeds)) or 'none'}) end with the robot "
+        "held by the QP in front of obstacles for the whole stall window: the same kind of "
+        "pocket, which the rule's short back-off does not clear.",
+        "",
+        "| controller | goal | collision | stalled | nominal / solved / slack / stop / invalid "
+        "ticks | commands changed | min h [m] | tick median / p99 [ms] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    tm = n["timing"]["monte_carlo"]
+    for c in controllers:
+        e = mc[c]["qp"]
+        d = e["diagnostics"]["filter"]
+        st = d["status_counts"]
+        lines.append(
+            f"| {c} | {_pct(e['rates']['goal'])} | {_pct(e['rates']['collision'])} | "
+            f"{_pct(e['rates']['stalled'])} | {st['nominal']} / {st['solved']} / {st['slack']} "
+            f"/ {st['stop']} / {st['invalid_input']} | {_pct(d['intervention_share'])} | "
+            f"{_fmt(d['min_h_m'], 2)} | {_fmt(tm['tick_median_ms'][c]['qp'], 2)} / "
+            f"{_fmt(tm['tick_p99_ms'][c]['qp'], 2)} |"
+        )
+    lines += [
+        "",
+        "A negative min h is a return a new scan revealed inside the capsule (the held scan "
+        "saw the obstacle's flank from farther away); its row is capped like the others, so h "
+        "does not fall further while the robot turns away.",
+        "",
+        f"**Invariance check.** {inv['states']:,} states drawn next to one circle (disc "
+        f"clearance up to {inv['max_clearance_m']:g} m, any heading, v and ω and nominal "
+        f"command anywhere in the box), kept where every h_i ≥ 0 ({inv['drawn']:,} drawn). "
+        f"After one tick under the filter's command: **{inv['violated']}** with some h_i < 0 "
+        + (
+            "(by status: "
+            + ", ".join(f"{k} {v}" for k, v in inv["violated_by_status"].items() if v)
+            + "), "
+            if inv["violated"]
+            else ""
+        )
+        + f"worst h after the tick {_fmt(inv['min_h_after_m'], 2)} m"
+        + (
+            f" (within the relief's floor {_fmt(q['relief_floor_m'])} m: the relief and the "
+            "linearisation's second-order term)"
+            if inv["min_h_after_m"] < 0
+            else ""
+        )
+        + f"; {inv['collisions']} collisions. Statuses over the states: "
+        + ", ".join(f"{k} {v}" for k, v in inv["status_counts"].items())
+        + ".",
+        "",
+        "![the QP's (v, ω) plane](fig_qp_plane.png)",
+        "",
+        "![min h over runs](fig_qp_barrier.png)",
+        "",
+    ]
+    return lines
+
+
 def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
     setup, runs, mc, win = n["setup"], n["scenarios"], n["monte_carlo"], n["winners"]
     stall, var = n["stall_check"], n["variants"]
@@ -269,8 +481,31 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
     )
     rate, bc, bf = best_mc
     ci = mc[bc][bf]["success_ci95"]
+    # A combination is safe when none of its runs collided, in clutter and on every world.
+    safe = [
+        f"{c}/{f}"
+        for c in controllers
+        for f in avoiding
+        if mc[c][f]["counts"]["collision"] == 0
+        and all(runs[w][c][f]["outcome"] != "collision" for w in runs)
+    ]
+    seed_safe = [x for x in safe if x.split("/")[1] in SEED_FILTERS]
+    unsafe_seed = [
+        f for f in SEED_FILTERS if f in filters and not any(x.endswith(f"/{f}") for x in seed_safe)
+    ]
     lines += [
-        f"- **No combination is safe with SPEC's parameters.** In the {setup['mc_worlds']} "
+        (
+            f"- **Safe (no collision in {setup['mc_worlds']} clutter worlds nor on any "
+            f"scenario):** {_and(safe)}."
+            if safe
+            else "- **No combination is safe.**"
+        )
+        + (
+            f" None of SPEC's own filters ({_and(unsafe_seed)}) is safe with any controller."
+            if unsafe_seed and not seed_safe
+            else ""
+        ),
+        f"- In the {setup['mc_worlds']} "
         f"clutter worlds (always solvable) the best, {bc}/{bf}, reaches the goal in "
         f"{_pct(rate)} (95 % CI {_pct(ci[0])}–{_pct(ci[1])}) and collides in "
         f"{_pct(mc[bc][bf]['rates']['collision'])}. Without a filter the goal rates are "
@@ -496,6 +731,8 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
             + " of the worlds.",
             "",
         ]
+    if "qp" in filters:
+        lines += _qp_text(n, controllers)
     raw = var["raw_command"]["monte_carlo"]
     lines += [
         "## Variant: filters fed the raw controller output",
@@ -508,7 +745,7 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
         "|---|---|---|---|",
     ]
     for c in controllers:
-        for f in avoiding:
+        for f in raw[c]:
             a, b = mc[c][f]["rates"], raw[c][f]["rates"]
             lines.append(
                 f"| {c} | {f} | {_pct(a['goal'])} / {_pct(a['collision'])} / "
@@ -618,25 +855,37 @@ def build(args: argparse.Namespace) -> Report:
     shipped = [load_scenario(name) for name in scenario_names()]
     worlds = [*shipped, _probe(load_scenario("u_trap"))]
     avoiding = [f for f in filters if f != "none"]
+    seed_filters = [f for f in SEED_FILTERS if f in filters]
     combos = len(controllers) * len(filters)
     nearest = {"vfh-nearest": VFH(VFHParams(gap_rule="nearest_to_target"))}
+    strict = {"qp-strict": SafetyFilter(QPParams(break_symmetry=False))}
     progress = Progress(
-        # table, sweep; VFH+ table and sweep; raw-command sweep; two stall checks
-        2 * combos + 2 * len(controllers) + len(controllers) * len(avoiding) + 2 * combos,
+        # table, sweep; VFH+ table and sweep; strict qp table and sweep; raw-command sweep;
+        # two stall checks
+        2 * combos + 4 * len(controllers) + len(controllers) * len(seed_filters) + 2 * combos,
         label="compare report",
     )
 
-    table = compare(worlds, controllers, filters, extra=failure_diagnostics, progress=progress)
-    mc = monte_carlo(SEEDS, controllers, filters, extra=failure_diagnostics, progress=progress)
+    table = compare(worlds, controllers, filters, extra=_extra, progress=progress)
+    mc = monte_carlo(SEEDS, controllers, filters, extra=_extra, progress=progress)
     nearest_table = compare(worlds, controllers, nearest, keep_results=False, progress=progress)
     nearest_mc = monte_carlo(SEEDS, controllers, nearest, progress=progress)
+    strict_table = compare(
+        worlds, controllers, strict, keep_results=False, extra=_extra, progress=progress
+    )
+    strict_mc = monte_carlo(SEEDS, controllers, strict, extra=_extra, progress=progress)
     raw_mc = monte_carlo(
         SEEDS,
         controllers,
-        avoiding,
+        seed_filters,
         progress=progress,
         sim=SimParams(record_scans=False, clamp_before_filter=False),
     )
+    invariance = invariance_check(INVARIANCE_STATES, max_clearance=0.5)
+    qp_runs = {
+        c: simulate(load_scenario("single_obstacle"), make_controller(c), SafetyFilter())
+        for c in controllers
+    }
     mc_worlds = clutter_worlds(SEEDS)
     stall = {  # every combination's stalled runs, again without stall detection
         "scenarios": stall_check(table, worlds, progress=progress),
@@ -683,7 +932,9 @@ def build(args: argparse.Namespace) -> Report:
         },
         "scenarios": runs,
         "winners": winners(table),
-        "diagnostics": {f"{c}/{f}": table.extras[(c, f)] for c in controllers for f in avoiding},
+        "diagnostics": {
+            f"{c}/{f}": _diagnostics(table.extras[(c, f)]) for c in controllers for f in avoiding
+        },
         "monte_carlo": _mc_numbers(mc),
         "variants": {
             "vfh_nearest": {
@@ -694,12 +945,27 @@ def build(args: argparse.Namespace) -> Report:
                 "monte_carlo": _mc_numbers(nearest_mc),
             },
             "raw_command": {"monte_carlo": _mc_numbers(raw_mc)},
+            "qp_strict": {
+                "scenarios": _run_numbers(strict_table),
+                "monte_carlo": _mc_numbers(strict_mc),
+            },
+        },
+        "qp": {
+            **_qp_numbers(QPParams(), invariance),
+            "stalled_seeds": {
+                c: [SEEDS[i] for i in np.flatnonzero(mc.metrics[(c, "qp")]["outcome"] == "stalled")]
+                for c in controllers
+            },
         },
         "collision_totals": collision_totals(mc, avoiding),
         "stall_check": stall,
         # What the stalled runs became without stall detection (they can no longer stall).
         "stall_totals": stall_totals(stall.values()),
-        "timing": {"scenarios": _timing(table), "monte_carlo": _timing(mc)},
+        "timing": {
+            "scenarios": _timing(table),
+            "monte_carlo": _timing(mc),
+            "qp_strict_monte_carlo": _timing(strict_mc),
+        },
     }
 
     figures: dict[str, Any] = {
@@ -719,6 +985,8 @@ def build(args: argparse.Namespace) -> Report:
     if "dwa" in filters:
         internals["dwa"] = (table.results[("pid", "dwa")], table.scenarios.index("u_trap"))
     figures["internals"] = plot_filter_internals(internals, title="Filter internals over a run")
+    figures["qp_plane"] = plot_qp_plane(qp_plane(qp_runs["pid"]))
+    figures["qp_barrier"] = plot_barrier_history(qp_runs)
 
     return Report(
         name=NAME,

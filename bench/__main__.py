@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from toolbox.avoidance import SafetyFilter
 from toolbox.controllers import PIDController
 from toolbox.model import BatchStep, build_model, rk4
 from toolbox.params import PIDParams, RobotParams, SimParams
@@ -84,6 +85,46 @@ def bench_step(n: int, repeats: int) -> dict[str, float]:
     return {"buffer": buffered, "dm": converted}
 
 
+class TimedFilter:
+    """A filter wrapped so that each ``step`` call's wall time and batch size are kept."""
+
+    def __init__(self, inner: SafetyFilter) -> None:
+        self.inner, self.name, self.dt = inner, inner.name, inner.dt
+        self.calls: list[tuple[float, int]] = []
+
+    def init(self, n: int) -> object:
+        return self.inner.init(n)
+
+    def step(self, command, scan, state, target, memory):  # type: ignore[no-untyped-def]
+        t0 = time.perf_counter()
+        out = self.inner.step(command, scan, state, target, memory)
+        self.calls.append((time.perf_counter() - t0, command.shape[0]))
+        return out
+
+
+def bench_qp(world: Scenario, n: int) -> dict[str, float]:
+    """The qp filter: update plus solve per solve, and the whole step per robot and tick.
+
+    The batch's step time is shared among the robots still running (a finished robot's row is
+    still computed, so counting it would flatter the figure).
+    """
+    rng = np.random.default_rng(1)
+    sets = [PIDParams(kp_lin=rng.uniform(0.5, 2.0), kp_ang=rng.uniform(1.0, 4.0)) for _ in range(n)]
+    timed = TimedFilter(SafetyFilter())
+    r = simulate(world, PIDController(sets), timed, sim=SimParams(record_scans=False))
+    solve = r.filter_memory["solve_time"]
+    solves = solve[solve > 0]
+    live = (np.arange(r.commands.shape[0])[:, None] < r.end_tick[None, :]).sum(axis=1)
+    per_robot = np.array([t for t, _ in timed.calls]) / np.maximum(live, 1)
+    return {
+        "solve_median": float(np.median(solves)),
+        "solve_p99": float(np.percentile(solves, 99)),
+        "solves": float(solves.size),
+        "step_median": float(np.median(per_robot)),
+        "step_p99": float(np.percentile(per_robot, 99)),
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
     parser.add_argument("--repeats", type=int, default=5, help="repeats per figure (default 5)")
@@ -118,6 +159,17 @@ def main() -> int:
         f"{f'RK4 step, {args.batch} robots: buffer interface / DM call':58s} "
         f"{stepn['buffer'] * 1e6:6.0f} / {stepn['dm'] * 1e6:.0f} us"
     )
+    for n in (1, 100):
+        qp = bench_qp(world, n)
+        print(
+            f"{f'qp filter, batch of {n}: update + solve per solve (median / p99)':58s} "
+            f"{qp['solve_median'] * 1e6:6.1f} / {qp['solve_p99'] * 1e6:.1f} us "
+            f"({qp['solves']:.0f} solves; target 60 / 400)"
+        )
+        print(
+            f"{f'qp filter, batch of {n}: whole step per robot (median / p99)':58s} "
+            f"{qp['step_median'] * 1e6:6.1f} / {qp['step_p99'] * 1e6:.1f} us (target 150)"
+        )
     return 0
 
 

@@ -29,10 +29,12 @@ __all__ = [
     "emergency_stop_budget",
     "end_contact",
     "failure_diagnostics",
+    "filter_statistics",
     "gap_turn_away_share",
     "side_reversals",
     "stall_check",
     "stall_totals",
+    "tick_time_stats",
 ]
 
 
@@ -444,3 +446,75 @@ def collision_totals(
             hits += d["collisions"]
             outside += d["impact_outside_stop_cone"]
     return {"collisions": hits, "outside": outside, "outside_share": outside / max(hits, 1)}
+
+
+def _live(result: RunResult) -> NDArray[np.bool_]:
+    """``(T, n)``: the ticks each robot's run lasted."""
+    return np.arange(result.commands.shape[0])[:, None] < result.end_tick[None, :]
+
+
+def filter_statistics(result: RunResult) -> dict[str, Any]:
+    """What the filter did over a batch, pooled over every live tick of every run.
+
+    ``intervention_share``: the share of ticks on which the filter changed the command it was
+    handed. For the ``qp`` safety filter (memory ``status`` and ``min_h``) also the histogram
+    of its statuses (:data:`toolbox.avoidance.safety_filter.STATUSES`), the smallest barrier
+    value met, and the share of ticks the symmetry rule's side was set. Deterministic.
+
+    Parameters
+    ----------
+    result : RunResult
+        One batch.
+
+    Returns
+    -------
+    dict
+    """
+    from toolbox.avoidance.safety_filter import STATUSES
+
+    live = _live(result)
+    changed = np.any(result.commands_filtered != result.filter_inputs, axis=2)
+    out: dict[str, Any] = {
+        "ticks": int(live.sum()),
+        "intervention_share": float(np.sum(changed & live) / max(int(live.sum()), 1)),
+    }
+    mem = result.filter_memory
+    if "status" in mem and "min_h" in mem:
+        status = mem["status"][live]
+        out["status_counts"] = {s: int(np.sum(status == i)) for i, s in enumerate(STATUSES)}
+        min_h = mem["min_h"][live]
+        finite = np.isfinite(min_h)
+        out["min_h_m"] = float(min_h[finite].min()) if finite.any() else None
+        held = mem["held"][live] | (mem["back_ticks"][live] > 0)
+        out["rule_share"] = float(held.mean()) if held.size else 0.0
+    return out
+
+
+def tick_time_stats(result: RunResult) -> dict[str, Any]:
+    """Wall time per tick and robot of a batch: median and 99th percentile [s].
+
+    Each batch tick's time is shared among the robots still running on it (a robot counts
+    only while its run lasts). For the ``qp`` filter also its update-and-solve time per solve.
+    Not deterministic.
+
+    Parameters
+    ----------
+    result : RunResult
+        One batch.
+
+    Returns
+    -------
+    dict
+    """
+    live = _live(result).sum(axis=1)
+    per_robot = result.tick_seconds[live > 0] / live[live > 0]
+    out: dict[str, Any] = {
+        "tick_median_s": float(np.median(per_robot)) if per_robot.size else None,
+        "tick_p99_s": float(np.percentile(per_robot, 99)) if per_robot.size else None,
+    }
+    solve = result.filter_memory.get("solve_time")
+    if solve is not None:
+        t = solve[solve > 0]
+        out["solve_median_s"] = float(np.median(t)) if t.size else None
+        out["solve_p99_s"] = float(np.percentile(t, 99)) if t.size else None
+    return out

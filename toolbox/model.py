@@ -29,6 +29,7 @@ from toolbox.params import RobotParams, check_dt
 
 __all__ = [
     "BatchStep",
+    "MappedFunction",
     "Model",
     "build_model",
     "euler",
@@ -162,13 +163,87 @@ def euler(model: Model, dt: float) -> ca.Function:
     return ca.Function("euler", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
 
 
-class BatchStep:
-    """Evaluate a step function on a batch of robots without copies through CasADi matrices.
+class MappedFunction:
+    """Evaluate a CasADi function on a batch of columns without copies through CasADi matrices.
 
-    CasADi's ``Function.map(n)`` evaluates ``n`` robots in one call; its buffer interface reads
-    and writes NumPy memory directly, which removes the DM conversions that otherwise dominate
-    the cost of a small batched call. CasADi buffers are column-major, so a C-ordered
-    ``(n, 5)`` array is exactly the ``(5, n)`` matrix the mapped function expects.
+    CasADi's ``Function.map(n)`` evaluates ``n`` instances in one call; its buffer interface
+    reads and writes NumPy memory directly, which removes the DM conversions that otherwise
+    dominate the cost of a small batched call. CasADi buffers are column-major, so a C-ordered
+    ``(n, k)`` array is exactly the ``(k, n)`` matrix the mapped function expects. Every input
+    and output of ``function`` must be a column vector, and every output dense.
+
+    Parameters
+    ----------
+    function : casadi.Function
+        Column-vector inputs and outputs.
+    n : int
+        Batch size.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> a = ca.SX.sym("a", 2)
+    >>> norm = MappedFunction(ca.Function("norm", [a], [ca.norm_2(a)]), n=2)
+    >>> norm(np.array([[3.0, 4.0], [6.0, 8.0]]))[0]
+    array([[ 5.],
+           [10.]])
+    """
+
+    def __init__(self, function: ca.Function, n: int) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"{type(self).__name__} n must be an integer >= 1, got {n!r}")
+        for i in range(function.n_in()):
+            if function.size2_in(i) != 1:
+                raise ValueError(
+                    f"input {function.name_in(i)!r} of {function.name()} must be a column"
+                )
+        for i in range(function.n_out()):
+            # The buffer interface writes structural nonzeros only: a sparse output would land
+            # in the wrong places of a dense array.
+            if not function.sparsity_out(i).is_dense():
+                raise ValueError(
+                    f"output {function.name_out(i)!r} of {function.name()} must be dense "
+                    "(wrap it in casadi.densify)"
+                )
+        self.n = int(n)
+        self.function = function.map(self.n)
+        self._in = [np.zeros((self.n, function.size1_in(i))) for i in range(function.n_in())]
+        self._out = [np.zeros((self.n, function.numel_out(i))) for i in range(function.n_out())]
+        # CasADi's stubs declare a ``size`` argument that the binding itself does not accept
+        # (it reads the size off the buffer), hence the untyped handle.
+        buffer: Any
+        buffer, self._evaluate = self.function.buffer()
+        for i, array in enumerate(self._in):
+            buffer.set_arg(i, memoryview(cast(Any, array)))
+        for i, array in enumerate(self._out):
+            buffer.set_res(i, memoryview(cast(Any, array)))
+        self._buffer = buffer
+
+    def __call__(self, *args: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+        """Evaluate every column once.
+
+        Parameters
+        ----------
+        *args : ndarray, shape (n, k_i) or (k_i,)
+            One array per input; a 1-D array is shared by the whole batch.
+
+        Returns
+        -------
+        list of ndarray, shape (n, m_j)
+            One new array per output (a matrix output is flattened column-major).
+        """
+        if len(args) != len(self._in):
+            raise ValueError(
+                f"{self.function.name()} takes {len(self._in)} inputs, got {len(args)}"
+            )
+        for buf, arg in zip(self._in, args, strict=True):
+            buf[...] = arg
+        self._evaluate()
+        return [out.copy() for out in self._out]
+
+
+class BatchStep(MappedFunction):
+    """A step function ``(x, u, p) -> x_next`` mapped over a batch of robots.
 
     Parameters
     ----------
@@ -189,25 +264,9 @@ class BatchStep:
     """
 
     def __init__(self, step: ca.Function, n: int) -> None:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"BatchStep n must be an integer >= 1, got {n!r}")
-        self.n = int(n)
-        self.function = step.map(self.n)
-        self._x = np.zeros((self.n, step.size1_in(0)))
-        self._u = np.zeros((self.n, step.size1_in(1)))
-        self._p = np.zeros((self.n, step.size1_in(2)))
-        self._out = np.zeros((self.n, step.size1_out(0)))
-        # CasADi's stubs declare a ``size`` argument that the binding itself does not accept
-        # (it reads the size off the buffer), hence the untyped handle.
-        buffer: Any
-        buffer, self._evaluate = self.function.buffer()
-        arrays: list[Any] = [self._x, self._u, self._p]
-        for i, array in enumerate(arrays):
-            buffer.set_arg(i, memoryview(array))
-        buffer.set_res(0, memoryview(cast(Any, self._out)))
-        self._buffer = buffer
+        super().__init__(step, n)
 
-    def __call__(
+    def __call__(  # type: ignore[override]
         self, x: NDArray[np.float64], u: NDArray[np.float64], p: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         """Step every robot once.
@@ -226,11 +285,7 @@ class BatchStep:
         ndarray, shape (n, 5)
             The next states (a new array).
         """
-        self._x[...] = x
-        self._u[...] = u
-        self._p[...] = p
-        self._evaluate()
-        return self._out.copy()
+        return super().__call__(x, u, p)[0]
 
 
 def _operating_point(

@@ -33,6 +33,7 @@ __all__ = [
     "PParams",
     "PotentialFieldParams",
     "PurePursuitParams",
+    "QPParams",
     "RobotParams",
     "SimParams",
     "StateMachineParams",
@@ -477,6 +478,105 @@ class DWAParams(_FilterParams):
             raise ValueError(
                 f"DWAParams.side_angle must be > front_half_angle = {self.front_half_angle!r}, "
                 f"got {self.side_angle!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class QPParams(_FilterParams):
+    """The OSQP safety filter ``qp`` (SPEC §4): DWA posed as a minimal-intervention QP.
+
+    Parameters
+    ----------
+    zones : ZoneParams
+        ``r_det``: the returns that give a barrier row; ``r_crit`` and the cone only matter
+        with ``emergency_stop`` on.
+    robot : RobotParams
+        The robot the barrier is written for: its model parameters (the RK4 step), clamp box
+        and disc radius. It must be the simulated robot's.
+    dt : float
+        Tick of the RK4 step the rows are linearised through [s] (SPEC: 0.02).
+    gamma : float
+        Decay rate of the discrete barrier condition ``h(x⁺) >= (1 - γ) h(x)`` [-] (SPEC: 0.2).
+    w_omega : float
+        Weight of ``(ω - ω_nom)²`` against ``(v - v_nom)²`` [s²/rad²·m²/s²] (SPEC: 0.1).
+    margin : float
+        Clearance kept beyond ``robot.robot_radius`` from every return [m]; the reasons are
+        in :mod:`toolbox.avoidance.safety_filter` (default 0.02 m).
+    capsule_min, capsule_max : float
+        Length of the capsule ahead of the rest point at rest and at most [m] (0.1, 0.5).
+    capsule_time : float
+        The capsule grows by ``capsule_time v`` with the forward speed [s] (0.4: full length
+        at 1 m/s).
+    slack_penalty : float
+        Price of the slack of the fallback QP per unit [-] (SPEC: >= 1e4).
+    relief : float
+        Each row's bound is capped at ``-relief`` below what the stop achieves, so the stop is
+        never the only feasible point [m] (1e-4, the prototype's 0.1 mm).
+    break_symmetry : bool
+        The rule that turns the nominal ``ω`` toward the freer side while the QP holds the
+        robot back, and backs off when held for ``stuck_time`` (off: strictly minimal
+        intervention, and head-on deadlocks).
+    held_ratio : float
+        The robot is held when the QP cut ``v`` below ``held_ratio v_nom`` [-] (0.5).
+    turn_rate : float
+        The nominal ``ω`` the rule substitutes while held [rad/s] (1.0).
+    side_memory : float
+        A chosen side is kept this long after the robot was last held [s] (3.0).
+    stuck_time, back_off_time : float
+        Held this long, the robot backs off for ``back_off_time`` [s] (1.0, 0.5).
+    back_off_speed : float
+        Nominal reverse speed while backing off [m/s] (0.2).
+    eps_abs, eps_rel : float
+        OSQP tolerances, with polishing (1e-4: at OSQP's 1e-3 default without polishing,
+        solutions break rows by about 1e-3).
+    max_iter : int
+        OSQP iteration limit (4000).
+    max_rows : int
+        Barrier rows one QP holds: the binding rows most violated by the nominal command
+        (16; the worlds shipped bind at most 11 at once; fewer rows, faster ADMM). Every
+        binding row is still post-checked.
+    check_tol : float
+        A solution is accepted only if it breaks no row (normalised to unit gradient, so in
+        units of the command) nor the box by more than this [-] (1e-5).
+    emergency_stop : bool
+        Apply SPEC §4's emergency stop after the QP too (the ablation; SPEC: off for ``qp``).
+    """
+
+    zones: ZoneParams = field(default_factory=ZoneParams)
+    robot: RobotParams = field(default_factory=RobotParams)
+    dt: float = positive(0.02, "s")
+    gamma: float = ranged(0.2, 0.0, 1.0, "-", lo_open=True)
+    w_omega: float = positive(0.1, "-")
+    margin: float = nonnegative(0.02, "m")
+    capsule_min: float = nonnegative(0.1, "m")
+    capsule_max: float = nonnegative(0.5, "m")
+    capsule_time: float = nonnegative(0.4, "s")
+    slack_penalty: float = field(default=1e4, metadata={"lo": 1e4, "unit": "-"})
+    relief: float = nonnegative(1e-4, "m")
+    break_symmetry: bool = field(default=True, metadata={"bool": True})
+    held_ratio: float = ranged(0.5, 0.0, 1.0, "-", lo_open=True)
+    turn_rate: float = positive(1.0, "rad/s")
+    side_memory: float = nonnegative(3.0, "s")
+    stuck_time: float = positive(1.0, "s")
+    back_off_time: float = nonnegative(0.5, "s")
+    back_off_speed: float = nonnegative(0.2, "m/s")
+    eps_abs: float = positive(1e-4, "-")
+    eps_rel: float = positive(1e-4, "-")
+    max_iter: int = field(default=4000, metadata={"int": 1})
+    max_rows: int = field(default=16, metadata={"int": 1})
+    check_tol: float = positive(1e-5, "-")
+    emergency_stop: bool = field(default=False, metadata={"bool": True})
+
+    def _check_relations(self) -> None:
+        _FilterParams._check_relations(self)
+        if not isinstance(self.robot, RobotParams):
+            raise ValueError(
+                f"QPParams.robot must be a RobotParams, got {type(self.robot).__name__}"
+            )
+        if self.capsule_max < self.capsule_min:
+            raise ValueError(
+                f"QPParams.capsule_max must be >= capsule_min = {self.capsule_min!r}, "
+                f"got {self.capsule_max!r}"
             )
 
 

@@ -235,7 +235,12 @@ class _Log:
         self.arrays: dict[str, NDArray[Any]] = {}
 
     def put(self, k: int, memory: Any) -> None:
+        # A memory may carry fields that are not per-tick data (a solver's workspace); its
+        # ``unlogged()`` names them.
+        skip = memory.unlogged() if hasattr(memory, "unlogged") else ()
         for key, value in memory._asdict().items():
+            if key in skip:
+                continue
             value = np.asarray(value)
             if key not in self.arrays:
                 self.arrays[key] = np.zeros((self.ticks, *value.shape), dtype=value.dtype)

@@ -14,11 +14,13 @@ from toolbox.avoidance.base import (
 )
 from toolbox.avoidance.dwa import DWA, DWAMemory, sector_ranges
 from toolbox.avoidance.potential_field import PotentialField, PotentialFieldMemory
+from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, SafetyFilterMemory
 from toolbox.avoidance.vfh import VFH, Gaps, VFHMemory, find_gap, polar_histogram
 
 __all__ = [
     "DWA",
     "FILTERS",
+    "STATUSES",
     "VFH",
     "DWAMemory",
     "Filter",
@@ -27,6 +29,8 @@ __all__ = [
     "PassThroughMemory",
     "PotentialField",
     "PotentialFieldMemory",
+    "SafetyFilter",
+    "SafetyFilterMemory",
     "VFHMemory",
     "check_filter_inputs",
     "emergency_stop",
@@ -51,6 +55,7 @@ FILTERS: dict[str, Callable[..., Any]] = {
     "pf": PotentialField,
     "dwa": DWA,
     "vfh": VFH,
+    "qp": SafetyFilter,
 }
 
 
@@ -60,11 +65,11 @@ def make_filter(name: str, params: Any = None) -> Any:
     Parameters
     ----------
     name : str
-        Registry key, one of :data:`FILTERS` (``none``, ``pf``, ``dwa``, ``vfh``).
+        Registry key, one of :data:`FILTERS` (``none``, ``pf``, ``dwa``, ``vfh``, ``qp``).
     params : optional
         The filter's parameter set (:class:`~toolbox.params.PotentialFieldParams`,
-        :class:`~toolbox.params.DWAParams`, :class:`~toolbox.params.VFHParams`); its SPEC
-        defaults when omitted.
+        :class:`~toolbox.params.DWAParams`, :class:`~toolbox.params.VFHParams`,
+        :class:`~toolbox.params.QPParams`); its SPEC defaults when omitted.
 
     Returns
     -------

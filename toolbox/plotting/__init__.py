@@ -4,11 +4,13 @@ One module per subject (runs, linear analysis, avoidance internals), re-exported
 """
 
 from toolbox.plotting.avoidance import (
+    plot_barrier_history,
     plot_comparison_grid,
     plot_dwa_internals,
     plot_filter_internals,
     plot_outcome_rates,
     plot_pf_internals,
+    plot_qp_plane,
     plot_vfh_internals,
 )
 from toolbox.plotting.linear import (
@@ -22,6 +24,7 @@ from toolbox.plotting.linear import (
 from toolbox.plotting.runs import plot_obstacles, plot_run, plot_runs_grid
 
 __all__ = [
+    "plot_barrier_history",
     "plot_bode",
     "plot_comparison_grid",
     "plot_dwa_internals",
@@ -31,6 +34,7 @@ __all__ = [
     "plot_obstacles",
     "plot_outcome_rates",
     "plot_pf_internals",
+    "plot_qp_plane",
     "plot_run",
     "plot_runs_grid",
     "plot_slice",

@@ -23,11 +23,13 @@ from toolbox.simulate import RunResult
 
 __all__ = [
     "OUTCOME_COLOURS",
+    "plot_barrier_history",
     "plot_comparison_grid",
     "plot_dwa_internals",
     "plot_filter_internals",
     "plot_outcome_rates",
     "plot_pf_internals",
+    "plot_qp_plane",
     "plot_vfh_internals",
 ]
 
@@ -377,4 +379,80 @@ def plot_filter_internals(runs: Mapping[str, tuple[RunResult, int]], title: str 
         drawers[key](result, robot, ax)
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def plot_qp_plane(data: Any, ax: Axes | None = None) -> Figure:
+    """The ``(v, ω)`` plane of one QP: the box, each row's half-plane, ``u_nom`` and ``u``.
+
+    Parameters
+    ----------
+    data : QPPlane
+        From :func:`toolbox.avoidance.safety_filter.qp_plane`.
+    ax : Axes, optional
+        Draw into these axes.
+
+    Returns
+    -------
+    Figure
+    """
+    fig, ax = figure_axes(ax, (5.5, 4.5))
+    vm, wm = data.box
+    v = np.linspace(-vm, vm, 2)
+    for g, b, act in zip(data.g, data.b, data.active, strict=True):
+        colour, width = ("C3", 1.6) if act else ("0.6", 0.8)
+        if abs(g[1]) > 1e-9:  # ω = (b - g_v v) / g_ω
+            ax.plot(v, (b - g[0] * v) / g[1], color=colour, linewidth=width)
+        else:
+            ax.axvline(b / g[0], color=colour, linewidth=width)
+    # Shade the commands that break some row (the infeasible side).
+    vv, ww = np.meshgrid(np.linspace(-vm, vm, 201), np.linspace(-wm, wm, 201))
+    bad = np.zeros(vv.shape, dtype=bool)
+    for g, b in zip(data.g, data.b, strict=True):
+        bad |= g[0] * vv + g[1] * ww < b
+    ax.contourf(vv, ww, bad.astype(float), levels=[0.5, 1.5], colors=["C3"], alpha=0.15)
+    ax.plot(*data.nominal, "o", color="C0", label="u_nom (filter input)")
+    ax.plot(*data.solution, "*", color="C2", markersize=12, label=f"u ({data.status})")
+    ax.plot([], [], color="C3", label="active row")
+    ax.plot([], [], color="0.6", label="inactive row")
+    ax.set_xlim(-vm, vm)
+    ax.set_ylim(-wm, wm)
+    ax.set_xlabel("v [m/s]")
+    ax.set_ylabel("ω [rad/s]")
+    ax.set_title(f"QP at tick {data.tick}: shaded commands break a barrier row")
+    ax.legend(loc="lower left", fontsize="small")
+    return fig
+
+
+def plot_barrier_history(
+    results: Mapping[str, RunResult], robot: int = 0, ax: Axes | None = None
+) -> Figure:
+    """``min_i h_i`` over runs of the ``qp`` filter, with its fallback ticks marked.
+
+    Parameters
+    ----------
+    results : mapping of str to RunResult
+        Label to a ``qp`` run.
+    robot : int
+        Robot index in each run.
+    ax : Axes, optional
+        Draw into these axes.
+
+    Returns
+    -------
+    Figure
+    """
+    fig, ax = figure_axes(ax, (7.0, 3.5))
+    for i, (label, res) in enumerate(results.items()):
+        k = int(res.end_tick[robot])
+        h = res.filter_memory["min_h"][:k, robot]
+        t = res.t[1 : k + 1]
+        ax.plot(t, np.where(np.isfinite(h), h, np.nan), color=f"C{i}", label=label)
+        fallback = res.filter_memory["status"][:k, robot] >= 2
+        ax.plot(t[fallback], h[fallback], "x", color=f"C{i}")
+    ax.axhline(0.0, color="k", linewidth=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("min h over the returns [m]")
+    ax.set_title("Barrier over a run (× marks a slack or stop fallback)")
+    ax.legend(fontsize="small")
     return fig

@@ -1,0 +1,254 @@
+"""The OSQP safety filter ``qp``: barrier, rows, QP, fallbacks, invariance and closed loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from toolbox.avoidance import SafetyFilter, make_filter
+from toolbox.avoidance.invariance import invariance_check
+from toolbox.avoidance.safety_filter import STATUSES, RobotQP, barrier_function, barrier_rows
+from toolbox.controllers import CONTROLLERS, make_controller
+from toolbox.model import build_model, rk4
+from toolbox.params import QPParams, SimParams
+from toolbox.sensors import Scan, lidar_scan
+from toolbox.simulate import simulate
+from toolbox.world import load_scenario, scenario_names
+
+P = QPParams()
+PM = P.robot.model_parameters
+STEP = rk4(build_model(), P.dt)
+C = [P.robot.robot_radius + P.margin, P.capsule_min, P.capsule_max, P.capsule_time]
+H = barrier_function()
+
+
+def _h(x, q):
+    return float(H(x, PM, q, C))
+
+
+def _status(mem, i=0):
+    return STATUSES[int(mem.status[i])]
+
+
+def test_rest_point_is_where_the_stopped_robot_comes_to_rest():
+    # Oracle: integrate the stop (u = 0) for 6 s with many small RK4 steps; at rest the capsule
+    # has its rest length, so h to a point far ahead is its distance minus capsule and d_safe.
+    fine = rk4(build_model(), 0.001)
+    x = np.array([0.3, -0.2, 0.4, 0.8, 0.9])
+    rest = x.copy()
+    for _ in range(6000):
+        rest = np.array(fine(rest, [0.0, 0.0], PM)).ravel()
+    q = rest[:2] + 5.0 * np.array([np.cos(rest[2]), np.sin(rest[2])])
+    expected = 5.0 - P.capsule_min - C[0]
+    assert _h(rest, q) == pytest.approx(expected, abs=1e-9)
+    # The barrier of the moving state sees the same rest point and heading (a = b here);
+    # only the capsule is longer while the robot moves.
+    length = min(P.capsule_max, P.capsule_min + P.capsule_time * x[3])
+    assert _h(x, q) == pytest.approx(5.0 - length - C[0], abs=1e-6)
+
+
+def test_rows_equal_a_finite_difference_of_the_barrier_through_the_rk4_step():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = np.array([0, 0, rng.uniform(-3, 3), rng.uniform(-1, 1), rng.uniform(-2, 2)])
+        q = rng.uniform(-1.5, 1.5, 2)
+        h, h_stop, g = barrier_rows(x[None], q[None, None])
+        assert h[0, 0] == pytest.approx(_h(x, q), abs=1e-12)
+        assert h_stop[0, 0] == pytest.approx(_h(np.array(STEP(x, [0, 0], PM)).ravel(), q), 1e-12)
+        eps = 1e-6
+        fd = [
+            (
+                _h(np.array(STEP(x, e * eps, PM)).ravel(), q)
+                - _h(np.array(STEP(x, -e * eps, PM)).ravel(), q)
+            )
+            / (2 * eps)
+            for e in np.eye(2)
+        ]
+        # Central differences of a smooth function: error O(eps²) plus round-off 1e-16/eps.
+        np.testing.assert_allclose(g[0, 0], fd, atol=1e-8)
+
+
+def test_a_batch_of_rows_equals_rows_one_robot_at_a_time():
+    rng = np.random.default_rng(4)
+    x = np.column_stack([rng.normal(size=(3, 3)), rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3)])
+    q = rng.normal(size=(3, 5, 2))
+    batch = barrier_rows(x, q)
+    for i in range(3):
+        one = barrier_rows(x[i : i + 1], q[i : i + 1])
+        for a, b in zip(batch, one, strict=True):
+            np.testing.assert_array_equal(a[i], b[0])
+
+
+def _scene(state, obstacles):
+    state = np.atleast_2d(np.asarray(state, dtype=float))
+    return state, lidar_scan(state[:, :3], obstacles)
+
+
+def test_a_command_that_satisfies_every_row_comes_back_unchanged():
+    f = SafetyFilter()
+    # An obstacle beside the path, within r_det: it gives rows, none of them violated.
+    state, scan = _scene([0, 0, 0, 0.5, 0], [[1.0, 1.2, 0.3]])
+    cmd = np.array([[0.5, 0.1]])
+    out, mem = f.step(cmd, scan, state, np.zeros((1, 2)), f.init(1))
+    assert np.isfinite(mem.min_h[0]) and mem.min_h[0] > 0
+    np.testing.assert_array_equal(out, cmd)
+    assert _status(mem) == "nominal" and mem.intervention[0] == 0.0
+
+
+def test_the_qp_returns_a_feasible_nominal_command_to_solver_tolerance():
+    qp = RobotQP(4, P)
+    g = np.array([[-1.0, 0.0], [0.0, 1.0]])  # v <= 0.8, ω >= -1
+    b = np.array([-0.8, -1.0])
+    sol = qp.solve(g, b, np.array([0.5, 0.3]))
+    assert STATUSES[sol.status] == "solved"
+    np.testing.assert_allclose(sol.command, [0.5, 0.3], atol=1e-4)
+
+
+def test_a_solved_command_satisfies_every_row_and_the_barrier_condition():
+    rng = np.random.default_rng(7)
+    f = SafetyFilter(QPParams(break_symmetry=False))
+    solved = 0
+    for _ in range(60):
+        x = np.array([0, 0, rng.uniform(-np.pi, np.pi), rng.uniform(0, 1), rng.uniform(-2, 2)])
+        obstacle = [[*rng.uniform(0.55, 1.0) * np.array([1, 0]) @ _rot(x[2]), 0.2]]
+        state, scan = _scene(x, obstacle)
+        out, mem = f.step(np.array([[1.0, 0.0]]), scan, state, np.zeros((1, 2)), f.init(1))
+        if _status(mem) != "solved":
+            continue
+        solved += 1
+        assert np.all(np.abs(out[0]) <= [P.robot.v_max, P.robot.omega_max])
+        use = ~scan.no_return[0] & (scan.ranges[0] < P.zones.r_det)
+        h, h_stop, g = barrier_rows(state, scan.points, P)
+        b = np.minimum((1 - P.gamma) * h - h_stop, -P.relief)[0, use]
+        rows = g[0, use]
+        norm = np.linalg.norm(rows, axis=1)
+        assert np.all((rows @ out[0] - b) / norm >= -P.check_tol)
+        # The nonlinear barrier after the RK4 step, on every return: the condition holds, with
+        # its bound capped at what the stop achieves and relieved, up to the linearisation's
+        # second-order term. h is convex in the capsule's ends, but the ends move with cos and
+        # sin of the heading and the capsule's length is clipped, so that term can err unsafe
+        # by ~1e-5 m (seen with returns inside the capsule); 1e-4 m is 1/200 of the margin.
+        nxt = np.array(STEP(x, out[0], PM)).ravel()
+        h_next = np.array([_h(nxt, q) for q in scan.points[0, use]])
+        bound = np.minimum((1 - P.gamma) * h[0, use], h_stop[0, use]) - P.relief
+        assert np.all(h_next >= bound - 1e-4)
+    assert solved >= 20  # the draw really exercised the QP
+
+
+def _rot(theta):
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, s], [-s, c]])
+
+
+def test_an_infeasible_problem_ends_in_the_slack_qp():
+    qp = RobotQP(4, P)
+    g = np.array([[1.0, 0.0], [-1.0, 0.0]])  # v >= 0.5 and v <= -0.5
+    b = np.array([0.5, 0.5])
+    sol = qp.solve(g, b, np.array([0.2, 0.0]))
+    assert STATUSES[sol.status] == "slack"
+    assert np.all(np.isfinite(sol.command)) and abs(sol.command[0]) <= 0.5 + 1e-4
+
+
+def test_a_solver_that_fails_twice_gives_the_stop_never_an_unsolved_x():
+    qp = RobotQP(4, QPParams(max_iter=1))
+    g = np.array([[1.0, 0.3], [-1.0, 0.2]])
+    b = np.array([0.3, 0.1])
+    sol = qp.solve(g, b, np.array([1.0, 1.0]))
+    assert STATUSES[sol.status] == "stop"
+    np.testing.assert_array_equal(sol.command, [0.0, 0.0])
+
+
+@pytest.mark.parametrize("where", ["range", "state", "command"])
+def test_a_non_finite_input_gives_invalid_input_and_the_stop(where):
+    f = SafetyFilter()
+    state, scan = _scene([[0, 0, 0, 0.5, 0], [0, 0, 0, 0.5, 0]], [[1.5, 0.0, 0.3]])
+    cmd = np.array([[0.5, 0.2], [0.5, 0.2]])
+    if where == "range":
+        ranges = scan.ranges.copy()
+        ranges[0, 10] = np.nan
+        scan = Scan(ranges, scan.no_return, scan.angles, scan.poses)
+    elif where == "state":
+        state[0, 3] = np.inf
+    else:
+        cmd[0, 1] = np.nan
+    out, mem = f.step(cmd, scan, state, np.zeros((2, 2)), f.init(2))
+    assert _status(mem, 0) == "invalid_input"
+    np.testing.assert_array_equal(out[0], [0.0, 0.0])
+    assert _status(mem, 1) != "invalid_input" and np.all(np.isfinite(out))
+    assert np.all(np.isfinite(mem.intervention))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    distance=st.floats(0.42, 1.4),
+    bearing=st.floats(-np.pi, np.pi),
+    heading=st.floats(-np.pi, np.pi),
+    v=st.floats(-1.0, 1.0),
+    omega=st.floats(-2.0, 2.0),
+    v_cmd=st.floats(-1.0, 1.0),
+    w_cmd=st.floats(-2.0, 2.0),
+    radius=st.floats(0.15, 0.4),
+)
+def test_one_tick_keeps_every_barrier_or_reports_a_fallback(
+    distance, bearing, heading, v, omega, v_cmd, w_cmd, radius
+):
+    x = np.array([0.0, 0.0, heading, v, omega])
+    centre = (distance + radius) * np.array([np.cos(bearing), np.sin(bearing)])
+    state, scan = _scene(x, [[*centre, radius]])
+    use = ~scan.no_return[0] & (scan.ranges[0] < P.zones.r_det)
+    h = np.array([_h(x, q) for q in scan.points[0, use]])
+    if h.size == 0 or h.min() < 0:
+        return  # outside the property's premise
+    f = SafetyFilter()
+    out, mem = f.step(np.array([[v_cmd, w_cmd]]), scan, state, np.zeros((1, 2)), f.init(1))
+    nxt = np.array(STEP(x, out[0], PM)).ravel()
+    h_next = np.array([_h(nxt, q) for q in scan.points[0, use]])
+    # The relief lets h sink at most relief below (1 - γ) h: never below -relief.
+    assert h_next.min() >= -P.relief or _status(mem) in ("slack", "stop")
+
+
+def test_the_invariance_check_finds_no_collision_and_counts_its_states():
+    r = invariance_check(2000, chunk=1000, max_clearance=0.5)
+    assert r.n == 2000 and r.drawn >= 2000
+    assert r.collisions == 0
+    assert sum(r.status_counts.values()) == 2000
+    assert r.min_h_after >= -P.relief
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_no_collision_with_any_controller_on_any_shipped_scenario(controller):
+    worlds = [load_scenario(name) for name in scenario_names()]
+    r = simulate(worlds, make_controller(controller), make_filter("qp"))
+    assert "collision" not in set(r.outcome.tolist())
+    assert np.all(np.isfinite(r.commands))
+
+
+def test_the_symmetry_rule_breaks_a_head_on_deadlock():
+    # A single obstacle dead ahead on the line to the goal: a symmetric approach.
+    world = load_scenario("single_obstacle")
+    assert abs(world.obstacles[0, 1]) < 1e-12  # the obstacle sits on the line
+    sim = SimParams(record_scans=False)
+    on = simulate(world, make_controller("p"), SafetyFilter(), sim=sim)
+    off = simulate(
+        world, make_controller("p"), SafetyFilter(QPParams(break_symmetry=False)), sim=sim
+    )
+    assert on.outcome[0] == "goal"
+    assert off.outcome[0] == "stalled"
+
+
+def test_the_emergency_stop_ablation_runs_after_the_qp():
+    f = SafetyFilter(QPParams(emergency_stop=True, break_symmetry=False))
+    state, scan = _scene([0, 0, 0, 0, 0], [[0.45, 0.0, 0.2]])  # surface 0.25 m ahead
+    out, mem = f.step(np.array([[0.5, 0.3]]), scan, state, np.zeros((1, 2)), f.init(1))
+    assert out[0, 0] == 0.0 or not mem.stopped[0]
+
+
+def test_params_are_validated():
+    with pytest.raises(ValueError, match=r"QPParams.gamma must be in \(0.0, 1.0\]"):
+        QPParams(gamma=0.0)
+    with pytest.raises(ValueError, match="capsule_max must be >= capsule_min"):
+        QPParams(capsule_min=0.5, capsule_max=0.2)
+    with pytest.raises(ValueError, match=r"QPParams\.robot must be a RobotParams"):
+        QPParams(robot="big")  # type: ignore[arg-type]

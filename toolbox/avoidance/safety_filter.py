@@ -1,0 +1,823 @@
+"""The OSQP safety filter ``qp`` of SPEC §4: the dynamic window posed as a quadratic programme.
+
+Each tick the filter changes the command as little as possible::
+
+    minimise   (v - v_nom)² + w_ω (ω - ω_nom)²
+    subject to |v| <= v_max, |ω| <= ω_max,
+               h_i(x⁺(u)) >= (1 - γ) h_i(x)        for every return i within r_det
+
+with ``x⁺(u)`` the model's RK4 step (:func:`toolbox.model.rk4`, the very step the simulator
+takes) and ``h_i`` a clearance to return ``i``.
+
+**The barrier.** A barrier on the distance alone cannot be held: the command reaches ``v``
+only through (4), so within one tick ``v_cmd`` moves the position by about
+``k_act dt² / 2 ≈ 0.001`` m per m/s, and the distance has relative degree two. What a zero
+command leaves unchanged is the point where the robot comes to rest. Under ``u = 0``, (4)-(5)
+give ``v(t) = v e^{-a t}`` and ``ω(t) = ω e^{-b t}`` with ``a = k_act + β_lin`` and
+``b = k_act + β_ang``; the robot still rolls ``s = v / a`` while it turns ``φ = ω / b``. For
+``a = b`` (SPEC's defaults) its path is the arc of length ``s`` and turn ``φ``, which ends at::
+
+    P = p + s sinc(φ/2) [cos(θ + φ/2), sin(θ + φ/2)],    ψ = θ + φ   (heading at rest)
+
+``P`` and ``ψ`` are constants of the stopped motion (``d/dt (θ + ω/b) = ω - ω = 0``), and
+``v_cmd`` moves ``s`` by ``k_act dt / a ≈ 0.019`` m per m/s within one tick: the barrier has
+relative degree one, and the stop ``u = 0`` always keeps ``h`` where it is. A barrier on
+``P`` alone only brakes (it cannot steer: ``ω_cmd`` moves ``P`` by about 0.001 m per tick),
+so ``h_i`` is the clearance of a *capsule*: the segment from ``P`` along ``ψ`` of length
+``L(v) = min(capsule_max, capsule_min + capsule_time max(v, 0))``, which ``ω_cmd`` swings by
+about 0.02 rad per tick and rad/s::
+
+    h_i(x) = dist(q_i, [P, P + L ψ̂]) - (robot_radius + margin)
+
+The capsule shrinks as the robot slows, so under the stop ``h_i`` never decreases. For
+``a != b`` the arc is an approximation whose error the margin absorbs.
+
+**The rows.** The condition is linearised in ``u`` at the stop ``u = 0`` (not at the nominal
+command as SPEC words it: the prototype's linearisation at a nominal 1 m/s aimed at an
+obstacle made the QP infeasible where the nonlinear problem was not, 636 fallback ticks
+against 1)::
+
+    g_i · u >= b_i,   g_i = ∇_x h_i(x⁺(0)) · ∂x⁺/∂u,   b_i = (1 - γ) h_i(x) - h_i(x⁺(0))
+
+``∂x⁺/∂u`` is CasADi's Jacobian of the RK4 step and ``∇_x h_i`` CasADi's gradient of the
+barrier; nothing is derived by hand. ``h`` is convex in the capsule's end points, so the
+linearisation under-estimates it. Each bound is capped at what the stop achieves (``b_i <= 0``)
+and relieved by ``relief`` (0.1 mm): the stop is then always feasible with room around it (rows
+of opposite gradient capped at exactly 0 leave ``u = 0`` the only feasible point, and ADMM runs
+to its iteration limit there). The relief lets ``h`` sink at most to ``-relief / γ = -0.5 mm``.
+Rows that cannot bind anywhere in the box (``-|g_v| v_max - |g_ω| ω_max >= b_i``) are dropped
+exactly; the others are scaled to unit gradient, so a row's violation reads in m/s.
+
+**The margin** (default 0.02 m beyond the robot radius) covers what the returns do not show:
+between two rays 5° apart at range ``r`` the chord is ``0.087 r``; a disc whose centre is
+``R + m`` from both ends comes ``R + m - sqrt((R + m)² - (0.044 r)²)`` closer to the chord's
+middle, and a circle of radius ``ρ`` bulges ``ρ - sqrt(ρ² - (0.044 r)²)`` beyond the chord: at
+``r = 0.8`` m, ``ρ = 0.15`` m, 2.8 + 4.3 = 7.1 mm. The rest of the margin absorbs the
+sampled-data error: the second-order term of the linearisation (under 1 mm for a full 1 m/s
+change) and the held scan, whose returns are kept as world points from the pose the scan was
+taken at, so they stay exact for static obstacles while the robot moves.
+
+**Solver.** One OSQP problem per robot, set up once in :meth:`SafetyFilter.init` with a fixed
+sparsity (two command variables and the slack, the box rows and ``max_rows`` barrier rows: the
+binding rows most violated by the nominal command; every binding row is post-checked), then
+``update`` and a warm-started ``solve(raise_error=False)`` each tick; a tick whose nominal
+command already satisfies every row is not solved at all (the QP's minimum is then the nominal
+command itself). Statuses are compared by name. Tolerances: ``eps_abs = eps_rel = 1e-4`` with
+polishing (OSQP's default 1e-3 without polishing returns solutions that break rows by about
+1e-3; the polished solution solves the active set's equations exactly), termination checked
+every 5 iterations (the default ``check_termination = 25`` rounds every solve up to a multiple
+of 25 iterations), a fixed ``adaptive_rho_interval`` (OSQP's default adapts rho after a share
+of the setup *time*, which would make runs depend on the machine's load), no scaling (the rows
+are normalised here). Every solution is post-checked against the box and the rows with
+``check_tol``; one that fails is treated as unsolved.
+
+**Fallbacks.** The hard QP; if it fails, the same problem with one slack ``s >= 0`` on every
+barrier row, priced ``slack_penalty`` (an exact penalty: it equals the hard QP whenever that
+is feasible); if that fails too, the stop ``u = (0, 0)``. A non-finite range, state or command
+gives the stop with status ``invalid_input``. An unsolved ``x`` is never applied.
+
+**Deadlock.** Barriers that only brake never collide but stop the robot at the first obstacle
+in its way, and a head-on approach is symmetric. With ``break_symmetry`` (default on) a small
+rule acts on the *nominal* command before the QP: when the QP cut ``v`` below ``held_ratio``
+of ``v_nom`` on the last tick, the nominal ``ω`` becomes ``turn_rate`` toward the freer side
+(the side, left or right of the heading, whose nearest return is farther; ties go left),
+and that side is kept for ``side_memory`` seconds after the robot was last held so that it
+does not dither; held for ``stuck_time`` seconds, it backs off at ``back_off_speed`` for
+``back_off_time`` seconds. The QP still has the last word, so the rule cannot make the robot
+unsafe, but it makes the filter no longer strictly minimal-intervention on the ticks it acts.
+
+Examples
+--------
+>>> from toolbox.sensors import lidar_scan
+>>> f = SafetyFilter()
+>>> state = np.array([[0.0, 0.0, 0.0, 1.0, 0.0]])          # 1 m/s toward a wall
+>>> scan = lidar_scan(state[:, :3], [[1.0, 0.0, 0.3]])       # surface 0.7 m ahead
+>>> cmd, mem = f.step(np.array([[1.0, 0.0]]), scan, state, np.array([[5.0, 0.0]]), f.init(1))
+>>> STATUSES[int(mem.status[0])], bool(cmd[0, 0] < 1.0)
+('solved', True)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, ClassVar, NamedTuple
+
+import casadi as ca
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
+from toolbox.geometry import Input, State
+from toolbox.model import MappedFunction, build_model, rk4
+from toolbox.params import QPParams
+from toolbox.sensors import Scan
+
+__all__ = [
+    "STATUSES",
+    "QPPlane",
+    "QPSolution",
+    "RobotQP",
+    "SafetyFilter",
+    "SafetyFilterMemory",
+    "barrier_function",
+    "barrier_rows",
+    "qp_plane",
+]
+
+#: What the filter did on a tick, in the order of the codes logged as ``status``:
+#: ``nominal`` (the command satisfied every row; no solve), ``solved`` (the hard QP),
+#: ``slack`` (the slack QP), ``stop`` (both failed), ``invalid_input`` (a non-finite input).
+STATUSES = ("nominal", "solved", "slack", "stop", "invalid_input")
+_NOMINAL, _SOLVED, _SLACK, _STOP, _INVALID = range(len(STATUSES))
+#: Rows with ``g · u - b`` below this count as active [m/s] (normalised rows).
+_ACTIVE_TOL = 1e-6
+
+
+def barrier_function() -> ca.Function:
+    """The capsule barrier ``h(x, p, q, c)`` of the module docstring, a CasADi function.
+
+    Inputs: the state ``x`` (5), the model parameters ``p = [k_act, β_lin, β_ang]`` (3), the
+    return ``q = [x, y]`` in the world frame (2) and ``c = [d_safe, capsule_min, capsule_max,
+    capsule_time]`` (4), with ``d_safe = robot_radius + margin``. Output: ``h`` [m].
+
+    Returns
+    -------
+    casadi.Function
+        ``h(x, p, q, c) -> h``.
+
+    Examples
+    --------
+    >>> h = barrier_function()
+    >>> c = [0.22, 0.1, 0.5, 0.4]
+    >>> float(h([0, 0, 0, 0, 0], [5, 0.1, 0.1], [1.0, 0.0], c))  # at rest: 1 - 0.1 - 0.22
+    0.68
+    >>> round(float(h([0, 0, 0, 0.51, 0], [5, 0.1, 0.1], [1.0, 0.0], c)), 6)  # rolls 0.1, L 0.304
+    0.376
+    """
+    x = ca.SX.sym("x", 5)
+    p = ca.SX.sym("p", 3)
+    q = ca.SX.sym("q", 2)
+    c = ca.SX.sym("c", 4)
+    d_safe, l_min, l_max, l_time = c[0], c[1], c[2], c[3]
+    theta, v, omega = x[State.THETA], x[State.V], x[State.OMEGA]
+    roll = v / (p[0] + p[1])  # s = v / (k_act + β_lin)
+    turn = omega / (p[0] + p[2])  # φ = ω / (k_act + β_ang)
+    half = turn / 2
+    # sinc(φ/2), with its Taylor series where sin(x)/x is 0/0 (if_else keeps NaN out of both
+    # the value and the derivative).
+    sinc = ca.if_else(ca.fabs(half) < 1e-4, 1 - half**2 / 6, ca.sin(half) / half)
+    rest_x = x[State.X] + roll * sinc * ca.cos(theta + half)
+    rest_y = x[State.Y] + roll * sinc * ca.sin(theta + half)
+    heading = theta + turn
+    ex, ey = ca.cos(heading), ca.sin(heading)
+    length = ca.fmin(l_max, l_min + l_time * ca.fmax(v, 0))
+    along = ca.fmin(ca.fmax((q[0] - rest_x) * ex + (q[1] - rest_y) * ey, 0), length)
+    dx = q[0] - rest_x - along * ex
+    dy = q[1] - rest_y - along * ey
+    # 1e-12 m² keeps the gradient finite for a return exactly on the segment (h < 0 there).
+    h = ca.sqrt(dx**2 + dy**2 + 1e-12) - d_safe
+    return ca.Function("barrier", [x, p, q, c], [h], ["x", "p", "q", "c"], ["h"])
+
+
+@dataclass(frozen=True)
+class _RowFunctions:
+    """The CasADi pieces of the rows.
+
+    The stopped step with its input Jacobian, per robot, and the barrier at both ends of the
+    tick with its gradient, per (robot, return).
+    """
+
+    stop_step: ca.Function  # (x, p) -> (x⁺(0), vec ∂x⁺/∂u)
+    rows: ca.Function  # (x, x⁺, vec B, p, q, c) -> (h(x), h(x⁺), g)
+
+
+def _row_functions(dt: float) -> _RowFunctions:
+    model = build_model()
+    step = rk4(model, dt)
+    x, u, p = model.x, model.u, model.p
+    x_next = step(x, u, p)
+    jac_u = ca.substitute(ca.jacobian(x_next, u), u, ca.DM.zeros(2))
+    # Dense outputs: the buffer interface writes only structural nonzeros.
+    stop_step = ca.Function(
+        "stop_step",
+        [x, p],
+        [ca.densify(ca.substitute(x_next, u, ca.DM.zeros(2))), ca.densify(ca.vec(jac_u))],
+    )
+    h = barrier_function()
+    xs, x1 = ca.SX.sym("x", 5), ca.SX.sym("x1", 5)
+    bf, ps, q, c = ca.SX.sym("B", 10), ca.SX.sym("p", 3), ca.SX.sym("q", 2), ca.SX.sym("c", 4)
+    h0, h1 = h(xs, ps, q, c), h(x1, ps, q, c)
+    g = ca.mtimes(ca.jacobian(h1, x1), ca.reshape(bf, 5, 2)).T  # chain rule through the step
+    rows = ca.Function("rows", [xs, x1, bf, ps, q, c], [h0, h1, ca.densify(g)])
+    return _RowFunctions(stop_step, rows)
+
+
+_ROW_CACHE: dict[float, _RowFunctions] = {}
+
+
+def _rows_for(dt: float) -> _RowFunctions:
+    if dt not in _ROW_CACHE:
+        _ROW_CACHE[dt] = _row_functions(dt)
+    return _ROW_CACHE[dt]
+
+
+class _MappedRows:
+    """The row functions mapped over a batch of ``n`` robots with ``k`` returns each."""
+
+    def __init__(self, dt: float, n: int, k: int) -> None:
+        fns = _rows_for(dt)
+        self.n, self.k = n, k
+        self.stop_step = MappedFunction(fns.stop_step, n)
+        self.rows = MappedFunction(fns.rows, n * k)
+
+    def __call__(
+        self,
+        state: NDArray[np.float64],
+        p: NDArray[np.float64],
+        points: NDArray[np.float64],
+        c: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        x1, bf = self.stop_step(state, p)
+        k = self.k
+        h0, h1, g = self.rows(
+            np.repeat(state, k, axis=0),
+            np.repeat(x1, k, axis=0),
+            np.repeat(bf, k, axis=0),
+            p,
+            points.reshape(-1, 2),
+            c,
+        )
+        return h0.reshape(self.n, k), h1.reshape(self.n, k), g.reshape(self.n, k, 2)
+
+
+_MAPPED_CACHE: dict[tuple[float, int, int], _MappedRows] = {}
+
+
+def _mapped_rows(dt: float, n: int, k: int) -> _MappedRows:
+    # Mapping a CasADi function over a large batch costs tens of milliseconds; sweeps and the
+    # invariance check reuse one per (dt, n, k).
+    key = (dt, n, k)
+    if key not in _MAPPED_CACHE:
+        if len(_MAPPED_CACHE) > 16:
+            _MAPPED_CACHE.clear()
+        _MAPPED_CACHE[key] = _MappedRows(dt, n, k)
+    return _MAPPED_CACHE[key]
+
+
+def barrier_rows(
+    state: NDArray[np.float64],
+    points: NDArray[np.float64],
+    params: QPParams | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The barrier and its linearised one-tick rows for a batch of robots and returns.
+
+    Parameters
+    ----------
+    state : ndarray, shape (n, 5)
+        States ``[x, y, θ, v, ω]``.
+    points : ndarray, shape (n, k, 2)
+        Returns in the world frame [m].
+    params : QPParams, optional
+        Robot, tick, margin and capsule; SPEC defaults when omitted.
+
+    Returns
+    -------
+    h : ndarray, shape (n, k)
+        ``h_i(x)`` [m].
+    h_stop : ndarray, shape (n, k)
+        ``h_i(x⁺(0))``, the barrier after one tick of the stop [m].
+    g : ndarray, shape (n, k, 2)
+        ``∂h_i(x⁺(u))/∂u`` at ``u = 0`` [m per (m/s), m per (rad/s)].
+
+    Examples
+    --------
+    >>> h, h_stop, g = barrier_rows(np.array([[0, 0, 0, 0.5, 0.0]]), np.array([[[1.0, 0.0]]]))
+    >>> bool(h_stop[0, 0] >= h[0, 0]), bool(g[0, 0, 0] < 0)  # the stop keeps h; v_cmd costs it
+    (True, True)
+    """
+    p = filter_params(params, QPParams, "barrier_rows")
+    st = np.asarray(state, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    n, k = pts.shape[:2]
+    mapped = _mapped_rows(p.dt, n, k)
+    return mapped(st, p.robot.model_parameters, pts, _barrier_constants(p))
+
+
+def _barrier_constants(p: QPParams) -> NDArray[np.float64]:
+    return np.array([p.robot.robot_radius + p.margin, p.capsule_min, p.capsule_max, p.capsule_time])
+
+
+class QPSolution(NamedTuple):
+    """What one robot's QP returned.
+
+    Attributes
+    ----------
+    command : ndarray, shape (2,)
+        The command to apply (the stop when nothing solved).
+    status : int
+        Code into :data:`STATUSES` (``solved``, ``slack`` or ``stop``).
+    n_active : int
+        Barrier rows active at the solution.
+    iterations : int
+        ADMM iterations of the solves made.
+    """
+
+    command: NDArray[np.float64]
+    status: int
+    n_active: int
+    iterations: int
+
+
+class RobotQP:
+    """One robot's OSQP problem, set up once with a fixed sparsity and updated every tick.
+
+    Variables ``z = [v, ω, s]``; rows: ``v`` and ``ω`` in the box, ``s`` in ``[0, 0]`` (hard)
+    or ``[0, ∞)`` (slack), and ``k`` barrier rows ``g_v v + g_ω ω + s >= b`` (an unused row
+    has zero gradient and no lower bound).
+
+    Parameters
+    ----------
+    k : int
+        Barrier rows (one per ray).
+    params : QPParams
+        Box, weights, slack price and solver settings.
+
+    Examples
+    --------
+    >>> qp = RobotQP(1, QPParams())
+    >>> sol = qp.solve(np.array([[1.0, 0.0]]), np.array([0.3]), np.array([1.0, 0.0]))
+    >>> STATUSES[sol.status], np.round(sol.command, 6)  # v >= 0.3 binds nothing; v <= 1
+    ('solved', array([1., 0.]))
+    """
+
+    #: OSQP settings that are not parameters: fixed so that runs are reproducible.
+    SETTINGS: ClassVar[dict[str, object]] = {
+        "verbose": False,
+        "polishing": True,
+        "warm_starting": True,
+        "check_termination": 5,
+        "adaptive_rho": True,
+        "adaptive_rho_interval": 25,
+        "scaling": 0,
+    }
+
+    def __init__(self, k: int, params: QPParams) -> None:
+        self.k = int(k)
+        self.params = params
+        r = params.robot
+        self.box = np.array([r.v_max, r.omega_max])
+        m = 3 + self.k
+        rows = np.arange(3, m)
+        # CSC by columns v, ω, s: its box row first, then every barrier row (explicit zeros
+        # keep the sparsity fixed, so an update never changes the structure).
+        indices = np.concatenate([[0], rows, [1], rows, [2], rows])
+        indptr = np.array([0, 1 + self.k, 2 + 2 * self.k, 3 + 3 * self.k])
+        self._ax = np.ones(indices.size)
+        a = sp.csc_matrix((self._ax.copy(), indices, indptr), shape=(m, 3))
+        p_mat = sp.csc_matrix(np.diag([2.0, 2.0 * params.w_omega, 0.0]))
+        p_mat = sp.triu(p_mat, format="csc")
+        self._lo = np.concatenate([[-r.v_max, -r.omega_max, 0.0], np.full(self.k, -np.inf)])
+        self._hi = np.concatenate([[r.v_max, r.omega_max, 0.0], np.full(self.k, np.inf)])
+        self._q = np.array([0.0, 0.0, params.slack_penalty])
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            p_mat,
+            self._q,
+            a,
+            self._lo,
+            self._hi,
+            eps_abs=params.eps_abs,
+            eps_rel=params.eps_rel,
+            max_iter=params.max_iter,
+            **self.SETTINGS,
+        )
+
+    def _attempt(
+        self,
+        g: NDArray[np.float64],
+        b: NDArray[np.float64],
+        g_check: NDArray[np.float64],
+        b_check: NDArray[np.float64],
+        slack: bool,
+    ) -> tuple[NDArray[np.float64] | None, int]:
+        self._hi[2] = np.inf if slack else 0.0
+        # The slack's price only in the slack QP: in the hard QP s is fixed at 0, and a 1e4
+        # cost against that bound makes its dual 1e4 and ADMM crawl.
+        self._q[2] = self.params.slack_penalty if slack else 0.0
+        self._solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._ax)
+        result = self._solver.solve(raise_error=False)
+        iters = int(result.info.iter)
+        if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+            return None, iters
+        z = np.asarray(result.x, dtype=float)
+        if not np.all(np.isfinite(z)):
+            return None, iters
+        u = z[:2]
+        # The post-check, with the stated tolerance: the box, and every binding row (the hard
+        # QP's), or, for the slack QP, the slack's sign and the rows it holds.
+        tol = self.params.check_tol
+        ok = bool(np.all(np.abs(u) <= self.box + tol))
+        if slack:
+            ok = ok and z[2] >= -tol and bool(np.all(g @ u + max(z[2], 0.0) >= b - tol))
+        else:
+            ok = ok and bool(np.all(g_check @ u >= b_check - tol))
+        return (np.clip(u, -self.box, self.box) if ok else None), iters
+
+    def solve(
+        self,
+        g: NDArray[np.float64],
+        b: NDArray[np.float64],
+        nominal: NDArray[np.float64],
+        g_check: NDArray[np.float64] | None = None,
+        b_check: NDArray[np.float64] | None = None,
+    ) -> QPSolution:
+        """Solve for the command nearest ``nominal`` that satisfies ``g u >= b`` and the box.
+
+        Parameters
+        ----------
+        g : ndarray, shape (r, 2)
+            Row gradients, ``r <= k`` (rows beyond ``r`` are unused).
+        b : ndarray, shape (r,)
+            Row bounds.
+        nominal : ndarray, shape (2,)
+            ``[v_nom, ω_nom]``.
+        g_check, b_check : ndarray, optional
+            The rows the solution is post-checked against (a superset of ``g``, ``b``);
+            ``g``, ``b`` when omitted.
+
+        Returns
+        -------
+        QPSolution
+            ``solved`` (the hard QP), ``slack`` (the slack QP) or ``stop`` (neither passed the
+            post-check; the command is ``(0, 0)``).
+        """
+        r = g.shape[0]
+        if r > self.k or b.shape != (r,):
+            raise ValueError(f"RobotQP: at most {self.k} rows with matching bounds, got {r}")
+        k = self.k
+        self._ax[1 : 1 + k] = 0.0
+        self._ax[2 + k : 2 + 2 * k] = 0.0
+        self._ax[1 : 1 + r] = g[:, 0]
+        self._ax[2 + k : 2 + k + r] = g[:, 1]
+        self._lo[3:] = -np.inf
+        self._lo[3 : 3 + r] = b
+        self._q[0] = -2.0 * nominal[0]
+        self._q[1] = -2.0 * self.params.w_omega * nominal[1]
+        gc = g if g_check is None else g_check
+        bc = b if b_check is None else b_check
+        iterations = 0
+        for slack, status in ((False, _SOLVED), (True, _SLACK)):
+            u, iters = self._attempt(g, b, gc, bc, slack)
+            iterations += iters
+            if u is not None:
+                active = int(np.sum(gc @ u - bc <= _ACTIVE_TOL)) if bc.size else 0
+                return QPSolution(u, status, active, iterations)
+        return QPSolution(np.zeros(2), _STOP, 0, iterations)
+
+
+class _Workspace:
+    """The run's OSQP problems, one per robot (a cache of solver state, not logged)."""
+
+    def __init__(self, n: int, k: int, params: QPParams) -> None:
+        self.n, self.k, self.params = n, k, params
+        # Set up on a robot's first solve: most robots of a sweep never need one.
+        self._problems: dict[int, RobotQP] = {}
+        self.rows = _mapped_rows(params.dt, n, k)
+
+    def problem(self, i: int) -> RobotQP:
+        """Robot ``i``'s OSQP problem, set up on first use and kept for the run."""
+        if i not in self._problems:
+            self._problems[i] = RobotQP(self.params.max_rows, self.params)
+        return self._problems[i]
+
+
+class SafetyFilterMemory(NamedTuple):
+    """What the safety filter logs and remembers each tick, per robot (shape ``(n,)``).
+
+    Attributes
+    ----------
+    status : ndarray of int8
+        Code into :data:`STATUSES`.
+    n_active : ndarray of int
+        Barrier rows active at the solution (0 when not solved).
+    n_rows : ndarray of int
+        Barrier rows that could bind within the box.
+    min_h : ndarray
+        ``min_i h_i(x)`` over the returns within ``r_det`` (``inf`` with none) [m].
+    intervention : ndarray
+        ``|u - u_nom|``, the Euclidean change of the command [-].
+    solve_time : ndarray
+        Wall time of this robot's update and solves [s] (0 when not solved; not deterministic).
+    iterations : ndarray of int
+        ADMM iterations.
+    held : ndarray of bool
+        The QP cut ``v`` below ``held_ratio v_nom``.
+    side : ndarray of int8
+        The symmetry rule's side (+1 left, -1 right, 0 none).
+    side_ticks, held_ticks, back_ticks : ndarray of int
+        Ticks the side is still kept, ticks held in a row, ticks of backing off left.
+    stopped : ndarray of bool
+        SPEC's emergency stop zeroed ``v`` (only with ``QPParams.emergency_stop``).
+    workspace : object or None
+        The run's OSQP problems (warm starts included), set up on the first step; not
+        logged.
+    """
+
+    status: NDArray[np.int8]
+    n_active: NDArray[np.int_]
+    n_rows: NDArray[np.int_]
+    min_h: NDArray[np.float64]
+    intervention: NDArray[np.float64]
+    solve_time: NDArray[np.float64]
+    iterations: NDArray[np.int_]
+    held: NDArray[np.bool_]
+    side: NDArray[np.int8]
+    side_ticks: NDArray[np.int_]
+    held_ticks: NDArray[np.int_]
+    back_ticks: NDArray[np.int_]
+    stopped: NDArray[np.bool_]
+    workspace: _Workspace | None
+
+    def unlogged(self) -> tuple[str, ...]:
+        """Fields the simulator does not log per tick."""
+        return ("workspace",)
+
+
+def _freer_side(scan: Scan) -> NDArray[np.int8]:
+    """+1 where the nearest return on the left (0 < φ <= 90°) is farther than on the right."""
+    r = np.where(scan.no_return | ~np.isfinite(scan.ranges), np.inf, scan.ranges)
+    phi = scan.angles
+    left = np.where((phi > 0) & (phi <= np.pi / 2), r, np.inf).min(axis=1)
+    right = np.where((phi < 0) & (phi >= -np.pi / 2), r, np.inf).min(axis=1)
+    return np.where(right > left, -1, 1).astype(np.int8)  # ties go left
+
+
+class SafetyFilter:
+    """The OSQP safety filter, registry name ``"qp"`` (see the module docstring).
+
+    Parameters
+    ----------
+    params : QPParams, optional
+        Robot, barrier, rule and solver settings; SPEC defaults when omitted.
+    """
+
+    name = "qp"
+
+    def __init__(self, params: QPParams | None = None) -> None:
+        self.params = filter_params(params, QPParams, "QP safety filter")
+        p = self.params
+        self.dt = p.dt
+        self._c = _barrier_constants(p)
+        self._model_p = p.robot.model_parameters
+        self._box = np.array([p.robot.v_max, p.robot.omega_max])
+        ticks = lambda s: round(s / p.dt)  # noqa: E731
+        self._side_ticks, self._stuck_ticks = ticks(p.side_memory), max(ticks(p.stuck_time), 1)
+        self._back_ticks = ticks(p.back_off_time)
+
+    def init(self, n: int) -> SafetyFilterMemory:
+        """Memory of ``n`` robots before their first tick.
+
+        The OSQP problems (one per robot, one barrier row per ray) are set up on the first
+        ``step``, when the number of rays is known, and kept for the run.
+        """
+        zeros = np.zeros(n, dtype=int)
+        return SafetyFilterMemory(
+            status=np.zeros(n, dtype=np.int8),
+            n_active=zeros,
+            n_rows=zeros,
+            min_h=np.full(n, np.inf),
+            intervention=np.zeros(n),
+            solve_time=np.zeros(n),
+            iterations=zeros,
+            held=np.zeros(n, dtype=bool),
+            side=np.zeros(n, dtype=np.int8),
+            side_ticks=zeros,
+            held_ticks=zeros,
+            back_ticks=zeros,
+            stopped=np.zeros(n, dtype=bool),
+            workspace=None,
+        )
+
+    def _reference(
+        self, cmd: NDArray[np.float64], scan: Scan, m: SafetyFilterMemory
+    ) -> tuple[NDArray[np.float64], NDArray[np.int8], NDArray[np.int_], NDArray[np.int_]]:
+        """The symmetry rule: the nominal command handed to the QP, and the rule's state."""
+        p = self.params
+        ref = cmd.copy()
+        if not p.break_symmetry:
+            return ref, m.side, m.side_ticks, m.back_ticks
+        # A side is chosen when the robot is first held and kept while it is held again
+        # within side_memory; otherwise it lapses.
+        side = np.where(m.side_ticks > 0, m.side, 0).astype(np.int8)
+        side = np.where(m.held & (side == 0), _freer_side(scan), side).astype(np.int8)
+        side_ticks = np.where(m.held, self._side_ticks, np.maximum(m.side_ticks - 1, 0))
+        back = np.where(m.held_ticks >= self._stuck_ticks, self._back_ticks, m.back_ticks)
+        turning = m.held | (back > 0)
+        ref[:, Input.OMEGA_CMD] = np.where(turning, side * p.turn_rate, ref[:, Input.OMEGA_CMD])
+        ref[:, Input.V_CMD] = np.where(back > 0, -p.back_off_speed, ref[:, Input.V_CMD])
+        return np.clip(ref, -self._box, self._box), side, side_ticks, back
+
+    def step(
+        self,
+        command: NDArray[np.float64],
+        scan: Scan,
+        state: NDArray[np.float64],
+        target: NDArray[np.float64],
+        memory: SafetyFilterMemory,
+    ) -> tuple[NDArray[np.float64], SafetyFilterMemory]:
+        """Safe commands ``(n, 2)``: the solution of each robot's QP.
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            Nominal ``[v_nom, ω_nom]`` [m/s, rad/s] (the clamped controller output).
+        scan : Scan
+            Latest scan, ranges ``(n, n_rays)``; its returns within ``r_det`` are taken as
+            world points from the pose the scan was taken at.
+        state : ndarray, shape (n, 5)
+            States ``[x, y, θ, v, ω]`` (the barrier needs ``v`` and ``ω``).
+        target : ndarray, shape (n, 2)
+            Targets (unused; checked for shape).
+        memory : SafetyFilterMemory
+            Last tick's memory, from :meth:`init` or the previous ``step``.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            ``[v, ω]``, never NaN.
+        memory : SafetyFilterMemory
+            Status, active rows, ``min h``, intervention, solve time and the rule's state.
+        """
+        cmd = check_filter_inputs("QP safety filter", command, scan, state, target)
+        p = self.params
+        n, k = cmd.shape[0], scan.angles.size
+        ws = memory.workspace or _Workspace(n, k, p)
+        if (ws.n, ws.k) != (n, k) or memory.status.shape != (n,):
+            raise ValueError(
+                f"QP safety filter: memory is for {memory.status.shape[0]} robots and "
+                f"{ws.k} rays, got {n} and {k}; call init({n}) for this batch"
+            )
+        st = np.asarray(state, dtype=float)[:, :5]
+        valid = (
+            np.all(np.isfinite(cmd), axis=1)
+            & np.all(np.isfinite(st), axis=1)
+            & np.all(np.isfinite(scan.ranges), axis=1)
+            & np.all(np.isfinite(scan.poses), axis=1)
+        )
+        safe_state = np.where(valid[:, None], st, 0.0)
+        ref, side, side_ticks, back_ticks = self._reference(
+            np.where(valid[:, None], cmd, 0.0), scan, memory
+        )
+        points = np.where(valid[:, None, None], scan.points, 0.0)
+        use = valid[:, None] & ~scan.no_return & (scan.ranges < p.zones.r_det)
+        h0, h1, g = ws.rows(safe_state, self._model_p, points, self._c)
+        # Cap each bound at what the stop achieves (g · 0 = 0), relieved by `relief`.
+        b = np.minimum((1.0 - p.gamma) * h0 - h1, -p.relief)
+        norm = np.hypot(g[..., 0], g[..., 1])
+        reach = np.abs(g[..., 0]) * self._box[0] + np.abs(g[..., 1]) * self._box[1]
+        binding = use & (-reach < b)  # other rows hold everywhere in the box
+        scale = np.where(binding, norm, 1.0)
+        g_n, b_n = g / scale[..., None], b / scale
+        nominal_ok = np.all(~binding | (np.einsum("nkj,nj->nk", g_n, ref) >= b_n), axis=1)
+
+        out = ref.copy()
+        status = np.where(valid, _NOMINAL, _INVALID).astype(np.int8)
+        n_active = np.zeros(n, dtype=int)
+        iterations = np.zeros(n, dtype=int)
+        solve_time = np.zeros(n)
+        # Rows a problem holds: the `max_rows` most violated by the nominal command (the likely
+        # active set); the post-check still covers every binding row.
+        violation = np.where(binding, b_n - np.einsum("nkj,nj->nk", g_n, ref), -np.inf)
+        for i in np.flatnonzero(valid & ~nominal_ok):
+            t0 = time.perf_counter()
+            rows = np.flatnonzero(binding[i])
+            if rows.size > p.max_rows:
+                rows = np.sort(rows[np.argsort(-violation[i, rows], kind="stable")[: p.max_rows]])
+            sol = ws.problem(int(i)).solve(
+                g_n[i, rows], b_n[i, rows], ref[i], g_n[i, binding[i]], b_n[i, binding[i]]
+            )
+            solve_time[i] = time.perf_counter() - t0
+            out[i], status[i] = sol.command, sol.status
+            n_active[i], iterations[i] = sol.n_active, sol.iterations
+        out[~valid] = 0.0
+        stopped = np.zeros(n, dtype=bool)
+        if p.emergency_stop:
+            out, stopped = emergency_stop(out, scan, p.zones)
+        v_nom = cmd[:, Input.V_CMD]
+        # Backing off is not being held: the hold count restarts after it.
+        backing = back_ticks > 0
+        held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
+        finite_cmd = np.where(valid[:, None], cmd, 0.0)
+        return out, SafetyFilterMemory(
+            status=status,
+            n_active=n_active,
+            n_rows=binding.sum(axis=1),
+            min_h=np.where(use, h0, np.inf).min(axis=1, initial=np.inf),
+            intervention=np.hypot(*(out - finite_cmd).T),
+            solve_time=solve_time,
+            iterations=iterations,
+            held=held,
+            side=side,
+            side_ticks=side_ticks,
+            held_ticks=np.where(held, memory.held_ticks + 1, 0),
+            back_ticks=np.maximum(back_ticks - 1, 0),
+            stopped=stopped,
+            workspace=ws,
+        )
+
+
+class QPPlane(NamedTuple):
+    """The ``(v, ω)`` plane of one robot's QP at one tick, rebuilt from a run's logs.
+
+    Attributes
+    ----------
+    g : ndarray, shape (r, 2)
+        The binding rows' gradients, normalised (``g · u >= b``).
+    b : ndarray, shape (r,)
+        Their bounds [m/s].
+    active : ndarray of bool, shape (r,)
+        Rows active at the applied solution.
+    nominal : ndarray, shape (2,)
+        The command the filter was handed.
+    solution : ndarray, shape (2,)
+        The command it returned.
+    box : ndarray, shape (2,)
+        ``[v_max, ω_max]``.
+    tick : int
+        The tick.
+    status : str
+        The filter's status on that tick.
+    """
+
+    g: NDArray[np.float64]
+    b: NDArray[np.float64]
+    active: NDArray[np.bool_]
+    nominal: NDArray[np.float64]
+    solution: NDArray[np.float64]
+    box: NDArray[np.float64]
+    tick: int
+    status: str
+
+
+def qp_plane(
+    result: Any,
+    tick: int | None = None,
+    robot: int = 0,
+    params: QPParams | None = None,
+    range_max: float = 10.0,
+) -> QPPlane:
+    """Rebuild the QP a ``qp`` run solved at one tick (the rows from the logged state and scan).
+
+    Parameters
+    ----------
+    result : RunResult
+        A run with the ``qp`` filter and ``SimParams.record_scans`` on.
+    tick : int, optional
+        The tick; the one with the most active rows when omitted.
+    robot : int
+        Robot index.
+    params : QPParams, optional
+        The run's filter parameters; SPEC defaults when omitted.
+    range_max : float
+        The LiDAR's ``range_max`` [m]: a recorded range there was no return.
+
+    Returns
+    -------
+    QPPlane
+    """
+    p = filter_params(params, QPParams, "qp_plane")
+    if result.scans is None or "status" not in result.filter_memory:
+        raise ValueError("qp_plane needs a qp run with SimParams.record_scans on")
+    mem = result.filter_memory
+    if tick is None:
+        tick = int(np.argmax(mem["n_active"][:, robot]))
+    held = int(np.searchsorted(result.scan_ticks, tick, side="right") - 1)
+    scan_tick = int(result.scan_ticks[held])
+    angles = result.final_scan.angles
+    ranges = result.scans[held, robot]
+    pose = result.states[scan_tick, robot, :3]
+    no_return = ranges >= range_max  # the recorded scans keep ranges only
+    scan = Scan(ranges[None], no_return[None], angles, pose[None])
+    state = result.states[tick, robot][None]
+    h0, h1, g = barrier_rows(state, scan.points, p)
+    b = np.minimum((1 - p.gamma) * h0 - h1, -p.relief)[0]
+    box = np.array([p.robot.v_max, p.robot.omega_max])
+    use = ~no_return & (ranges < p.zones.r_det)
+    reach = np.abs(g[0]) @ box
+    binding = use & (-reach < b)
+    norm = np.hypot(g[0, :, 0], g[0, :, 1])
+    gn, bn = g[0, binding] / norm[binding, None], b[binding] / norm[binding]
+    solution = result.commands_filtered[tick, robot]
+    return QPPlane(
+        g=gn,
+        b=bn,
+        active=gn @ solution - bn <= 1e-4,
+        nominal=result.filter_inputs[tick, robot],
+        solution=solution,
+        box=box,
+        tick=tick,
+        status=STATUSES[int(mem["status"][tick, robot])],
+    )
