@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from toolbox.avoidance import FILTERS, emergency_stop, make_filter
-from toolbox.params import LidarParams, ZoneParams
+from toolbox.params import LidarParams, QPParams, ZoneParams
 from toolbox.sensors import Scan
 from toolbox.sensors import ray_index as ray
 from toolbox.sensors import scan_from_returns as scan
@@ -78,7 +78,8 @@ def test_batch_matches_a_brute_force_loop():
 
 @pytest.mark.parametrize("name", AVOIDING)
 def test_every_filter_ends_with_the_emergency_stop(name):
-    f = make_filter(name)
+    # SPEC §4: the stop does not apply to qp (its barrier replaces it); its ablation turns it on.
+    f = make_filter(name, QPParams(emergency_stop=True)) if name == "qp" else make_filter(name)
     state, target = np.zeros((2, 5)), np.array([[5.0, 0.0], [-5.0, 0.0]])
     s = scan({0: 0.25}, {180: 0.25})  # robot 0: wall dead ahead; robot 1: wall behind
     cmd = np.array([[0.8, 0.3], [-0.8, 0.3]])  # robot 0 drives at it, robot 1 reverses into it
@@ -102,7 +103,11 @@ def test_every_filter_memory_has_the_batch_axis_and_keeps_its_type(name):
     s = scan({0: 1.0}, {90: 0.5}, {})
     _, mem1 = f.step(np.ones((3, 2)), s, np.zeros((3, 5)), np.ones((3, 2)), mem0)
     assert type(mem1) is type(mem0)
-    for a, b in zip(mem0, mem1, strict=True):
+    skip = mem0.unlogged() if hasattr(mem0, "unlogged") else ()  # e.g. qp's OSQP workspace
+    for key, a in mem0._asdict().items():
+        if key in skip:
+            continue
+        b = getattr(mem1, key)
         assert np.shape(a)[0] == 3 and np.shape(a) == np.shape(b)
 
 
@@ -138,7 +143,10 @@ def _scans_with_obstacle_ahead(draw):
     return Scan(ranges[None], ~returned[None], ANGLES.copy(), np.zeros((1, 3)))
 
 
-@pytest.mark.parametrize("name", list(FILTERS))
+# SPEC §4's own filters only scale v. The qp filter minimises a weighted change of (v, ω): it
+# may give a little forward speed for a large change of ω where that keeps the barrier (its
+# safety is tested in test_safety_filter.py), so this property is not one of its claims.
+@pytest.mark.parametrize("name", [f for f in FILTERS if f != "qp"])
 @settings(max_examples=60, deadline=None)
 @given(
     s=_scans_with_obstacle_ahead(),
