@@ -43,13 +43,32 @@ class Scan:
         ``y_w = y_r + r cos φ sin θ_r + r sin φ cos θ_r``; a ray with no return ends at
         ``range_max``.
         """
-        r = self.ranges
-        cphi, sphi = np.cos(self.angles), np.sin(self.angles)
-        x, y, th = (self.poses[:, i, None] for i in range(3))
+        n, k = self.ranges.shape
+        robot, ray = np.divmod(np.arange(n * k), k)
+        return self.points_of(robot, ray).reshape(n, k, 2)
+
+    def points_of(self, robot: NDArray[np.int_], ray: NDArray[np.int_]) -> NDArray[np.float64]:
+        """The world-frame end points of chosen rays only, shape (m, 2) [m].
+
+        Parameters
+        ----------
+        robot, ray : ndarray of int, shape (m,)
+            Robot and ray index of each point (as from ``np.nonzero`` of a mask).
+
+        Returns
+        -------
+        ndarray, shape (m, 2)
+            SPEC §5's transform of :attr:`points`, for those rays.
+        """
+        r = self.ranges[robot, ray]
+        phi = self.angles[ray]
+        cphi, sphi = np.cos(phi), np.sin(phi)
+        x, y, th = (self.poses[robot, i] for i in range(3))
         cth, sth = np.cos(th), np.sin(th)
-        xw = x + r * cphi * cth - r * sphi * sth
-        yw = y + r * cphi * sth + r * sphi * cth
-        return np.stack([xw, yw], axis=-1)
+        out = np.empty((r.size, 2))
+        out[:, 0] = x + r * cphi * cth - r * sphi * sth
+        out[:, 1] = y + r * cphi * sth + r * sphi * cth
+        return out
 
     def __len__(self) -> int:
         return int(self.ranges.shape[0])

@@ -224,47 +224,47 @@ def _rows_for(dt: float) -> _RowFunctions:
     return _ROW_CACHE[dt]
 
 
-class _MappedRows:
-    """The row functions mapped over a batch of ``n`` robots with ``k`` returns each."""
-
-    def __init__(self, dt: float, n: int, k: int) -> None:
-        fns = _rows_for(dt)
-        self.n, self.k = n, k
-        self.stop_step = MappedFunction(fns.stop_step, n)
-        self.rows = MappedFunction(fns.rows, n * k)
-
-    def __call__(
-        self,
-        state: NDArray[np.float64],
-        p: NDArray[np.float64],
-        points: NDArray[np.float64],
-        c: NDArray[np.float64],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        x1, bf = self.stop_step(state, p)
-        k = self.k
-        h0, h1, g = self.rows(
-            np.repeat(state, k, axis=0),
-            np.repeat(x1, k, axis=0),
-            np.repeat(bf, k, axis=0),
-            p,
-            points.reshape(-1, 2),
-            c,
-        )
-        return h0.reshape(self.n, k), h1.reshape(self.n, k), g.reshape(self.n, k, 2)
+_MAPPED_CACHE: dict[tuple[str, float, int], MappedFunction] = {}
 
 
-_MAPPED_CACHE: dict[tuple[float, int, int], _MappedRows] = {}
-
-
-def _mapped_rows(dt: float, n: int, k: int) -> _MappedRows:
-    # Mapping a CasADi function over a large batch costs tens of milliseconds; sweeps and the
-    # invariance check reuse one per (dt, n, k).
-    key = (dt, n, k)
+def _mapped(kind: str, dt: float, n: int) -> MappedFunction:
+    # Mapping a CasADi function over a batch costs milliseconds (tens for large ones); one
+    # mapped function per (kind, dt, size) serves every tick, sweep and check.
+    key = (kind, dt, n)
     if key not in _MAPPED_CACHE:
-        if len(_MAPPED_CACHE) > 16:
+        if len(_MAPPED_CACHE) > 32:
             _MAPPED_CACHE.clear()
-        _MAPPED_CACHE[key] = _MappedRows(dt, n, k)
+        fns = _rows_for(dt)
+        _MAPPED_CACHE[key] = MappedFunction(getattr(fns, kind), n)
     return _MAPPED_CACHE[key]
+
+
+def _pairs(
+    state: NDArray[np.float64],
+    p: NDArray[np.float64],
+    scan: Scan | NDArray[np.float64],
+    robot: NDArray[np.int_],
+    ray: NDArray[np.int_],
+    c: NDArray[np.float64],
+    dt: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``h(x)``, ``h(x⁺(0))`` and ``g`` of the (robot, return) pairs, flat, shapes (m,), (m, 2).
+
+    The returns are the scan's world points (SPEC §5's transform, from the pose the scan was
+    taken at), or given as an array ``(n, k, 2)``. One mapped call evaluates every pair; its
+    size is rounded up to a power of two, so that a handful of sizes serve a whole run.
+    """
+    m = robot.size
+    if m == 0:
+        return np.zeros(0), np.zeros(0), np.zeros((0, 2))
+    x1, bf = _mapped("stop_step", dt, state.shape[0])(state, p)
+    cap = max(8, 1 << int(m - 1).bit_length())
+    take = np.zeros(cap, dtype=robot.dtype)
+    take[:m] = robot
+    q = np.zeros((cap, 2))
+    q[:m] = scan.points_of(robot, ray) if isinstance(scan, Scan) else scan[robot, ray]
+    r0, r1, rg = _mapped("rows", dt, cap)(state[take], x1[take], bf[take], p, q, c)
+    return r0[:m, 0], r1[:m, 0], rg[:m]
 
 
 def barrier_rows(
@@ -301,9 +301,17 @@ def barrier_rows(
     p = filter_params(params, QPParams, "barrier_rows")
     st = np.asarray(state, dtype=float)
     pts = np.asarray(points, dtype=float)
+    if st.ndim != 2 or st.shape[1] < 5 or pts.ndim != 3 or pts.shape[::2] != (st.shape[0], 2):
+        raise ValueError(
+            f"barrier_rows: state must be (n, 5) and points (n, k, 2), got {st.shape} and "
+            f"{pts.shape}"
+        )
     n, k = pts.shape[:2]
-    mapped = _mapped_rows(p.dt, n, k)
-    return mapped(st, p.robot.model_parameters, pts, _barrier_constants(p))
+    robot, ray = np.divmod(np.arange(n * k), k)
+    h0, h1, g = _pairs(
+        st[:, :5], p.robot.model_parameters, pts, robot, ray, _barrier_constants(p), p.dt
+    )
+    return h0.reshape(n, k), h1.reshape(n, k), g.reshape(n, k, 2)
 
 
 def _barrier_constants(p: QPParams) -> NDArray[np.float64]:
@@ -485,7 +493,6 @@ class _Workspace:
         self.n, self.k, self.params = n, k, params
         # Set up on a robot's first solve: most robots of a sweep never need one.
         self._problems: dict[int, RobotQP] = {}
-        self.rows = _mapped_rows(params.dt, n, k)
 
     def problem(self, i: int) -> RobotQP:
         """Robot ``i``'s OSQP problem, set up on first use and kept for the run."""
@@ -607,12 +614,16 @@ class SafetyFilter:
         """The symmetry rule: the nominal command handed to the QP, and the rule's state."""
         p = self.params
         ref = cmd.copy()
-        if not p.break_symmetry:
+        if not p.break_symmetry or not (
+            m.held.any() or m.side_ticks.any() or m.back_ticks.any() or m.held_ticks.any()
+        ):
             return ref, m.side, m.side_ticks, m.back_ticks
         # A side is chosen when the robot is first held and kept while it is held again
         # within side_memory; otherwise it lapses.
         side = np.where(m.side_ticks > 0, m.side, 0).astype(np.int8)
-        side = np.where(m.held & (side == 0), _freer_side(scan), side).astype(np.int8)
+        choose = m.held & (side == 0)
+        if choose.any():
+            side = np.where(choose, _freer_side(scan), side).astype(np.int8)
         side_ticks = np.where(m.held, self._side_ticks, np.maximum(m.side_ticks - 1, 0))
         back = np.where(m.held_ticks >= self._stuck_ticks, self._back_ticks, m.back_ticks)
         turning = m.held | (back > 0)
@@ -661,48 +672,51 @@ class SafetyFilter:
                 f"{ws.k} rays, got {n} and {k}; call init({n}) for this batch"
             )
         st = np.asarray(state, dtype=float)[:, :5]
-        valid = (
-            np.all(np.isfinite(cmd), axis=1)
-            & np.all(np.isfinite(st), axis=1)
-            & np.all(np.isfinite(scan.ranges), axis=1)
-            & np.all(np.isfinite(scan.poses), axis=1)
-        )
-        safe_state = np.where(valid[:, None], st, 0.0)
-        ref, side, side_ticks, back_ticks = self._reference(
-            np.where(valid[:, None], cmd, 0.0), scan, memory
-        )
-        points = np.where(valid[:, None, None], scan.points, 0.0)
-        use = valid[:, None] & ~scan.no_return & (scan.ranges < p.zones.r_det)
-        h0, h1, g = ws.rows(safe_state, self._model_p, points, self._c)
+        valid = np.all(np.isfinite(np.hstack([cmd, st, scan.ranges, scan.poses])), axis=1)
+        everything_valid = bool(valid.all())
+        if not everything_valid:
+            st = np.where(valid[:, None], st, 0.0)
+        finite_cmd = cmd if everything_valid else np.where(valid[:, None], cmd, 0.0)
+        ref, side, side_ticks, back_ticks = self._reference(finite_cmd, scan, memory)
+        use = ~scan.no_return & (scan.ranges < p.zones.r_det)
+        if not everything_valid:
+            use &= valid[:, None]
+        # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays.
+        robot, ray = np.nonzero(use)
+        h0, h1, g = _pairs(st, self._model_p, scan, robot, ray, self._c, p.dt)
         # Cap each bound at what the stop achieves (g · 0 = 0), relieved by `relief`.
         b = np.minimum((1.0 - p.gamma) * h0 - h1, -p.relief)
-        norm = np.hypot(g[..., 0], g[..., 1])
-        reach = np.abs(g[..., 0]) * self._box[0] + np.abs(g[..., 1]) * self._box[1]
-        binding = use & (-reach < b)  # other rows hold everywhere in the box
-        scale = np.where(binding, norm, 1.0)
-        g_n, b_n = g / scale[..., None], b / scale
-        nominal_ok = np.all(~binding | (np.einsum("nkj,nj->nk", g_n, ref) >= b_n), axis=1)
+        reach = np.abs(g) @ self._box
+        bind = -reach < b  # the other rows hold everywhere in the box
+        rb = robot[bind]  # sorted by robot, as np.nonzero returns them
+        norm = np.hypot(g[bind, 0], g[bind, 1])
+        g_n, b_n = g[bind] / norm[:, None], b[bind] / norm
+        # How far the nominal command breaks each row; > 0 breaks it.
+        violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
+        broken = np.zeros(n, dtype=bool)
+        broken[rb[violation > 0]] = True
 
         out = ref.copy()
         status = np.where(valid, _NOMINAL, _INVALID).astype(np.int8)
         n_active = np.zeros(n, dtype=int)
         iterations = np.zeros(n, dtype=int)
         solve_time = np.zeros(n)
-        # Rows a problem holds: the `max_rows` most violated by the nominal command (the likely
-        # active set); the post-check still covers every binding row.
-        violation = np.where(binding, b_n - np.einsum("nkj,nj->nk", g_n, ref), -np.inf)
-        for i in np.flatnonzero(valid & ~nominal_ok):
+        bounds = np.searchsorted(rb, np.arange(n + 1))
+        for i in np.flatnonzero(broken):
             t0 = time.perf_counter()
-            rows = np.flatnonzero(binding[i])
+            lo, hi = bounds[i], bounds[i + 1]
+            rows = np.arange(lo, hi)
+            # A problem holds the `max_rows` rows the nominal command breaks most (the likely
+            # active set); the post-check still covers every binding row.
             if rows.size > p.max_rows:
-                rows = np.sort(rows[np.argsort(-violation[i, rows], kind="stable")[: p.max_rows]])
-            sol = ws.problem(int(i)).solve(
-                g_n[i, rows], b_n[i, rows], ref[i], g_n[i, binding[i]], b_n[i, binding[i]]
-            )
+                order = np.argsort(-violation[lo:hi], kind="stable")[: p.max_rows]
+                rows = lo + np.sort(order)
+            sol = ws.problem(int(i)).solve(g_n[rows], b_n[rows], ref[i], g_n[lo:hi], b_n[lo:hi])
             solve_time[i] = time.perf_counter() - t0
             out[i], status[i] = sol.command, sol.status
             n_active[i], iterations[i] = sol.n_active, sol.iterations
-        out[~valid] = 0.0
+        if not everything_valid:
+            out[~valid] = 0.0
         stopped = np.zeros(n, dtype=bool)
         if p.emergency_stop:
             out, stopped = emergency_stop(out, scan, p.zones)
@@ -710,12 +724,13 @@ class SafetyFilter:
         # Backing off is not being held: the hold count restarts after it.
         backing = back_ticks > 0
         held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
-        finite_cmd = np.where(valid[:, None], cmd, 0.0)
+        min_h = np.full(n, np.inf)
+        np.minimum.at(min_h, robot, h0)
         return out, SafetyFilterMemory(
             status=status,
             n_active=n_active,
-            n_rows=binding.sum(axis=1),
-            min_h=np.where(use, h0, np.inf).min(axis=1, initial=np.inf),
+            n_rows=np.diff(bounds),
+            min_h=min_h,
             intervention=np.hypot(*(out - finite_cmd).T),
             solve_time=solve_time,
             iterations=iterations,
