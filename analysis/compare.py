@@ -419,10 +419,18 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         )
         + f"worst h after the tick {_fmt(inv['min_h_after_m'], 2)} m"
         + (
-            f" (within the relief's floor {_fmt(q['relief_floor_m'])} m: the relief and the "
-            "linearisation's second-order term)"
-            if inv["min_h_after_m"] < 0
-            else ""
+            f" (within the relief's floor {_fmt(q['relief_floor_m'])} m)"
+            if q["relief_floor_m"] <= inv["min_h_after_m"] < 0
+            else (
+                f", below the relief's floor {_fmt(q['relief_floor_m'])} m: the rows are the "
+                "barrier linearised in u, and the nonlinear h after the tick fell short of the "
+                "linear prediction by that much (the capsule's ends move with the cosine and "
+                "sine of the heading, and its length and the nearest point are clipped). It "
+                f"is {_fmt(-inv['min_h_after_m'] / q['margin_m'], 2)} of the "
+                f"{q['margin_m']:g} m margin"
+                if inv["min_h_after_m"] < q["relief_floor_m"]
+                else ""
+            )
         )
         + f"; {inv['collisions']} collisions. Statuses over the states: "
         + ", ".join(f"{k} {v}" for k, v in inv["status_counts"].items())
@@ -489,21 +497,28 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
         if mc[c][f]["counts"]["collision"] == 0
         and all(runs[w][c][f]["outcome"] != "collision" for w in runs)
     ]
-    seed_safe = [x for x in safe if x.split("/")[1] in SEED_FILTERS]
-    unsafe_seed = [
-        f for f in SEED_FILTERS if f in filters and not any(x.endswith(f"/{f}") for x in seed_safe)
-    ]
+    # Safe *and* useful: never collides and reaches the goal in most clutter worlds.
+    useful = [x for x in safe if mc[x.split("/")[0]][x.split("/")[1]]["rates"]["goal"] >= 0.95]
+    seed_useful = [x for x in useful if x.split("/")[1] in SEED_FILTERS]
     lines += [
         (
-            f"- **Safe (no collision in {setup['mc_worlds']} clutter worlds nor on any "
+            f"- **Never collide (in {setup['mc_worlds']} clutter worlds and on every "
             f"scenario):** {_and(safe)}."
             if safe
             else "- **No combination is safe.**"
-        )
-        + (
-            f" None of SPEC's own filters ({_and(unsafe_seed)}) is safe with any controller."
-            if unsafe_seed and not seed_safe
-            else ""
+        ),
+        (
+            f"- **Never collide and reach the goal in at least 95 % of the clutter worlds:** "
+            f"{_and(useful)}"
+            + (
+                "; none with a filter of SPEC's own (pf, dwa, vfh): where they do not "
+                "collide they stall."
+                if not seed_useful
+                else "."
+            )
+            if useful
+            else "- No combination both avoids every collision and reaches the goal in 95 % of "
+            "the clutter worlds."
         ),
         f"- In the {setup['mc_worlds']} "
         f"clutter worlds (always solvable) the best, {bc}/{bf}, reaches the goal in "

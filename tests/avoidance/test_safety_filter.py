@@ -115,7 +115,7 @@ def test_a_solved_command_satisfies_every_row_and_the_barrier_condition():
         obstacle = [[*rng.uniform(0.55, 1.0) * np.array([1, 0]) @ _rot(x[2]), 0.2]]
         state, scan = _scene(x, obstacle)
         out, mem = f.step(np.array([[1.0, 0.0]]), scan, state, np.zeros((1, 2)), f.init(1))
-        if _status(mem) != "solved":
+        if _status(mem) not in ("solved", "backtracked"):
             continue
         solved += 1
         assert np.all(np.abs(out[0]) <= [P.robot.v_max, P.robot.omega_max])
@@ -125,15 +125,13 @@ def test_a_solved_command_satisfies_every_row_and_the_barrier_condition():
         rows = g[0, use]
         norm = np.linalg.norm(rows, axis=1)
         assert np.all((rows @ out[0] - b) / norm >= -P.check_tol)
-        # The nonlinear barrier after the RK4 step, on every return: the condition holds, with
-        # its bound capped at what the stop achieves and relieved, up to the linearisation's
-        # second-order term. h is convex in the capsule's ends, but the ends move with cos and
-        # sin of the heading and the capsule's length is clipped, so that term can err unsafe
-        # by ~1e-5 m (seen with returns inside the capsule); 1e-4 m is 1/200 of the margin.
+        # The nonlinear barrier after the RK4 step, on every return: the capped, relieved
+        # condition, never below 0 from h >= 0 (the filter checks it and backtracks).
         nxt = np.array(STEP(x, out[0], PM)).ravel()
         h_next = np.array([_h(nxt, q) for q in scan.points[0, use]])
         bound = np.minimum((1 - P.gamma) * h[0, use], h_stop[0, use]) - P.relief
-        assert np.all(h_next >= bound - 1e-4)
+        bound = np.where(h[0, use] >= 0, np.maximum(bound, 0.0), bound)
+        assert np.all(h_next >= bound - 1e-9)
     assert solved >= 20  # the draw really exercised the QP
 
 
@@ -191,7 +189,7 @@ def test_a_non_finite_input_gives_invalid_input_and_the_stop(where):
     w_cmd=st.floats(-2.0, 2.0),
     radius=st.floats(0.15, 0.4),
 )
-def test_one_tick_keeps_every_barrier_or_reports_a_fallback(
+def test_one_tick_keeps_every_barrier_non_negative(
     distance, bearing, heading, v, omega, v_cmd, w_cmd, radius
 ):
     x = np.array([0.0, 0.0, heading, v, omega])
@@ -202,11 +200,11 @@ def test_one_tick_keeps_every_barrier_or_reports_a_fallback(
     if h.size == 0 or h.min() < 0:
         return  # outside the property's premise
     f = SafetyFilter()
-    out, mem = f.step(np.array([[v_cmd, w_cmd]]), scan, state, np.zeros((1, 2)), f.init(1))
+    out, _ = f.step(np.array([[v_cmd, w_cmd]]), scan, state, np.zeros((1, 2)), f.init(1))
     nxt = np.array(STEP(x, out[0], PM)).ravel()
     h_next = np.array([_h(nxt, q) for q in scan.points[0, use]])
-    # The relief lets h sink at most relief below (1 - γ) h: never below -relief.
-    assert h_next.min() >= -P.relief or _status(mem) in ("slack", "stop")
+    # The nonlinear check keeps h >= 0 whatever the status; a fallback (the stop) keeps it too.
+    assert h_next.min() >= -1e-9
 
 
 def test_the_invariance_check_finds_no_collision_and_counts_its_states():
@@ -214,7 +212,7 @@ def test_the_invariance_check_finds_no_collision_and_counts_its_states():
     assert r.n == 2000 and r.drawn >= 2000
     assert r.collisions == 0
     assert sum(r.status_counts.values()) == 2000
-    assert r.min_h_after >= -P.relief
+    assert r.violated == 0 and r.min_h_after >= 0
 
 
 @pytest.mark.parametrize("controller", list(CONTROLLERS))

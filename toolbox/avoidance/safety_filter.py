@@ -74,7 +74,12 @@ are normalised here). Every solution is post-checked against the box and the row
 **Fallbacks.** The hard QP; if it fails, the same problem with one slack ``s >= 0`` on every
 barrier row, priced ``slack_penalty`` (an exact penalty: it equals the hard QP whenever that
 is feasible); if that fails too, the stop ``u = (0, 0)``. A non-finite range, state or command
-gives the stop with status ``invalid_input``. An unsolved ``x`` is never applied.
+gives the stop with status ``invalid_input``. An unsolved ``x`` is never applied. A solution
+is then checked on the nonlinear barrier, ``h_i(x⁺(u)) >= min((1 - γ) h_i(x), h_i(x⁺(0))) -
+relief`` and never below 0 where ``h_i(x) >= 0`` (one mapped CasADi call for every return);
+one that breaks it (the linearisation's second-order term, at most a few mm) is scaled toward
+the stop, which keeps it, to the largest of a few scales that passes (status
+``backtracked``). So ``h >= 0`` is forward invariant tick by tick, not only to first order.
 
 **Deadlock.** Barriers that only brake never collide but stop the robot at the first obstacle
 in its way, and a head-on approach is symmetric. With ``break_symmetry`` (default on) a small
@@ -129,9 +134,14 @@ __all__ = [
 
 #: What the filter did on a tick, in the order of the codes logged as ``status``:
 #: ``nominal`` (the command satisfied every row; no solve), ``solved`` (the hard QP),
-#: ``slack`` (the slack QP), ``stop`` (both failed), ``invalid_input`` (a non-finite input).
-STATUSES = ("nominal", "solved", "slack", "stop", "invalid_input")
-_NOMINAL, _SOLVED, _SLACK, _STOP, _INVALID = range(len(STATUSES))
+#: ``slack`` (the slack QP), ``stop`` (both failed), ``invalid_input`` (a non-finite input),
+#: ``backtracked`` (a solution broke the nonlinear barrier and was scaled toward the stop).
+STATUSES = ("nominal", "solved", "slack", "stop", "invalid_input", "backtracked")
+_NOMINAL, _SOLVED, _SLACK, _STOP, _INVALID, _BACKTRACKED = range(len(STATUSES))
+#: Scales of a solved command toward the stop tried by ``_backtrack``, largest first.
+_SCALES = np.array([1.0, 0.99, 0.97, 0.94, 0.9, 0.8, 0.65, 0.5, 0.3, 0.15, 0.0])
+#: Round-off allowed in the nonlinear check [m].
+_NONLINEAR_TOL = 1e-9
 #: Rows with ``g · u - b`` below this count as active [m/s] (normalised rows).
 _ACTIVE_TOL = 1e-6
 
@@ -186,12 +196,14 @@ def barrier_function() -> ca.Function:
 class _RowFunctions:
     """The CasADi pieces of the rows.
 
-    The stopped step with its input Jacobian, per robot, and the barrier at both ends of the
-    tick with its gradient, per (robot, return).
+    The stopped step with its input Jacobian, per robot; the barrier at both ends of the tick
+    with its gradient, per (robot, return); and the barrier after the tick under a given
+    command, for the nonlinear check of a solution.
     """
 
     stop_step: ca.Function  # (x, p) -> (x⁺(0), vec ∂x⁺/∂u)
     rows: ca.Function  # (x, x⁺, vec B, p, q, c) -> (h(x), h(x⁺), g)
+    after: ca.Function  # (x, u, p, q, c) -> h(x⁺(u))
 
 
 def _row_functions(dt: float) -> _RowFunctions:
@@ -212,7 +224,9 @@ def _row_functions(dt: float) -> _RowFunctions:
     h0, h1 = h(xs, ps, q, c), h(x1, ps, q, c)
     g = ca.mtimes(ca.jacobian(h1, x1), ca.reshape(bf, 5, 2)).T  # chain rule through the step
     rows = ca.Function("rows", [xs, x1, bf, ps, q, c], [h0, h1, ca.densify(g)])
-    return _RowFunctions(stop_step, rows)
+    us = ca.SX.sym("u", 2)
+    after = ca.Function("after", [xs, us, ps, q, c], [h(step(xs, us, ps), ps, q, c)])
+    return _RowFunctions(stop_step, rows, after)
 
 
 _ROW_CACHE: dict[float, _RowFunctions] = {}
@@ -631,6 +645,56 @@ class SafetyFilter:
         ref[:, Input.V_CMD] = np.where(back > 0, -p.back_off_speed, ref[:, Input.V_CMD])
         return np.clip(ref, -self._box, self._box), side, side_ticks, back
 
+    def _backtrack(
+        self,
+        state: NDArray[np.float64],
+        scan: Scan,
+        robot: NDArray[np.int_],
+        ray: NDArray[np.int_],
+        h0: NDArray[np.float64],
+        h1: NDArray[np.float64],
+        solved: NDArray[np.int_],
+        command: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Check solved commands on the nonlinear barrier; halve those that break it.
+
+        The rows are the barrier linearised in ``u``; the condition that matters is the
+        nonlinear one, ``h_i(x⁺(u)) >= min((1 - γ) h_i(x), h_i(x⁺(0))) - relief`` (the capped,
+        relieved bound), and never below 0 where ``h_i(x) >= 0``: so ``h >= 0`` is kept from
+        any state with ``h >= 0``, whatever the linearisation's error. A command that
+        breaks it for some return is scaled toward the stop, which keeps it: the largest of
+        ``_SCALES`` that keeps every return.
+        """
+        p = self.params
+        pick = np.isin(robot, solved)
+        pr, pq = robot[pick], ray[pick]
+        if pr.size == 0:
+            return command, np.zeros(solved.size, dtype=bool)
+        bound = np.minimum((1.0 - p.gamma) * h0[pick], h1[pick]) - p.relief
+        # Never below zero from a state where h >= 0: the relief is for the solver only.
+        bound = np.where(h0[pick] >= 0, np.maximum(bound, 0.0), bound) - _NONLINEAR_TOL
+        local = np.searchsorted(solved, pr)  # robot -> row of `command`
+        # Every candidate scale of every pair in one mapped call; the largest scale whose
+        # command keeps every return of its robot is taken (the last, 0, is the stop).
+        scales = _SCALES
+        m = pr.size * scales.size
+        cap = max(8, 1 << int(m - 1).bit_length())
+        take = np.zeros(cap, dtype=pr.dtype)
+        take[:m] = np.tile(pr, scales.size)
+        q = np.zeros((cap, 2))
+        q[:m] = np.tile(scan.points_of(pr, pq), (scales.size, 1))
+        u = np.zeros((cap, 2))
+        u[:m] = (scales[:, None, None] * command[local][None]).reshape(-1, 2)
+        (h_after,) = _mapped("after", p.dt, cap)(state[take], u, self._model_p, q, self._c)
+        fails = (h_after[:m, 0] < np.tile(bound, scales.size)).reshape(scales.size, -1)
+        broken = np.zeros((scales.size, solved.size), dtype=bool)
+        for j in range(scales.size):
+            broken[j, local[fails[j]]] = True
+        broken[-1] = False  # the stop keeps the barrier (to round-off)
+        first_ok = np.argmax(~broken, axis=0)
+        scale = scales[first_ok]
+        return command * scale[:, None], scale < 1.0
+
     def step(
         self,
         command: NDArray[np.float64],
@@ -715,6 +779,12 @@ class SafetyFilter:
             solve_time[i] = time.perf_counter() - t0
             out[i], status[i] = sol.command, sol.status
             n_active[i], iterations[i] = sol.n_active, sol.iterations
+        solved = np.flatnonzero((status == _SOLVED) | (status == _SLACK))
+        if solved.size:
+            out[solved], backtracked = self._backtrack(
+                st, scan, robot, ray, h0, h1, solved, out[solved]
+            )
+            status[solved[backtracked]] = _BACKTRACKED
         if not everything_valid:
             out[~valid] = 0.0
         stopped = np.zeros(n, dtype=bool)
