@@ -384,8 +384,8 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         "held by the QP in front of obstacles for the whole stall window: the same kind of "
         "pocket, which the rule's short back-off does not clear.",
         "",
-        "| controller | goal | collision | stalled | nominal / solved / slack / stop / invalid "
-        "ticks | commands changed | min h [m] | tick median / p99 [ms] |",
+        "| controller | goal | collision | stalled | ticks: nominal / solved / backtracked / "
+        "slack / stop / invalid input | commands changed | min h [m] | tick median / p99 [ms] |",
         "|---|---|---|---|---|---|---|---|",
     ]
     tm = n["timing"]["monte_carlo"]
@@ -395,8 +395,9 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         st = d["status_counts"]
         lines.append(
             f"| {c} | {_pct(e['rates']['goal'])} | {_pct(e['rates']['collision'])} | "
-            f"{_pct(e['rates']['stalled'])} | {st['nominal']} / {st['solved']} / {st['slack']} "
-            f"/ {st['stop']} / {st['invalid_input']} | {_pct(d['intervention_share'])} | "
+            f"{_pct(e['rates']['stalled'])} | {st['nominal']} / {st['solved']} / "
+            f"{st['backtracked']} / {st['slack']} / {st['stop']} / {st['invalid_input']} | "
+            f"{_pct(d['intervention_share'])} | "
             f"{_fmt(d['min_h_m'], 2)} | {_fmt(tm['tick_median_ms'][c]['qp'], 2)} / "
             f"{_fmt(tm['tick_p99_ms'][c]['qp'], 2)} |"
         )
