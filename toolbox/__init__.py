@@ -5,7 +5,15 @@ stability analysis; four navigation controllers, reactive obstacle avoidance and
 72-ray LiDAR close the loop.
 """
 
-from toolbox.avoidance import DWA, FILTERS, VFH, PotentialField, emergency_stop, make_filter
+from toolbox.avoidance import (
+    DWA,
+    FILTERS,
+    VFH,
+    DWAClassic,
+    PotentialField,
+    emergency_stop,
+    make_filter,
+)
 from toolbox.controllers import (
     CONTROLLERS,
     PController,
@@ -19,6 +27,7 @@ from toolbox.geometry import Input, State, tracking_errors, wrap_angle
 from toolbox.linear import approach_model, channel_plant, controller_tf, loop_tf
 from toolbox.model import BatchStep, Model, build_model, euler, linearize, linearize_discrete, rk4
 from toolbox.params import (
+    DWAClassicParams,
     DWAParams,
     LidarParams,
     PIDParams,
@@ -62,6 +71,8 @@ __all__ = [
     "OUTCOMES",
     "VFH",
     "BatchStep",
+    "DWAClassic",
+    "DWAClassicParams",
     "DWAParams",
     "Input",
     "LidarParams",

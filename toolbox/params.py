@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "ControllerParams",
+    "DWAClassicParams",
     "DWAParams",
     "LidarParams",
     "PIDParams",
@@ -616,3 +617,95 @@ class VFHParams(_FilterParams):
     gap_rule: Literal["widest", "nearest_to_target"] = choice(
         "widest", "widest", "nearest_to_target"
     )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DWAClassicParams(_FilterParams):
+    """The textbook sampled Dynamic Window Approach ``dwa_classic`` (SPEC §4).
+
+    Parameters
+    ----------
+    zones : ZoneParams
+        ``r_det`` caps the clearance term; ``r_crit`` and the cone are the emergency stop's.
+    robot : RobotParams
+        The robot the filter plans for: its model parameters (the rollouts), clamp box (the
+        window) and disc radius (admissibility). It must be the simulated robot's.
+    dt : float
+        Tick of the loop the filter runs in [s] (SPEC: 0.02); it counts ticks to re-plan.
+    window_time : float
+        Control period of the filter [s] (SPEC: 0.2), a whole number of ticks. Decision: the
+        dynamic window is what (4)-(5) reach from the current ``(v, ω)`` within one period,
+        and the filter re-plans once per period, holding its chosen command in between (as
+        Fox et al.'s planner runs at its own rate): ten times fewer plans than ticks is what
+        makes it affordable in sweeps.
+    n_v, n_omega : int
+        Grid of velocity pairs over the window (SPEC: 11 x 21).
+    horizon : float
+        Each sample is held this long [s] (SPEC: 2.0), a whole number of ``rollout_dt``.
+    rollout_dt : float
+        Step of the RK4 rollouts [s]. Decision: 0.1 s, not the 0.02 s tick (100 steps per
+        rollout); RK4 at 0.1 s with ``k_act = 5`` sits well inside its stability region
+        (``(k_act + β) dt = 0.51`` against the real-axis limit 2.79).
+    margin : float
+        Clearance kept beyond ``robot.robot_radius`` from every return [m] (0.05): it covers
+        the arc between two rays 5° apart and the motion between two rollout points.
+    alpha_heading, alpha_clearance, alpha_speed : float
+        Weights of the normalised heading, clearance and speed terms [-] (SPEC: 0.8, 0.1,
+        0.1); at least one must be positive.
+    sigma : float
+        Scale of the score ``σ (α_h heading + α_c clearance + α_v speed)`` [-] (SPEC's σ; a
+        positive scale does not change the choice).
+    follow_command : bool
+        True (default): the controller's command bounds the linear speed of the window
+        (never faster than, nor in another direction from, what the controller asks) and
+        passes unchanged while no return is within reach of any rollout. False: the textbook
+        planner, which ignores the command (an ablation).
+    detour : bool
+        True (default): while the straight corridor to the target is blocked, the heading
+        term aims at the target turned onto the nearest free direction (the escape from the
+        local minimum in front of an obstacle). False: always at the target, as SPEC words
+        it (an ablation; it stalls head-on).
+    backend : {"auto", "c", "vm"}
+        How the rollouts are evaluated: ``"c"`` compiled to C (:mod:`toolbox.codegen`),
+        ``"vm"`` CasADi's virtual machine, ``"auto"`` C when a compiler is found. The results
+        agree to round-off.
+    """
+
+    zones: ZoneParams = field(default_factory=ZoneParams)
+    robot: RobotParams = field(default_factory=RobotParams)
+    dt: float = positive(0.02, "s")
+    window_time: float = positive(0.2, "s")
+    n_v: int = field(default=11, metadata={"int": 2})
+    n_omega: int = field(default=21, metadata={"int": 2})
+    horizon: float = positive(2.0, "s")
+    rollout_dt: float = positive(0.1, "s")
+    margin: float = nonnegative(0.05, "m")
+    alpha_heading: float = nonnegative(0.8, "-")
+    alpha_clearance: float = nonnegative(0.1, "-")
+    alpha_speed: float = nonnegative(0.1, "-")
+    sigma: float = positive(1.0, "-")
+    follow_command: bool = field(default=True, metadata={"bool": True})
+    detour: bool = field(default=True, metadata={"bool": True})
+    backend: Literal["auto", "c", "vm"] = choice("auto", "auto", "c", "vm")
+
+    def _check_relations(self) -> None:
+        _FilterParams._check_relations(self)
+        if not isinstance(self.robot, RobotParams):
+            raise ValueError(
+                f"DWAClassicParams.robot must be a RobotParams, got {type(self.robot).__name__}"
+            )
+        for name, step, step_name in (
+            ("window_time", self.dt, "dt"),
+            ("horizon", self.rollout_dt, "rollout_dt"),
+        ):
+            ratio = getattr(self, name) / step
+            if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9:
+                raise ValueError(
+                    f"DWAClassicParams.{name} must be a whole number >= 1 of {step_name} = "
+                    f"{step!r} s, got {getattr(self, name)!r}"
+                )
+        if self.alpha_heading + self.alpha_clearance + self.alpha_speed <= 0:
+            raise ValueError(
+                "DWAClassicParams needs a positive weight among alpha_heading, "
+                "alpha_clearance and alpha_speed, got all 0"
+            )

@@ -13,6 +13,7 @@ from toolbox.avoidance.base import (
     emergency_stop,
 )
 from toolbox.avoidance.dwa import DWA, DWAMemory, sector_ranges
+from toolbox.avoidance.dwa_classic import DWAClassic, DWAClassicMemory, DWAPlan
 from toolbox.avoidance.potential_field import PotentialField, PotentialFieldMemory
 from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, SafetyFilterMemory
 from toolbox.avoidance.vfh import VFH, Gaps, VFHMemory, find_gap, polar_histogram
@@ -22,7 +23,10 @@ __all__ = [
     "FILTERS",
     "STATUSES",
     "VFH",
+    "DWAClassic",
+    "DWAClassicMemory",
     "DWAMemory",
+    "DWAPlan",
     "Filter",
     "Gaps",
     "PassThrough",
@@ -56,6 +60,7 @@ FILTERS: dict[str, Callable[..., Any]] = {
     "dwa": DWA,
     "vfh": VFH,
     "qp": SafetyFilter,
+    "dwa_classic": DWAClassic,
 }
 
 
@@ -65,11 +70,13 @@ def make_filter(name: str, params: Any = None) -> Any:
     Parameters
     ----------
     name : str
-        Registry key, one of :data:`FILTERS` (``none``, ``pf``, ``dwa``, ``vfh``, ``qp``).
+        Registry key, one of :data:`FILTERS` (``none``, ``pf``, ``dwa``, ``vfh``, ``qp``,
+        ``dwa_classic``).
     params : optional
         The filter's parameter set (:class:`~toolbox.params.PotentialFieldParams`,
         :class:`~toolbox.params.DWAParams`, :class:`~toolbox.params.VFHParams`,
-        :class:`~toolbox.params.QPParams`); its SPEC defaults when omitted.
+        :class:`~toolbox.params.QPParams`, :class:`~toolbox.params.DWAClassicParams`); its
+        SPEC defaults when omitted.
 
     Returns
     -------

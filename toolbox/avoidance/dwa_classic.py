@@ -1,0 +1,867 @@
+"""The textbook sampled Dynamic Window Approach ``dwa_classic`` (SPEC §4; Fox et al. 1997).
+
+Once per control period of the filter (``window_time``, 0.2 s: ten ticks) a robot plans::
+
+    window      what (4)-(5) reach from the current (v, ω) within window_time under the
+                clamp's extreme commands, intersected with the clamp's box
+    samples     an n_v x n_omega grid of velocity pairs over the window (11 x 21)
+    rollouts    each pair held as the command for the horizon (2.0 s), then a zero command,
+                through the model's RK4 step; every sample of every robot due, one batch
+    admissible  no rollout point (start, horizon, stop tail) within robot_radius + margin
+                of a return
+    score       σ (α_h heading + α_c clearance + α_v speed), each term normalised over the
+                admissible samples of that robot; the best admissible sample is chosen
+    none admissible: the stop (0, 0)
+
+and holds the chosen command until its next plan. The emergency stop of SPEC §4 is the last
+step, on every tick.
+
+**The window and the samples.** The textbook samples velocities and assumes the robot has
+reached the chosen one after a period. Here the actuators are first order, (4)-(5), so a
+command and the velocity it produces differ. Decision: the sampled velocity pairs are used as
+the commands, held over the rollout. The actuators of (4)-(5) are the velocity loop the
+textbook presumes (steady-state gain ``k_act / (k_act + β) = 0.98``), and rolling the command
+out through the model carries the lag, so admissibility is judged on the motion the command
+really produces. The window keeps each new command within what the robot's velocity can reach
+in one period, the textbook's acceleration limit. (The window in command space instead, the
+commands whose velocity after ``window_time`` lies in the window, is the whole clamp box:
+under a first-order actuator every command in the box reaches a velocity in the window, so
+it would restrict nothing.) (4)-(5) are linear in ``(v, ω, u)``: after ``T`` the velocity is
+``α v + γ u`` per channel, with ``α`` and ``γ`` read off the model's RK4 step at the tick,
+stepped ``window_time / dt`` times from a unit velocity and from a unit command (in closed
+form ``e^{-(k_act + β) T}`` and ``k_act (1 - e^{-(k_act + β) T}) / (k_act + β)``). The window
+is ``α v ± γ v_max`` by ``α ω ± γ ω_max``, clipped to the box; the grid holds both ends of
+each interval exactly, and its middle (0 at rest).
+
+**The stop tail.** After the horizon the command is zero for ``n_tail`` steps, enough that
+the distance the robot still rolls from ``v_max``, ``v / (k_act + β_lin)`` (the decay rate
+read off the model's Jacobian), is under 1 cm: 6 steps of 0.1 s at SPEC's parameters. The
+tail's last point must keep the margin plus the distance still rolled from there, so the
+check is conservative whatever the tail's length.
+
+**Returns.** The scan's returns as world points from the pose the scan was taken at
+(:attr:`~toolbox.sensors.Scan.points`), so a held scan stays exact for static obstacles; rays
+with no return are left out. A return can make a sample inadmissible only within reach of a
+rollout, ``V (horizon + 1 / (k_act + β_lin)) + radius + margin`` with ``V = max(|v|,
+v_max)`` (a bound on the path length); it can lower the clearance term (capped at ``r_det``)
+only within the rollouts' actual extent plus ``radius + r_det``. Farther returns are dropped
+before any distance is computed. Decision: a robot already inside the margin (the gaps
+between rays, a held scan) may take the samples that never bring it closer than it is;
+otherwise it could only stop.
+
+**Score.** ``heading = π - |wrap(bearing of the target from the pose at the horizon's end -
+its heading)|``; ``clearance`` = the smallest distance from the rollout to a return minus the
+radius, capped at ``r_det``; ``speed`` = the sample's forward speed ``max(v, 0)`` (reversing
+earns none). Decision: each term is divided by its sum over the admissible samples of the
+robot (0 where the sum is 0). Min-max normalisation was measured too: it stretches the
+clearance lost by every moving sample against the stop to the full weight, and with PID the
+robot stalled in front of the obstacles of ``clutter``, ``single_obstacle`` and ``slalom``
+(all three reach the goal with the sums). Ties go to the first sample in grid order (lowest
+``v``, then lowest ``ω``).
+
+**Two decisions for the point-to-point runs.** A rollout that passes within
+``goal_tolerance`` of the target ends there (the run ends at the goal), so its heading is π:
+otherwise every rollout longer than the distance left overshoots, and the robot creeps up to
+its goal. And ``detour`` (default on): with the target straight behind an obstacle, the
+heading at the end of a 2 s rollout is best for the slow samples that stop in front of it,
+and the stop wins (the local minimum of DWA: without the detour PID stalls on ``clutter``,
+``single_obstacle`` and ``slalom``). While the corridor to the target (half-width
+``radius + margin``, as long as the distance to the target, at most ``r_det``) holds a
+return, the heading term aims at the target turned about the robot by the smallest free
+angle, 5° steps alternating left first (ties go left, SPEC's positive sense). See
+:meth:`DWAClassic.aim`.
+
+**The controller's command.** Textbook DWA is a local planner: it uses the controller's
+target, not its command. Decision, as a filter between controller and clamp (SPEC §4), with
+``follow_command`` (default on): the linear part of the window is intersected with
+``[min(0, v_cmd), max(0, v_cmd)]``, so the filter never drives faster than, or in another
+direction from, what the controller asks (the controller slows down at its goal), and a held
+plan faster than a later command allows is re-planned at once; and while no return lies
+within reach nothing can be inadmissible, so the command passes unchanged (as the other
+filters pass it outside ``r_det``). The angular command is the planner's. A controller that
+zeroes ``v`` to turn (the state machine's TURN) thus holds the planner to turning in place.
+With ``follow_command`` off the command is ignored: the textbook planner.
+
+**Invalid inputs.** A non-finite range, scan pose, state, command or target gives that robot
+the stop ``(0, 0)`` at once, marked ``blocked`` and held like a plan; no NaN is output.
+
+**Cost.** One CasADi function rolls out one sample (:func:`rollout_function`); it is mapped
+over every sample of the robots due and compiled to C when a compiler is found
+(:mod:`toolbox.codegen`): 0.27 ms for 231 rollouts of 26 steps against 1.2 ms in the VM,
+bound by the 104 ``sincos`` of each rollout. Distances use ``|q|² - 2 p·q + |p|²`` as one
+matrix product per chunk of robots. A whole plan of one robot takes about 0.9 ms (2 ms on
+the VM), 0.7 ms per robot in a batch of 100.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from typing import Any, NamedTuple, cast
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
+from toolbox.codegen import compile_function
+from toolbox.geometry import Input, State, wrap_angle
+from toolbox.model import build_model, linearize, rk4
+from toolbox.params import DWAClassicParams
+from toolbox.sensors import Scan
+
+__all__ = ["DETOUR_ANGLES", "DWAClassic", "DWAClassicMemory", "DWAPlan", "rollout_function"]
+
+#: Distance still rolled after the stop tail from ``v_max`` [m]; sets the tail's length.
+REST_DISTANCE = 0.01
+
+#: Most robots rolled out in one mapped call. A batch is split into runs of powers of two up
+#: to it, so that only a few mapped functions are ever built (building a CasADi map costs
+#: time that grows with its size: 0.2 s for 23,100 samples).
+MAX_CHUNK = 16
+
+#: Elements of the distance matrix computed at once (2 MB), to stay in cache.
+DISTANCE_CHUNK = 1 << 18
+
+#: A padding return row ``(0, 0, FAR)`` of the distance product never wins (finite: BLAS may
+#: multiply a padding value by 0).
+FAR = 1e300
+
+#: Detour angles from the target's bearing in the order they are tried [rad]: 0, then 5°
+#: steps alternating left and right, up to 180°.
+DETOUR_ANGLES = np.radians(
+    np.concatenate(
+        [[0.0], np.stack([np.arange(5, 180, 5), -np.arange(5, 180, 5)], axis=1).ravel(), [180.0]]
+    )
+)
+
+_X, _Y, _THETA, _V, _OMEGA = State.X, State.Y, State.THETA, State.V, State.OMEGA
+
+
+class DWAClassicMemory(NamedTuple):
+    """What the sampled DWA remembers between ticks, and logs.
+
+    Attributes
+    ----------
+    command : ndarray, shape (n, 2)
+        The command in effect before the emergency stop ``[v, ω]`` [m/s, rad/s]: the plan
+        held, the passed command, or the stop.
+    age : ndarray of int, shape (n,)
+        Ticks since that plan was made (0 on the tick of a plan and on pass-through ticks).
+    active : ndarray of bool, shape (n,)
+        A return lies within reach: the planner, not the controller, commands.
+    replanned : ndarray of bool, shape (n,)
+        A plan was made on this tick.
+    n_admissible : ndarray of int, shape (n,)
+        Admissible samples of the plan in effect (0 on pass-through ticks).
+    score : ndarray, shape (n,)
+        Score of the chosen sample (0 when blocked or passing through) [-].
+    clearance : ndarray, shape (n,)
+        Clearance of the chosen sample's rollout, capped at ``r_det`` [m]; 0 when blocked,
+        ``inf`` while no return is within reach.
+    detour : ndarray, shape (n,)
+        Angle by which the heading term's aim is turned from the target [rad].
+    blocked : ndarray of bool, shape (n,)
+        No admissible sample, or a non-finite input: the command is the stop.
+    stopped : ndarray of bool, shape (n,)
+        The emergency stop zeroed ``v`` on this tick.
+    """
+
+    command: NDArray[np.float64]
+    age: NDArray[np.int_]
+    active: NDArray[np.bool_]
+    replanned: NDArray[np.bool_]
+    n_admissible: NDArray[np.int_]
+    score: NDArray[np.float64]
+    clearance: NDArray[np.float64]
+    detour: NDArray[np.float64]
+    blocked: NDArray[np.bool_]
+    stopped: NDArray[np.bool_]
+
+
+class DWAPlan(NamedTuple):
+    """Everything one plan computed, for ``n`` robots of ``S`` samples each.
+
+    Attributes
+    ----------
+    window : ndarray, shape (n, 2, 2)
+        ``[[v_lo, v_hi], [ω_lo, ω_hi]]`` the samples span [m/s, rad/s].
+    commands : ndarray, shape (n, S, 2)
+        The sampled commands ``[v, ω]``, sample ``i_v n_omega + i_ω``.
+    trajectories : ndarray, shape (n, S, K, 5)
+        Rollout states in the world frame, ``K = n_hold + n_tail + 1`` points from the start.
+    admissible : ndarray of bool, shape (n, S)
+        No rollout point within the margin.
+    heading, clearance, speed : ndarray, shape (n, S)
+        The raw terms [rad, m, m/s] (clearance capped at ``r_det``).
+    score : ndarray, shape (n, S)
+        ``σ (α_h heading + α_c clearance + α_v speed)`` of the normalised terms; ``-inf``
+        where inadmissible.
+    best : ndarray of int, shape (n,)
+        Index of the chosen sample; -1 when none is admissible.
+    command : ndarray, shape (n, 2)
+        The chosen command; the stop ``(0, 0)`` when none is admissible.
+    aim : ndarray, shape (n, 2)
+        The point the heading term aims at [m] (:meth:`DWAClassic.aim`).
+    detour : ndarray, shape (n,)
+        Its angle from the target [rad].
+    """
+
+    window: NDArray[np.float64]
+    commands: NDArray[np.float64]
+    trajectories: NDArray[np.float64]
+    admissible: NDArray[np.bool_]
+    heading: NDArray[np.float64]
+    clearance: NDArray[np.float64]
+    speed: NDArray[np.float64]
+    score: NDArray[np.float64]
+    best: NDArray[np.int_]
+    command: NDArray[np.float64]
+    aim: NDArray[np.float64]
+    detour: NDArray[np.float64]
+
+
+def rollout_function(rollout_dt: float, n_hold: int, n_tail: int) -> ca.Function:
+    """One sample's rollout through the model's RK4 step, as a CasADi SX function.
+
+    Parameters
+    ----------
+    rollout_dt : float
+        RK4 step [s].
+    n_hold : int
+        Steps with the command held.
+    n_tail : int
+        Steps with a zero command after them.
+
+    Returns
+    -------
+    casadi.Function
+        ``(x0[5], u[2], p[3]) -> trajectory[5 K]``: the states ``x_0 .. x_{K-1}``
+        (``K = n_hold + n_tail + 1``), component by component (all ``x``, then all ``y``, ...)
+        so that each one is contiguous.
+
+    Examples
+    --------
+    >>> f = rollout_function(0.1, 2, 1)
+    >>> traj = np.asarray(f([0, 0, 0, 1.0, 0], [1.0, 0], [5.0, 0.1, 0.1])).reshape(5, 4)
+    >>> traj[0]  # x after 0, 1, 2 steps at 1 m/s, then one step coasting
+    array([0.    , 0.0996, 0.1985, 0.2758])
+    """
+    step = rk4(build_model(), rollout_dt)
+    x0, u, p = ca.SX.sym("x0", 5), ca.SX.sym("u", 2), ca.SX.sym("p", 3)
+    zero = ca.SX.zeros(2)
+    states = [x0]
+    for k in range(n_hold + n_tail):
+        states.append(step(states[-1], u if k < n_hold else zero, p))
+    name = f"dwa_rollout_{n_hold}_{n_tail}"
+    by_component = ca.vec(ca.horzcat(*states).T)
+    return ca.Function(name, [x0, u, p], [by_component], ["x0", "u", "p"], ["trajectory"])
+
+
+def _rollout_backend(
+    rollout_dt: float, n_hold: int, n_tail: int, backend: str
+) -> tuple[ca.Function, str]:
+    """The rollout function as ``backend`` asks, and which one it is (``"c"`` or ``"vm"``)."""
+    key = (rollout_dt, n_hold, n_tail, backend)
+    if key not in _FUNCTIONS:
+        function, used = rollout_function(rollout_dt, n_hold, n_tail), "vm"
+        if backend != "vm":
+            try:
+                compiled = compile_function(function)
+            except RuntimeError:
+                if backend == "c":
+                    raise
+                compiled = None  # "auto": a failed compiler leaves the VM
+            if compiled is None and backend == "c":
+                raise RuntimeError("DWAClassic backend 'c' needs a C compiler; none was found")
+            if compiled is not None:
+                function, used = compiled, "c"
+        _FUNCTIONS[key] = (function, used)
+    return _FUNCTIONS[key]
+
+
+class _Mapped:
+    """A function mapped over ``n`` samples, read from and written into NumPy memory directly.
+
+    The last input (the model parameters) is shared by the whole map. CasADi buffers are
+    column-major, so a C-ordered ``(n, k)`` array is the ``(k, n)`` matrix the map expects;
+    the output is written in place into the array handed in, without a copy.
+    """
+
+    def __init__(self, function: ca.Function, n: int) -> None:
+        shared = [function.n_in() - 1]
+        self.function = function.map(f"{function.name()}_map{n}", "serial", n, shared, [])
+        # CasADi's stubs declare a ``size`` argument the binding does not accept, hence Any.
+        self._buffer: Any
+        self._buffer, self._evaluate = self.function.buffer()
+
+    def __call__(self, out: NDArray[np.float64], *args: NDArray[np.float64]) -> None:
+        for i, arg in enumerate(args):
+            self._buffer.set_arg(i, memoryview(cast(Any, arg)))
+        self._buffer.set_res(0, memoryview(cast(Any, out)))
+        self._evaluate()
+
+
+# Built functions, by (rollout_dt, n_hold, n_tail, backend), and their maps, by size.
+_FUNCTIONS: dict[tuple[Any, ...], tuple[ca.Function, str]] = {}
+_EVALUATORS: dict[tuple[Any, ...], _Mapped] = {}
+
+
+def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:
+    """Split ``range(n)`` into runs whose lengths are powers of two no larger than ``size``."""
+    start = 0
+    while start < n:
+        k = 1 << min((n - start).bit_length() - 1, size.bit_length() - 1)
+        yield start, start + k
+        start += k
+
+
+class DWAClassic:
+    """The textbook sampled Dynamic Window Approach, registry name ``"dwa_classic"`` (SPEC §4).
+
+    The decisions (the window, the stop tail, the normalisation, the re-plan period, the
+    detour and the use of the controller's command) are set out in
+    :mod:`toolbox.avoidance.dwa_classic`.
+
+    Parameters
+    ----------
+    params : DWAClassicParams, optional
+        Robot, tick, window, grid, horizon, margin and weights; SPEC defaults when omitted.
+
+    Attributes
+    ----------
+    plan_every : int
+        Ticks per plan, ``window_time / dt``.
+    n_hold, n_tail : int
+        Rollout steps with the sample's command and with a zero command.
+    decay : float
+        Decay rate of ``v`` under a zero command, ``k_act + β_lin``, from the model's
+        Jacobian [1/s].
+
+    Examples
+    --------
+    >>> from toolbox.sensors import scan_from_returns
+    >>> f = DWAClassic()
+    >>> state, target = np.zeros((1, 5)), np.array([[5.0, 0.0]])
+    >>> scan = scan_from_returns({180.0: 1.5})  # a return 1.5 m behind: within reach
+    >>> cmd, mem = f.step(np.array([[1.0, 0.0]]), scan, state, target, f.init(1))
+    >>> cmd, bool(mem.replanned[0])  # the window's top speed, straight at the target
+    (array([[0.6269, 0.    ]]), True)
+    >>> cmd, mem = f.step(np.array([[1.0, 0.0]]), scan, state, target, mem)
+    >>> int(mem.age[0]), bool(mem.replanned[0])  # held until the next plan
+    (1, False)
+    >>> f.step(np.array([[1.0, 0.0]]), scan_from_returns({}), state, target, f.init(1))[0]
+    array([[1., 0.]])
+
+    The last call: nothing within reach, so the controller's command passes.
+    """
+
+    name = "dwa_classic"
+
+    def __init__(self, params: DWAClassicParams | None = None) -> None:
+        self.params = p = filter_params(params, DWAClassicParams, "DWAClassic")
+        model = build_model()
+        self.plan_every = round(p.window_time / p.dt)
+        self.n_hold = round(p.horizon / p.rollout_dt)
+        jac = linearize(model, np.zeros(5), np.zeros(2), p.robot).A
+        self.decay = float(-jac[_V, _V])
+        rest = math.log(max(p.robot.v_max / (self.decay * REST_DISTANCE), 1.0)) / self.decay
+        self.n_tail = max(1, math.ceil(rest / p.rollout_dt - 1e-9))
+        # (4)-(5) are linear: after window_time the velocity is alpha v + gamma u per channel.
+        tick = rk4(model, p.dt)
+        free, forced = ca.DM([0, 0, 0, 1, 1]), ca.DM.zeros(5)
+        for _ in range(self.plan_every):
+            free = tick(free, [0, 0], p.robot.model_parameters)
+            forced = tick(forced, [1, 1], p.robot.model_parameters)
+        self._alpha = np.array([float(free[_V]), float(free[_OMEGA])])
+        self._gamma = np.array([float(forced[_V]), float(forced[_OMEGA])])
+        self._limits = np.array([p.robot.v_max, p.robot.omega_max])
+        self._grid = (np.linspace(0.0, 1.0, p.n_v), np.linspace(0.0, 1.0, p.n_omega))
+
+    @property
+    def n_samples(self) -> int:
+        """Samples per plan, ``n_v n_omega``."""
+        return self.params.n_v * self.params.n_omega
+
+    @property
+    def backend(self) -> str:
+        """``"c"`` or ``"vm"``: how the rollouts are evaluated (compiles on first use)."""
+        p = self.params
+        return _rollout_backend(p.rollout_dt, self.n_hold, self.n_tail, p.backend)[1]
+
+    def init(self, n: int) -> DWAClassicMemory:
+        """Memory of ``n`` robots before their first tick: nothing planned yet."""
+        return DWAClassicMemory(
+            command=np.zeros((n, 2)),
+            age=np.zeros(n, dtype=int),
+            active=np.zeros(n, dtype=bool),
+            replanned=np.zeros(n, dtype=bool),
+            n_admissible=np.zeros(n, dtype=int),
+            score=np.zeros(n),
+            clearance=np.full(n, np.inf),
+            detour=np.zeros(n),
+            blocked=np.zeros(n, dtype=bool),
+            stopped=np.zeros(n, dtype=bool),
+        )
+
+    def window(
+        self, state: NDArray[np.float64], command: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """The velocity intervals the samples span, per robot.
+
+        Parameters
+        ----------
+        state : ndarray, shape (n, 5)
+            States; ``v`` and ``ω`` set the dynamic window.
+        command : ndarray, shape (n, 2), optional
+            The controller's command; with ``follow_command`` its ``v`` bounds the linear
+            interval to ``[min(0, v_cmd), max(0, v_cmd)]`` (the window's nearest end where the
+            two do not meet). Ignored when omitted or with ``follow_command`` off.
+
+        Returns
+        -------
+        ndarray, shape (n, 2, 2)
+            ``[[v_lo, v_hi], [ω_lo, ω_hi]]`` [m/s, rad/s].
+
+        Examples
+        --------
+        >>> DWAClassic().window(np.zeros((1, 5))).round(4)  # at rest: ±0.98 (1 - e^{-1.02}) v_max
+        array([[[-0.6269,  0.6269],
+                [-1.2537,  1.2537]]])
+        """
+        velocity = np.asarray(state, dtype=float)[:, [_V, _OMEGA]]
+        centre = self._alpha * velocity
+        reach = self._gamma * self._limits
+        lo = np.clip(centre - reach, -self._limits, self._limits)
+        hi = np.clip(centre + reach, -self._limits, self._limits)
+        if command is not None and self.params.follow_command:
+            v_cmd = np.asarray(command, dtype=float)[:, Input.V_CMD]
+            v_lo, v_hi = lo[:, 0].copy(), hi[:, 0].copy()
+            lo[:, 0] = np.clip(np.minimum(v_cmd, 0.0), v_lo, v_hi)
+            hi[:, 0] = np.clip(np.maximum(v_cmd, 0.0), v_lo, v_hi)
+        return np.stack([lo, hi], axis=-1)
+
+    def samples(
+        self, state: NDArray[np.float64], command: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The grid of sampled commands over :meth:`window`.
+
+        Parameters
+        ----------
+        state : ndarray, shape (n, 5)
+            States.
+        command : ndarray, shape (n, 2), optional
+            The controller's command (see :meth:`window`).
+
+        Returns
+        -------
+        window : ndarray, shape (n, 2, 2)
+            As :meth:`window`.
+        commands : ndarray, shape (n, n_v n_omega, 2)
+            ``[v, ω]``, sample ``i_v n_omega + i_ω``.
+
+        Examples
+        --------
+        >>> _, cmds = DWAClassic().samples(np.zeros((1, 5)))
+        >>> cmds.shape, cmds[0, 115]  # the middle of the grid: the stop
+        ((1, 231, 2), array([0., 0.]))
+        """
+        win = self.window(state, command)
+        t_v, t_w = self._grid
+        # lo (1 - t) + hi t gives both ends exactly, and 0 in the middle of a symmetric window.
+        v = win[:, 0, 0, None] * (1.0 - t_v) + win[:, 0, 1, None] * t_v  # (n, n_v)
+        w = win[:, 1, 0, None] * (1.0 - t_w) + win[:, 1, 1, None] * t_w  # (n, n_omega)
+        n, nv, nw = v.shape[0], v.shape[1], w.shape[1]
+        commands = np.empty((n, nv, nw, 2))
+        commands[..., Input.V_CMD] = v[:, :, None]
+        commands[..., Input.OMEGA_CMD] = w[:, None, :]
+        return win, commands.reshape(n, nv * nw, 2)
+
+    def rollout(
+        self, state: NDArray[np.float64], commands: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Roll out commands from each robot's state: held ``horizon``, then zero.
+
+        Parameters
+        ----------
+        state : ndarray, shape (n, 5)
+            Start states.
+        commands : ndarray, shape (n, S, 2)
+            ``S`` commands per robot.
+
+        Returns
+        -------
+        ndarray, shape (n, S, K, 5)
+            States at ``k rollout_dt``, ``k = 0 .. n_hold + n_tail`` (a view of an array
+            stored component by component).
+
+        Examples
+        --------
+        >>> f = DWAClassic()
+        >>> traj = f.rollout(np.zeros((1, 5)), np.array([[[0.0, 1.0]]]))  # turn in place
+        >>> traj.shape, float(traj[0, 0, -1, 0]), float(traj[0, 0, 1, 2])
+        ((1, 1, 27, 5), 0.0, 0.0213)
+        """
+        p = self.params
+        function, _ = _rollout_backend(p.rollout_dt, self.n_hold, self.n_tail, p.backend)
+        x0 = np.asarray(state, dtype=float)[:, :5]
+        cmds = np.ascontiguousarray(commands, dtype=float)
+        n, s = cmds.shape[:2]
+        k = self.n_hold + self.n_tail + 1
+        out = np.empty((n, s, 5, k))
+        model_p = np.ascontiguousarray(p.robot.model_parameters)
+        for start, stop in _chunks(n, MAX_CHUNK):
+            size = (stop - start) * s
+            key = (function.name(), id(function), size)
+            if key not in _EVALUATORS:
+                if len(_EVALUATORS) > 32:
+                    _EVALUATORS.clear()
+                _EVALUATORS[key] = _Mapped(function, size)
+            x = np.repeat(x0[start:stop], s, axis=0)
+            _EVALUATORS[key](out[start:stop], x, cmds[start:stop], model_p)
+        return out.transpose(0, 1, 3, 2)
+
+    def aim(
+        self,
+        points: NDArray[np.float64],
+        has_return: NDArray[np.bool_],
+        state: NDArray[np.float64],
+        target: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The point the heading term aims at: the target, or the target turned to a free way.
+
+        A direction is free when the corridor of half-width ``robot_radius + margin`` along it
+        from the robot, as long as the distance to the target but at most ``r_det``, holds no
+        return. With ``detour`` on and the corridor to the target blocked, the target is
+        turned about the robot by the first free angle of :data:`DETOUR_ANGLES` (the target
+        itself when none is free).
+
+        Parameters
+        ----------
+        points : ndarray, shape (n, n_rays, 2)
+            World-frame returns [m].
+        has_return : ndarray of bool, shape (n, n_rays)
+            Rays that returned.
+        state : ndarray, shape (n, 5)
+            States (their positions).
+        target : ndarray, shape (n, 2)
+            Targets [m].
+
+        Returns
+        -------
+        aim : ndarray, shape (n, 2)
+            The point [m].
+        angle : ndarray, shape (n,)
+            Its angle from the target about the robot, 0 when it is the target [rad].
+
+        Examples
+        --------
+        >>> from toolbox.sensors import scan_from_returns
+        >>> s = scan_from_returns({0.0: 1.0})
+        >>> aim, angle = DWAClassic().aim(s.points, ~s.no_return, np.zeros((1, 5)), [[5.0, 0]])
+        >>> float(np.degrees(angle[0])), aim.round(3)  # 15°: clears the return by 0.25 m
+        (15.0, array([[4.83 , 1.294]]))
+        """
+        p = self.params
+        tgt = np.asarray(target, dtype=float)
+        n = tgt.shape[0]
+        if not p.detour:
+            return tgt.copy(), np.zeros(n)
+        x, y = state[:, _X], state[:, _Y]
+        dx, dy = tgt[:, 0] - x, tgt[:, 1] - y
+        distance = np.hypot(dx, dy)
+        bearing = np.arctan2(dy, dx)
+        qx, qy = points[..., 0] - x[:, None], points[..., 1] - y[:, None]  # (n, R)
+        length = np.minimum(distance, p.zones.r_det)[:, None, None]
+        width = p.robot.robot_radius + p.margin
+        # Only returns within length + width of the robot can touch a corridor; keep those,
+        # packed to the front (the rest are masked).
+        near = has_return & (qx * qx + qy * qy < ((length[:, 0, 0] + width) ** 2)[:, None])
+        m = int(near.sum(axis=1).max(initial=0))
+        order = np.argsort(~near, axis=1, kind="stable")[:, :m]
+        rows = np.arange(n)[:, None]
+        qx, qy, has_return = qx[rows, order], qy[rows, order], near[rows, order]
+        phi = bearing[:, None] + DETOUR_ANGLES  # (n, J)
+        ux, uy = np.cos(phi)[:, :, None], np.sin(phi)[:, :, None]
+        along = ux * qx[:, None, :] + uy * qy[:, None, :]  # (n, J, R)
+        s = np.minimum(np.maximum(along, 0.0), length)
+        off_sq = (qx * qx + qy * qy)[:, None, :] - 2.0 * s * along + s * s  # to the corridor axis
+        free = ~np.any(has_return[:, None, :] & (off_sq < width * width), axis=2)  # (n, J)
+        first = np.where(free.any(axis=1), np.argmax(free, axis=1), 0)
+        angle = DETOUR_ANGLES[first]
+        turned = bearing + angle
+        aim = np.stack([x + distance * np.cos(turned), y + distance * np.sin(turned)], axis=1)
+        return np.where((angle == 0.0)[:, None], tgt, aim), angle
+
+    def plan(
+        self,
+        command: NDArray[np.float64],
+        scan: Scan,
+        state: NDArray[np.float64],
+        target: NDArray[np.float64],
+    ) -> DWAPlan:
+        """Plan for every robot now, whatever its period: window, samples, rollouts, scores.
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            Controller output ``[v_cmd, ω_cmd]`` (bounds ``v`` with ``follow_command``).
+        scan : Scan
+            Latest scan, ranges ``(n, n_rays)``.
+        state : ndarray, shape (n, 5)
+            States.
+        target : ndarray, shape (n, 2)
+            Targets [m].
+
+        Returns
+        -------
+        DWAPlan
+            Every sample's rollout and terms, and the choice.
+        """
+        cmd = check_filter_inputs("DWAClassic", command, scan, state, target)
+        tgt = np.asarray(target, dtype=float)
+        return self._plan(cmd, scan.points, ~scan.no_return, _states(state), tgt)
+
+    def _plan(
+        self,
+        command: NDArray[np.float64],
+        points: NDArray[np.float64],
+        has_return: NDArray[np.bool_],
+        state: NDArray[np.float64],
+        target: NDArray[np.float64],
+    ) -> DWAPlan:
+        p, radius, cap = self.params, self.params.robot.robot_radius, self.params.zones.r_det
+        window, commands = self.samples(state, command)
+        traj = self.rollout(state, commands)  # (n, S, K, 5)
+        n, s, k = traj.shape[:3]
+        # Distances in coordinates relative to each robot (small numbers, little rounding).
+        x0, y0 = state[:, _X, None, None], state[:, _Y, None, None]
+        # Rows [p_x, p_y, 1] per robot, the right factor of the distance product.
+        p_aug = np.empty((n, 3, s * k))
+        px, py = p_aug[:, 0].reshape(n, s, k), p_aug[:, 1].reshape(n, s, k)
+        np.subtract(traj[..., _X], x0, out=px)
+        np.subtract(traj[..., _Y], y0, out=py)
+        p_aug[:, 2] = 1.0
+        p_sq = px * px + py * py
+        extent = np.sqrt(np.max(p_sq, axis=(1, 2)))
+        qx, qy = points[..., 0] - x0[:, 0], points[..., 1] - y0[:, 0]  # (n, R)
+        keep = has_return & (qx * qx + qy * qy <= ((extent + radius + cap) ** 2)[:, None])
+        d_sq = _min_sq_distance(p_aug, p_sq.reshape(n, -1), qx, qy, keep)
+        dist = np.sqrt(d_sq).reshape(n, s, k)
+
+        # A robot already inside the margin may take the samples that bring it no closer.
+        threshold = np.minimum(radius + p.margin, dist[:, 0, 0])[:, None]  # (n, 1)
+        rolling = np.abs(traj[:, :, -1, _V]) / self.decay  # still rolled after the tail [m]
+        admissible = np.all(dist[:, :, :-1] >= threshold[:, :, None], axis=2) & (
+            dist[:, :, -1] >= threshold + rolling
+        )
+        clearance = np.minimum(np.min(dist, axis=2) - radius, cap)
+
+        aim, detour = self.aim(points, has_return, state, target)
+        end = traj[:, :, self.n_hold]
+        ex, ey = aim[:, 0, None] - end[..., _X], aim[:, 1, None] - end[..., _Y]
+        alpha = np.where(
+            (ex != 0) | (ey != 0), wrap_angle(np.arctan2(ey, ex) - end[..., _THETA]), 0.0
+        )
+        heading = np.pi - np.abs(alpha)
+        # A rollout that passes through the target ends there (the run ends at the goal).
+        tx, ty = target[:, 0, None, None] - x0, target[:, 1, None, None] - y0
+        near = np.hypot(tx[:, 0, 0], ty[:, 0, 0]) <= extent + p.robot.goal_tolerance
+        if near.any():
+            gap = _passage(px[near], py[near], tx[near], ty[near])
+            heading[near] = np.where(gap < p.robot.goal_tolerance, np.pi, heading[near])
+        speed = np.maximum(commands[..., Input.V_CMD], 0.0)
+
+        weights = np.array([p.alpha_heading, p.alpha_clearance, p.alpha_speed])
+        terms = _normalised(np.stack([heading, clearance, speed]), admissible)  # (3, n, S)
+        total = p.sigma * np.tensordot(weights, terms, axes=1)
+        score = np.where(admissible, total, -np.inf)
+        ok = admissible.any(axis=1)
+        best = np.where(ok, np.argmax(score, axis=1), -1)
+        chosen = np.where(ok[:, None], commands[np.arange(n), np.maximum(best, 0)], 0.0)
+        return DWAPlan(
+            window=window,
+            commands=commands,
+            trajectories=traj,
+            admissible=admissible,
+            heading=heading,
+            clearance=clearance,
+            speed=speed,
+            score=score,
+            best=best,
+            command=chosen,
+            aim=aim,
+            detour=detour,
+        )
+
+    def step(
+        self,
+        command: NDArray[np.float64],
+        scan: Scan,
+        state: NDArray[np.float64],
+        target: NDArray[np.float64],
+        memory: DWAClassicMemory,
+    ) -> tuple[NDArray[np.float64], DWAClassicMemory]:
+        """Commands ``(n, 2)``: the plan in effect, re-planned every ``window_time``.
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s]; with ``follow_command`` it
+            bounds the planned ``v`` and passes while no return is within reach.
+        scan : Scan
+            Latest scan, ranges ``(n, n_rays)``.
+        state : ndarray, shape (n, 5)
+            States ``[x, y, θ, v, ω]``.
+        target : ndarray, shape (n, 2)
+            Targets of the heading term [m].
+        memory : DWAClassicMemory
+            Last tick's memory: the plan held and its age.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            ``[v, ω]`` after the emergency stop.
+        memory : DWAClassicMemory
+            This tick's plan and flags.
+        """
+        cmd = check_filter_inputs("DWAClassic", command, scan, state, target)
+        p, x = self.params, _states(state)
+        tgt = np.asarray(target, dtype=float)
+        n = cmd.shape[0]
+        valid = (
+            np.all(np.isfinite(scan.ranges), axis=1)
+            & np.all(np.isfinite(scan.poses), axis=1)
+            & np.all(np.isfinite(x), axis=1)
+            & np.all(np.isfinite(cmd), axis=1)
+            & np.all(np.isfinite(tgt), axis=1)
+        )
+        points, has_return = scan.points, ~scan.no_return
+        if p.follow_command:
+            speed = np.maximum(np.abs(x[:, _V]), p.robot.v_max)
+            reach = speed * (p.horizon + 1.0 / self.decay) + p.robot.robot_radius + p.margin
+            qx, qy = points[..., 0] - x[:, _X, None], points[..., 1] - x[:, _Y, None]
+            active = np.any(has_return & (qx * qx + qy * qy <= (reach * reach)[:, None]), axis=1)
+        else:
+            active = np.ones(n, dtype=bool)
+        active &= valid
+        due = active & (~memory.active | (memory.age + 1 >= self.plan_every))
+        if p.follow_command:
+            held, v_cmd = memory.command[:, Input.V_CMD], cmd[:, Input.V_CMD]
+            too_fast = (held > np.maximum(v_cmd, 0.0)) | (held < np.minimum(v_cmd, 0.0))
+            due |= active & too_fast
+
+        keep = active[:, None]
+        out = np.where(keep, memory.command, cmd)
+        age = np.where(active, memory.age + 1, 0)
+        n_adm = np.where(active, memory.n_admissible, 0)
+        score = np.where(active, memory.score, 0.0)
+        clearance = np.where(active, memory.clearance, np.inf)
+        detour = np.where(active, memory.detour, 0.0)
+        blocked = active & memory.blocked
+        rows = np.flatnonzero(due)
+        if rows.size == n:  # every robot plans: no copies
+            plan = self._plan(cmd, points, has_return, x, tgt)
+        elif rows.size:
+            plan = self._plan(cmd[rows], points[rows], has_return[rows], x[rows], tgt[rows])
+        if rows.size:
+            ok, pick = plan.best >= 0, (np.arange(rows.size), np.maximum(plan.best, 0))
+            out[rows] = plan.command
+            age[rows] = 0
+            n_adm[rows] = plan.admissible.sum(axis=1)
+            score[rows] = np.where(ok, plan.score[pick], 0.0)
+            clearance[rows] = np.where(ok, plan.clearance[pick], 0.0)
+            detour[rows] = plan.detour
+            blocked[rows] = ~ok
+        bad = ~valid  # a non-finite input: the stop, at once
+        if bad.any():
+            out[bad], age[bad], n_adm[bad], score[bad], clearance[bad] = 0.0, 0, 0, 0.0, 0.0
+            detour[bad], blocked[bad] = 0.0, True
+        safe, stopped = emergency_stop(out, scan, p.zones)
+        return safe, DWAClassicMemory(
+            command=out,
+            age=age,
+            active=active | bad,
+            replanned=due | bad,
+            n_admissible=n_adm,
+            score=score,
+            clearance=clearance,
+            detour=detour,
+            blocked=blocked,
+            stopped=stopped,
+        )
+
+
+def _states(state: NDArray[np.float64]) -> NDArray[np.float64]:
+    x = np.asarray(state, dtype=float)
+    if x.ndim != 2 or x.shape[1] < len(State):
+        raise ValueError(f"DWAClassic: state must have shape (n, 5), got {x.shape}")
+    return x[:, : len(State)]
+
+
+def _passage(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    tx: NDArray[np.float64],
+    ty: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Closest distance from each polyline ``(m, S, K)`` to its robot's point ``(m, 1, 1)``."""
+    ax, ay = px[:, :, :-1], py[:, :, :-1]
+    sx, sy = px[:, :, 1:] - ax, py[:, :, 1:] - ay
+    rx, ry = tx - ax, ty - ay
+    length_sq = sx * sx + sy * sy
+    t = np.clip((rx * sx + ry * sy) / np.where(length_sq > 0, length_sq, 1.0), 0.0, 1.0)
+    gx, gy = rx - t * sx, ry - t * sy
+    return np.sqrt(np.min(gx * gx + gy * gy, axis=2))
+
+
+def _normalised(term: NDArray[np.float64], admissible: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Terms ``(..., n, S)`` (nonnegative) divided by their sums over the admissible samples."""
+    total = np.sum(np.where(admissible, term, 0.0), axis=-1, keepdims=True)
+    good = total > 0
+    return np.where(good, term / np.where(good, total, 1.0), 0.0)
+
+
+def _min_sq_distance(
+    p_aug: NDArray[np.float64],
+    p_sq: NDArray[np.float64],
+    qx: NDArray[np.float64],
+    qy: NDArray[np.float64],
+    keep: NDArray[np.bool_],
+) -> NDArray[np.float64]:
+    """Squared distance from each point to the nearest kept return (``FAR`` or ``inf`` without).
+
+    Parameters
+    ----------
+    p_aug : ndarray, shape (n, 3, P)
+        Points per robot as rows ``[p_x, p_y, 1]`` [m].
+    p_sq : ndarray, shape (n, P)
+        Their squared norms [m²].
+    qx, qy : ndarray, shape (n, R)
+        Returns per robot [m].
+    keep : ndarray of bool, shape (n, R)
+        The returns that count.
+
+    Returns
+    -------
+    ndarray, shape (n, P)
+    """
+    n, n_points = p_sq.shape
+    out = np.full((n, n_points), np.inf)
+    m = int(keep.sum(axis=1).max(initial=0))
+    if m == 0:
+        return out
+    # The kept returns first (stable: in ray order), padded with rows that never win.
+    # [-2 q_x, -2 q_y, |q|²] against [p_x, p_y, 1] gives |q|² - 2 p·q.
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :m]
+    rows = np.arange(n)[:, None]
+    used, ox, oy = keep[rows, order], qx[rows, order], qy[rows, order]
+    q_aug = np.empty((n, m, 3))
+    q_aug[..., 0], q_aug[..., 1], q_aug[..., 2] = -2.0 * ox, -2.0 * oy, ox * ox + oy * oy
+    q_aug[~used] = (0.0, 0.0, FAR)
+    per_chunk = max(1, DISTANCE_CHUNK // (m * n_points))
+    for start in range(0, n, per_chunk):
+        stop = min(start + per_chunk, n)
+        g = np.matmul(q_aug[start:stop], p_aug[start:stop])  # (c, m, P)
+        out[start:stop] = np.maximum(g.min(axis=1) + p_sq[start:stop], 0.0)
+    return out

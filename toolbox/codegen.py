@@ -1,0 +1,131 @@
+"""CasADi functions compiled to C with the system's compiler, cached on disk.
+
+CasADi's virtual machine evaluates a small SX function in about a microsecond per call plus
+its instructions; the same function generated as C (:class:`casadi.CodeGenerator`) and
+compiled with ``-O2`` runs several times faster, which matters where one tick rolls out
+thousands of RK4 steps (the sampled DWA of :mod:`toolbox.avoidance.dwa_classic`). The shared
+library is cached under a name keyed by a hash of the generated C, the compiler and its
+flags, so a function is compiled once per machine (a few tenths of a second) and loaded with
+:func:`casadi.external` afterwards. Without a C compiler :func:`compile_function` returns
+None and callers keep the VM function: both give the same numbers to round-off.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["cache_dir", "compile_function", "find_compiler"]
+
+#: Flags of every compilation. ``-O2`` measured fastest on the rollouts (``-O3`` and
+#: ``-march=native`` were no faster); no ``-ffast-math``, so the C code rounds as the VM does.
+FLAGS = ("-O2", "-fPIC", "-shared")
+
+_LOADED: dict[Path, ca.Function] = {}
+
+
+def find_compiler() -> str | None:
+    """Path of a C compiler: ``$CC`` if set, else ``gcc`` or ``cc`` on the PATH, else None.
+
+    Examples
+    --------
+    >>> find_compiler() is None or Path(find_compiler()).name != ""
+    True
+    """
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        if name and (found := shutil.which(name)):
+            return found
+    return None
+
+
+def cache_dir() -> Path:
+    """Folder of the compiled libraries: ``$XDG_CACHE_HOME/arbiter-toolbox`` or ``~/.cache/...``.
+
+    Examples
+    --------
+    >>> cache_dir().name
+    'arbiter-toolbox'
+    """
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "arbiter-toolbox"
+
+
+def compile_function(
+    function: ca.Function, *, folder: Path | None = None, compiler: str | None = None
+) -> ca.Function | None:
+    """``function`` generated as C, compiled to a shared library and loaded, or None.
+
+    Parameters
+    ----------
+    function : casadi.Function
+        Any function CasADi can generate code for (SX functions, their maps).
+    folder : pathlib.Path, optional
+        Where the libraries are cached; :func:`cache_dir` when omitted (a temporary folder
+        when that cannot be created).
+    compiler : str, optional
+        The C compiler; :func:`find_compiler` when omitted.
+
+    Returns
+    -------
+    casadi.Function or None
+        The compiled function, with the same inputs and outputs; None when no compiler is
+        found.
+
+    Raises
+    ------
+    RuntimeError
+        When the compiler is found but fails.
+
+    Examples
+    --------
+    >>> x = ca.SX.sym("x")
+    >>> square = ca.Function("square", [x], [x**2])
+    >>> fast = compile_function(square)
+    >>> float((fast or square)(3.0))
+    9.0
+    """
+    cc = compiler or find_compiler()
+    if cc is None:
+        return None
+    generator = ca.CodeGenerator(f"{function.name()}.c")
+    generator.add(function)
+    source = generator.dump()
+    key = "\0".join((source, cc, *FLAGS, ca.CasadiMeta.version(), sys.platform))
+    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+    where = folder or cache_dir()
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        where = Path(tempfile.gettempdir()) / "arbiter-toolbox"
+        where.mkdir(parents=True, exist_ok=True)
+    library = where / f"{function.name()}_{digest}.so"
+    if library in _LOADED:
+        return _LOADED[library]
+    if not library.exists():
+        # Compile into a private temporary name and rename into place, so that processes
+        # compiling the same function at once never load a half-written library.
+        with tempfile.TemporaryDirectory(dir=where) as tmp:
+            c_file = Path(tmp) / f"{function.name()}.c"
+            c_file.write_text(source)
+            built = Path(tmp) / library.name
+            run = subprocess.run(
+                [cc, *FLAGS, str(c_file), "-o", str(built), "-lm"],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            if run.returncode != 0:
+                raise RuntimeError(
+                    f"compile_function: {cc} failed on {function.name()}: {run.stderr.strip()}"
+                )
+            os.replace(built, library)
+    loaded = ca.external(function.name(), str(library))
+    _LOADED[library] = loaded
+    return loaded
