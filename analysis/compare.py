@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from toolbox.avoidance import FILTERS, VFH, SafetyFilter
+from toolbox.avoidance import FILTERS, VFH, DWAClassic, SafetyFilter
 from toolbox.avoidance.invariance import invariance_check
 from toolbox.avoidance.safety_filter import qp_plane
 from toolbox.cli import Progress, report_main
@@ -38,6 +38,7 @@ from toolbox.diagnostics import (
     tick_time_stats,
 )
 from toolbox.params import (
+    DWAClassicParams,
     DWAParams,
     LidarParams,
     PotentialFieldParams,
@@ -52,6 +53,7 @@ from toolbox.params import (
 from toolbox.plotting import (
     plot_barrier_history,
     plot_comparison_grid,
+    plot_dwa_fan,
     plot_filter_internals,
     plot_outcome_rates,
     plot_qp_plane,
@@ -210,6 +212,31 @@ def _timing(comp: Comparison) -> dict[str, Any]:
     return out
 
 
+def _dwa_fan_run() -> tuple[Any, int]:
+    """The pid run with dwa_classic on single_obstacle; its plan with fewest (some) admissible."""
+    run = simulate(load_scenario("single_obstacle"), make_controller("pid"), DWAClassic())
+    mem = run.filter_memory
+    planned = np.flatnonzero(
+        mem["replanned"][:, 0] & mem["active"][:, 0] & (mem["n_admissible"][:, 0] > 0)
+    )
+    tick = int(planned[np.argmin(mem["n_admissible"][planned, 0])])
+    return run, tick
+
+
+def _dwa_classic_numbers() -> dict[str, Any]:
+    p = DWAClassicParams()
+    f = DWAClassic(p)
+    return {
+        "grid": [p.n_v, p.n_omega],
+        "horizon_s": p.horizon,
+        "rollout_dt_s": p.rollout_dt,
+        "window_time_s": p.window_time,
+        "margin_m": p.margin,
+        "weights": [p.alpha_heading, p.alpha_clearance, p.alpha_speed],
+        "tail_steps": f.n_tail,
+    }
+
+
 def _qp_numbers(p: QPParams, inv: Any) -> dict[str, Any]:
     """The safety filter's stated parameters and its invariance check."""
     return {
@@ -299,6 +326,53 @@ def _rate_list(mc: dict[str, Any], f: str, outcome: str) -> str:
 
 def _outcomes_of(runs: dict[str, Any], w: str, f: str) -> str:
     return ", ".join(f"{c} {per[f]['outcome']}" for c, per in runs[w].items())
+
+
+def _dwa_classic_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
+    """The section on the textbook sampled DWA."""
+    d, mc, runs = n["dwa_classic"], n["monte_carlo"], n["scenarios"]
+    fan, worlds = d["fan"], n["setup"]["mc_worlds"]
+    collided = sum(mc[c]["dwa_classic"]["counts"]["collision"] for c in controllers)
+    shipped = sum(
+        runs[w][c]["dwa_classic"]["outcome"] == "collision" for w in runs for c in controllers
+    )
+    return [
+        "## The textbook DWA `dwa_classic`",
+        "",
+        f"Fox, Burgard and Thrun's sampled DWA: every {d['window_time_s']:g} s an "
+        f"{d['grid'][0]} × {d['grid'][1]} grid of commands over the dynamic window (what (4)-(5) "
+        "reach in that period), each held for "
+        f"{d['horizon_s']:g} s and then zero for {d['tail_steps']} steps, rolled out as one batch "
+        f"through the model's RK4 step at {d['rollout_dt_s']:g} s; a sample whose rollout comes "
+        f"within {d['margin_m']:g} m of a return beyond the robot radius is inadmissible; the "
+        f"rest are scored {d['weights'][0]:g} heading + {d['weights'][1]:g} clearance + "
+        f"{d['weights'][2]:g} speed, each normalised by its sum. Its decisions (the command "
+        "grid, the detour aim, the cap of v by the controller's command) are in "
+        "`toolbox/avoidance/dwa_classic.py`.",
+        "",
+        "- Goal / collision / stalled in clutter: "
+        + "; ".join(
+            f"{c} {_pct(mc[c]['dwa_classic']['rates']['goal'])} / "
+            f"{_pct(mc[c]['dwa_classic']['rates']['collision'])} / "
+            f"{_pct(mc[c]['dwa_classic']['rates']['stalled'])}"
+            for c in controllers
+        )
+        + f"; {collided} collisions in the {worlds} worlds and {shipped} on the scenarios."
+        + (
+            " Its admissibility check holds the whole rollout, not one tick: a command is "
+            "admissible when the robot can still stop short of every return after holding it, "
+            "so holding it between plans is safe while the held scan shows the obstacles."
+            if collided + shipped == 0
+            else " The collisions come from what its rollouts cannot see: a held scan that "
+            "has not yet shown an obstacle's flank."
+        ),
+        f"- The fan below: pid on single_obstacle at tick {fan['tick']}, the plan with the "
+        f"fewest admissible samples of that run, but some ({fan['admissible']} of "
+        f"{fan['samples']}).",
+        "",
+        "![a fan of dwa_classic rollouts](fig_dwa_fan.png)",
+        "",
+    ]
 
 
 def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
@@ -749,6 +823,8 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
         ]
     if "qp" in filters:
         lines += _qp_text(n, controllers)
+    if "dwa_classic" in filters:
+        lines += _dwa_classic_text(n, controllers)
     raw = var["raw_command"]["monte_carlo"]
     lines += [
         "## Variant: filters fed the raw controller output",
@@ -1003,6 +1079,26 @@ def build(args: argparse.Namespace) -> Report:
     figures["internals"] = plot_filter_internals(internals, title="Filter internals over a run")
     figures["qp_plane"] = plot_qp_plane(qp_plane(qp_runs["pid"]))
     figures["qp_barrier"] = plot_barrier_history(qp_runs)
+    if "dwa_classic" in filters:
+        fan_run, fan_tick = _dwa_fan_run()
+        scan = fan_run.scan_at(fan_tick)
+        plan = DWAClassic().plan(
+            fan_run.filter_inputs[fan_tick],
+            scan,
+            fan_run.states[fan_tick],
+            fan_run.targets[fan_tick],
+        )
+        figures["dwa_fan"] = plot_dwa_fan(plan, fan_run.obstacles)
+        numbers["dwa_classic"] = {
+            **_dwa_classic_numbers(),
+            "fan": {
+                "scenario": "single_obstacle",
+                "controller": "pid",
+                "tick": fan_tick,
+                "admissible": int(plan.admissible[0].sum()),
+                "samples": int(plan.admissible[0].size),
+            },
+        }
 
     return Report(
         name=NAME,

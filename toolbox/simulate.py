@@ -95,6 +95,8 @@ class RunResult:
         Registry names.
     dt : float
         Tick [s].
+    range_max : float
+        The LiDAR's ``range_max`` [m]: a recorded range there had no return.
     """
 
     t: NDArray[np.float64]
@@ -121,6 +123,7 @@ class RunResult:
     controller: str
     filter: str
     dt: float
+    range_max: float = 10.0
 
     @property
     def n(self) -> int:
@@ -143,6 +146,36 @@ class RunResult:
     def end_time(self) -> NDArray[np.float64]:
         """Time at which each robot's run ended [s], shape (n,)."""
         return np.asarray(self.end_tick * self.dt)
+
+    def scan_at(self, tick: int, robot: int = 0) -> Scan:
+        """The scan robot ``robot``'s filter was handed at ``tick`` (held since it was taken).
+
+        Parameters
+        ----------
+        tick : int
+            Tick, ``0 <= tick < T``.
+        robot : int
+            Robot index.
+
+        Returns
+        -------
+        Scan
+            A batch of one, with the pose it was taken from.
+
+        Raises
+        ------
+        ValueError
+            When the run did not record its scans (``SimParams.record_scans``) or the tick is
+            out of range.
+        """
+        if self.scans is None:
+            raise ValueError("scan_at needs a run with SimParams.record_scans on")
+        if not 0 <= tick < self.commands.shape[0]:
+            raise ValueError(f"tick must be in [0, {self.commands.shape[0]}), got {tick}")
+        held = int(np.searchsorted(self.scan_ticks, tick, side="right") - 1)
+        ranges = self.scans[held, robot][None]
+        pose = self.states[int(self.scan_ticks[held]), robot, :3][None]
+        return Scan(ranges, ranges >= self.range_max, self.final_scan.angles, pose)
 
     def robot(self, i: int) -> RunResult:
         """The run of robot ``i`` alone: a batch of one, trimmed to its own end.
@@ -472,4 +505,5 @@ def simulate(
         controller=str(controller.name),
         filter=str(avoidance.name),
         dt=sim.dt,
+        range_max=lidar.range_max,
     )

@@ -852,7 +852,6 @@ def qp_plane(
     tick: int | None = None,
     robot: int = 0,
     params: QPParams | None = None,
-    range_max: float = 10.0,
 ) -> QPPlane:
     """Rebuild the QP a ``qp`` run solved at one tick (the rows from the logged state and scan).
 
@@ -866,26 +865,19 @@ def qp_plane(
         Robot index.
     params : QPParams, optional
         The run's filter parameters; SPEC defaults when omitted.
-    range_max : float
-        The LiDAR's ``range_max`` [m]: a recorded range there was no return.
 
     Returns
     -------
     QPPlane
     """
     p = filter_params(params, QPParams, "qp_plane")
-    if result.scans is None or "status" not in result.filter_memory:
-        raise ValueError("qp_plane needs a qp run with SimParams.record_scans on")
+    if "status" not in result.filter_memory:
+        raise ValueError("qp_plane needs a run of the qp filter")
     mem = result.filter_memory
     if tick is None:
         tick = int(np.argmax(mem["n_active"][:, robot]))
-    held = int(np.searchsorted(result.scan_ticks, tick, side="right") - 1)
-    scan_tick = int(result.scan_ticks[held])
-    angles = result.final_scan.angles
-    ranges = result.scans[held, robot]
-    pose = result.states[scan_tick, robot, :3]
-    no_return = ranges >= range_max  # the recorded scans keep ranges only
-    scan = Scan(ranges[None], no_return[None], angles, pose[None])
+    scan = result.scan_at(tick, robot)
+    no_return, ranges = scan.no_return[0], scan.ranges[0]
     state = result.states[tick, robot][None]
     h0, h1, g = barrier_rows(state, scan.points, p)
     b = np.minimum((1 - p.gamma) * h0 - h1, -p.relief)[0]

@@ -6,6 +6,7 @@ One module per subject (runs, linear analysis, avoidance internals), re-exported
 from toolbox.plotting.avoidance import (
     plot_barrier_history,
     plot_comparison_grid,
+    plot_dwa_fan,
     plot_dwa_internals,
     plot_filter_internals,
     plot_outcome_rates,
@@ -27,6 +28,7 @@ __all__ = [
     "plot_barrier_history",
     "plot_bode",
     "plot_comparison_grid",
+    "plot_dwa_fan",
     "plot_dwa_internals",
     "plot_filter_internals",
     "plot_locus",

@@ -18,13 +18,14 @@ from toolbox.compare import RESULT_OUTCOMES, Comparison
 from toolbox.geometry import tracking_errors
 from toolbox.params import VFHParams, ZoneParams
 from toolbox.plotting.base import figure_axes
-from toolbox.plotting.runs import plot_run
+from toolbox.plotting.runs import plot_obstacles, plot_run
 from toolbox.simulate import RunResult
 
 __all__ = [
     "OUTCOME_COLOURS",
     "plot_barrier_history",
     "plot_comparison_grid",
+    "plot_dwa_fan",
     "plot_dwa_internals",
     "plot_filter_internals",
     "plot_outcome_rates",
@@ -455,4 +456,55 @@ def plot_barrier_history(
     ax.set_ylabel("min h over the returns [m]")
     ax.set_title("Barrier over a run (× marks a slack or stop fallback)")
     ax.legend(fontsize="small")
+    return fig
+
+
+def plot_dwa_fan(
+    plan: Any, obstacles: np.ndarray | None = None, robot: int = 0, ax: Axes | None = None
+) -> Figure:
+    """A fan of ``dwa_classic`` rollouts at one plan: admissible, inadmissible and the chosen.
+
+    Parameters
+    ----------
+    plan : DWAPlan
+        From :meth:`toolbox.avoidance.DWAClassic.plan`.
+    obstacles : ndarray, shape (m, 3), optional
+        Circles to draw [m].
+    robot : int
+        Robot index in the plan.
+    ax : Axes, optional
+        Draw into these axes.
+
+    Returns
+    -------
+    Figure
+    """
+    fig, ax = figure_axes(ax, (6.5, 5.0))
+    if obstacles is not None:
+        plot_obstacles(obstacles, ax)
+    traj = plan.trajectories[robot]
+    ok = plan.admissible[robot]
+    for j in range(traj.shape[0]):
+        colour, alpha = ("C0", 0.35) if ok[j] else ("C3", 0.25)
+        ax.plot(traj[j, :, 0], traj[j, :, 1], color=colour, alpha=alpha, linewidth=0.7)
+    best = int(plan.best[robot])
+    if best >= 0:
+        ax.plot(traj[best, :, 0], traj[best, :, 1], color="C2", linewidth=2.0)
+    start = traj[0, 0]
+    ax.add_patch(Circle((start[0], start[1]), 0.2, fill=False, edgecolor="k"))
+    ax.plot(*plan.aim[robot], "*", color="C1", markersize=12)
+    ax.legend(
+        handles=[
+            Line2D([], [], color="C0", label=f"admissible ({int(ok.sum())})"),
+            Line2D([], [], color="C3", label=f"inadmissible ({int((~ok).sum())})"),
+            Line2D([], [], color="C2", linewidth=2, label="chosen"),
+            Line2D([], [], color="C1", marker="*", linestyle="", label="heading aim"),
+        ],
+        fontsize="small",
+        loc="upper left",
+    )
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("dwa_classic: every sampled command rolled out through RK4")
     return fig
