@@ -8,16 +8,18 @@ figures measured side by side.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 from collections.abc import Callable
 
 import numpy as np
 
-from toolbox.avoidance import SafetyFilter
+from toolbox.avoidance import DWAClassic, SafetyFilter
 from toolbox.controllers import PIDController
 from toolbox.model import BatchStep, build_model, rk4
-from toolbox.params import PIDParams, RobotParams, SimParams
+from toolbox.params import DWAClassicParams, PIDParams, RobotParams, SimParams
+from toolbox.sensors import lidar_scan
 from toolbox.simulate import simulate
 from toolbox.world import Scenario, clutter
 
@@ -125,6 +127,39 @@ def bench_qp(world: Scenario, n: int) -> dict[str, float]:
     }
 
 
+def bench_dwa_classic(
+    world: Scenario, params: DWAClassicParams, n: int, repeats: int
+) -> dict[str, float]:
+    """One plan of dwa_classic per robot, every robot due (median and p99 per robot) [s].
+
+    Robots moving at 0.6 m/s near the start of the 20-circle world, so returns are in reach
+    and every plan is a full one.
+    """
+    rng = np.random.default_rng(1)
+    state = np.zeros((n, 5))
+    state[:, 0] = rng.uniform(0.5, 2.0, n)
+    state[:, 1] = rng.uniform(-0.3, 0.3, n)
+    state[:, 2] = rng.uniform(-0.3, 0.3, n)
+    state[:, 3] = 0.6
+    scan = lidar_scan(state[:, :3], world.obstacles)
+    target = np.tile(world.final_point, (n, 1))
+    command = np.tile([1.0, 0.0], (n, 1))
+    f = DWAClassic(params)
+    f.step(command, scan, state, target, f.init(n))  # compile and map once
+    times = []
+    for _ in range(repeats):
+        memory = f.init(n)  # nothing planned yet: every robot plans
+        t0 = time.perf_counter()
+        f.step(command, scan, state, target, memory)
+        times.append((time.perf_counter() - t0) / n)
+    return {
+        "median": float(np.median(times)),
+        "p99": float(np.percentile(times, 99)),
+        "samples": float(f.n_samples),
+        "steps": float(f.n_hold),
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
     parser.add_argument("--repeats", type=int, default=5, help="repeats per figure (default 5)")
@@ -159,6 +194,23 @@ def main() -> int:
         f"{f'RK4 step, {args.batch} robots: buffer interface / DM call':58s} "
         f"{stepn['buffer'] * 1e6:6.0f} / {stepn['dm'] * 1e6:.0f} us"
     )
+    big = DWAClassicParams(n_v=12, n_omega=20, horizon=3.0)  # PythonRobotics' default size
+    for label, params in (("default", DWAClassicParams()), ("240 x 31", big)):
+        for backend in ("c", "vm"):
+            chosen = dataclasses.replace(params, backend=backend)
+            try:
+                d = bench_dwa_classic(world, chosen, 1, 10 * args.repeats)
+            except RuntimeError as err:  # no C compiler: the VM alone
+                print(f"dwa_classic {label} {backend}: {err}")
+                continue
+            what = (
+                f"dwa_classic {label} ({d['samples']:.0f} samples, {d['steps']:.0f} steps), "
+                f"{backend}: one plan"
+            )
+            print(
+                f"{what:58s} {d['median'] * 1e3:6.2f} / {d['p99'] * 1e3:.2f} ms median / p99 "
+                "(target 1 ms)"
+            )
     for n in (1, 100):
         qp = bench_qp(world, n)
         print(

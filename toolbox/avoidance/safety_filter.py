@@ -404,6 +404,7 @@ class RobotQP:
         self._lo = np.concatenate([[-r.v_max, -r.omega_max, 0.0], np.full(self.k, -np.inf)])
         self._hi = np.concatenate([[r.v_max, r.omega_max, 0.0], np.full(self.k, np.inf)])
         self._q = np.array([0.0, 0.0, params.slack_penalty])
+        self._slack_open = False
         self._solver = osqp.OSQP()
         self._solver.setup(
             p_mat,
@@ -425,28 +426,35 @@ class RobotQP:
         b_check: NDArray[np.float64],
         slack: bool,
     ) -> tuple[NDArray[np.float64] | None, int]:
-        self._hi[2] = np.inf if slack else 0.0
         # The slack's price only in the slack QP: in the hard QP s is fixed at 0, and a 1e4
         # cost against that bound makes its dual 1e4 and ADMM crawl.
         self._q[2] = self.params.slack_penalty if slack else 0.0
-        self._solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._ax)
+        if slack != self._slack_open:  # the upper bounds change only with the mode
+            self._hi[2] = np.inf if slack else 0.0
+            self._solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._ax)
+            self._slack_open = slack
+        else:
+            self._solver.update(q=self._q, l=self._lo, Ax=self._ax)
         result = self._solver.solve(raise_error=False)
         iters = int(result.info.iter)
         if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
             return None, iters
-        z = np.asarray(result.x, dtype=float)
-        if not np.all(np.isfinite(z)):
-            return None, iters
-        u = z[:2]
-        # The post-check, with the stated tolerance: the box, and every binding row (the hard
-        # QP's), or, for the slack QP, the slack's sign and the rows it holds.
+        z = result.x
+        v, w, s = float(z[0]), float(z[1]), float(z[2])
         tol = self.params.check_tol
-        ok = bool(np.all(np.abs(u) <= self.box + tol))
+        # The post-check, with the stated tolerance: finite, the box, and every binding row
+        # (the hard QP's), or, for the slack QP, the slack's sign and the rows it holds.
+        if not (abs(v) <= self.box[0] + tol and abs(w) <= self.box[1] + tol):
+            return None, iters  # also False for NaN
         if slack:
-            ok = ok and z[2] >= -tol and bool(np.all(g @ u + max(z[2], 0.0) >= b - tol))
+            ok = s >= -tol and bool(np.all(g[:, 0] * v + g[:, 1] * w + max(s, 0.0) >= b - tol))
         else:
-            ok = ok and bool(np.all(g_check @ u >= b_check - tol))
-        return (np.clip(u, -self.box, self.box) if ok else None), iters
+            ok = bool(np.all(g_check[:, 0] * v + g_check[:, 1] * w >= b_check - tol))
+        if not ok:
+            return None, iters
+        return np.array(
+            [min(max(v, -self.box[0]), self.box[0]), min(max(w, -self.box[1]), self.box[1])]
+        ), iters
 
     def solve(
         self,
