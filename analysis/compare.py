@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -76,6 +77,9 @@ SEEDS = range(200)
 SEED_FILTERS = ("pf", "dwa", "vfh")
 #: States of the invariance check of the ``qp`` filter.
 INVARIANCE_STATES = 100_000
+#: Processes for the sweeps (each combination is one batch in one process; the numbers do not
+#: depend on it).
+WORKERS = min(2, os.cpu_count() or 1)
 #: The probe: the U-trap started at x = 1 m instead of 0, closer to the U's mouth (its arms
 #: begin at x = 2 m), where the robot meets
 #: the inside of the U instead of skirting its outside.
@@ -521,6 +525,7 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
 
 def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
     setup, runs, mc, win = n["setup"], n["scenarios"], n["monte_carlo"], n["winners"]
+    by_design = setup["stall_check_skips_sm"]
     stall, var = n["stall_check"], n["variants"]
     zones = setup["zones"]
     avoiding = [f for f in filters if f != "none"]
@@ -858,7 +863,14 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
         "## Stall detection",
         "",
         "Every stalled run was run again with stall detection off (the window longer than any "
-        "time limit): what it would have become instead.",
+        "time limit): what it would have become instead"
+        + (
+            f" (the state machine's with {_and(by_design)} excepted: it stalls there by "
+            "design, above)"
+            if by_design
+            else ""
+        )
+        + ".",
         "",
         "| where | controller | filter | stalled | at (median) [s] | goal / collision / "
         "timeout without the rule | ended (median) [s] |",
@@ -951,27 +963,35 @@ def build(args: argparse.Namespace) -> Report:
     combos = len(controllers) * len(filters)
     nearest = {"vfh-nearest": VFH(VFHParams(gap_rule="nearest_to_target"))}
     strict = {"qp-strict": SafetyFilter(QPParams(break_symmetry=False))}
+    # Every combination's stalled runs, again without stall detection; but the state
+    # machine's with the new filters, which stall by design (its TURN mode, above) and would
+    # cost most of the check's time.
+    skip_sm = [f for f in ("qp", "dwa_classic") if f in filters and "sm" in controllers]
+    pairs = [(c, f) for c in controllers for f in filters if not (c == "sm" and f in skip_sm)]
     progress = Progress(
         # table, sweep; VFH+ table and sweep; strict qp table and sweep; raw-command sweep;
         # two stall checks
-        2 * combos + 4 * len(controllers) + len(controllers) * len(seed_filters) + 2 * combos,
+        2 * combos + 4 * len(controllers) + len(controllers) * len(seed_filters) + 2 * len(pairs),
         label="compare report",
     )
 
-    table = compare(worlds, controllers, filters, extra=_extra, progress=progress)
-    mc = monte_carlo(SEEDS, controllers, filters, extra=_extra, progress=progress)
+    table = compare(worlds, controllers, filters, extra=_extra, progress=progress, workers=WORKERS)
+    mc = monte_carlo(SEEDS, controllers, filters, extra=_extra, progress=progress, workers=WORKERS)
     nearest_table = compare(worlds, controllers, nearest, keep_results=False, progress=progress)
-    nearest_mc = monte_carlo(SEEDS, controllers, nearest, progress=progress)
+    nearest_mc = monte_carlo(SEEDS, controllers, nearest, progress=progress, workers=WORKERS)
     strict_table = compare(
         worlds, controllers, strict, keep_results=False, extra=_extra, progress=progress
     )
-    strict_mc = monte_carlo(SEEDS, controllers, strict, extra=_extra, progress=progress)
+    strict_mc = monte_carlo(
+        SEEDS, controllers, strict, extra=_extra, progress=progress, workers=WORKERS
+    )
     raw_mc = monte_carlo(
         SEEDS,
         controllers,
         seed_filters,
         progress=progress,
         sim=SimParams(record_scans=False, clamp_before_filter=False),
+        workers=WORKERS,
     )
     invariance = invariance_check(INVARIANCE_STATES, max_clearance=0.5)
     qp_runs = {
@@ -979,9 +999,9 @@ def build(args: argparse.Namespace) -> Report:
         for c in controllers
     }
     mc_worlds = clutter_worlds(SEEDS)
-    stall = {  # every combination's stalled runs, again without stall detection
-        "scenarios": stall_check(table, worlds, progress=progress),
-        "monte_carlo": stall_check(mc, mc_worlds, progress=progress),
+    stall = {
+        "scenarios": stall_check(table, worlds, pairs, progress=progress),
+        "monte_carlo": stall_check(mc, mc_worlds, pairs, progress=progress),
     }
 
     p_gain, sm_tol, vfh = PParams().kp_lin, StateMachineParams().tol, VFHParams()
@@ -1021,6 +1041,7 @@ def build(args: argparse.Namespace) -> Report:
             "stall_window_s": sim.stall_window,
             "stall_progress_m": sim.stall_progress,
             "stall_fraction": sim.stall_fraction,
+            "stall_check_skips_sm": skip_sm,
         },
         "scenarios": runs,
         "winners": winners(table),

@@ -238,3 +238,18 @@ def test_cli_compare_bad_arguments_give_one_line_and_exit_2(argv, capsys):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error" in err[0]
+
+
+def test_workers_give_the_same_metrics_as_one_process():
+    one = monte_carlo(range(3), ["pid", "p"], ["qp", "dwa"])
+    two = monte_carlo(range(3), ["pid", "p"], ["qp", "dwa"], workers=2)
+    assert one.controllers == two.controllers and one.filters == two.filters
+    for key, metrics in one.metrics.items():
+        for name, values in metrics.items():
+            if name != "tick_time_s":  # wall time
+                np.testing.assert_array_equal(values, two.metrics[key][name])
+
+
+def test_workers_must_be_a_positive_integer():
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        monte_carlo(range(1), ["pid"], ["none"], workers=0)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -150,6 +151,7 @@ def compare(
     keep_results: bool = True,
     extra: Callable[[RunResult], dict[str, Any]] | None = None,
     progress: Callable[[int], object] | None = None,
+    workers: int = 1,
 ) -> Comparison:
     """Run every controller with every filter on the same worlds, one batch per combination.
 
@@ -179,6 +181,10 @@ def compare(
         :func:`failure_diagnostics`); kept in :attr:`Comparison.extras`.
     progress : callable, optional
         Called with ``1`` after each combination (a :class:`toolbox.cli.Progress` fits).
+    workers : int
+        Processes that run the combinations (1: in this process). Each combination is the
+        same batch whichever process runs it, so the metrics do not depend on ``workers``;
+        ``extra`` must then be a module-level function (it is sent to the workers).
 
     Returns
     -------
@@ -187,7 +193,7 @@ def compare(
     Raises
     ------
     ValueError
-        On an unknown or repeated name, or an invalid scenario.
+        On an unknown or repeated name, an invalid scenario, or ``workers < 1``.
 
     Examples
     --------
@@ -203,22 +209,43 @@ def compare(
     sim = sim or SimParams(record_scans=False)
     ctrls = _resolve(controllers, CONTROLLERS, make_controller, "controllers")
     filts = _resolve(filters, FILTERS, make_filter, "filters")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"compare: workers must be an integer >= 1, got {workers!r}")
     metrics: dict[tuple[str, str], dict[str, NDArray[Any]]] = {}
     results: dict[tuple[str, str], RunResult] = {}
     seconds: dict[tuple[str, str], float] = {}
     extras: dict[tuple[str, str], dict[str, Any]] = {}
-    for c_label, ctrl in ctrls.items():
-        for f_label, filt in filts.items():
-            t0 = time.perf_counter()
-            res = simulate(worlds, ctrl, filt, robot=robot, lidar=lidar, sim=sim)
-            seconds[(c_label, f_label)] = time.perf_counter() - t0
-            metrics[(c_label, f_label)] = run_metrics(res, robot.wheel_base)
-            if keep_results:
-                results[(c_label, f_label)] = res
-            if extra is not None:
-                extras[(c_label, f_label)] = extra(res)
+    jobs = [
+        (worlds, ctrl, filt, robot, lidar, sim, keep_results, extra)
+        for ctrl in ctrls.values()
+        for filt in filts.values()
+    ]
+    keys = [(c, f) for c in ctrls for f in filts]
+
+    def store(key: tuple[str, str], done: _Done) -> None:
+        seconds[key], metrics[key] = done.seconds, done.metrics
+        if done.result is not None:
+            results[key] = done.result
+        if done.extras is not None:
+            extras[key] = done.extras
+
+    if workers == 1 or len(jobs) == 1:
+        for key, job in zip(keys, jobs, strict=True):
+            store(key, _run_combination(job))
             if progress is not None:
                 progress(1)
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+            futures = {
+                pool.submit(_run_combination, job): key for key, job in zip(keys, jobs, strict=True)
+            }
+            done_by_key = {}
+            for future in as_completed(futures):
+                done_by_key[futures[future]] = future.result()
+                if progress is not None:
+                    progress(1)
+        for key in keys:  # in table order, whatever order they finished in
+            store(key, done_by_key[key])
     return Comparison(
         scenarios=tuple(w.name for w in worlds),
         controllers=tuple(ctrls),
@@ -228,6 +255,28 @@ def compare(
         seconds=seconds,
         saturate=sim.clamp_before_filter,
         extras=extras,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class _Done:
+    seconds: float
+    metrics: dict[str, NDArray[Any]]
+    result: RunResult | None
+    extras: dict[str, Any] | None
+
+
+def _run_combination(job: tuple[Any, ...]) -> _Done:
+    """One (controller, filter) batch: its metrics, and the run and extras when asked."""
+    worlds, ctrl, filt, robot, lidar, sim, keep_results, extra = job
+    t0 = time.perf_counter()
+    res = simulate(worlds, ctrl, filt, robot=robot, lidar=lidar, sim=sim)
+    seconds = time.perf_counter() - t0
+    return _Done(
+        seconds=seconds,
+        metrics=run_metrics(res, robot.wheel_base),
+        result=res if keep_results else None,
+        extras=None if extra is None else extra(res),
     )
 
 
@@ -267,6 +316,7 @@ def monte_carlo(
     sim: SimParams | None = None,
     extra: Callable[[RunResult], dict[str, Any]] | None = None,
     progress: Callable[[int], object] | None = None,
+    workers: int = 1,
 ) -> Comparison:
     """The Monte-Carlo sweep: every combination on many seeded worlds, one batch each.
 
@@ -294,6 +344,7 @@ def monte_carlo(
         keep_results=False,
         extra=extra,
         progress=progress,
+        workers=workers,
     )
 
 
