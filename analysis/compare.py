@@ -370,6 +370,15 @@ def _dwa_classic_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
             else " The collisions come from what its rollouts cannot see: a held scan that "
             "has not yet shown an obstacle's flank."
         ),
+        "- Commands changed by the filter (share of ticks), and wall time per tick and robot "
+        "in the clutter batches (median / p99, not compared by `--check`): "
+        + "; ".join(
+            f"{c} {_pct(mc[c]['dwa_classic']['diagnostics']['filter']['intervention_share'])}, "
+            f"{_fmt(n['timing']['monte_carlo']['tick_median_ms'][c]['dwa_classic'], 2)} / "
+            f"{_fmt(n['timing']['monte_carlo']['tick_p99_ms'][c]['dwa_classic'], 2)} ms"
+            for c in controllers
+        )
+        + ".",
         f"- The fan below: pid on single_obstacle at tick {fan['tick']}, the plan with the "
         f"fewest admissible samples of that run, but some ({fan['admissible']} of "
         f"{fan['samples']}).",
