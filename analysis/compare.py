@@ -241,6 +241,29 @@ def _dwa_classic_numbers() -> dict[str, Any]:
     }
 
 
+def _qp_stalls(mc: Comparison, controllers: list[str]) -> dict[str, Any]:
+    """The qp runs that stalled in clutter, run again: how held they were at the end."""
+    shares, speeds = [], []
+    window = round(SimParams().stall_window / SimParams().dt)
+    for c in controllers:
+        stalled = np.flatnonzero(mc.metrics[(c, "qp")]["outcome"] == "stalled")
+        if not stalled.size:
+            continue
+        r = simulate(
+            clutter_worlds([SEEDS[i] for i in stalled]), make_controller(c), SafetyFilter()
+        )
+        for i in range(r.n):
+            k = int(r.end_tick[i])
+            last = slice(max(k - window, 0), k)
+            held = r.filter_memory["held"][last, i] | (r.filter_memory["back_ticks"][last, i] > 0)
+            shares.append(float(held.mean()))
+            speeds.append(float(np.abs(r.states[last, i, 3]).mean()))
+    return {
+        "stalled_held_share": [min(shares), max(shares)] if shares else [],
+        "stalled_mean_speed_m_s": float(np.mean(speeds)) if speeds else None,
+    }
+
+
 def _qp_numbers(p: QPParams, inv: Any) -> dict[str, Any]:
     """The safety filter's stated parameters and its invariance check."""
     return {
@@ -467,9 +490,16 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         "changes the command near the robot; leaving the U needs a planner in front of it. "
         "The clutter stalls that remain ("
         + ", ".join(f"{c} {k}" for c, k in stalled.items())
-        + f" of {worlds}; seeds {', '.join(map(str, seeds)) or 'none'}) end with the robot "
-        "held by the QP in front of obstacles for the whole stall window: the same kind of "
-        "pocket, which the rule's short back-off does not clear.",
+        + f" of {worlds}; seeds {', '.join(map(str, seeds)) or 'none'})"
+        + (
+            ": over their last stall window the QP held the robot (v cut below half of v_nom) "
+            f"on {_pct(q['stalled_held_share'][0])}–{_pct(q['stalled_held_share'][1])} of the "
+            f"ticks while it moved at {_fmt(q['stalled_mean_speed_m_s'], 2)} m/s on average: "
+            "it cycles in a pocket between obstacles (held, back off, turn, approach again), "
+            "a local minimum of the same kind that the rule's short back-off does not leave."
+            if q["stalled_held_share"]
+            else "."
+        ),
         "",
         "| controller | goal | collision | stalled | ticks: nominal / solved / backtracked / "
         "slack / stop / invalid input | commands changed | min h [m] | tick median / p99 [ms] |",
@@ -497,7 +527,7 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         f"**Invariance check.** {inv['states']:,} states drawn next to one circle (disc "
         f"clearance up to {inv['max_clearance_m']:g} m, any heading, v and ω and nominal "
         f"command anywhere in the box), kept where every h_i ≥ 0 ({inv['drawn']:,} drawn). "
-        f"After one tick under the filter's command: **{inv['violated']}** with some h_i < 0 "
+        f"After one tick under the filter's command: **{inv['violated']}** with some h_i < 0; "
         + (
             "(by status: "
             + ", ".join(f"{k} {v}" for k, v in inv["violated_by_status"].items() if v)
@@ -1074,6 +1104,7 @@ def build(args: argparse.Namespace) -> Report:
         },
         "qp": {
             **_qp_numbers(QPParams(), invariance),
+            **_qp_stalls(mc, [c for c in controllers if c != "sm"]),
             "stalled_seeds": {
                 c: [SEEDS[i] for i in np.flatnonzero(mc.metrics[(c, "qp")]["outcome"] == "stalled")]
                 for c in controllers

@@ -454,7 +454,7 @@ def plot_barrier_history(
     ax.axhline(0.0, color="k", linewidth=0.8)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("min h over the returns [m]")
-    ax.set_title("Barrier over a run (× marks a slack or stop fallback)")
+    ax.set_title("Barrier over a run (× marks a tick backtracked, on the slack QP or stopped)")
     ax.legend(fontsize="small")
     return fig
 
