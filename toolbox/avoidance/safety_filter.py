@@ -53,23 +53,25 @@ between two rays 5° apart at range ``r`` the chord is ``0.087 r``; a disc whose
 ``R + m`` from both ends comes ``R + m - sqrt((R + m)² - (0.044 r)²)`` closer to the chord's
 middle, and a circle of radius ``ρ`` bulges ``ρ - sqrt(ρ² - (0.044 r)²)`` beyond the chord: at
 ``r = 0.8`` m, ``ρ = 0.15`` m, 2.8 + 4.3 = 7.1 mm. The rest of the margin absorbs the
-sampled-data error: the second-order term of the linearisation (under 1 mm for a full 1 m/s
-change) and the held scan, whose returns are kept as world points from the pose the scan was
-taken at, so they stay exact for static obstacles while the robot moves.
+sampled-data error between the returns and the surface: returns a new scan reveals nearer than
+the held one showed (the held scan's returns are kept as world points from the pose it was
+taken at, so they stay exact for static obstacles while the robot moves), and the arc's
+approximation when ``a != b``. (The linearisation's own error is not left to the margin: every
+solution is checked on the nonlinear barrier, below.)
 
-**Solver.** One OSQP problem per robot, set up once in :meth:`SafetyFilter.init` with a fixed
-sparsity (two command variables and the slack, the box rows and ``max_rows`` barrier rows: the
-binding rows most violated by the nominal command; every binding row is post-checked), then
-``update`` and a warm-started ``solve(raise_error=False)`` each tick; a tick whose nominal
-command already satisfies every row is not solved at all (the QP's minimum is then the nominal
-command itself). Statuses are compared by name. Tolerances: ``eps_abs = eps_rel = 1e-4`` with
-polishing (OSQP's default 1e-3 without polishing returns solutions that break rows by about
-1e-3; the polished solution solves the active set's equations exactly), termination checked
-every 5 iterations (the default ``check_termination = 25`` rounds every solve up to a multiple
-of 25 iterations), a fixed ``adaptive_rho_interval`` (OSQP's default adapts rho after a share
-of the setup *time*, which would make runs depend on the machine's load), no scaling (the rows
-are normalised here). Every solution is post-checked against the box and the rows with
-``check_tol``; one that fails is treated as unsolved.
+**Solver.** One OSQP problem per robot, set up on its first solve and kept for the run, with a
+fixed sparsity (two command variables and the slack, the box rows and ``max_rows`` barrier
+rows: the binding rows most violated by the nominal command; every binding row is post-
+checked), then ``update`` and a warm-started ``solve(raise_error=False)`` each tick; a tick
+whose nominal command already satisfies every row is not solved at all (the QP's minimum is
+then the nominal command itself). Statuses are compared by name. Tolerances: ``eps_abs =
+eps_rel = 1e-4`` with polishing (OSQP's default 1e-3 without polishing returns solutions that
+break rows by about 1e-3; the polished solution solves the active set's equations exactly),
+termination checked every 5 iterations (the default ``check_termination = 25`` rounds every
+solve up to a multiple of 25 iterations), a fixed ``adaptive_rho_interval`` (OSQP's default
+adapts rho after a share of the setup *time*, which would make runs depend on the machine's
+load), no scaling (the rows are normalised here). Every solution is post-checked against the
+box and the rows with ``check_tol``; one that fails is treated as unsolved.
 
 **Fallbacks.** The hard QP; if it fails, the same problem with one slack ``s >= 0`` on every
 barrier row, priced ``slack_penalty`` (an exact penalty: it equals the hard QP whenever that
