@@ -272,12 +272,17 @@ def test_the_plan_is_held_for_window_time_and_then_renewed():
         np.testing.assert_array_equal(outs[k], outs[0])
 
 
-def test_a_held_plan_faster_than_the_new_command_is_replanned_at_once():
+def test_a_held_plan_faster_than_the_new_command_is_slowed_along_its_arc():
     f = DWAClassic()
     s = scan({180: 1.5})
-    _, mem = f.step(FULL, s, np.zeros((1, 5)), TARGET, f.init(1))
+    first, mem = f.step(FULL, s, np.zeros((1, 5)), TARGET, f.init(1))
+    assert first[0, 0] > 0.2
     out, mem = f.step(np.array([[0.2, 0.0]]), s, np.zeros((1, 5)), TARGET, mem)
-    assert mem.replanned[0] and out[0, 0] == pytest.approx(0.2)
+    assert not mem.replanned[0]  # the plan waits for its period
+    # v at the controller's bound, ω scaled alike: the same curvature ω / v.
+    np.testing.assert_allclose(out[0], first[0] * 0.2 / first[0, 0], rtol=1e-12)
+    stop, _ = f.step(np.array([[-0.3, 0.0]]), s, np.zeros((1, 5)), TARGET, mem)
+    np.testing.assert_array_equal(stop[0], [0.0, 0.0])  # no forward speed allowed: the stop
 
 
 def test_a_batch_equals_single_runs():

@@ -76,7 +76,8 @@ target, not its command. Decision, as a filter between controller and clamp (SPE
 ``follow_command`` (default on): the linear part of the window is intersected with
 ``[min(0, v_cmd), max(0, v_cmd)]``, so the filter never drives faster than, or in another
 direction from, what the controller asks (the controller slows down at its goal), and a held
-plan faster than a later command allows is re-planned at once; and while no return lies
+plan faster than a later command allows is slowed along its own arc (v and ω scaled alike:
+the same curvature, a shorter stop) until its next plan; and while no return lies
 within reach nothing can be inadmissible, so the command passes unchanged (as the other
 filters pass it outside ``r_det``). The angular command is the planner's. A controller that
 zeroes ``v`` to turn (the state machine's TURN) thus holds the planner to turning in place.
@@ -746,13 +747,20 @@ class DWAClassic:
             active = np.ones(n, dtype=bool)
         active &= valid
         due = active & (~memory.active | (memory.age + 1 >= self.plan_every))
+        held_command = memory.command
         if p.follow_command:
-            held, v_cmd = memory.command[:, Input.V_CMD], cmd[:, Input.V_CMD]
-            too_fast = (held > np.maximum(v_cmd, 0.0)) | (held < np.minimum(v_cmd, 0.0))
-            due |= active & too_fast
+            # A held plan faster than the controller now asks is slowed along its own arc:
+            # v and ω scaled alike keep the curvature (with equal actuator rates the lag keeps
+            # it too), so the robot stops sooner on the path the rollout admitted, and the
+            # plan waits for its period instead of being made again every tick.
+            held, v_cmd = held_command[:, Input.V_CMD], cmd[:, Input.V_CMD]
+            bound = np.where(held > 0, np.maximum(v_cmd, 0.0), np.minimum(v_cmd, 0.0))
+            moving = held != 0
+            factor = np.where(moving, np.clip(bound / np.where(moving, held, 1.0), 0.0, 1.0), 1.0)
+            held_command = held_command * factor[:, None]
 
         keep = active[:, None]
-        out = np.where(keep, memory.command, cmd)
+        out = np.where(keep, held_command, cmd)
         age = np.where(active, memory.age + 1, 0)
         n_adm = np.where(active, memory.n_admissible, 0)
         score = np.where(active, memory.score, 0.0)
