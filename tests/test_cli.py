@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from toolbox.cli import Progress, main
-from toolbox.controllers import CONTROLLERS
-from toolbox.world import scenario_names
+from toolbox.controllers import CONTROLLERS, make_controller
+from toolbox.simulate import simulate
+from toolbox.world import load_scenario, scenario_names
 
 
 @pytest.mark.parametrize("scenario", scenario_names())
@@ -19,8 +20,10 @@ def test_simulate_every_controller_on_every_scenario(scenario, capsys):
         assert main(["simulate", "--scenario", scenario, "--controller", ctrl]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == len(CONTROLLERS)
-    for line in lines:
-        assert any(f" {o} at t = " in line for o in ("goal", "collision", "stalled", "timeout"))
+    for ctrl, line in zip(CONTROLLERS, lines, strict=True):
+        # The line reports the outcome the library gives for the same run.
+        alone = simulate(load_scenario(scenario), make_controller(ctrl))
+        assert f" {alone.outcome[0]} at t = " in line
         assert "path" in line and "min clearance" in line
 
 

@@ -56,7 +56,9 @@ def test_default_combinations_come_from_the_registries_and_labels_may_be_given()
     assert calls == [1] * (len(CONTROLLERS) * len(FILTERS)) and not c.results
     custom = compare(SINGLE, ["pid"], {"vfh+": VFH(VFHParams(gap_rule="nearest_to_target"))})
     assert custom.filters == ("vfh+",)
-    assert custom.run("pid", "vfh+")["outcome"] in ("goal", "collision", "stalled", "timeout")
+    # The labelled filter is the object given: its run is that filter's run alone.
+    alone = simulate(SINGLE, make_controller("pid"), VFH(VFHParams(gap_rule="nearest_to_target")))
+    assert custom.run("pid", "vfh+")["outcome"] == alone.outcome[0]
 
 
 def test_pre_clamp_can_be_turned_off():
