@@ -241,6 +241,40 @@ class MappedFunction:
         self._evaluate()
         return [out.copy() for out in self._out]
 
+    def into(self, out: NDArray[np.float64], *args: NDArray[np.float64]) -> None:
+        """Evaluate reading ``args`` and writing the first output in place, without copies.
+
+        For large batches, where copying into and out of the function's own buffers costs
+        more than binding the caller's arrays. The arrays must be C-ordered float64 of the
+        exact shapes ``(n, k_i)`` and ``(n, m_0)``; the function must have one output.
+
+        Parameters
+        ----------
+        out : ndarray, shape (n, m_0)
+            Receives the output.
+        *args : ndarray, shape (n, k_i)
+            One array per input.
+        """
+        arrays = [*args, out]
+        shapes = [buf.shape for buf in self._in] + [self._out[0].shape]
+        if len(self._out) != 1 or len(args) != len(self._in):
+            raise ValueError(f"{self.function.name()}.into needs one output and every input")
+        for array, shape in zip(arrays, shapes, strict=True):
+            if array.shape != shape or array.dtype != np.float64 or not array.flags.c_contiguous:
+                raise ValueError(
+                    f"{self.function.name()}.into: arrays must be C-ordered float64 of shape "
+                    f"{shape}, got {array.shape} {array.dtype}"
+                )
+        for i, array in enumerate(args):
+            self._buffer.set_arg(i, memoryview(cast(Any, array)))
+        self._buffer.set_res(0, memoryview(cast(Any, out)))
+        try:
+            self._evaluate()
+        finally:  # rebind the own buffers, so that __call__ keeps working
+            for i, array in enumerate(self._in):
+                self._buffer.set_arg(i, memoryview(cast(Any, array)))
+            self._buffer.set_res(0, memoryview(cast(Any, self._out[0])))
+
 
 class BatchStep(MappedFunction):
     """A step function ``(x, u, p) -> x_next`` mapped over a batch of robots.

@@ -98,7 +98,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from typing import Any, NamedTuple, cast
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -107,7 +107,7 @@ from numpy.typing import NDArray
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, wrap_angle
-from toolbox.model import build_model, linearize, rk4
+from toolbox.model import MappedFunction, build_model, linearize, rk4
 from toolbox.params import DWAClassicParams
 from toolbox.sensors import Scan
 
@@ -281,31 +281,9 @@ def _rollout_backend(
     return _FUNCTIONS[key]
 
 
-class _Mapped:
-    """A function mapped over ``n`` samples, read from and written into NumPy memory directly.
-
-    The last input (the model parameters) is shared by the whole map. CasADi buffers are
-    column-major, so a C-ordered ``(n, k)`` array is the ``(k, n)`` matrix the map expects;
-    the output is written in place into the array handed in, without a copy.
-    """
-
-    def __init__(self, function: ca.Function, n: int) -> None:
-        shared = [function.n_in() - 1]
-        self.function = function.map(f"{function.name()}_map{n}", "serial", n, shared, [])
-        # CasADi's stubs declare a ``size`` argument the binding does not accept, hence Any.
-        self._buffer: Any
-        self._buffer, self._evaluate = self.function.buffer()
-
-    def __call__(self, out: NDArray[np.float64], *args: NDArray[np.float64]) -> None:
-        for i, arg in enumerate(args):
-            self._buffer.set_arg(i, memoryview(cast(Any, arg)))
-        self._buffer.set_res(0, memoryview(cast(Any, out)))
-        self._evaluate()
-
-
 # Built functions, by (rollout_dt, n_hold, n_tail, backend), and their maps, by size.
 _FUNCTIONS: dict[tuple[Any, ...], tuple[ca.Function, str]] = {}
-_EVALUATORS: dict[tuple[Any, ...], _Mapped] = {}
+_EVALUATORS: dict[tuple[Any, ...], MappedFunction] = {}
 
 
 def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:
@@ -517,9 +495,14 @@ class DWAClassic:
             if key not in _EVALUATORS:
                 if len(_EVALUATORS) > 32:
                     _EVALUATORS.clear()
-                _EVALUATORS[key] = _Mapped(function, size)
+                _EVALUATORS[key] = MappedFunction(function, size)
             x = np.repeat(x0[start:stop], s, axis=0)
-            _EVALUATORS[key](out[start:stop], x, cmds[start:stop], model_p)
+            _EVALUATORS[key].into(
+                out[start:stop].reshape(size, -1),
+                x,
+                cmds[start:stop].reshape(size, 2),
+                np.broadcast_to(model_p, (size, model_p.size)).copy(),
+            )
         return out.transpose(0, 1, 3, 2)
 
     def aim(
