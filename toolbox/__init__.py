@@ -1,8 +1,9 @@
 """arbiter-toolbox: analysis of the controllers of a differential-drive mobile robot.
 
 One CasADi model (SPEC (1)-(5)) drives the RK4 simulation, the linearisations and the
-stability analysis; four navigation controllers, reactive obstacle avoidance and a simulated
-72-ray LiDAR close the loop.
+stability analysis; four navigation controllers, reactive obstacle avoidance (SPEC's three
+filters, the textbook sampled DWA and an OSQP safety filter) and a simulated 72-ray LiDAR close
+the loop.
 """
 
 from toolbox.avoidance import (
@@ -11,6 +12,7 @@ from toolbox.avoidance import (
     VFH,
     DWAClassic,
     PotentialField,
+    SafetyFilter,
     emergency_stop,
     make_filter,
 )
@@ -25,7 +27,16 @@ from toolbox.controllers import (
 )
 from toolbox.geometry import Input, State, tracking_errors, wrap_angle
 from toolbox.linear import approach_model, channel_plant, controller_tf, loop_tf
-from toolbox.model import BatchStep, Model, build_model, euler, linearize, linearize_discrete, rk4
+from toolbox.model import (
+    BatchStep,
+    MappedFunction,
+    Model,
+    build_model,
+    euler,
+    linearize,
+    linearize_discrete,
+    rk4,
+)
 from toolbox.params import (
     DWAClassicParams,
     DWAParams,
@@ -34,6 +45,7 @@ from toolbox.params import (
     PotentialFieldParams,
     PParams,
     PurePursuitParams,
+    QPParams,
     RobotParams,
     SimParams,
     StateMachineParams,
@@ -76,6 +88,7 @@ __all__ = [
     "DWAParams",
     "Input",
     "LidarParams",
+    "MappedFunction",
     "Model",
     "PController",
     "PIDController",
@@ -85,8 +98,10 @@ __all__ = [
     "PotentialFieldParams",
     "PurePursuit",
     "PurePursuitParams",
+    "QPParams",
     "RobotParams",
     "RunResult",
+    "SafetyFilter",
     "Scan",
     "Scenario",
     "SimParams",
