@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from toolbox.avoidance import SafetyFilter, make_filter
 from toolbox.avoidance.invariance import invariance_check
 from toolbox.avoidance.safety_filter import STATUSES, RobotQP, barrier_function, barrier_rows
+from toolbox.codegen import find_compiler
 from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.model import build_model, rk4
 from toolbox.params import QPParams, SimParams
@@ -250,3 +251,23 @@ def test_params_are_validated():
         QPParams(capsule_min=0.5, capsule_max=0.2)
     with pytest.raises(ValueError, match=r"QPParams\.robot must be a RobotParams"):
         QPParams(robot="big")  # type: ignore[arg-type]
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+def test_compiled_rows_equal_the_virtual_machine_s():
+    from toolbox.avoidance.safety_filter import _row_functions, _rows_for
+
+    vm, fast = _row_functions(P.dt), _rows_for(P.dt)
+    assert fast.rows is not vm.rows
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 1), rng.uniform(-2, 2, 1)])
+        u, q = rng.uniform(-1, 1, 2), rng.normal(size=2)
+        for a, b in zip(vm.stop_step(x, PM), fast.stop_step(x, PM), strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12)
+        x1, bf = (np.asarray(v).ravel() for v in vm.stop_step(x, PM))
+        for a, b in zip(vm.rows(x, x1, bf, PM, q, C), fast.rows(x, x1, bf, PM, q, C), strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            np.asarray(vm.after(x, u, PM, q, C)), np.asarray(fast.after(x, u, PM, q, C)), atol=1e-12
+        )

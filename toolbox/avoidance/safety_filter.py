@@ -117,6 +117,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
+from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import QPParams
@@ -236,7 +237,14 @@ _ROW_CACHE: dict[float, _RowFunctions] = {}
 
 def _rows_for(dt: float) -> _RowFunctions:
     if dt not in _ROW_CACHE:
-        _ROW_CACHE[dt] = _row_functions(dt)
+        fns = _row_functions(dt)
+        # Compiled to C where a compiler is found (the same expressions: their results agree
+        # with the virtual machine's to round-off, tested), else CasADi's virtual machine.
+        compiled = [compile_function(getattr(fns, name)) for name in _RowFunctions.__annotations__]
+        built = [c for c in compiled if c is not None]
+        if len(built) == len(compiled):
+            fns = _RowFunctions(*built)
+        _ROW_CACHE[dt] = fns
     return _ROW_CACHE[dt]
 
 
@@ -347,12 +355,16 @@ class QPSolution(NamedTuple):
         Barrier rows active at the solution.
     iterations : int
         ADMM iterations of the solves made.
+    seconds : float
+        Wall time of OSQP's ``update`` and ``solve`` calls, summed over the attempts [s] (not
+        deterministic).
     """
 
     command: NDArray[np.float64]
     status: int
     n_active: int
     iterations: int
+    seconds: float = 0.0
 
 
 class RobotQP:
@@ -407,6 +419,7 @@ class RobotQP:
         self._hi = np.concatenate([[r.v_max, r.omega_max, 0.0], np.full(self.k, np.inf)])
         self._q = np.array([0.0, 0.0, params.slack_penalty])
         self._slack_open = False
+        self._seconds = 0.0
         self._solver = osqp.OSQP()
         self._solver.setup(
             p_mat,
@@ -431,6 +444,7 @@ class RobotQP:
         # The slack's price only in the slack QP: in the hard QP s is fixed at 0, and a 1e4
         # cost against that bound makes its dual 1e4 and ADMM crawl.
         self._q[2] = self.params.slack_penalty if slack else 0.0
+        t0 = time.perf_counter()
         if slack != self._slack_open:  # the upper bounds change only with the mode
             self._hi[2] = np.inf if slack else 0.0
             self._solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._ax)
@@ -438,6 +452,7 @@ class RobotQP:
         else:
             self._solver.update(q=self._q, l=self._lo, Ax=self._ax)
         result = self._solver.solve(raise_error=False)
+        self._seconds += time.perf_counter() - t0
         iters = int(result.info.iter)
         if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
             return None, iters
@@ -498,6 +513,7 @@ class RobotQP:
         self._lo[3 : 3 + r] = b
         self._q[0] = -2.0 * nominal[0]
         self._q[1] = -2.0 * self.params.w_omega * nominal[1]
+        self._seconds = 0.0
         gc = g if g_check is None else g_check
         bc = b if b_check is None else b_check
         iterations = 0
@@ -506,8 +522,8 @@ class RobotQP:
             iterations += iters
             if u is not None:
                 active = int(np.sum(gc @ u - bc <= _ACTIVE_TOL)) if bc.size else 0
-                return QPSolution(u, status, active, iterations)
-        return QPSolution(np.zeros(2), _STOP, 0, iterations)
+                return QPSolution(u, status, active, iterations, self._seconds)
+        return QPSolution(np.zeros(2), _STOP, 0, iterations, self._seconds)
 
 
 class _Workspace:
@@ -541,7 +557,8 @@ class SafetyFilterMemory(NamedTuple):
     intervention : ndarray
         ``|u - u_nom|``, the Euclidean change of the command [-].
     solve_time : ndarray
-        Wall time of this robot's update and solves [s] (0 when not solved; not deterministic).
+        Wall time of this robot's OSQP ``update`` and ``solve`` calls [s] (0 when not solved;
+        not deterministic).
     iterations : ndarray of int
         ADMM iterations.
     held : ndarray of bool
@@ -777,7 +794,6 @@ class SafetyFilter:
         solve_time = np.zeros(n)
         bounds = np.searchsorted(rb, np.arange(n + 1))
         for i in np.flatnonzero(broken):
-            t0 = time.perf_counter()
             lo, hi = bounds[i], bounds[i + 1]
             rows = np.arange(lo, hi)
             # A problem holds the `max_rows` rows the nominal command breaks most (the likely
@@ -786,7 +802,7 @@ class SafetyFilter:
                 order = np.argsort(-violation[lo:hi], kind="stable")[: p.max_rows]
                 rows = lo + np.sort(order)
             sol = ws.problem(int(i)).solve(g_n[rows], b_n[rows], ref[i], g_n[lo:hi], b_n[lo:hi])
-            solve_time[i] = time.perf_counter() - t0
+            solve_time[i] = sol.seconds
             out[i], status[i] = sol.command, sol.status
             n_active[i], iterations[i] = sol.n_active, sol.iterations
         solved = np.flatnonzero((status == _SOLVED) | (status == _SLACK))
