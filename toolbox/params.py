@@ -419,16 +419,21 @@ def gain_box(params_type: type[ControllerParams], *names: str) -> dict[str, tupl
 
 
 class _FilterParams(Validated):
-    """Base of the filters' parameter sets: the zones must be a :class:`ZoneParams`."""
+    """Base of the filters' parameter sets: the zones and robot they are handed are checked.
+
+    ``zones`` must be a :class:`ZoneParams`, and a ``robot`` field, where a filter has one, a
+    :class:`RobotParams`.
+    """
 
     __slots__ = ()
 
     def _check_relations(self) -> None:
+        name = type(self).__name__
         zones = getattr(self, "zones", None)
         if not isinstance(zones, ZoneParams):
-            raise ValueError(
-                f"{type(self).__name__}.zones must be a ZoneParams, got {type(zones).__name__}"
-            )
+            raise ValueError(f"{name}.zones must be a ZoneParams, got {type(zones).__name__}")
+        if hasattr(self, "robot") and not isinstance(self.robot, RobotParams):
+            raise ValueError(f"{name}.robot must be a RobotParams, got {type(self.robot).__name__}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -570,10 +575,6 @@ class QPParams(_FilterParams):
 
     def _check_relations(self) -> None:
         _FilterParams._check_relations(self)
-        if not isinstance(self.robot, RobotParams):
-            raise ValueError(
-                f"QPParams.robot must be a RobotParams, got {type(self.robot).__name__}"
-            )
         if self.capsule_max < self.capsule_min:
             raise ValueError(
                 f"QPParams.capsule_max must be >= capsule_min = {self.capsule_min!r}, "
@@ -690,10 +691,6 @@ class DWAClassicParams(_FilterParams):
 
     def _check_relations(self) -> None:
         _FilterParams._check_relations(self)
-        if not isinstance(self.robot, RobotParams):
-            raise ValueError(
-                f"DWAClassicParams.robot must be a RobotParams, got {type(self.robot).__name__}"
-            )
         for name, step, step_name in (
             ("window_time", self.dt, "dt"),
             ("horizon", self.rollout_dt, "rollout_dt"),
