@@ -241,6 +241,24 @@ class MappedFunction:
         self._evaluate()
         return [out.copy() for out in self._out]
 
+    @property
+    def inputs(self) -> list[NDArray[np.float64]]:
+        """The function's own input arrays ``(n, k_i)``: write into them, then :meth:`evaluate`."""
+        return self._in
+
+    @property
+    def outputs(self) -> list[NDArray[np.float64]]:
+        """The function's own output arrays ``(n, m_j)``, overwritten by :meth:`evaluate`."""
+        return self._out
+
+    def evaluate(self) -> None:
+        """Evaluate in place: read :attr:`inputs`, write :attr:`outputs`, nothing copied.
+
+        The cheapest call, for a loop that keeps its working arrays in the function's own
+        buffers (the simulator's tick).
+        """
+        self._evaluate()
+
     def into(self, out: NDArray[np.float64], *args: NDArray[np.float64]) -> None:
         """Evaluate reading ``args`` and writing the first output in place, without copies.
 

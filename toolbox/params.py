@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "DT",
     "ControllerParams",
     "DWAClassicParams",
     "DWAParams",
@@ -76,6 +77,11 @@ def _interval_text(meta: dict[str, Any]) -> str:
     if hi is None:
         return f"finite and {'>' if meta.get('lo_open') else '>='} {lo:g}"
     return f"in {left}{lo!r}, {hi!r}]"
+
+
+#: The control period and RK4 step of SPEC §7 [s] (50 Hz): the one place it is written; every
+#: other default sample time in the toolbox reads it from here.
+DT = 0.02
 
 
 def check_dt(dt: object, who: str = "dt") -> float:
@@ -269,14 +275,20 @@ class SimParams(Validated):
         filter (SPEC §7). A filter's speed factor only means something on a command the robot
         can execute: P at gain 0.8 asks 4.8 m/s of a goal 6 m away, and halving that still
         leaves the 1 m/s clamp. Off hands the filter the raw output (an ablation).
+    backend : {"auto", "c", "vm"}
+        How the tick's CasADi Functions (controller law, clamp, RK4) are evaluated: generated
+        as C and compiled once per machine (``"c"``), by CasADi's virtual machine (``"vm"``),
+        or C where a compiler is found and the VM otherwise (``"auto"``). Both give the same
+        numbers to round-off; :attr:`~toolbox.simulate.RunResult.backend` records which ran.
     """
 
-    dt: float = positive(0.02, "s")
+    dt: float = positive(DT, "s")
     record_scans: bool = field(default=True, metadata={"bool": True})
     stall_window: float = positive(5.0, "s")
     stall_progress: float = positive(0.05, "m")
     stall_fraction: float = ranged(0.1, 0.0, 1.0, "-", lo_open=True)
     clamp_before_filter: bool = field(default=True, metadata={"bool": True})
+    backend: Literal["auto", "c", "vm"] = choice("auto", "auto", "c", "vm")
 
 
 class ControllerParams(Validated):
@@ -550,7 +562,7 @@ class QPParams(_FilterParams):
 
     zones: ZoneParams = field(default_factory=ZoneParams)
     robot: RobotParams = field(default_factory=RobotParams)
-    dt: float = positive(0.02, "s")
+    dt: float = positive(DT, "s")
     gamma: float = ranged(0.2, 0.0, 1.0, "-", lo_open=True)
     w_omega: float = positive(0.1, "-")
     margin: float = nonnegative(0.02, "m")
@@ -674,7 +686,7 @@ class DWAClassicParams(_FilterParams):
 
     zones: ZoneParams = field(default_factory=ZoneParams)
     robot: RobotParams = field(default_factory=RobotParams)
-    dt: float = positive(0.02, "s")
+    dt: float = positive(DT, "s")
     window_time: float = positive(0.2, "s")
     n_v: int = field(default=11, metadata={"int": 2})
     n_omega: int = field(default=21, metadata={"int": 2})

@@ -25,12 +25,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import PassThrough
+from toolbox.codegen import compile_function
 from toolbox.controllers.base import clamp
-from toolbox.model import BatchStep, build_model, rk4
+from toolbox.controllers.law import clamp_expression
+from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.trajectories import lookahead_index, remaining_length
@@ -97,6 +100,8 @@ class RunResult:
         Tick [s].
     range_max : float
         The LiDAR's ``range_max`` [m]: a recorded range there had no return.
+    backend : {"c", "vm"}
+        How the tick's CasADi Functions ran: compiled C or CasADi's virtual machine.
     """
 
     t: NDArray[np.float64]
@@ -124,6 +129,7 @@ class RunResult:
     filter: str
     dt: float
     range_max: float = 10.0
+    backend: str = "vm"
 
     @property
     def n(self) -> int:
@@ -283,17 +289,101 @@ class _Log:
         return {key: v[:k] for key, v in self.arrays.items()}
 
 
-_STEP_CACHE: dict[tuple[float, int], BatchStep] = {}
+class _TickFunctions:
+    """The tick's CasADi Functions for one controller law, sample time and backend.
+
+    ``fused`` is the whole tick when no filter sits in the loop: law and clamp, the identity
+    filter, the clamp again and the RK4 step, and the distance to the goal from the new state,
+    in one call: ``(x, target, memory, gains, limits, p, goal) -> [raw, seen, command,
+    x_next, memory_next, d_goal]`` stacked in one row per robot. With a filter the tick is
+    split around it: ``pre`` ``(x, target, memory, gains, limits) -> [raw, seen,
+    memory_next]`` and ``post`` ``(filtered, limits, x, p, goal) -> [command, x_next,
+    d_goal]``. ``seen`` is the command the filter is handed: the clamped law output, or the
+    raw one when ``SimParams.clamp_before_filter`` is off.
+    """
+
+    def __init__(
+        self, law: ca.Function | None, memory_size: int, dt: float, clamp_first: bool, backend: str
+    ) -> None:
+        step = rk4(build_model(), dt)
+        x, target = ca.SX.sym("x", 5), ca.SX.sym("target", 2)
+        limits, p, goal = ca.SX.sym("limits", 2), ca.SX.sym("p", 3), ca.SX.sym("goal", 2)
+        filtered = ca.SX.sym("filtered", 2)
+        post_command = clamp_expression(filtered, limits)
+        post_x = step(x, post_command, p)
+        post_goal = ca.hypot(goal[0] - post_x[0], goal[1] - post_x[1])
+        functions = {
+            "post": ca.Function(
+                "tick_post",
+                [filtered, limits, x, p, goal],
+                [ca.densify(ca.vertcat(post_command, post_x, post_goal))],
+            ),
+        }
+        if law is not None:  # a controller written in CasADi; a hand-written one runs as is
+            memory = ca.SX.sym("memory", memory_size)
+            gains = ca.SX.sym("gains", law.size1_in(3))
+            raw, clamped, memory_next = law(x, target, memory, gains, limits)
+            seen = clamped if clamp_first else raw
+            command = clamp_expression(seen, limits)
+            x_next = step(x, command, p)
+            d_goal = ca.hypot(goal[0] - x_next[0], goal[1] - x_next[1])
+            functions["fused"] = ca.Function(
+                "tick_fused",
+                [x, target, memory, gains, limits, p, goal],
+                [ca.densify(ca.vertcat(raw, seen, command, x_next, memory_next, d_goal))],
+            )
+            functions["pre"] = ca.Function(
+                "tick_pre",
+                [x, target, memory, gains, limits],
+                [ca.densify(ca.vertcat(raw, seen, memory_next))],
+            )
+        self.path = "vm"
+        if backend != "vm":
+            compiled = {k: compile_function(f) for k, f in functions.items()}
+            if all(f is not None for f in compiled.values()):
+                functions = {k: f for k, f in compiled.items() if f is not None}
+                self.path = "c"
+            elif backend == "c":
+                raise ValueError("SimParams.backend = 'c' needs a C compiler; none was found")
+        self.functions = functions
+        self._mapped: dict[tuple[str, int], MappedFunction] = {}
+
+    def mapped(self, kind: str, n: int) -> MappedFunction:
+        """``kind`` mapped over ``n`` robots (built once per size)."""
+        key = (kind, n)
+        if key not in self._mapped:
+            self._mapped[key] = MappedFunction(self.functions[kind], n)
+        return self._mapped[key]
 
 
-def _batch_step(dt: float, n: int) -> BatchStep:
-    # Building the mapped CasADi function costs milliseconds; sweeps reuse one per (dt, n).
-    key = (dt, n)
-    if key not in _STEP_CACHE:
-        if len(_STEP_CACHE) > 16:
-            _STEP_CACHE.clear()
-        _STEP_CACHE[key] = BatchStep(rk4(build_model(), dt), n)
-    return _STEP_CACHE[key]
+_TICKS: dict[tuple[Any, ...], _TickFunctions] = {}
+_FUSED_INPUTS = ("x", "target", "memory", "gains", "limits", "p", "goal")
+
+
+def _tick_functions(controller: Any, dt: float, clamp_first: bool, backend: str) -> _TickFunctions:
+    # Building and compiling the Functions costs milliseconds to a second; sweeps reuse them.
+    law_key = None if controller is None else controller.law_key
+    key = (law_key, dt, clamp_first, backend)
+    if key not in _TICKS:
+        if len(_TICKS) > 32:
+            _TICKS.clear()
+        _TICKS[key] = (
+            _TickFunctions(None, 0, dt, clamp_first, backend)
+            if controller is None
+            else _TickFunctions(controller.law, controller.memory_size, dt, clamp_first, backend)
+        )
+    return _TICKS[key]
+
+
+def _bucket(n: int, size: int) -> int:
+    """Rows a compacted batch of ``n`` live robots is computed on.
+
+    ``n`` rounded up to a multiple of an eighth of its power of two (at most 12.5 % of the
+    rows are padding), and at most ``size``: a sweep builds a few dozen mapped Functions,
+    not one per count of live robots.
+    """
+    grain = max(1 << max(n.bit_length() - 4, 0), 1)
+    return min(size, -(-n // grain) * grain)
 
 
 def simulate(
@@ -384,7 +474,28 @@ def simulate(
     rngs = [np.random.default_rng(s.seed) for s in scenarios] if lidar.noise_std > 0 else None
     window = round(sim.stall_window / sim.dt)
 
-    step = _batch_step(sim.dt, size)
+    symbolic = hasattr(controller, "law_key")  # a law written in CasADi (every built-in)
+    # With the identity filter and a CasADi law the whole tick is one Function call, and the
+    # batch is compacted to the robots still running (a finished robot costs nothing).
+    fused = symbolic and isinstance(avoidance, PassThrough)
+    needs_scan = sim.record_scans or getattr(avoidance, "needs_scan", True)
+    tick_fns = _tick_functions(
+        controller if symbolic else None, sim.dt, sim.clamp_before_filter, sim.backend
+    )
+    limits = np.ascontiguousarray(np.column_stack([v_max, omega_max]))
+    p_model = np.ascontiguousarray(p_model)
+    goals = np.ascontiguousarray(goals, dtype=float)
+    m = 0
+    memory = memory0 = gain_matrix = np.zeros((size, 0))
+    mem_log = np.zeros((ticks, size, 0))
+    if symbolic:
+        gain_matrix = np.ascontiguousarray(
+            np.broadcast_to(controller.gain_matrix, (size, controller.gain_matrix.shape[-1]))
+        )
+        memory = controller.pack(controller.init(size), size)
+        memory0 = memory.copy()
+        m = controller.memory_size
+        mem_log = np.zeros((ticks, size, m))
     state = np.zeros((size, 5))
     state[:, :3] = [s.start for s in scenarios]
     states = np.zeros((ticks + 1, size, 5))
@@ -398,87 +509,188 @@ def simulate(
     scans: list[NDArray[np.float64]] = []
     c_log, f_log = _Log(ticks), _Log(ticks)
 
-    c_mem = controller.init(size)
+    c_mem = None if symbolic else controller.init(size)
     f_mem = avoidance.init(size)
     index = np.zeros(size, dtype=int)
+    lookahead_rows = np.broadcast_to(np.asarray(lookahead, dtype=float), (size,))
+    has_obstacles = obstacles.shape[-2] > 0
+    last_waypoint = path.shape[0] - 1 if path is not None else 0
 
-    def distance_to_go(st: NDArray[np.float64]) -> NDArray[np.float64]:
-        d_goal = np.hypot(*(goals - st[:, :2]).T)
+    def distance_to_go(st: NDArray[np.float64], rows: NDArray[np.int_], d_goal: Any) -> Any:
         if not is_path:
             return d_goal
         assert path is not None
-        return remaining_length(path, index) + np.hypot(*(path[index] - st[:, :2]).T)
+        i = index[rows]
+        return remaining_length(path, i) + np.hypot(*(path[i] - st[:, :2]).T)
 
     outcome = np.full(size, _RUNNING, dtype=np.int8)  # codes into OUTCOMES
     end_tick = np.zeros(size, dtype=int)
-    togo[0] = distance_to_go(state)
+    everyone = np.arange(size)
+    togo[0] = distance_to_go(state, everyone, np.hypot(*(goals - state[:, :2]).T))
     # A point-to-point run may start inside the goal tolerance; a path run never ends at k = 0.
     if not is_path:
         outcome[np.hypot(*(goals - state[:, :2]).T) < tolerance] = _GOAL
     active = outcome == _RUNNING
-    scan = lidar_scan(state, obstacles, lidar, rngs)
+    scan = lidar_scan(state, obstacles, lidar, rngs) if needs_scan else None
+    rows = np.flatnonzero(active)
+
+    # Working rows of the fused tick: the live robots, padded to a power of two.
+    work: dict[str, NDArray[np.float64]] = {}
+    out = np.zeros((0, 0))
+    fn: Any = None
+
+    def gather() -> None:
+        # The working rows live in the mapped Function's own buffers: a tick writes nothing
+        # into it and copies nothing out but the logs.
+        nonlocal out, fn
+        b = _bucket(rows.size, size)
+        pad = np.concatenate([rows, np.full(b - rows.size, rows[0])]) if rows.size < b else rows
+        fn = tick_fns.mapped("fused", b)
+        sources = (state, goals, memory, gain_matrix, limits, p_model, goals)
+        for key, buffer, full in zip(_FUSED_INPUTS, fn.inputs, sources, strict=True):
+            buffer[...] = full[pad]
+            work[key] = buffer
+        out = fn.outputs[0]
+
+    if fused and rows.size:
+        gather()
 
     k = 0
-    while k < ticks and active.any():
+    while k < ticks and rows.size:
         t0 = time.perf_counter()
-        if k % scan_every == 0:
+        if needs_scan and k % scan_every == 0:
             scan = lidar_scan(state, obstacles, lidar, rngs)
             scan_ticks.append(k)
             if sim.record_scans:
                 scans.append(scan.ranges)
+        full = rows.size == size
+        n_live = rows.size
         if is_path:
             assert path is not None
-            index = np.where(active, lookahead_index(path, state, index, lookahead), index)
+            index[rows] = lookahead_index(path, state[rows], index[rows], lookahead_rows[rows])
             target = path[index]
         else:
             target = goals
-        raw, c_mem = controller.step(state, target, c_mem)
-        # SPEC §2: every controller output goes through the clamp, so the filter works on a
-        # command the robot can execute; SPEC §7: the filter's output is clamped again.
-        seen = clamp(raw, v_max, omega_max) if sim.clamp_before_filter else raw
-        filtered, f_mem = avoidance.step(seen, scan, state, target, f_mem)
-        command = clamp(filtered, v_max, omega_max)
-        live = active[:, None]
-        command = np.where(live, command, 0.0)
-        state = np.where(live, step(state, command, p_model), state)
+        if fused:
+            if is_path:
+                work["target"][:n_live] = target[rows]
+            fn.evaluate()
+            raw = out[:n_live, 0:2]
+            filtered = out[:n_live, 2:4]
+            command = out[:n_live, 4:6]
+            new_state = out[:n_live, 6:11]
+            d_goal = out[:n_live, 11 + m]
+            work["x"][...] = out[:, 6:11]
+            work["memory"][...] = out[:, 11 : 11 + m]
+            memory_rows = out[:n_live, 11 : 11 + m]
+        else:
+            live = active[:, None]
+            if symbolic:
+                pre = tick_fns.mapped("pre", size)(state, target, memory, gain_matrix, limits)[0]
+                raw, seen = pre[:, 0:2], pre[:, 2:4]
+                memory = np.where(live, pre[:, 4:], memory)
+                memory_rows = memory
+            else:
+                raw, c_mem = controller.step(state, target, c_mem)
+                # SPEC §2: every controller output goes through the clamp, so the filter works
+                # on a command the robot can execute; SPEC §7: the filter's output is clamped
+                # again (in the post Function).
+                seen = clamp(raw, v_max, omega_max) if sim.clamp_before_filter else raw
+            filtered, f_mem = avoidance.step(np.ascontiguousarray(seen), scan, state, target, f_mem)
+            post = tick_fns.mapped("post", size)(
+                np.ascontiguousarray(filtered, dtype=float), limits, state, p_model, goals
+            )[0]
+            command = np.where(live, post[:, 0:2], 0.0)
+            state = np.where(live, post[:, 2:7], state)
+            new_state = state
+            d_goal = post[:, 7]
+            raw = np.where(live, raw, 0.0)
+            filtered = np.where(live, filtered, 0.0)
 
         # Checks on the new state, in order of precedence: collision, goal, stall, time limit.
         k += 1
-        togo[k] = np.where(active, distance_to_go(state), togo[k - 1])
-        collided = clearance(state, obstacles, radius) < 0
-        reached = np.hypot(*(goals - state[:, :2]).T) < tolerance
+        togo_rows = distance_to_go(new_state, rows if fused else everyone, d_goal)
+        reached = d_goal < (tolerance if full or not fused else tolerance[rows])
         if is_path:
-            assert path is not None
-            reached &= index == path.shape[0] - 1
-        if k >= window:
-            progress = togo[k - window] - togo[k]
-            stalled = (progress < sim.stall_progress) & (
-                progress < sim.stall_fraction * togo[k - window]
+            reached &= (
+                (index == last_waypoint) if full or not fused else (index[rows] == last_waypoint)
             )
+        if fused:
+            sel: Any = slice(None) if full else rows
+            state[sel] = new_state
+            togo[k, sel] = togo_rows
+            states[k, sel] = new_state
+            targets[k - 1, sel] = target[sel]
+            raw_log[k - 1, sel] = raw
+            filt_log[k - 1, sel] = filtered
+            cmd_log[k - 1, sel] = command
+            index_log[k - 1, sel] = index[sel]
+            mem_log[k - 1, sel] = memory_rows
+            live_radius = radius if full else radius[rows]
+            live_limit = limit_ticks if full else limit_ticks[rows]
+            obs = obstacles if obstacles.ndim == 2 or full else obstacles[rows]
         else:
-            stalled = np.zeros(size, dtype=bool)
-        timeout = k >= limit_ticks
-        new = np.where(
-            collided,
-            _COLLISION,
-            np.where(
-                reached, _GOAL, np.where(stalled, _STALLED, np.where(timeout, _TIMEOUT, _RUNNING))
-            ),
+            sel = slice(None)
+            togo[k] = np.where(active, togo_rows, togo[k - 1])
+            states[k] = state
+            targets[k - 1] = np.where(active[:, None], target, 0.0)
+            raw_log[k - 1] = raw
+            filt_log[k - 1] = filtered
+            cmd_log[k - 1] = command
+            index_log[k - 1] = index
+            if symbolic:
+                mem_log[k - 1] = memory
+            else:
+                c_log.put(k - 1, c_mem)
+            f_log.put(k - 1, f_mem)
+            live_radius, live_limit, obs = radius, limit_ticks, obstacles
+        collided = (
+            clearance(new_state, obs, live_radius) < 0
+            if has_obstacles
+            else np.zeros(reached.shape, bool)
         )
-        ended = active & (new != _RUNNING)
-        outcome[ended] = new[ended]
-        end_tick[ended] = k
-
-        states[k] = state
-        targets[k - 1] = np.where(live, target, 0.0)
-        raw_log[k - 1] = np.where(live, raw, 0.0)
-        filt_log[k - 1] = np.where(live, filtered, 0.0)
-        cmd_log[k - 1] = command
-        index_log[k - 1] = index
-        c_log.put(k - 1, c_mem)
-        f_log.put(k - 1, f_mem)
-        active = outcome == _RUNNING
+        if k >= window:
+            past = togo[k - window, sel]
+            progress = past - togo_rows
+            stalled = (progress < sim.stall_progress) & (progress < sim.stall_fraction * past)
+        else:
+            stalled = np.zeros(reached.shape, dtype=bool)
+        timeout = k >= live_limit
+        ended = collided | reached | stalled | timeout
+        if not fused:
+            ended &= active
+        if ended.any():  # each ended run takes the first that holds, in order of precedence
+            who = rows[ended] if fused else np.flatnonzero(ended)
+            outcome[who] = np.select(
+                [collided[ended], reached[ended], stalled[ended]],
+                [_COLLISION, _GOAL, _STALLED],
+                _TIMEOUT,
+            )
+            end_tick[who] = k
+            active[who] = False
+            if fused:
+                memory[rows] = work["memory"][: rows.size]  # the live rows' memory, kept
+                rows = rows[~ended]
+                if rows.size:
+                    gather()
+            else:
+                rows = np.flatnonzero(active)
         tick_seconds[k - 1] = time.perf_counter() - t0
+
+    if fused and np.any(end_tick < k):
+        # A finished robot's state, memory and waypoint stay as they were at its end (the
+        # fused tick never computed its rows again).
+        last = np.maximum(end_tick - 1, 0)
+        frozen = np.arange(k + 1)[:, None] > end_tick[None, :]
+        np.copyto(states[: k + 1], states[end_tick, everyone][None], where=frozen[..., None])
+        np.copyto(index_log[:k], index_log[last, everyone][None], where=frozen[1:])
+        final_memory = np.where((end_tick > 0)[:, None], mem_log[last, everyone], memory0)
+        np.copyto(mem_log[:k], final_memory[None], where=frozen[1:, :, None])
+    if scan is None:
+        scan = lidar_scan(state, obstacles, lidar, rngs)
+    controller_memory = (
+        dict(controller.unpack(mem_log[:k])._asdict()) if symbolic else c_log.trimmed(k)
+    )
 
     return RunResult(
         t=np.arange(k + 1, dtype=float) * sim.dt,
@@ -487,7 +699,7 @@ def simulate(
         commands_raw=raw_log[:k],
         commands_filtered=filt_log[:k],
         commands=cmd_log[:k],
-        controller_memory=c_log.trimmed(k),
+        controller_memory=controller_memory,
         filter_memory=f_log.trimmed(k),
         target_index=index_log[:k],
         scan_ticks=np.array(scan_ticks, dtype=int),
@@ -498,7 +710,7 @@ def simulate(
         obstacles=obstacles,
         goals=goals,
         robot_radius=radius,
-        limits=np.column_stack([v_max, omega_max]),
+        limits=limits,
         clamp_before_filter=sim.clamp_before_filter,
         tick_seconds=tick_seconds[:k],
         scenario_names=tuple(s.name for s in scenarios),
@@ -506,4 +718,5 @@ def simulate(
         filter=str(avoidance.name),
         dt=sim.dt,
         range_max=lidar.range_max,
+        backend=tick_fns.path,
     )

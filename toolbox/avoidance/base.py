@@ -81,6 +81,8 @@ class PassThrough:
     """
 
     name = "none"
+    #: The identity filter reads no scan, so the simulator takes none unless it records them.
+    needs_scan = False
 
     def init(self, n: int) -> PassThroughMemory:
         """Empty memory."""

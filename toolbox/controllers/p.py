@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import casadi as ca
 
-import numpy as np
-from numpy.typing import NDArray
-
-from toolbox.controllers.base import NoMemory, batch_gains
-from toolbox.geometry import tracking_errors
-from toolbox.params import PParams, check_dt
+from toolbox.controllers.base import NoMemory
+from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.params import PParams
 
 __all__ = ["PController"]
 
 
-class PController:
+class PController(SymbolicController):
     """Proportional control of distance and heading, SPEC §3.
 
     Parameters
@@ -26,6 +23,7 @@ class PController:
 
     Examples
     --------
+    >>> import numpy as np
     >>> ctrl = PController(PParams(kp_lin=1.0, kp_ang=2.0))
     >>> state, target = np.zeros((1, 5)), np.array([[0.0, 2.0]])
     >>> cmd, _ = ctrl.step(state, target, ctrl.init(1))
@@ -34,21 +32,23 @@ class PController:
     """
 
     name = "p"
+    params_type = PParams
+    memory_type = NoMemory
 
-    def __init__(self, params: PParams | Sequence[PParams] | None = None, dt: float = 0.02) -> None:
-        self.params, self.batch_size, self.gains = batch_gains(
-            PParams() if params is None else params, PParams
-        )
-        self.dt = check_dt(dt, "PController dt")
+    @classmethod
+    def expressions(
+        cls,
+        x: ca.SX,
+        target: ca.SX,
+        memory: ca.SX,
+        gains: dict[str, ca.SX],
+        dt: float,
+        variant: tuple[str, ...],
+    ) -> tuple[ca.SX, ca.SX]:
+        """``v = Kp_lin d``, ``ω = Kp_ang α``; no memory."""
+        d, alpha = error_expressions(x, target)
+        return ca.vertcat(gains["kp_lin"] * d, gains["kp_ang"] * alpha), memory
 
     def init(self, n: int) -> NoMemory:
         """Empty memory: the law is static."""
         return NoMemory()
-
-    def step(
-        self, state: NDArray[np.float64], target: NDArray[np.float64], memory: NoMemory
-    ) -> tuple[NDArray[np.float64], NoMemory]:
-        """Commands ``(n, 2)`` for states ``(n, 5)`` and targets ``(n, 2)``."""
-        d, alpha = tracking_errors(state, target)
-        g = self.gains
-        return np.stack([g["kp_lin"] * d, g["kp_ang"] * alpha], axis=1), memory

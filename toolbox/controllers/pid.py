@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import NamedTuple
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.controllers.base import batch_gains
-from toolbox.geometry import tracking_errors, wrap_angle
-from toolbox.params import PIDParams, check_dt
+from toolbox.controllers.law import SymbolicController, error_expressions, wrap_expression
+from toolbox.params import PIDParams
 
 __all__ = ["PIDController", "PIDMemory"]
 
@@ -33,7 +32,7 @@ class PIDMemory(NamedTuple):
     started: NDArray[np.bool_]
 
 
-class PIDController:
+class PIDController(SymbolicController):
     """PID on distance and on heading error, exactly as SPEC (9) is implemented.
 
     On tick ``k`` with errors ``e_k = [d_k, α_k]``::
@@ -44,7 +43,8 @@ class PIDController:
 
     The integral is forward Euler (``I_k`` holds the errors up to ``k - 1``), so the discrete
     integrator is ``dt / (z - 1)``; the derivative is the unfiltered backward difference
-    ``(1 - z⁻¹) / dt``. The stability analysis models exactly these.
+    ``(1 - z⁻¹) / dt``. The stability analysis differentiates this very law
+    (:mod:`toolbox.linear`).
 
     Parameters
     ----------
@@ -65,33 +65,35 @@ class PIDController:
     """
 
     name = "pid"
+    params_type = PIDParams
+    memory_type = PIDMemory
+    memory_widths = (2, 2, 1)
 
-    def __init__(
-        self, params: PIDParams | Sequence[PIDParams] | None = None, dt: float = 0.02
-    ) -> None:
-        self.params, self.batch_size, self.gains = batch_gains(
-            PIDParams() if params is None else params, PIDParams
-        )
-        self.dt = check_dt(dt, "PIDController dt")
-        g = self.gains
-        self._kp = np.stack(np.broadcast_arrays(g["kp_lin"], g["kp_ang"]), axis=-1)
-        self._ki = np.stack(np.broadcast_arrays(g["ki_lin"], g["ki_ang"]), axis=-1)
-        self._kd = np.stack(np.broadcast_arrays(g["kd_lin"], g["kd_ang"]), axis=-1)
-        self._limit = np.asarray(g["integral_limit"], dtype=float)[..., None]
+    @classmethod
+    def expressions(
+        cls,
+        x: ca.SX,
+        target: ca.SX,
+        memory: ca.SX,
+        gains: dict[str, ca.SX],
+        dt: float,
+        variant: tuple[str, ...],
+    ) -> tuple[ca.SX, ca.SX]:
+        """SPEC (9) with the forward-Euler integral, its anti-windup clamp and ``D = 0`` first."""
+        d, alpha = error_expressions(x, target)
+        integral, previous, started = memory[0:2], memory[2:4], memory[4]
+        limit = gains["integral_limit"]
+        diff = ca.vertcat(d - previous[0], wrap_expression(alpha - previous[1]))  # α wrapped
+        out = []
+        nxt = []
+        for i, (e, ch) in enumerate(((d, "lin"), (alpha, "ang"))):
+            derivative = ca.if_else(started > 0.5, diff[i] / dt, 0.0)
+            u = gains[f"kp_{ch}"] * e + gains[f"ki_{ch}"] * integral[i]
+            out.append(u + gains[f"kd_{ch}"] * derivative)
+            nxt.append(ca.fmin(ca.fmax(integral[i] + dt * e, -limit), limit))
+        memory_next = ca.vertcat(*nxt, d, alpha, 1.0)
+        return ca.vertcat(*out), memory_next
 
     def init(self, n: int) -> PIDMemory:
         """Zero integrals, no previous error."""
         return PIDMemory(np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n, dtype=bool))
-
-    def step(
-        self, state: NDArray[np.float64], target: NDArray[np.float64], memory: PIDMemory
-    ) -> tuple[NDArray[np.float64], PIDMemory]:
-        """Commands ``(n, 2)`` for states ``(n, 5)`` and targets ``(n, 2)``."""
-        d, alpha = tracking_errors(state, target)
-        error = np.stack([d, alpha], axis=1)
-        diff = error - memory.previous
-        diff[:, 1] = wrap_angle(diff[:, 1])  # SPEC: the α difference is wrapped
-        derivative = np.where(memory.started[:, None], diff / self.dt, 0.0)
-        command = self._kp * error + self._ki * memory.integral + self._kd * derivative
-        integral = np.clip(memory.integral + self.dt * error, -self._limit, self._limit)
-        return command, PIDMemory(integral, error, np.ones_like(memory.started))

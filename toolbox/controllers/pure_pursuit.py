@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.controllers.base import NoMemory, batch_gains
-from toolbox.geometry import tracking_errors
-from toolbox.params import PurePursuitParams, check_dt
+from toolbox.controllers.base import NoMemory
+from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.params import PurePursuitParams
 
 __all__ = ["PurePursuit"]
 
 
-class PurePursuit:
+class PurePursuit(SymbolicController):
     """Pure pursuit, SPEC (10)-(11).
 
     ``v = Kp d``, halved when ``d < L_d``; ``ω = 2 sin(α) / L_d`` (``steering="seed"``, SPEC
@@ -34,6 +33,7 @@ class PurePursuit:
 
     Examples
     --------
+    >>> import numpy as np
     >>> pp = PurePursuit(PurePursuitParams(lookahead=0.5, kp=0.6))
     >>> cmd, _ = pp.step(np.zeros((1, 5)), np.array([[0.3, 0.3]]), pp.init(1))
     >>> cmd  # d = 0.424 < L_d: v halved; ω = 2 sin(π/4) / 0.5
@@ -41,16 +41,27 @@ class PurePursuit:
     """
 
     name = "pp"
+    params_type = PurePursuitParams
+    memory_type = NoMemory
 
-    def __init__(
-        self,
-        params: PurePursuitParams | Sequence[PurePursuitParams] | None = None,
-        dt: float = 0.02,
-    ) -> None:
-        self.params, self.batch_size, self.gains = batch_gains(
-            PurePursuitParams() if params is None else params, PurePursuitParams
-        )
-        self.dt = check_dt(dt, "PurePursuit dt")
+    @classmethod
+    def expressions(
+        cls,
+        x: ca.SX,
+        target: ca.SX,
+        memory: ca.SX,
+        gains: dict[str, ca.SX],
+        dt: float,
+        variant: tuple[str, ...],
+    ) -> tuple[ca.SX, ca.SX]:
+        """(11) ``v = Kp d`` (halved inside ``L_d``) and (10) or ``ω = v κ`` by ``steering``."""
+        d, alpha = error_expressions(x, target)
+        lookahead = gains["lookahead"]
+        v = gains["kp"] * d * ca.if_else(d < lookahead, 0.5, 1.0)  # (11)
+        curvature = 2.0 * ca.sin(alpha) / lookahead
+        (steering,) = variant
+        omega = curvature if steering == "seed" else v * curvature  # (10) or ω = v κ
+        return ca.vertcat(v, omega), memory
 
     @property
     def lookahead(self) -> float | NDArray[np.float64]:
@@ -60,15 +71,3 @@ class PurePursuit:
     def init(self, n: int) -> NoMemory:
         """Empty memory: the steering law is static (the path index is the target stage's)."""
         return NoMemory()
-
-    def step(
-        self, state: NDArray[np.float64], target: NDArray[np.float64], memory: NoMemory
-    ) -> tuple[NDArray[np.float64], NoMemory]:
-        """Commands ``(n, 2)`` for states ``(n, 5)`` and look-ahead points ``(n, 2)``."""
-        d, alpha = tracking_errors(state, target)
-        g = self.gains
-        lookahead = g["lookahead"]
-        v = g["kp"] * d * np.where(d < lookahead, 0.5, 1.0)  # (11)
-        curvature = 2.0 * np.sin(alpha) / lookahead
-        omega = curvature if g["steering"] == "seed" else v * curvature  # (10) or ω = v κ
-        return np.stack([v, omega], axis=1), memory

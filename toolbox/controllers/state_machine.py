@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from enum import IntEnum
 from typing import NamedTuple
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.controllers.base import batch_gains
-from toolbox.geometry import tracking_errors
-from toolbox.params import StateMachineParams, check_dt
+from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.params import StateMachineParams
 
 __all__ = ["Mode", "StateMachine", "StateMachineMemory"]
 
@@ -30,7 +29,7 @@ class StateMachineMemory(NamedTuple):
     mode: NDArray[np.int8]
 
 
-class StateMachine:
+class StateMachine(SymbolicController):
     """Turn in place while the heading error is large, then drive, SPEC §3.
 
     ``|α| > tol`` → TURN: ``ω = k_turn α``, ``v = 0``; else DRIVE: ``v = k_drive_lin d``,
@@ -54,36 +53,37 @@ class StateMachine:
     """
 
     name = "sm"
+    params_type = StateMachineParams
+    memory_type = StateMachineMemory
+    memory_widths = (1,)
 
-    def __init__(
-        self,
-        params: StateMachineParams | Sequence[StateMachineParams] | None = None,
-        dt: float = 0.02,
-    ) -> None:
-        self.params, self.batch_size, self.gains = batch_gains(
-            StateMachineParams() if params is None else params, StateMachineParams
+    @classmethod
+    def expressions(
+        cls,
+        x: ca.SX,
+        target: ca.SX,
+        memory: ca.SX,
+        gains: dict[str, ca.SX],
+        dt: float,
+        variant: tuple[str, ...],
+    ) -> tuple[ca.SX, ca.SX]:
+        """TURN or DRIVE by ``|α|`` against ``tol ± hysteresis``; memory: the mode."""
+        d, alpha = error_expressions(x, target)
+        err = ca.fabs(alpha)
+        tol, h = gains["tol"], gains["hysteresis"]
+        mode = memory[0]
+        enter_turn = err > tol + h
+        leave_turn = err <= tol - h
+        turn = ca.if_else(
+            mode == int(Mode.TURN),
+            ca.logic_not(leave_turn),
+            ca.if_else(mode == int(Mode.DRIVE), enter_turn, err > tol),
         )
-        self.dt = check_dt(dt, "StateMachine dt")
+        v = ca.if_else(turn, 0.0, gains["k_drive_lin"] * d)
+        omega = ca.if_else(turn, gains["k_turn"] * alpha, gains["k_drive_ang"] * alpha)
+        new_mode = ca.if_else(turn, float(Mode.TURN), float(Mode.DRIVE))
+        return ca.vertcat(v, omega), new_mode
 
     def init(self, n: int) -> StateMachineMemory:
         """Mode UNSET: the first tick decides by ``|α| > tol``."""
         return StateMachineMemory(np.full(n, Mode.UNSET, dtype=np.int8))
-
-    def step(
-        self, state: NDArray[np.float64], target: NDArray[np.float64], memory: StateMachineMemory
-    ) -> tuple[NDArray[np.float64], StateMachineMemory]:
-        """Commands ``(n, 2)`` for states ``(n, 5)`` and targets ``(n, 2)``."""
-        d, alpha = tracking_errors(state, target)
-        g = self.gains
-        err = np.abs(alpha)
-        tol, h = g["tol"], g["hysteresis"]
-        enter_turn = err > tol + h
-        leave_turn = err <= tol - h
-        mode = memory.mode
-        turn = np.where(
-            mode == Mode.TURN, ~leave_turn, np.where(mode == Mode.DRIVE, enter_turn, err > tol)
-        )
-        v = np.where(turn, 0.0, g["k_drive_lin"] * d)
-        omega = np.where(turn, g["k_turn"] * alpha, g["k_drive_ang"] * alpha)
-        new_mode = np.where(turn, Mode.TURN, Mode.DRIVE).astype(np.int8)
-        return np.stack([v, omega], axis=1), StateMachineMemory(new_mode)
