@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from toolbox.cli import report_main
 from toolbox.linear import CHANNELS, loop_tf
-from toolbox.params import PIDParams, PParams, PurePursuitParams, StateMachineParams
+from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, StateMachineParams
 from toolbox.plotting import plot_bode, plot_locus, plot_nyquist
 from toolbox.reporting import Report, Tolerance, format_number
 from toolbox.stability import (
@@ -36,7 +36,6 @@ from toolbox.stability import (
 )
 
 NAME = "bode"
-DT = 0.02
 #: dt values of the convergence study [s].
 DTS = (0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001)
 #: Declared once. The sweep refines every crossing with Brent's method to ~1e-14 and is

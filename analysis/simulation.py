@@ -13,6 +13,7 @@ from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.geometry import tracking_errors
 from toolbox.integration import integrator_errors
 from toolbox.metrics import path_length
+from toolbox.params import DT
 from toolbox.plotting import plot_runs_grid
 from toolbox.reporting import Report, Tolerance, format_number
 from toolbox.simulate import RunResult, simulate
@@ -135,7 +136,7 @@ def build(args: argparse.Namespace) -> Report:
             "scenarios": list(SCENARIOS),
             "controllers": list(CONTROLLERS),
             "gains": "SPEC defaults",
-            "dt": 0.02,
+            "dt": DT,
         },
     )
 

@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 from toolbox.cli import report_main
 from toolbox.linear import CHANNELS, approach_gains, channel_plant, loop_tf
 from toolbox.params import (
+    DT,
     PIDParams,
     PParams,
     PurePursuitParams,
@@ -51,7 +52,6 @@ from toolbox.stability import (
 )
 
 NAME = "stability"
-DT = 0.02
 #: Random gain points per map on which the classifiers are checked against eigenvalues.
 CROSSCHECK_POINTS = 20000
 #: Declared once. Every number is deterministic floating point on one machine: the fractions

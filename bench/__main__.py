@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import statistics
 import time
 from collections.abc import Callable
@@ -16,12 +17,13 @@ from collections.abc import Callable
 import numpy as np
 
 from toolbox.avoidance import DWAClassic, SafetyFilter
+from toolbox.codegen import find_compiler
 from toolbox.controllers import PIDController
 from toolbox.model import BatchStep, build_model, rk4
 from toolbox.params import DWAClassicParams, PIDParams, RobotParams, SimParams
 from toolbox.sensors import lidar_scan
 from toolbox.simulate import simulate
-from toolbox.world import Scenario, clutter
+from toolbox.world import Scenario, clutter, load_scenario
 
 
 def world_20() -> Scenario:
@@ -35,34 +37,52 @@ def repeat(fn: Callable[[], float], n: int) -> list[float]:
     return [fn() for _ in range(n)]
 
 
-def bench_single_tick(world: Scenario, repeats: int) -> dict[str, float]:
-    """Median wall time of one tick for one robot (PID, LiDAR every fifth tick)."""
-    all_ticks: list[float] = []
-    scan_ticks: list[float] = []
+def bench_single_tick(world: Scenario, backend: str, repeats: int) -> dict[str, float]:
+    """Median wall time of one tick for one robot, PID and no filter, in ``world``.
+
+    No filter reads the scan, so none is taken; the collision check against the world's
+    circles is in the tick.
+    """
+    sim = SimParams(record_scans=False, backend=backend)  # type: ignore[arg-type]
+    simulate(world, PIDController(), sim=sim)  # build and compile once
+    medians = []
     for _ in range(repeats):
-        r = simulate(world, PIDController(), sim=SimParams(record_scans=False))
-        ticks = r.tick_seconds
-        all_ticks.append(float(np.median(ticks)))
-        scan_ticks.append(float(np.median(ticks[r.scan_ticks])))
-    return {
-        "tick": statistics.median(all_ticks),
-        "scan_tick": statistics.median(scan_ticks),
-        "ticks": float(len(ticks)),
-    }
+        r = simulate(world, PIDController(), sim=sim)
+        medians.append(float(np.median(r.tick_seconds)))
+    return {"tick": statistics.median(medians), "ticks": float(r.tick_seconds.size)}
 
 
-def bench_batch(world: Scenario, n: int, repeats: int) -> dict[str, float]:
-    """Robot-ticks per second for a batch of n PID robots with different gains."""
+def bench_batch(world: Scenario, n: int, backend: str, repeats: int) -> dict[str, float]:
+    """Live robot-ticks per second for a batch of n PID robots with different gains.
+
+    Each robot's ticks are counted only until its own run ends (``end_tick``), over the wall
+    time of the whole ``simulate`` call, logs included. The first run in a process pays the
+    page faults of its fresh log arrays (about 300 MB for this batch); it is reported beside
+    the median of the runs that follow it, each after the previous result was released.
+    """
     rng = np.random.default_rng(0)
     sets = [PIDParams(kp_lin=rng.uniform(0.1, 5.0), kp_ang=rng.uniform(0.5, 8.0)) for _ in range(n)]
     ctrl = PIDController(sets)
+    sim = SimParams(record_scans=False, backend=backend)  # type: ignore[arg-type]
     rates: list[float] = []
-    for _ in range(repeats):
+    every_row: list[float] = []
+    for _ in range(repeats + 1):
         t0 = time.perf_counter()
-        r = simulate(world, ctrl, sim=SimParams(record_scans=False))
+        r = simulate(world, ctrl, sim=sim)
         elapsed = time.perf_counter() - t0
-        rates.append(r.tick_seconds.size * n / elapsed)
-    return {"robot_ticks_per_s": statistics.median(rates)}
+        rates.append(float(r.end_tick.sum()) / elapsed)
+        every_row.append(r.tick_seconds.size * n / elapsed)
+        live, rows = float(r.end_tick.sum()), r.tick_seconds.size * n
+        # A sweep keeps metrics, not every log: the result is released before the next run
+        # (otherwise each run pays the page faults of ~300 MB of fresh logs, see "first").
+        del r
+        gc.collect()
+    return {
+        "first": rates[0],
+        "live_robot_ticks_per_s": statistics.median(rates[1:]),
+        "every_row_per_s": statistics.median(every_row[1:]),
+        "live_share": live / rows,
+    }
 
 
 def bench_step(n: int, repeats: int) -> dict[str, float]:
@@ -166,26 +186,33 @@ def main() -> int:
     parser.add_argument("--batch", type=int, default=1000, help="batch size (default 1000)")
     args = parser.parse_args()
     world = world_20()
-    single = bench_single_tick(world, args.repeats)
-    batch = bench_batch(world, args.batch, max(args.repeats // 2, 1))
+    open_field = load_scenario("open_field")
     step1 = bench_step(1, args.repeats)
     stepn = bench_step(args.batch, args.repeats)
-    single_rate = 1.0 / single["tick"]
+    backends = ("c", "vm") if find_compiler() else ("vm",)
     print(
-        "closed loop, PID, LiDAR (72 rays, 10 Hz) on a 20-circle world; "
-        f"medians of {args.repeats} repeats"
+        "closed loop, PID and no filter; medians of "
+        f"{args.repeats} repeats; CasADi Functions compiled to C ('c') or on CasADi's VM ('vm')"
     )
     print(f"{'measure':58s} {'value':>14s}")
-    print(f"{'one tick, one robot (median over the run)':58s} {single['tick'] * 1e6:11.1f} us")
-    print(f"{'one tick with a new scan, one robot':58s} {single['scan_tick'] * 1e6:11.1f} us")
-    print(f"{'robot-ticks per second, one robot':58s} {single_rate:14,.0f}")
-    print(
-        f"{f'robot-ticks per second, batch of {args.batch}':58s} "
-        f"{batch['robot_ticks_per_s']:14,.0f}"
-    )
-    print(
-        f"{'batch speed-up per robot-tick':58s} {batch['robot_ticks_per_s'] / single_rate:13.1f}x"
-    )
+    for path in backends:
+        for label, w in (("open_field", open_field), ("20 circles", world)):
+            single = bench_single_tick(w, path, args.repeats)
+            print(
+                f"{f'one tick, one robot, {label}, {path}':58s} "
+                f"{single['tick'] * 1e6:11.1f} us (target 25)"
+            )
+    for path in backends:
+        batch = bench_batch(open_field, args.batch, path, max(args.repeats // 2, 2))
+        print(
+            f"{f'batch of {args.batch}, open_field, {path}: live robot-ticks/s':58s} "
+            f"{batch['live_robot_ticks_per_s']:14,.0f} (target 1,000,000)"
+        )
+        print(f"{'  first run in the process (fresh log pages)':58s} {batch['first']:14,.0f}")
+        print(
+            f"{'  every row until the last robot ends (old count)':58s} "
+            f"{batch['every_row_per_s']:14,.0f} ({batch['live_share']:.0%} of rows live)"
+        )
     print(
         f"{'RK4 step, 1 robot: buffer interface / DM call':58s} "
         f"{step1['buffer'] * 1e6:6.2f} / {step1['dm'] * 1e6:.2f} us"

@@ -8,7 +8,7 @@ import pytest
 from scipy.linalg import expm
 from scipy.signal import lfilter, ss2tf
 
-from toolbox.controllers import PController, PIDController, PurePursuit, StateMachine
+from toolbox.controllers import PIDController
 from toolbox.geometry import tracking_errors
 from toolbox.linear import (
     APPROACH_LAWS,
@@ -22,7 +22,6 @@ from toolbox.linear import (
 )
 from toolbox.params import (
     PIDParams,
-    PParams,
     PurePursuitParams,
     RobotParams,
     StateMachineParams,
@@ -115,36 +114,6 @@ def _near_goal_state(rng, d_max):
     return state, d, alpha
 
 
-@pytest.mark.parametrize(
-    ("law", "params", "make"),
-    [
-        ("p", PParams(kp_lin=1.3, kp_ang=3.1), PController),
-        ("pp_seed", PurePursuitParams(lookahead=1.5, kp=0.7), PurePursuit),
-        (
-            "pp_curvature",
-            PurePursuitParams(lookahead=1.5, kp=0.7, steering="curvature"),
-            PurePursuit,
-        ),
-        ("sm_drive", StateMachineParams(), StateMachine),
-    ],
-)
-def test_approach_laws_restate_the_controllers_code(law, params, make):
-    rng = np.random.default_rng(5)
-    names, rule = APPROACH_LAWS[law]
-    gains = [getattr(params, n) for n in names]
-    ctrl = make(params)
-    for _ in range(10):
-        d_max = params.lookahead if law.startswith("pp") else 1.0
-        state, d, alpha = _near_goal_state(rng, d_max * 0.99)
-        if law == "sm_drive":
-            alpha = float(np.clip(alpha, -0.25, 0.25))  # DRIVE: |α| <= tol
-            state[0, 2] = -alpha
-        cmd, _ = ctrl.step(state, np.zeros((1, 2)), ctrl.init(1))
-        v, w = rule(d, alpha, gains)
-        assert float(v) == pytest.approx(cmd[0, 0], rel=1e-12)
-        assert float(w) == pytest.approx(cmd[0, 1], rel=1e-12, abs=1e-15)
-
-
 def _hand_field(law, z, g, p, d):
     """ṡ, α̇, ω̇ derived by hand: ḋ = -v cos α, α̇ = -ω + v sin α / d, ṡ = v̇/d - v ḋ/d²."""
     s, a, w = z
@@ -168,6 +137,8 @@ def test_approach_model_matches_an_independent_hand_derivation(law):
     m = approach_model(law)
     for _ in range(10):
         z = rng.uniform([0.1, -1.0, -1.0], [3.0, 1.0, 1.0])
+        if law == "sm_drive":  # the field is the law itself: DRIVE while |α| <= tol = 0.3
+            z[1] *= 0.25
         g = rng.uniform([0.3, 0.3], [2.0, 3.0])
         p = rng.uniform([1.0, 0.0, 0.0], [20.0, 1.0, 1.0])
         d = rng.uniform(0.05, 0.3)

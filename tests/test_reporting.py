@@ -44,6 +44,9 @@ def test_write_report_creates_the_folder(tmp_path):
     manifest = json.loads((path / "manifest.json").read_text())
     assert {"python", "versions", "git_revision", "parameters", "seconds"} <= set(manifest)
     assert "casadi" in manifest["versions"]
+    from toolbox.codegen import find_compiler
+
+    assert manifest["casadi_backend"].startswith("vm" if find_compiler() is None else "c (")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 

@@ -9,6 +9,8 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
+from toolbox.avoidance import make_filter
+from toolbox.codegen import find_compiler
 from toolbox.controllers import (
     CONTROLLERS,
     Mode,
@@ -276,3 +278,45 @@ def test_start_at_the_goal_ends_at_once():
     s = Scenario(name="there", start=[1.0, 1.0, 0.0], goal=[1.01, 1.0])
     r = simulate(s, PIDController())
     assert r.outcome.tolist() == ["goal"] and r.end_tick.tolist() == [0]
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler: only the VM path exists")
+@pytest.mark.parametrize("name", ["p", "pid", "pp", "sm"])
+@pytest.mark.parametrize("avoidance", [None, "vfh"])
+def test_compiled_and_virtual_machine_ticks_agree(name, avoidance):
+    worlds = [load_scenario("single_obstacle"), load_scenario("goal_behind")]
+    runs = {}
+    for backend in ("c", "vm"):
+        runs[backend] = simulate(
+            worlds,
+            make_controller(name),
+            None if avoidance is None else make_filter(avoidance),
+            sim=SimParams(backend=backend),
+        )
+    c, vm = runs["c"], runs["vm"]
+    assert (c.backend, vm.backend) == ("c", "vm")
+    assert c.outcome.tolist() == vm.outcome.tolist()
+    np.testing.assert_array_equal(c.end_tick, vm.end_tick)
+    # Same operations in the same order, through the same libm: equal to round-off.
+    np.testing.assert_allclose(c.states, vm.states, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(c.commands, vm.commands, rtol=1e-12, atol=1e-12)
+    for key, value in c.controller_memory.items():
+        np.testing.assert_allclose(value, vm.controller_memory[key], rtol=1e-12, atol=1e-12)
+
+
+def test_a_finished_robot_stays_frozen_in_the_logs():
+    # Compacted away when it ends, its rows still read as frozen state, zero commands and
+    # its last memory until the batch ends.
+    sets = [PIDParams(kp_lin=0.8), PIDParams(kp_lin=0.1)]
+    r = simulate(load_scenario("open_field"), PIDController(sets))
+    fast, slow = np.argsort(r.end_tick)
+    k = int(r.end_tick[fast])
+    assert k < r.end_tick[slow]
+    np.testing.assert_array_equal(
+        r.states[k:, fast], np.broadcast_to(r.states[k, fast], r.states[k:, fast].shape)
+    )
+    assert not r.commands[k:, fast].any() and not r.targets[k:, fast].any()
+    for value in r.controller_memory.values():
+        np.testing.assert_array_equal(
+            value[k:, fast], np.broadcast_to(value[k - 1, fast], value[k:, fast].shape)
+        )

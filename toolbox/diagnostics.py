@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from toolbox.compare import RESULT_OUTCOMES, Comparison, compare
 from toolbox.geometry import tracking_errors, wrap_angle
-from toolbox.params import LidarParams, RobotParams, SimParams, ZoneParams
+from toolbox.params import DT, LidarParams, RobotParams, SimParams, ZoneParams
 from toolbox.simulate import RunResult
 from toolbox.world import Scenario
 
@@ -138,7 +138,7 @@ def side_reversals(result: RunResult) -> NDArray[np.int_]:
     return np.asarray(np.sum((side != 0) & (prev_side == -side), axis=0))
 
 
-def braking_distance(robot: RobotParams | None = None, dt: float = 0.02) -> float:
+def braking_distance(robot: RobotParams | None = None, dt: float = DT) -> float:
     """Distance the robot rolls from ``v_max`` after its command drops to zero [m].
 
     Integrates the model's own RK4 step (SPEC (4), (6)) with ``u = 0`` until the speed is
@@ -246,7 +246,7 @@ def emergency_stop_budget(
     robot: RobotParams | None = None,
     lidar: LidarParams | None = None,
     zones: ZoneParams | None = None,
-    dt: float = 0.02,
+    dt: float = DT,
 ) -> dict[str, float]:
     """What the emergency stop has to work with, and the fastest speed it can stop from.
 

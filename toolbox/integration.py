@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from toolbox.model import Model, build_model, euler, rk4
-from toolbox.params import RobotParams
+from toolbox.params import DT, RobotParams
 
 __all__ = ["arc_solution", "integrator_errors", "measured_order", "rollout", "steady_input"]
 
@@ -138,7 +138,7 @@ def integrator_errors(
     v: float = 0.8,
     omega: float = 1.5,
     duration: float = 10.0,
-    dts: tuple[float, ...] = (0.08, 0.04, 0.02),
+    dts: tuple[float, ...] = (4 * DT, 2 * DT, DT),
 ) -> dict[str, Any]:
     """Measured global errors of RK4 and Euler at dt = 0.02 s, and their orders.
 
@@ -169,18 +169,18 @@ def integrator_errors(
     }
     p = robot.model_parameters
     u = np.array([1.0, 1.0])
-    n = round(duration / 0.02)
+    n = round(duration / DT)
 
     def rhs(_t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.asarray(model.f(x, u, p)).ravel()
 
-    ref = solve_ivp(rhs, (0.0, n * 0.02), np.zeros(5), method="DOP853", rtol=1e-12, atol=1e-12)
+    ref = solve_ivp(rhs, (0.0, n * DT), np.zeros(5), method="DOP853", rtol=1e-12, atol=1e-12)
     for method in ("rk4", "euler"):
         errs = [_arc_error(model, method, dt, v, omega, duration, robot) for dt in dts]
-        step = rk4(model, 0.02) if method == "rk4" else euler(model, 0.02)
+        step = rk4(model, DT) if method == "rk4" else euler(model, DT)
         xs = rollout(step, np.zeros(5), u, p, n)
         out[method] = {
-            "arc_error_m": errs[list(dts).index(0.02)],
+            "arc_error_m": errs[list(dts).index(DT)],
             "arc_errors_m": errs,
             "order": measured_order(dts, errs),
             "transient_error_m": float(np.hypot(*(xs[-1, :2] - ref.y[:2, -1]))),

@@ -159,7 +159,7 @@ def _git_revision(root: Path) -> str:
 
 
 def manifest(report: Report, root: Path | None = None) -> dict[str, Any]:
-    """The manifest of a report: versions, git revision, parameters, run time.
+    """The manifest of a report: versions, git revision, CasADi backend, parameters, run time.
 
     Parameters
     ----------
@@ -178,8 +178,14 @@ def manifest(report: Report, root: Path | None = None) -> dict[str, Any]:
             versions[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             versions[dist] = "not installed"
+    from toolbox.codegen import find_compiler
+
+    compiler = find_compiler()
     return {
         "report": report.name,
+        # How the CasADi Functions (laws, ticks, rollouts) ran: the default backend "auto"
+        # compiles them to C where a compiler is found, else CasADi's virtual machine.
+        "casadi_backend": "vm" if compiler is None else f"c ({Path(compiler).name})",
         "python": platform.python_version(),
         "platform": platform.platform(terse=True),
         "versions": versions,

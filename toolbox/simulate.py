@@ -20,6 +20,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -303,7 +304,13 @@ class _TickFunctions:
     """
 
     def __init__(
-        self, law: ca.Function | None, memory_size: int, dt: float, clamp_first: bool, backend: str
+        self,
+        law: ca.Function | None,
+        memory_size: int,
+        dt: float,
+        clamp_first: bool,
+        backend: str,
+        n_obstacles: int = 0,
     ) -> None:
         step = rk4(build_model(), dt)
         x, target = ca.SX.sym("x", 5), ca.SX.sym("target", 2)
@@ -327,10 +334,26 @@ class _TickFunctions:
             command = clamp_expression(seen, limits)
             x_next = step(x, command, p)
             d_goal = ca.hypot(goal[0] - x_next[0], goal[1] - x_next[1])
+            inputs = [x, target, memory, gains, limits, p, goal]
+            outputs = [raw, seen, command, x_next, memory_next, d_goal]
+            if n_obstacles:
+                # The collision check too: the clearance of SPEC §7, as toolbox.world computes
+                # it (radius-0 circles are padding).
+                world = ca.SX.sym("world", 3 * n_obstacles)
+                radius = ca.SX.sym("radius")
+                c = ca.reshape(world, 3, n_obstacles)
+                gaps = [
+                    ca.if_else(
+                        c[2, j] > 0,
+                        ca.hypot(c[0, j] - x_next[0], c[1, j] - x_next[1]) - c[2, j],
+                        math.inf,
+                    )
+                    for j in range(n_obstacles)
+                ]
+                inputs += [world, radius]
+                outputs.append(ca.mmin(ca.vertcat(*gaps)) - radius)
             functions["fused"] = ca.Function(
-                "tick_fused",
-                [x, target, memory, gains, limits, p, goal],
-                [ca.densify(ca.vertcat(raw, seen, command, x_next, memory_next, d_goal))],
+                "tick_fused", inputs, [ca.densify(ca.vertcat(*outputs))]
             )
             functions["pre"] = ca.Function(
                 "tick_pre",
@@ -360,17 +383,21 @@ _TICKS: dict[tuple[Any, ...], _TickFunctions] = {}
 _FUSED_INPUTS = ("x", "target", "memory", "gains", "limits", "p", "goal")
 
 
-def _tick_functions(controller: Any, dt: float, clamp_first: bool, backend: str) -> _TickFunctions:
+def _tick_functions(
+    controller: Any, dt: float, clamp_first: bool, backend: str, n_obstacles: int = 0
+) -> _TickFunctions:
     # Building and compiling the Functions costs milliseconds to a second; sweeps reuse them.
     law_key = None if controller is None else controller.law_key
-    key = (law_key, dt, clamp_first, backend)
+    key = (law_key, dt, clamp_first, backend, n_obstacles)
     if key not in _TICKS:
         if len(_TICKS) > 32:
             _TICKS.clear()
         _TICKS[key] = (
             _TickFunctions(None, 0, dt, clamp_first, backend)
             if controller is None
-            else _TickFunctions(controller.law, controller.memory_size, dt, clamp_first, backend)
+            else _TickFunctions(
+                controller.law, controller.memory_size, dt, clamp_first, backend, n_obstacles
+            )
         )
     return _TICKS[key]
 
@@ -478,26 +505,376 @@ def simulate(
     # With the identity filter and a CasADi law the whole tick is one Function call, and the
     # batch is compacted to the robots still running (a finished robot costs nothing).
     fused = symbolic and isinstance(avoidance, PassThrough)
-    needs_scan = sim.record_scans or getattr(avoidance, "needs_scan", True)
     tick_fns = _tick_functions(
-        controller if symbolic else None, sim.dt, sim.clamp_before_filter, sim.backend
+        controller if symbolic else None,
+        sim.dt,
+        sim.clamp_before_filter,
+        sim.backend,
+        obstacles.shape[-2] if fused else 0,
     )
-    limits = np.ascontiguousarray(np.column_stack([v_max, omega_max]))
-    p_model = np.ascontiguousarray(p_model)
-    goals = np.ascontiguousarray(goals, dtype=float)
-    m = 0
-    memory = memory0 = gain_matrix = np.zeros((size, 0))
-    mem_log = np.zeros((ticks, size, 0))
+    start = np.zeros((size, 5))
+    start[:, :3] = [s.start for s in scenarios]
+    batch = _Batch(
+        size=size,
+        ticks=ticks,
+        start=start,
+        goals=np.ascontiguousarray(goals, dtype=float),
+        p_model=np.ascontiguousarray(p_model),
+        limits=np.ascontiguousarray(np.column_stack([v_max, omega_max])),
+        radius=radius,
+        tolerance=tolerance,
+        limit_ticks=limit_ticks,
+        obstacles=obstacles,
+        path=path,
+        lookahead=np.broadcast_to(np.asarray(lookahead, dtype=float), (size,)),
+        window=window,
+        sim=sim,
+        scanner=_Scanner(
+            obstacles,
+            lidar,
+            rngs,
+            scan_every,
+            sim.record_scans or getattr(avoidance, "needs_scan", True),
+            sim.record_scans,
+        ),
+    )
+    if fused:
+        logs = _run_fused(batch, controller, tick_fns)
+    else:
+        logs = _run_general(batch, controller, avoidance, tick_fns)
+    k = logs.ticks
+    return RunResult(
+        t=np.arange(k + 1, dtype=float) * sim.dt,
+        states=logs.states,
+        targets=logs.targets,
+        commands_raw=logs.raw,
+        commands_filtered=logs.filtered,
+        commands=logs.commands,
+        controller_memory=logs.controller_memory,
+        filter_memory=logs.filter_memory,
+        target_index=logs.target_index,
+        scan_ticks=np.array(batch.scanner.ticks, dtype=int),
+        scans=batch.scanner.recorded(size),
+        final_scan=batch.scanner.final(logs.states[-1]),
+        outcome=np.array(OUTCOMES)[logs.outcome],
+        end_tick=logs.end_tick,
+        obstacles=obstacles,
+        goals=batch.goals,
+        robot_radius=radius,
+        limits=batch.limits,
+        clamp_before_filter=sim.clamp_before_filter,
+        tick_seconds=logs.tick_seconds,
+        scenario_names=tuple(s.name for s in scenarios),
+        controller=str(controller.name),
+        filter=str(avoidance.name),
+        dt=sim.dt,
+        range_max=lidar.range_max,
+        backend=tick_fns.path,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class _Batch:
+    """What every robot of a batch run is: per-robot arrays ``(n, ...)`` and the settings."""
+
+    size: int
+    ticks: int
+    start: NDArray[np.float64]
+    goals: NDArray[np.float64]
+    p_model: NDArray[np.float64]
+    limits: NDArray[np.float64]
+    radius: NDArray[np.float64]
+    tolerance: NDArray[np.float64]
+    limit_ticks: NDArray[np.int_]
+    obstacles: NDArray[np.float64]
+    path: NDArray[np.float64] | None
+    lookahead: NDArray[np.float64]
+    window: int
+    sim: SimParams
+    scanner: _Scanner
+
+    def initial(self) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
+        """Outcome codes at ``k = 0`` and the distance to go from the start."""
+        outcome = np.full(self.size, _RUNNING, dtype=np.int8)  # codes into OUTCOMES
+        d_goal = np.hypot(*(self.goals - self.start[:, :2]).T)
+        if self.path is None:
+            # A point-to-point run may start inside the goal tolerance; a path run never
+            # ends at k = 0.
+            outcome[d_goal < self.tolerance] = _GOAL
+            return outcome, d_goal
+        zero = np.zeros(self.size, dtype=int)
+        return outcome, self.to_go(self.start, zero, d_goal)
+
+    def to_go(
+        self, state: NDArray[np.float64], index: NDArray[np.int_], d_goal: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Distance still to go: to the goal, or along the path from the look-ahead point."""
+        if self.path is None:
+            return d_goal
+        return remaining_length(self.path, index) + np.hypot(*(self.path[index] - state[:, :2]).T)
+
+    def ends(
+        self,
+        k: int,
+        d_goal: NDArray[np.float64],
+        to_go: NDArray[np.float64],
+        past: NDArray[np.float64] | None,
+        collided: NDArray[np.bool_],
+        tolerance: NDArray[np.float64],
+        limit_ticks: NDArray[np.int_],
+        index: NDArray[np.int_],
+    ) -> tuple[NDArray[np.bool_], NDArray[np.int8] | None]:
+        """Which robots end after tick ``k`` and how: collision, goal, stall, time limit.
+
+        Each that ends takes the first that holds, in that order of precedence. ``past`` is
+        the distance to go one stall window ago (None before a window has passed); the
+        per-robot arrays are those of the rows checked. The codes are None when none ends.
+        """
+        reached = d_goal < tolerance
+        if self.path is not None:
+            reached &= index == self.path.shape[0] - 1
+        ended = collided | reached | (k >= limit_ticks)
+        stalled = None
+        if past is not None:
+            progress = past - to_go
+            stalled = (progress < self.sim.stall_progress) & (
+                progress < self.sim.stall_fraction * past
+            )
+            ended |= stalled
+        if not ended.any():
+            return ended, None
+        codes = np.full(int(ended.sum()), _TIMEOUT, dtype=np.int8)
+        for flags, code in ((stalled, _STALLED), (reached, _GOAL), (collided, _COLLISION)):
+            if flags is not None:
+                codes[flags[ended]] = code  # later ones take precedence
+        return ended, codes
+
+
+class _Scanner:
+    """The LiDAR of a run: a scan every ``every`` ticks, held in between; none if unread."""
+
+    def __init__(
+        self,
+        obstacles: NDArray[np.float64],
+        lidar: LidarParams,
+        rngs: Any,
+        every: int,
+        needed: bool,
+        record: bool,
+    ) -> None:
+        self.obstacles, self.lidar, self.rngs, self.every = obstacles, lidar, rngs, every
+        self.needed, self.record = needed, record
+        self.ticks: list[int] = []
+        self.kept: list[NDArray[np.float64]] = []
+        self.scan: Scan | None = None
+
+    def first(self, state: NDArray[np.float64]) -> None:
+        """The scan before the first tick (a filter may be handed it at ``k = 0``)."""
+        if self.needed:
+            self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
+
+    def at(self, k: int, state: NDArray[np.float64]) -> Scan | None:
+        """The scan the filter is handed at tick ``k``: new on every ``every``-th tick."""
+        if self.needed and k % self.every == 0:
+            self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
+            self.ticks.append(k)
+            if self.record:
+                self.kept.append(self.scan.ranges)
+        return self.scan
+
+    def recorded(self, n: int) -> NDArray[np.float64] | None:
+        """The recorded ranges ``(S, n, n_rays)``, or None when not recording."""
+        if not self.record:
+            return None
+        return np.array(self.kept).reshape(-1, n, self.lidar.n_rays)
+
+    def final(self, state: NDArray[np.float64]) -> Scan:
+        """The last scan of the run; one from the final state if none was needed."""
+        if self.scan is None:
+            self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
+        return self.scan
+
+
+@dataclass(frozen=True, eq=False)
+class _Logs:
+    """What a run loop hands back for :class:`RunResult`, trimmed to its ``ticks``."""
+
+    ticks: int
+    states: NDArray[np.float64]
+    targets: NDArray[np.float64]
+    raw: NDArray[np.float64]
+    filtered: NDArray[np.float64]
+    commands: NDArray[np.float64]
+    controller_memory: dict[str, NDArray[Any]]
+    filter_memory: dict[str, NDArray[Any]]
+    target_index: NDArray[np.int_]
+    outcome: NDArray[np.int8]
+    end_tick: NDArray[np.int_]
+    tick_seconds: NDArray[np.float64]
+
+
+def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
+    """The loop with the identity filter: one fused Function call per tick, on live rows.
+
+    The working rows live in the mapped Function's own buffers, padded to a bucket size
+    (:func:`_bucket`). Each tick copies the live rows of its output, ``[raw, seen, command,
+    x_next, memory_next, d_goal, clearance]``, into the chunk of the current set of live
+    robots (one contiguous copy); at the end the chunks are scattered into one robot-major
+    log, of which the result's time-major arrays are views. A robot that ends leaves the
+    working rows; its log rows then hold its final state and memory and zero commands.
+    """
+    size, ticks, m = b.size, b.ticks, controller.memory_size
+    has_obstacles = b.obstacles.shape[-2] > 0
+    width = 12 + m + has_obstacles
+    x_slot, mem_slot, goal_slot, clear_slot = slice(6, 11), slice(11, 11 + m), 11 + m, 12 + m
+    no_collision = np.zeros(size, dtype=bool)
+    live_rows: dict[str, NDArray[Any]] = {}
+    # The worlds as the fused Function's input: [x, y, r] of each circle, one row per robot.
+    worlds = np.ascontiguousarray(
+        np.broadcast_to(b.obstacles, (size, *b.obstacles.shape[-2:])).reshape(size, -1)
+    )
+    # (first log row, robots, rows written so far, array): one per set of live robots.
+    chunks: list[tuple[int, NDArray[np.int_], list[int], NDArray[np.float64]]] = []
+    gains = np.ascontiguousarray(
+        np.broadcast_to(controller.gain_matrix, (size, controller.gain_matrix.shape[-1]))
+    )
+    memory = controller.pack(controller.init(size), size)
+    memory0 = memory.copy()
+    state = b.start.copy()
+    is_path = b.path is not None
+    index = np.zeros(size, dtype=int)
+    index_log = np.zeros((ticks, size), dtype=int)
+    targets = np.zeros((ticks, size, 2)) if is_path else None
+    outcome, to_go0 = b.initial()
+    togo = np.zeros((ticks + 1, size))
+    togo[0] = to_go0
+    end_tick = np.zeros(size, dtype=int)
+    tick_seconds = np.zeros(ticks)
+    b.scanner.first(state)
+    rows = np.flatnonzero(outcome == _RUNNING)
+    work: list[NDArray[np.float64]] = []
+    out = np.zeros((0, width))
+    fn: Any = None
+
+    def gather() -> None:
+        nonlocal out, fn, work
+        n_rows = _bucket(rows.size, size)
+        pad = np.concatenate([rows, np.full(n_rows - rows.size, rows[0])])
+        fn = tick_fns.mapped("fused", n_rows)
+        sources = [state, b.goals, memory, gains, b.limits, b.p_model, b.goals]
+        if has_obstacles:
+            sources += [worlds, b.radius[:, None]]
+        for buffer, full in zip(fn.inputs, sources, strict=True):
+            buffer[...] = full[pad]
+        live_rows["tolerance"] = b.tolerance[rows]
+        live_rows["limit"] = b.limit_ticks[rows]
+        work = fn.inputs
+        out = fn.outputs[0]
+        # Untouched pages cost nothing: the chunk may reach to the time limit.
+        chunks.append((k + 1, rows, [0], np.empty((ticks - k, rows.size, width))))
+
+    k = 0
+    if rows.size:
+        gather()
+    while k < ticks and rows.size:
+        t0 = time.perf_counter()
+        n_live = rows.size
+        full = n_live == size
+        sel: Any = slice(None) if full else rows
+        if b.scanner.needed:
+            state[sel] = work[0][:n_live]
+            b.scanner.at(k, state)
+        if is_path:
+            assert b.path is not None
+            assert targets is not None
+            live_x = work[0][:n_live]
+            index[sel] = lookahead_index(b.path, live_x, index[sel], b.lookahead[sel])
+            work[1][:n_live] = targets[k, sel] = b.path[index[sel]]
+            index_log[k, sel] = index[sel]
+        fn.evaluate()
+        k += 1
+        live = out[:n_live]
+        written = chunks[-1][2]
+        chunks[-1][3][written[0]] = live
+        written[0] += 1
+        work[0][...] = out[:, x_slot]
+        work[2][...] = out[:, mem_slot]
+        new_state, d_goal = live[:, x_slot], live[:, goal_slot]
+        to_go = b.to_go(new_state, index[sel], d_goal) if is_path else d_goal
+        togo[k, sel] = to_go
+        past = togo[k - b.window, sel] if k >= b.window else None
+        collided = live[:, clear_slot] < 0 if has_obstacles else no_collision[:n_live]
+        ended, codes = b.ends(
+            k, d_goal, to_go, past, collided, live_rows["tolerance"], live_rows["limit"], index[sel]
+        )
+        if codes is not None:
+            who = rows[ended]
+            outcome[who] = codes
+            end_tick[who] = k
+            state[rows] = work[0][:n_live]
+            memory[rows] = work[2][:n_live]  # the live rows' memory, kept
+            rows = rows[~ended]
+            if rows.size:
+                gather()
+        tick_seconds[k - 1] = time.perf_counter() - t0
+
+    # Robot-major, so that each robot's rows are contiguous (the scatter of the chunks and
+    # the frozen tail are block copies); the result's arrays are time-major views of it.
+    log = np.zeros((size, k + 1, width))
+    log[:, 0, x_slot] = b.start
+    for first, who, written, chunk in chunks:
+        log[who, first : first + written[0]] = chunk[: written[0]].transpose(1, 0, 2)
+    # A finished robot's log rows: its state and memory at its end, zero commands. Point-to-
+    # point runs log the goal as the target while the run lasts.
+    held = slice(6, 11 + m)  # state and memory, side by side
+    point_targets = np.zeros((size, k, 2)) if targets is None else None
+    for i in range(size):
+        e = int(end_tick[i])
+        if point_targets is not None:
+            point_targets[i, :e] = b.goals[i]
+        if e < k:
+            log[i, e + 1 :, held] = log[i, e, held] if e > 0 else np.r_[b.start[i], memory0[i]]
+            if is_path:
+                index_log[e:k, i] = index_log[e - 1, i] if e > 0 else 0
+    if point_targets is not None:
+        targets = point_targets.transpose(1, 0, 2)
+    assert targets is not None
+    by_time = log.transpose(1, 0, 2)
+    return _Logs(
+        ticks=k,
+        states=by_time[:, :, x_slot],
+        targets=targets[:k],
+        raw=by_time[1:, :, 0:2],
+        filtered=by_time[1:, :, 2:4],
+        commands=by_time[1:, :, 4:6],
+        controller_memory=dict(controller.unpack(by_time[1:, :, mem_slot])._asdict()),
+        filter_memory={},
+        target_index=index_log[:k],
+        outcome=outcome,
+        end_tick=end_tick,
+        tick_seconds=tick_seconds[:k],
+    )
+
+
+def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -> _Logs:
+    """The loop with a filter (or a hand-written controller): the whole batch every tick.
+
+    Controller and clamp in one Function (or the controller's own ``step``), the numeric
+    filter, then clamp and RK4 in another; a finished robot's rows keep its state and memory
+    and log zero commands.
+    """
+    size, ticks = b.size, b.ticks
+    symbolic = hasattr(controller, "law_key")
     if symbolic:
-        gain_matrix = np.ascontiguousarray(
+        gains = np.ascontiguousarray(
             np.broadcast_to(controller.gain_matrix, (size, controller.gain_matrix.shape[-1]))
         )
         memory = controller.pack(controller.init(size), size)
-        memory0 = memory.copy()
-        m = controller.memory_size
-        mem_log = np.zeros((ticks, size, m))
-    state = np.zeros((size, 5))
-    state[:, :3] = [s.start for s in scenarios]
+        mem_log = np.zeros((ticks, size, controller.memory_size))
+        c_mem = None
+    else:
+        c_mem = controller.init(size)
+    state = b.start.copy()
     states = np.zeros((ticks + 1, size, 5))
     states[0] = state
     targets = np.zeros((ticks, size, 2))
@@ -505,218 +882,77 @@ def simulate(
     index_log = np.zeros((ticks, size), dtype=int)
     togo = np.zeros((ticks + 1, size))
     tick_seconds = np.zeros(ticks)
-    scan_ticks: list[int] = []
-    scans: list[NDArray[np.float64]] = []
     c_log, f_log = _Log(ticks), _Log(ticks)
-
-    c_mem = None if symbolic else controller.init(size)
     f_mem = avoidance.init(size)
     index = np.zeros(size, dtype=int)
-    lookahead_rows = np.broadcast_to(np.asarray(lookahead, dtype=float), (size,))
-    has_obstacles = obstacles.shape[-2] > 0
-    last_waypoint = path.shape[0] - 1 if path is not None else 0
-
-    def distance_to_go(st: NDArray[np.float64], rows: NDArray[np.int_], d_goal: Any) -> Any:
-        if not is_path:
-            return d_goal
-        assert path is not None
-        i = index[rows]
-        return remaining_length(path, i) + np.hypot(*(path[i] - st[:, :2]).T)
-
-    outcome = np.full(size, _RUNNING, dtype=np.int8)  # codes into OUTCOMES
+    outcome, togo[0] = b.initial()
     end_tick = np.zeros(size, dtype=int)
-    everyone = np.arange(size)
-    togo[0] = distance_to_go(state, everyone, np.hypot(*(goals - state[:, :2]).T))
-    # A point-to-point run may start inside the goal tolerance; a path run never ends at k = 0.
-    if not is_path:
-        outcome[np.hypot(*(goals - state[:, :2]).T) < tolerance] = _GOAL
     active = outcome == _RUNNING
-    scan = lidar_scan(state, obstacles, lidar, rngs) if needs_scan else None
-    rows = np.flatnonzero(active)
-
-    # Working rows of the fused tick: the live robots, padded to a power of two.
-    work: dict[str, NDArray[np.float64]] = {}
-    out = np.zeros((0, 0))
-    fn: Any = None
-
-    def gather() -> None:
-        # The working rows live in the mapped Function's own buffers: a tick writes nothing
-        # into it and copies nothing out but the logs.
-        nonlocal out, fn
-        b = _bucket(rows.size, size)
-        pad = np.concatenate([rows, np.full(b - rows.size, rows[0])]) if rows.size < b else rows
-        fn = tick_fns.mapped("fused", b)
-        sources = (state, goals, memory, gain_matrix, limits, p_model, goals)
-        for key, buffer, full in zip(_FUSED_INPUTS, fn.inputs, sources, strict=True):
-            buffer[...] = full[pad]
-            work[key] = buffer
-        out = fn.outputs[0]
-
-    if fused and rows.size:
-        gather()
-
+    b.scanner.first(state)
     k = 0
-    while k < ticks and rows.size:
+    while k < ticks and active.any():
         t0 = time.perf_counter()
-        if needs_scan and k % scan_every == 0:
-            scan = lidar_scan(state, obstacles, lidar, rngs)
-            scan_ticks.append(k)
-            if sim.record_scans:
-                scans.append(scan.ranges)
-        full = rows.size == size
-        n_live = rows.size
-        if is_path:
-            assert path is not None
-            index[rows] = lookahead_index(path, state[rows], index[rows], lookahead_rows[rows])
-            target = path[index]
+        scan = b.scanner.at(k, state)
+        if b.path is not None:
+            index = np.where(active, lookahead_index(b.path, state, index, b.lookahead), index)
+            target = b.path[index]
         else:
-            target = goals
-        if fused:
-            if is_path:
-                work["target"][:n_live] = target[rows]
-            fn.evaluate()
-            raw = out[:n_live, 0:2]
-            filtered = out[:n_live, 2:4]
-            command = out[:n_live, 4:6]
-            new_state = out[:n_live, 6:11]
-            d_goal = out[:n_live, 11 + m]
-            work["x"][...] = out[:, 6:11]
-            work["memory"][...] = out[:, 11 : 11 + m]
-            memory_rows = out[:n_live, 11 : 11 + m]
+            target = b.goals
+        live = active[:, None]
+        if symbolic:
+            pre = tick_fns.mapped("pre", size)(state, target, memory, gains, b.limits)[0]
+            raw, seen = pre[:, 0:2], pre[:, 2:4]
+            memory = np.where(live, pre[:, 4:], memory)
         else:
-            live = active[:, None]
-            if symbolic:
-                pre = tick_fns.mapped("pre", size)(state, target, memory, gain_matrix, limits)[0]
-                raw, seen = pre[:, 0:2], pre[:, 2:4]
-                memory = np.where(live, pre[:, 4:], memory)
-                memory_rows = memory
-            else:
-                raw, c_mem = controller.step(state, target, c_mem)
-                # SPEC §2: every controller output goes through the clamp, so the filter works
-                # on a command the robot can execute; SPEC §7: the filter's output is clamped
-                # again (in the post Function).
-                seen = clamp(raw, v_max, omega_max) if sim.clamp_before_filter else raw
-            filtered, f_mem = avoidance.step(np.ascontiguousarray(seen), scan, state, target, f_mem)
-            post = tick_fns.mapped("post", size)(
-                np.ascontiguousarray(filtered, dtype=float), limits, state, p_model, goals
-            )[0]
-            command = np.where(live, post[:, 0:2], 0.0)
-            state = np.where(live, post[:, 2:7], state)
-            new_state = state
-            d_goal = post[:, 7]
-            raw = np.where(live, raw, 0.0)
-            filtered = np.where(live, filtered, 0.0)
-
-        # Checks on the new state, in order of precedence: collision, goal, stall, time limit.
+            raw, c_mem = controller.step(state, target, c_mem)
+            # SPEC §2: every controller output goes through the clamp, so the filter works on
+            # a command the robot can execute; SPEC §7: the filter's output is clamped again
+            # (in the post Function).
+            seen = clamp(raw, b.limits[:, 0], b.limits[:, 1]) if b.sim.clamp_before_filter else raw
+        filtered, f_mem = avoidance.step(np.ascontiguousarray(seen), scan, state, target, f_mem)
+        post = tick_fns.mapped("post", size)(
+            np.ascontiguousarray(filtered, dtype=float), b.limits, state, b.p_model, b.goals
+        )[0]
+        command = np.where(live, post[:, 0:2], 0.0)
+        state = np.where(live, post[:, 2:7], state)
         k += 1
-        togo_rows = distance_to_go(new_state, rows if fused else everyone, d_goal)
-        reached = d_goal < (tolerance if full or not fused else tolerance[rows])
-        if is_path:
-            reached &= (
-                (index == last_waypoint) if full or not fused else (index[rows] == last_waypoint)
-            )
-        if fused:
-            sel: Any = slice(None) if full else rows
-            state[sel] = new_state
-            togo[k, sel] = togo_rows
-            states[k, sel] = new_state
-            targets[k - 1, sel] = target[sel]
-            raw_log[k - 1, sel] = raw
-            filt_log[k - 1, sel] = filtered
-            cmd_log[k - 1, sel] = command
-            index_log[k - 1, sel] = index[sel]
-            mem_log[k - 1, sel] = memory_rows
-            live_radius = radius if full else radius[rows]
-            live_limit = limit_ticks if full else limit_ticks[rows]
-            obs = obstacles if obstacles.ndim == 2 or full else obstacles[rows]
-        else:
-            sel = slice(None)
-            togo[k] = np.where(active, togo_rows, togo[k - 1])
-            states[k] = state
-            targets[k - 1] = np.where(active[:, None], target, 0.0)
-            raw_log[k - 1] = raw
-            filt_log[k - 1] = filtered
-            cmd_log[k - 1] = command
-            index_log[k - 1] = index
-            if symbolic:
-                mem_log[k - 1] = memory
-            else:
-                c_log.put(k - 1, c_mem)
-            f_log.put(k - 1, f_mem)
-            live_radius, live_limit, obs = radius, limit_ticks, obstacles
-        collided = (
-            clearance(new_state, obs, live_radius) < 0
-            if has_obstacles
-            else np.zeros(reached.shape, bool)
+        togo[k] = np.where(active, b.to_go(state, index, post[:, 7]), togo[k - 1])
+        past = togo[k - b.window] if k >= b.window else None
+        collided = clearance(state, b.obstacles, b.radius) < 0
+        ended, codes = b.ends(
+            k, post[:, 7], togo[k], past, collided, b.tolerance, b.limit_ticks, index
         )
-        if k >= window:
-            past = togo[k - window, sel]
-            progress = past - togo_rows
-            stalled = (progress < sim.stall_progress) & (progress < sim.stall_fraction * past)
+        if codes is not None:
+            new = np.full(size, _RUNNING, dtype=np.int8)
+            new[ended] = codes
+            ended &= active  # a finished robot's rows are not checked again
+            outcome[ended] = new[ended]
+            end_tick[ended] = k
+        states[k] = state
+        targets[k - 1] = np.where(live, target, 0.0)
+        raw_log[k - 1] = np.where(live, raw, 0.0)
+        filt_log[k - 1] = np.where(live, filtered, 0.0)
+        cmd_log[k - 1] = command
+        index_log[k - 1] = index
+        if symbolic:
+            mem_log[k - 1] = memory
         else:
-            stalled = np.zeros(reached.shape, dtype=bool)
-        timeout = k >= live_limit
-        ended = collided | reached | stalled | timeout
-        if not fused:
-            ended &= active
-        if ended.any():  # each ended run takes the first that holds, in order of precedence
-            who = rows[ended] if fused else np.flatnonzero(ended)
-            outcome[who] = np.select(
-                [collided[ended], reached[ended], stalled[ended]],
-                [_COLLISION, _GOAL, _STALLED],
-                _TIMEOUT,
-            )
-            end_tick[who] = k
-            active[who] = False
-            if fused:
-                memory[rows] = work["memory"][: rows.size]  # the live rows' memory, kept
-                rows = rows[~ended]
-                if rows.size:
-                    gather()
-            else:
-                rows = np.flatnonzero(active)
+            c_log.put(k - 1, c_mem)
+        f_log.put(k - 1, f_mem)
+        active = outcome == _RUNNING
         tick_seconds[k - 1] = time.perf_counter() - t0
-
-    if fused and np.any(end_tick < k):
-        # A finished robot's state, memory and waypoint stay as they were at its end (the
-        # fused tick never computed its rows again).
-        last = np.maximum(end_tick - 1, 0)
-        frozen = np.arange(k + 1)[:, None] > end_tick[None, :]
-        np.copyto(states[: k + 1], states[end_tick, everyone][None], where=frozen[..., None])
-        np.copyto(index_log[:k], index_log[last, everyone][None], where=frozen[1:])
-        final_memory = np.where((end_tick > 0)[:, None], mem_log[last, everyone], memory0)
-        np.copyto(mem_log[:k], final_memory[None], where=frozen[1:, :, None])
-    if scan is None:
-        scan = lidar_scan(state, obstacles, lidar, rngs)
-    controller_memory = (
-        dict(controller.unpack(mem_log[:k])._asdict()) if symbolic else c_log.trimmed(k)
-    )
-
-    return RunResult(
-        t=np.arange(k + 1, dtype=float) * sim.dt,
+    memory_logs = dict(controller.unpack(mem_log[:k])._asdict()) if symbolic else c_log.trimmed(k)
+    return _Logs(
+        ticks=k,
         states=states[: k + 1],
         targets=targets[:k],
-        commands_raw=raw_log[:k],
-        commands_filtered=filt_log[:k],
+        raw=raw_log[:k],
+        filtered=filt_log[:k],
         commands=cmd_log[:k],
-        controller_memory=controller_memory,
+        controller_memory=memory_logs,
         filter_memory=f_log.trimmed(k),
         target_index=index_log[:k],
-        scan_ticks=np.array(scan_ticks, dtype=int),
-        scans=np.array(scans).reshape(-1, size, lidar.n_rays) if sim.record_scans else None,
-        final_scan=scan,
-        outcome=np.array(OUTCOMES)[outcome],
+        outcome=outcome,
         end_tick=end_tick,
-        obstacles=obstacles,
-        goals=goals,
-        robot_radius=radius,
-        limits=limits,
-        clamp_before_filter=sim.clamp_before_filter,
         tick_seconds=tick_seconds[:k],
-        scenario_names=tuple(s.name for s in scenarios),
-        controller=str(controller.name),
-        filter=str(avoidance.name),
-        dt=sim.dt,
-        range_max=lidar.range_max,
-        backend=tick_fns.path,
     )

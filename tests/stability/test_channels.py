@@ -57,8 +57,10 @@ def test_static_indicator_reads_each_controllers_channel_gains():
         False,
         True,
     ]
+    # Curvature steering at the edge d = L_d: Kp on both loops' scale, whatever L_d.
     curvature = static_unstable_indicator("pp_curvature")
-    assert curvature({"lookahead": np.array([-0.5]), "kp": np.array([0.6])}).tolist() == [False]
+    got = curvature({"lookahead": np.array([0.2, 2.0, 2.0]), "kp": np.array([0.6, 2.5, -0.6])})
+    assert got.tolist() == [False, False, True]
 
 
 def test_static_indicator_share_of_a_box_is_exact():

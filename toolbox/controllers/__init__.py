@@ -11,6 +11,7 @@ from toolbox.controllers.pid import PIDController, PIDMemory
 from toolbox.controllers.pure_pursuit import PurePursuit
 from toolbox.controllers.state_machine import Mode, StateMachine, StateMachineMemory
 from toolbox.params import (
+    DT,
     ControllerParams,
     PIDParams,
     PParams,
@@ -44,7 +45,7 @@ CONTROLLERS: dict[str, tuple[Callable[..., Any], type[ControllerParams]]] = {
 
 
 def make_controller(
-    name: str, params: ControllerParams | Sequence[ControllerParams] | None = None, dt: float = 0.02
+    name: str, params: ControllerParams | Sequence[ControllerParams] | None = None, dt: float = DT
 ) -> Any:
     """Build a controller from the registry.
 

@@ -69,14 +69,14 @@ def wrap_expression(angle: ca.SX) -> ca.SX:
     return ca.if_else(inside, angle, m - math.pi)
 
 
-def error_expressions(x: ca.SX, target: ca.SX) -> tuple[ca.SX, ca.SX]:
+def error_expressions(x: ca.SX, target: ca.SX | ca.DM) -> tuple[ca.SX, ca.SX]:
     """Distance and heading error of SPEC (7)-(8), ``d = hypot(Δx, Δy)``, ``α = wrap(...)``.
 
     Parameters
     ----------
     x : casadi.SX, shape (5, 1)
         ``[x, y, θ, v, ω]``.
-    target : casadi.SX, shape (2, 1)
+    target : casadi.SX or casadi.DM, shape (2, 1)
         ``[x_t, y_t]`` [m].
 
     Returns

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from toolbox.linear import (
     CHANNELS,
     Channel,
+    channel_gain_arrays,
     closed_loop_polynomial,
     pid_polynomials,
     plant_polynomials,
@@ -278,11 +279,12 @@ def static_unstable_indicator(
         raise ValueError(f"controller must be one of {', '.join(_STATIC)}, got {controller!r}")
 
     def unstable(p: dict[str, Array]) -> NDArray[np.bool_]:
-        if controller == "p":
-            lin, ang = p["kp_lin"], p["kp_ang"]
-        else:
-            lin = p["kp"] / 2.0
-            ang = 2.0 / p["lookahead"] if controller == "pp_seed" else p["kp"]
+        # The channel gains are the Jacobians of the controller's own law at each point.
+        gains = {k: v for k, v in p.items() if k in ("kp_lin", "kp_ang", "lookahead", "kp")}
+        lin = channel_gain_arrays(controller, gains, "linear")[0]
+        ang = channel_gain_arrays(controller, gains, "angular")[0]
+        shape = np.broadcast_shapes(*(np.shape(v) for v in gains.values()))
+        lin, ang = lin.reshape(shape), ang.reshape(shape)
         zero = np.zeros_like(lin)
         return ~(
             pid_stable("linear", lin, zero, zero, dt=dt, robot=robot)

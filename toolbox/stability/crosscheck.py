@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from toolbox.linear import Channel
-from toolbox.params import PIDParams, PParams, PurePursuitParams, gain_box
+from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, gain_box
 from toolbox.stability.approach import approach_equilibrium
 from toolbox.stability.channels import pid_measure, pid_stable
 
@@ -21,7 +21,7 @@ __all__ = ["classifier_crosscheck"]
 
 
 def classifier_crosscheck(
-    rng: np.random.Generator, n: int = 20000, dt: float = 0.02
+    rng: np.random.Generator, n: int = 20000, dt: float = DT
 ) -> dict[str, Any]:
     """Closed-form classifiers against batched eigenvalues on random points of the gain boxes.
 

@@ -7,7 +7,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.linear import CHANNELS, closed_loop_polynomial, pid_polynomials, plant_polynomials
+from toolbox.linear import (
+    CHANNELS,
+    channel_gains,
+    closed_loop_polynomial,
+    pid_polynomials,
+    plant_polynomials,
+)
 from toolbox.params import RobotParams
 from toolbox.stability.approach import approach_equilibrium
 from toolbox.stability.channels import pid_characteristic
@@ -106,11 +112,8 @@ def parameter_loci(n: int = 241) -> list[Locus]:
     k = np.linspace(*K_ACT_RANGE, n)
     robot = RobotParams()
     for ch in CHANNELS:
-        suffix = "lin" if ch == "linear" else "ang"
         num_p, den_p = plant_polynomials(ch, k, robot.beta_lin, robot.beta_ang)
-        num_c, den_c = pid_polynomials(
-            getattr(pid, f"kp_{suffix}"), getattr(pid, f"ki_{suffix}"), getattr(pid, f"kd_{suffix}")
-        )
+        num_c, den_c = pid_polynomials(*channel_gains(pid, ch))
         poly = closed_loop_polynomial(num_c, den_c, num_p, den_p)
         out.append(
             Locus(

@@ -9,14 +9,20 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from toolbox.linear import approach_model
-from toolbox.params import RobotParams, check_dt
+from toolbox.linear import (
+    approach_model,
+    channel_gain_arrays,
+    channel_realization,
+    channel_state_space,
+)
+from toolbox.params import DT, RobotParams, check_dt
 from toolbox.stability.approach import approach_equilibrium
-from toolbox.stability.channels import _plant, pid_stable
+from toolbox.stability.channels import pid_stable
 
 __all__ = [
     "CLASSES",
@@ -67,34 +73,39 @@ def validation_box(controller: str) -> dict[str, tuple[float, float]]:
 
 
 def _linear_step_overshoot(
-    kp: Array, ki: Array, kd: Array, d0: float, ticks: int, dt: float, robot: RobotParams
+    controller: str,
+    points: Mapping[str, Array],
+    d0: float,
+    ticks: int,
+    dt: float,
+    robot: RobotParams,
 ) -> Array:
     """How far the linear distance loop passes the goal after a step of ``d0`` [m].
 
-    The loop exactly as implemented, without clamps: the PID of the code (derivative zero on
-    the first tick, forward-Euler integral, no anti-windup) on the RK4-sampled plant, from
-    rest. Unstable loops return ``inf``.
+    The loop of the Jacobians, without clamps: the law's linear channel read off its CasADi
+    Function (the first tick from the memory of ``init``, when the PID has no derivative, then
+    a running loop; no anti-windup: the integrator's Jacobian is 1) on the reduced RK4-step
+    plant of :func:`toolbox.linear.channel_state_space`, from rest. Unstable loops return
+    ``inf``.
     """
-    num_p, den_p = _plant("linear", robot, dt)
-    b1, b0 = num_p[-2], num_p[-1]
-    a1, a2 = den_p[1], den_p[2]
-    n = kp.size
-    y1 = np.zeros(n)  # y_{k-1}
-    y2 = np.zeros(n)  # y_{k-2}
-    u1 = np.zeros(n)
-    u2 = np.zeros(n)
-    integral = np.zeros(n)
-    prev = np.full(n, d0)
+    mode: Literal["drive"] | None = "drive" if controller == "sm" else None
+    first = channel_realization(controller, points, "linear", mode=mode, dt=dt, first=True)
+    run = channel_realization(controller, points, "linear", mode=mode, dt=dt)
+    plant = channel_state_space("linear", robot, dt)
+    a_p, b_p, c_p = (np.asarray(m, dtype=float) for m in (plant.A, plant.B, plant.C))
+    n = run.d.size
+    xi = np.zeros((n, a_p.shape[0]))  # plant state from rest
+    memory = np.zeros_like(run.c)  # the memory of init, in the linear channel
     peak = np.zeros(n)
+    law = first
     with np.errstate(all="ignore"):
         for _ in range(ticks):
-            y = -a1 * y1 - a2 * y2 + b1 * u1 + b0 * u2
-            e = d0 - y
-            u = kp * e + ki * integral + kd * (e - prev) / dt
-            integral = integral + dt * e
-            prev = e
+            e = d0 - xi @ c_p[0]
+            u = law.d * e + np.sum(law.c * memory, axis=1)
+            memory = law.a * memory + law.b * e[:, None]
+            xi = xi @ a_p.T + u[:, None] * b_p[:, 0]
             peak = np.maximum(peak, -e)
-            y2, y1, u2, u1 = y1, y, u1, u
+            law = run
     return np.where(np.isfinite(peak), peak, np.inf)
 
 
@@ -127,28 +138,18 @@ class Prediction:
 def _channel_gain_arrays(
     controller: str, points: Mapping[str, Array]
 ) -> tuple[tuple[Array, Array, Array], tuple[Array, Array, Array]]:
-    """PID-form gains ``(Kp, Ki, Kd)`` of the linear and angular channels per point."""
-    from toolbox.params import StateMachineParams
+    """PID-form gains ``(Kp, Ki, Kd)`` of the linear and angular channels per point.
 
-    first = next(iter(points.values()))
-    zero = np.zeros_like(first)
-    if controller == "p":
-        return (points["kp_lin"], zero, zero), (points["kp_ang"], zero, zero)
-    if controller == "pid":
-        return (
-            (points["kp_lin"], points["ki_lin"], points["kd_lin"]),
-            (points["kp_ang"], points["ki_ang"], points["kd_ang"]),
-        )
-    if controller in ("pp_seed", "pp_curvature"):
-        lin = (points["kp"] / 2.0, zero, zero)  # (11) inside L_d
-        if controller == "pp_seed":
-            return lin, (2.0 / points["lookahead"], zero, zero)
-        # Curvature steering at the edge of the near-goal region, d = L_d: gain Kp.
-        return lin, (points["kp"], zero, zero)
-    if controller == "sm":
-        sm = StateMachineParams()
-        return (zero + sm.k_drive_lin, zero, zero), (zero + sm.k_drive_ang, zero, zero)
-    raise ValueError(f"controller must be one of {', '.join(VALIDATED)}, got {controller!r}")
+    Read off the Jacobians of the controller's law (:func:`toolbox.linear.channel_gain_arrays`);
+    pure pursuit with curvature steering at the edge of the near-goal region, ``d = L_d``
+    (gain ``Kp``), the state machine in DRIVE.
+    """
+    if controller not in VALIDATED:
+        raise ValueError(f"controller must be one of {', '.join(VALIDATED)}, got {controller!r}")
+    mode: Literal["drive"] | None = "drive" if controller == "sm" else None
+    lin = channel_gain_arrays(controller, points, "linear", mode=mode)
+    ang = channel_gain_arrays(controller, points, "angular", mode=mode)
+    return lin, ang
 
 
 def predict(
@@ -156,7 +157,7 @@ def predict(
     points: Mapping[str, ArrayLike],
     *,
     robot: RobotParams | None = None,
-    dt: float = 0.02,
+    dt: float = DT,
     d0: float = 3.0,
     tolerance: float | None = None,
     horizon: float = 60.0,
@@ -205,7 +206,7 @@ def predict(
     stable = pid_stable("linear", *lin, dt=h, robot=robot) & pid_stable(
         "angular", *ang, dt=h, robot=robot
     )
-    over = _linear_step_overshoot(*lin, d0, round(horizon / h), h, robot)
+    over = _linear_step_overshoot(controller, cols, d0, round(horizon / h), h, robot)
     n = over.size
     exists = np.ones(n, dtype=bool)
     ok = np.ones(n, dtype=bool)

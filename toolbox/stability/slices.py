@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.linear import Channel
-from toolbox.params import RobotParams
+from toolbox.params import DT, RobotParams
 from toolbox.stability.channels import pid_measure
 from toolbox.stability.maps import LABELS
 
@@ -52,7 +52,7 @@ class Slice:
 
 
 def pid_slices(
-    channel: Channel, *, dt: float = 0.02, n: int = 401, robot: RobotParams | None = None
+    channel: Channel, *, dt: float = DT, n: int = 401, robot: RobotParams | None = None
 ) -> list[Slice]:
     """Slices of a PID channel's stability measure along each gain, through the defaults.
 

@@ -1,0 +1,147 @@
+"""The approach phase in the scaled coordinate ``s = v/d``, from the model and the laws.
+
+Moving toward the goal, the heading channel gains the term ``v sin(α)/d``: that coupling is
+the approach phase. Its vector field is the CasADi model driven by the controller's own CasADi
+law (:mod:`toolbox.controllers`), rewritten by the chain rule in ``z = (s, α, ω)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+
+from toolbox.controllers.law import error_expressions
+from toolbox.controllers.state_machine import Mode
+from toolbox.geometry import State
+from toolbox.linear.controllers import _instance, law_name
+from toolbox.model import PARAM_NAMES, build_model
+from toolbox.params import (
+    DT,
+    ControllerParams,
+    PParams,
+    PurePursuitParams,
+    StateMachineParams,
+)
+
+__all__ = ["APPROACH_LAWS", "ApproachModel", "approach_gains", "approach_model"]
+
+#: Near-goal laws of the coupled analysis: name -> (controller law of
+#: :data:`~toolbox.linear.controllers.LAWS`, its memory near the goal, the gains that the
+#: analysis varies). Pure pursuit is inside ``L_d``; the state machine is in DRIVE (its field
+#: is the law itself, so beyond ``|α| > tol`` it turns, as the robot would).
+APPROACH_LAWS: dict[str, tuple[str, tuple[float, ...], tuple[str, ...]]] = {
+    "p": ("p", (), ("kp_lin", "kp_ang")),
+    "pp_seed": ("pp_seed", (), ("lookahead", "kp")),
+    "pp_curvature": ("pp_curvature", (), ("lookahead", "kp")),
+    "sm_drive": ("sm", (float(Mode.DRIVE),), ("k_drive_lin", "k_drive_ang")),
+}
+
+
+@dataclass(frozen=True)
+class ApproachModel:
+    """The closed loop near the goal in the scaled coordinates ``z = (s, α, ω)``, ``s = v/d``.
+
+    Derived by the chain rule from the CasADi model: with ``d(x)`` and ``α(x)`` of (7)-(8),
+    ``ḋ = ∇d · f``, ``α̇ = ∇α · f``, and ``ṡ = v̇/d - v ḋ/d²``, evaluated on the pose with
+    distance ``d``, heading error ``α`` and speed ``v = s d``.
+
+    Attributes
+    ----------
+    law : str
+        Key of :data:`APPROACH_LAWS`.
+    gain_names : tuple of str
+        Names of the gains ``g`` the functions take, in order.
+    rhs : casadi.Function
+        ``(z[3], g, p[3], d) -> ż[3]``.
+    jacobian : casadi.Function
+        ``(z, g, p, d) -> ∂ż/∂z`` (3 × 3).
+    """
+
+    law: str
+    gain_names: tuple[str, ...]
+    rhs: ca.Function
+    jacobian: ca.Function
+
+
+_APPROACH: dict[str, ApproachModel] = {}
+
+
+def approach_model(law: str) -> ApproachModel:
+    """The scaled approach-phase dynamics of one controller, from the CasADi model.
+
+    Parameters
+    ----------
+    law : {"p", "pp_seed", "pp_curvature", "sm_drive"}
+        The controller near the goal (pure pursuit inside ``L_d``; the state machine in DRIVE).
+
+    Returns
+    -------
+    ApproachModel
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = approach_model("p")
+    >>> zdot = m.rhs([1.0, 0.0, 0.0], [0.8, 2.5], [5.0, 0.1, 0.1], 1.0)
+    >>> np.asarray(zdot).ravel().round(6)  # ṡ = k Kp - (k + β) s + s² at α = 0
+    array([-0.1,  0. ,  0. ])
+    """
+    if law not in APPROACH_LAWS:
+        raise ValueError(f"law must be one of {', '.join(map(repr, APPROACH_LAWS))}, got {law!r}")
+    if law in _APPROACH:
+        return _APPROACH[law]
+    controller, memory, names = APPROACH_LAWS[law]
+    ctrl = _instance(controller, DT)
+    model = build_model()
+    z = ca.SX.sym("z", 3)
+    g = ca.SX.sym("g", len(names))
+    d = ca.SX.sym("d")
+    # Goal at the origin; the robot at distance d on the -x axis, heading θ = -α, so that
+    # (7)-(8) give exactly d and α; speed v = s d.
+    xs = ca.SX.sym("x", 5)
+    goal = ca.DM([0.0, 0.0])
+    de, ae = error_expressions(xs, goal)
+    # The controller's own law, its approach gains symbolic and the others at SPEC's defaults,
+    # before the clamp (the approach is a small-signal analysis, inside the clamp's box).
+    defaults = ctrl.gain_matrix
+    gains = ca.vertcat(
+        *[g[names.index(n)] if n in names else defaults[i] for i, n in enumerate(ctrl.gain_names)]
+    )
+    raw = ctrl.law(xs, goal, ca.DM(memory), gains, ca.DM([math.inf, math.inf]))[0]
+    v_cmd, w_cmd = raw[0], raw[1]
+    f = model.f(xs, ca.vertcat(v_cmd, w_cmd), model.p)
+    ddot = ca.jtimes(de, xs, f)
+    adot = ca.jtimes(ae, xs, f)
+    sdot = f[State.V] / de - xs[State.V] * ddot / de**2
+    field = ca.Function("field", [xs, g, model.p], [ca.vertcat(sdot, adot, f[State.OMEGA])])
+    pose = ca.vertcat(-d, 0.0, -z[1], z[0] * d, z[2])
+    zdot = field(pose, g, model.p)
+    p = ca.SX.sym("p", len(PARAM_NAMES))
+    zdot = ca.substitute(zdot, model.p, p)
+    rhs = ca.Function(f"approach_{law}", [z, g, p, d], [zdot], ["z", "g", "p", "d"], ["zdot"])
+    jac = ca.Function(
+        f"approach_{law}_jac", [z, g, p, d], [ca.jacobian(zdot, z)], ["z", "g", "p", "d"], ["J"]
+    )
+    out = ApproachModel(law=law, gain_names=names, rhs=rhs, jacobian=jac)
+    _APPROACH[law] = out
+    return out
+
+
+def approach_gains(params: ControllerParams) -> tuple[str, tuple[float, ...]]:
+    """The approach law and its gains for a controller parameter set.
+
+    Examples
+    --------
+    >>> approach_gains(StateMachineParams())
+    ('sm_drive', (0.8, 1.0))
+    """
+    if not isinstance(params, (PParams, PurePursuitParams, StateMachineParams)):
+        raise ValueError(
+            "params must be PParams, PurePursuitParams or StateMachineParams (the controllers "
+            f"with a near-goal approach law), got {type(params).__name__}"
+        )
+    name = law_name(params)
+    law = "sm_drive" if name == "sm" else name
+    return law, tuple(float(getattr(params, n)) for n in APPROACH_LAWS[law][2])
