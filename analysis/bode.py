@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from toolbox.cli import report_main
+from toolbox.harness import report_main
 from toolbox.linear import CHANNELS, loop_tf
 from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, StateMachineParams
 from toolbox.plotting import plot_bode, plot_locus, plot_nyquist

@@ -19,7 +19,6 @@ import numpy as np
 from toolbox.avoidance import FILTERS, VFH, DWAClassic, SafetyFilter
 from toolbox.avoidance.invariance import invariance_check
 from toolbox.avoidance.safety_filter import qp_plane
-from toolbox.cli import Progress, report_main
 from toolbox.compare import (
     Comparison,
     clutter_worlds,
@@ -38,6 +37,7 @@ from toolbox.diagnostics import (
     stall_totals,
     tick_time_stats,
 )
+from toolbox.harness import Progress, report_main
 from toolbox.params import (
     DWAClassicParams,
     DWAParams,

@@ -8,9 +8,9 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from toolbox.cli import report_main
 from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.geometry import tracking_errors
+from toolbox.harness import report_main
 from toolbox.integration import integrator_errors
 from toolbox.metrics import path_length
 from toolbox.params import DT

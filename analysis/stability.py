@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from toolbox.cli import report_main
+from toolbox.harness import report_main
 from toolbox.linear import CHANNELS, approach_gains, channel_plant, loop_tf
 from toolbox.params import (
     DT,

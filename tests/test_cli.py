@@ -8,8 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from toolbox.cli import Progress, main
+from toolbox.cli import main
 from toolbox.controllers import CONTROLLERS, make_controller
+from toolbox.harness import Progress
 from toolbox.simulate import simulate
 from toolbox.world import load_scenario, scenario_names
 
@@ -141,3 +142,28 @@ def test_progress_bar_only_on_a_terminal():
     bar()
     bar()
     assert "sweep [" in tty.text and "2/2" in tty.text and tty.text.endswith("\n")
+
+
+def test_imports_run_one_way():
+    # toolbox.cli -> analysis -> toolbox: the library never imports a driver, and no driver
+    # imports the command line.
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+
+    def imported(path):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                yield node.module
+            elif isinstance(node, ast.Import):
+                yield from (a.name for a in node.names)
+
+    for path in (root / "toolbox").rglob("*.py"):
+        if path.name == "cli.py":
+            continue
+        bad = [m for m in imported(path) if m.split(".")[0] == "analysis"]
+        assert not bad, (path, bad)
+    for path in (root / "analysis").rglob("*.py"):
+        assert "toolbox.cli" not in set(imported(path)), path

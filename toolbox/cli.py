@@ -9,143 +9,21 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn, TextIO
+from typing import Any
 
 import numpy as np
 
-from toolbox.reporting import Report, Tolerance, compare_numbers, load_numbers, write_report
+from toolbox.harness import OneLineParser, Progress
 
-__all__ = ["Progress", "main", "report_main"]
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit code 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-class Progress:
-    """A one-line progress bar on stderr, silent when stderr is not a terminal.
-
-    Parameters
-    ----------
-    total : int
-        Number of steps.
-    label : str
-        Text in front of the bar.
-    stream : file, optional
-        Where to draw; ``sys.stderr`` when omitted.
-    enabled : bool, optional
-        Force the bar on or off; on exactly when ``stream`` is a terminal by default.
-    """
-
-    def __init__(
-        self, total: int, label: str = "", stream: TextIO | None = None, enabled: bool | None = None
-    ) -> None:
-        self.total = max(int(total), 1)
-        self.label = label
-        self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
-        self.done = 0
-        self.t0 = time.perf_counter()
-
-    def __call__(self, steps: int = 1) -> None:
-        """Advance by ``steps`` and redraw."""
-        self.done = min(self.done + steps, self.total)
-        if not self.enabled:
-            return
-        frac = self.done / self.total
-        width = 30
-        bar = "#" * round(width * frac) + "-" * (width - round(width * frac))
-        elapsed = time.perf_counter() - self.t0
-        eta = elapsed / frac - elapsed if frac > 0 else 0.0
-        self.stream.write(
-            f"\r{self.label} [{bar}] {self.done}/{self.total} "
-            f"{elapsed:5.1f}s elapsed, {eta:5.1f}s left"
-        )
-        if self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
+__all__ = ["main"]
 
 
 def _report_modules() -> dict[str, str]:
     from analysis import REPORTS
 
     return dict(REPORTS)
-
-
-def report_main(
-    name: str,
-    build: Callable[[argparse.Namespace], Report],
-    tolerances: Mapping[str, Tolerance],
-    argv: Sequence[str] | None = None,
-    description: str = "",
-    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
-) -> int:
-    """Command-line entry of one report driver: write ``reports/<name>/`` or ``--check`` it.
-
-    Parameters
-    ----------
-    name : str
-        Report name (the folder under ``reports/``).
-    build : callable
-        ``build(args) -> Report``: computes everything; writes nothing.
-    tolerances : mapping of str to Tolerance
-        Declared once in the driver: how far a regenerated number may move before ``--check``
-        fails (glob patterns of dotted keys, first match wins, exact otherwise).
-    argv : sequence of str, optional
-        Arguments; ``sys.argv[1:]`` when omitted.
-    description : str
-        Help text.
-    add_arguments : callable, optional
-        Adds the driver's own options to the parser.
-
-    Returns
-    -------
-    int
-        0 on success, 1 when ``--check`` finds differences, 2 on bad input.
-    """
-    parser = _Parser(prog=f"arbiter report {name}", description=description)
-    parser.add_argument(
-        "--check",
-        action="store_true",
-        help="regenerate in memory and compare numbers.json with the committed one within the "
-        "driver's declared tolerances; writes nothing; exit code 1 on any difference",
-    )
-    parser.add_argument(
-        "--reports",
-        type=Path,
-        default=Path("reports"),
-        metavar="DIR",
-        help="parent folder of the report folders (default: %(default)s)",
-    )
-    if add_arguments is not None:
-        add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        t0 = time.perf_counter()
-        report = build(args)
-        report.seconds = time.perf_counter() - t0
-        if args.check:
-            committed = load_numbers(args.reports / name / "numbers.json")
-            problems = compare_numbers(report.numbers, committed, tolerances)
-            if problems:
-                print(f"{name}: {len(problems)} number(s) moved beyond tolerance:", file=sys.stderr)
-                for line in problems:
-                    print(f"  {line}", file=sys.stderr)
-                return 1
-            print(f"{name}: numbers.json matches the committed report ({report.seconds:.1f} s)")
-            return 0
-        path = write_report(report, args.reports)
-        print(f"{name}: wrote {path} ({report.seconds:.1f} s)")
-        return 0
-    except ValueError as exc:
-        print(f"arbiter report {name}: error: {exc}", file=sys.stderr)
-        return 2
 
 
 def _cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
@@ -278,13 +156,13 @@ def _parser() -> argparse.ArgumentParser:
     from toolbox.controllers import CONTROLLERS
     from toolbox.world import scenario_names
 
-    parser = _Parser(
+    parser = OneLineParser(
         prog="arbiter",
         description="Analysis toolbox for the controllers of a differential-drive robot: "
         "closed-loop simulation with LiDAR and obstacle avoidance, comparison, stability and "
         "Bode reports. Every subcommand has its own --help.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
 
     sim = sub.add_parser(

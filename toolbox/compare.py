@@ -180,7 +180,7 @@ def compare(
         ``extra(result) -> dict``, called on every batch before it is dropped (for example
         :func:`failure_diagnostics`); kept in :attr:`Comparison.extras`.
     progress : callable, optional
-        Called with ``1`` after each combination (a :class:`toolbox.cli.Progress` fits).
+        Called with ``1`` after each combination (a :class:`toolbox.harness.Progress` fits).
     workers : int
         Processes that run the combinations (1: in this process). Each combination is the
         same batch whichever process runs it, so the metrics do not depend on ``workers``;
