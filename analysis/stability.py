@@ -404,10 +404,27 @@ def _text(n: dict[str, Any], vals: dict[str, Any]) -> str:
         "implemented makes the corner "
         f"{f(lp['unstable_fraction']['discrete'] / lp['unstable_fraction']['continuous'])} "
         "times larger: the hold's half-sample delay costs phase. The angular channel's Kp "
-        "range starts at 0.5 1/s, which keeps every Ki of its box below that bound: no point "
-        "is unstable, continuous or discrete. P, pure pursuit and the state machine put "
-        "static gains on these second-order loops: none of their decoupled loops is unstable "
-        "anywhere in their boxes (shares "
+        "range starts at 0.5 1/s, which "
+        + (
+            "keeps every Ki of its box below that bound: no point is unstable, continuous or "
+            "discrete."
+            if ap["unstable_fraction"]["continuous"] == 0
+            and ap["unstable_fraction"]["discrete"] == 0
+            else "does not keep every Ki of its box below that bound: a share "
+            f"{f(ap['unstable_fraction']['continuous'])} (continuous) and "
+            f"{f(ap['unstable_fraction']['discrete'])} (discrete) is unstable."
+        )
+        + " P, pure pursuit and the state machine put static gains on these second-order "
+        "loops: "
+        + (
+            "none of their decoupled loops is unstable anywhere in their boxes"
+            if all(
+                n["decoupled"][c]["discrete"]["value"] == 0
+                for c in ("p", "pp_seed", "pp_curvature")
+            )
+            else "their decoupled loops are unstable on part of their boxes"
+        )
+        + " (shares "
         f"{f(n['decoupled']['p']['discrete']['value'])}, "
         f"{f(n['decoupled']['pp_seed']['discrete']['value'])} and "
         f"{f(n['decoupled']['pp_curvature']['discrete']['value'])} as implemented, for P and "
@@ -460,8 +477,19 @@ def _text(n: dict[str, Any], vals: dict[str, Any]) -> str:
         "without one. With seed steering (ω = 2 sin α / L_d) the heading gain 2/L_d is fixed, "
         "so long look-ahead distances with fast approaches lose the race to the closing rate. "
         "With curvature steering (ω = v κ) the heading gain is proportional to v, hence to d, "
-        "and vanishes at the goal: wherever an equilibrium exists it is unstable at the goal. "
-        "At the default gains its heading loop is lost inside "
+        "and vanishes at the goal: "
+        + (
+            "wherever an equilibrium exists it is unstable at the goal. "
+            if abs(
+                c["pp_curvature"]["unstable_fraction"]
+                + c["pp_curvature"]["no_equilibrium_fraction"]
+                - 1.0
+            )
+            < 1e-9
+            else "its equilibrium is unstable at the goal on "
+            f"{f(c['pp_curvature']['unstable_fraction'])} of the box. "
+        )
+        + "At the default gains its heading loop is lost inside "
         f"{f(c['pp_curvature']['default']['critical_distance_m'])} m of the goal.",
         "",
         "Eigenvalues of the approach phase at the defaults [1/s]:",
@@ -509,10 +537,18 @@ def _text(n: dict[str, Any], vals: dict[str, Any]) -> str:
         "![robustness](fig_robustness.png)",
         "",
         f"(Shares of the {rob['p']['grid'][0]} × {rob['p']['grid'][1]} grid over the "
-        "rectangle.) The decoupled PID loops stay stable over the whole rectangle. The "
-        "approach phase is where the guess matters: a slower actuator (small k_act) makes the "
-        "distance loop underdamped at the default Kp_lin, and the state machine's DRIVE mode, "
-        "whose heading loop barely wins at SPEC's plant, loses it on "
+        "rectangle.) "
+        + (
+            "The decoupled PID loops stay stable over the whole rectangle."
+            if rob["pid_linear_discrete"]["unstable_share"] == 0
+            and rob["pid_angular_discrete"]["unstable_share"] == 0
+            else "The decoupled PID loops lose stability on "
+            f"{f(rob['pid_linear_discrete']['unstable_share'])} (linear) and "
+            f"{f(rob['pid_angular_discrete']['unstable_share'])} (angular) of the rectangle."
+        )
+        + " The approach phase is where the guess matters: a slower actuator (small k_act) "
+        "makes the distance loop underdamped at the default Kp_lin, and the state machine's "
+        "DRIVE mode, whose heading loop barely wins at SPEC's plant, loses it on "
         f"{f(rob['sm_drive']['unstable_share'])} of the rectangle, right next to SPEC's "
         f"values: if the real actuator is slower than about {f(prm['k_act'])} 1/s, DRIVE's "
         "heading error grows near the goal.",
