@@ -170,3 +170,48 @@ def test_a_law_with_memory_of_another_form_is_refused(monkeypatch):
     monkeypatch.setitem(lc.LAWS, "pid_filtered", (Filtered, ()))
     with pytest.raises(ValueError, match="not of PID form"):
         channel_gain_arrays("pid_filtered", {}, "linear")
+
+
+def _away_from_zero(params_type, name):
+    # A gain of 1e-300 makes a pole and a zero cancel to rounding: the two computations then
+    # legitimately keep different members of the pair. Gains are 0 exactly or >= 1e-3.
+    lo, hi = gain_box(params_type, name)[name]
+    return (
+        st.one_of(st.just(0.0), st.floats(max(lo, 1e-3), hi))
+        if lo == 0.0
+        else _in(params_type, name)
+    )
+
+
+pid_conditioned = st.builds(
+    PIDParams,
+    **{n: _away_from_zero(PIDParams, n) for n in gain_box(PIDParams) if n != "integral_limit"},
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(pid_conditioned, st.sampled_from(["linear", "angular"]))
+def test_the_one_tick_maps_jacobian_has_python_controls_closed_loop_poles(g, channel):
+    # The simulator's fused tick, differentiated, against python-control closing L = C P.
+    import control
+
+    from toolbox.linear import loop_tf
+    from toolbox.linear.closed_loop import tick_poles
+
+    suffix = "lin" if channel == "linear" else "ang"
+    points = {f"{k}_{suffix}": getattr(g, f"{k}_{suffix}") for k in ("kp", "ki", "kd")}
+    tick = tick_poles("pid", points, channel)[0]
+    closed = control.feedback(loop_tf(g, channel, dt=DT), 1).poles()
+    closed = closed[np.abs(closed) > 1e-9] if closed.size > tick.size else closed
+    assert tick.size == closed.size
+    distance = np.abs(tick[:, None] - closed[None, :])
+    # Nearly double poles near z = 1 make the roots sensitive: sqrt(eps) ~ 1e-8 of them.
+    assert distance.min(axis=1).max() < 1e-6 and distance.min(axis=0).max() < 1e-6
+
+
+def test_tick_map_crosscheck_reports_agreement():
+    from toolbox.stability.crosscheck import tick_map_crosscheck
+
+    out = tick_map_crosscheck(np.random.default_rng(3), n=20)
+    assert set(out) >= {"pid_linear", "pid_angular", "p_angular", "sm_turn_angular"}
+    assert all(v["max_pole_distance"] < 1e-8 for v in out.values())

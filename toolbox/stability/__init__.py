@@ -35,7 +35,7 @@ from toolbox.stability.channels import (
     pid_unstable_indicator,
     static_unstable_indicator,
 )
-from toolbox.stability.crosscheck import classifier_crosscheck
+from toolbox.stability.crosscheck import classifier_crosscheck, tick_map_crosscheck
 from toolbox.stability.fraction import FractionEstimate, Indicator, box_fraction
 from toolbox.stability.frequency import FrequencyData, frequency_data
 from toolbox.stability.limits import (
@@ -152,6 +152,7 @@ __all__ = [
     "stability_measure",
     "standard_scenario",
     "static_unstable_indicator",
+    "tick_map_crosscheck",
     "validate",
     "validation_box",
     "validation_params",

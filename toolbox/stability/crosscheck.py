@@ -8,16 +8,19 @@ the Jacobian) against the Jacobian's eigenvalues.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from toolbox.linear import Channel
+from toolbox.linear import CHANNELS, Channel, channel_gain_arrays
+from toolbox.linear.closed_loop import tick_poles
 from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, gain_box
 from toolbox.stability.approach import approach_equilibrium
-from toolbox.stability.channels import pid_measure, pid_stable
+from toolbox.stability.channels import pid_characteristic, pid_measure, pid_stable
 
-__all__ = ["classifier_crosscheck"]
+__all__ = ["classifier_crosscheck", "tick_map_crosscheck"]
 
 
 def classifier_crosscheck(
@@ -82,4 +85,86 @@ def classifier_crosscheck(
             "disagreements": int(np.sum(eig_stable != res.stable)),
             "unstable_points": int(np.sum(res.unstable)),
         }
+    return out
+
+
+def _pole_distance(a: NDArray[np.complex128], b: NDArray[np.complex128]) -> float:
+    """Largest distance from a pole of either set to the nearest pole of the other."""
+    if a.size != b.size:
+        return math.inf
+    d = np.abs(a[:, None] - b[None, :])
+    return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
+
+
+def tick_map_crosscheck(
+    rng: np.random.Generator, n: int = 200, dt: float = DT
+) -> dict[str, dict[str, float]]:
+    """The closed-loop poles two ways: the one-tick map's Jacobian and ``1 + C(z) P(z) = 0``.
+
+    The transfer-function analysis reads ``C`` off the law's Jacobians and ``P`` off the RK4
+    step's, and closes the loop on paper; :func:`toolbox.linear.closed_loop.tick_poles`
+    differentiates the simulator's own fused tick. For ``n`` random points of each box (a
+    tenth of the PID's with ``Ki = 0``), the largest distance between the two sets of poles.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Draws the points.
+    n : int
+        Points per loop.
+    dt : float
+        Tick [s].
+
+    Returns
+    -------
+    dict
+        ``{loop: {"points": n, "max_pole_distance": float}}`` for the PID's two channels, P's
+        two, pure pursuit's (seed) angular channel and the state machine's TURN.
+
+    Examples
+    --------
+    >>> out = tick_map_crosscheck(np.random.default_rng(0), n=5)
+    >>> max(v["max_pole_distance"] for v in out.values()) < 1e-8
+    True
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    loops: list[tuple[str, str, Channel, dict[str, Any], str | None]] = []
+    pid_box = gain_box(PIDParams)
+    for channel, suffix in zip(CHANNELS, ("lin", "ang"), strict=True):
+        pts = {
+            k: rng.uniform(*pid_box[k], n) for k in (f"kp_{suffix}", f"ki_{suffix}", f"kd_{suffix}")
+        }
+        pts[f"ki_{suffix}"][: n // 10] = 0.0
+        loops.append((f"pid_{channel}", "pid", channel, pts, None))
+    p_box = gain_box(PParams)
+    for channel in CHANNELS:
+        loops.append(
+            (f"p_{channel}", "p", channel, {k: rng.uniform(*v, n) for k, v in p_box.items()}, None)
+        )
+    pp_box = gain_box(PurePursuitParams)
+    loops.append(
+        (
+            "pp_seed_angular",
+            "pp_seed",
+            "angular",
+            {k: rng.uniform(*v, n) for k, v in pp_box.items()},
+            None,
+        )
+    )
+    loops.append(("sm_turn_angular", "sm", "angular", {"k_turn": rng.uniform(0.5, 5.0, n)}, "turn"))
+    out: dict[str, dict[str, float]] = {}
+    for name, law, channel, pts, mode in loops:
+        poles = tick_poles(law, pts, channel, dt=dt, mode=mode)
+        kp, ki, kd = channel_gain_arrays(law, pts, channel, mode=mode, dt=dt)  # type: ignore[arg-type]
+        worst = 0.0
+        for i, tick in enumerate(poles):
+            poly = pid_characteristic(channel, kp[i], ki[i], kd[i], dt=dt, integral=ki[i] != 0.0)
+            coeffs = np.trim_zeros(np.asarray(poly, dtype=float), "f")
+            # Kd = 0 leaves a root at z = 0 of the z(z - 1) form that the map does not carry.
+            roots = np.roots(coeffs)
+            if kd[i] == 0.0:
+                roots = roots[np.abs(roots) > 1e-12] if roots.size > tick.size else roots
+            worst = max(worst, _pole_distance(tick, roots.astype(complex)))
+        out[name] = {"points": n, "max_pole_distance": worst}
     return out
