@@ -39,6 +39,7 @@ from toolbox.diagnostics import (
 )
 from toolbox.harness import Progress, report_main
 from toolbox.params import (
+    DT,
     DWAClassicParams,
     DWAParams,
     LidarParams,
@@ -959,7 +960,7 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
         "",
         "`time` is the end of the run (the goal, the collision, the stall or the time limit); "
         "`path / line` the path length over the straight line from start to goal; jerk and "
-        "dω/dt are finite differences of the logged v and ω at dt = 0.02 s; effort is "
+        f"dω/dt are finite differences of the logged v and ω at dt = {DT:g} s; effort is "
         "∫ (v_L² + v_R²)/2 dt of the applied wheel-speed commands; `filtered` the share of "
         "ticks in which the filter changed the command. Each figure: controllers as rows, "
         "filters as columns, with the zones drawn around the robot's final position.",

@@ -87,7 +87,7 @@ def build(args: argparse.Namespace) -> Report:
         "",
         f"A robot in steady state on a circular arc (v = {errors['arc']['v']} m/s, "
         f"ω = {errors['arc']['omega']} rad/s, {errors['arc']['duration_s']} s) has an exact "
-        "solution; the position error at the end of the arc, at dt = 0.02 s:",
+        f"solution; the position error at the end of the arc, at dt = {DT:g} s:",
         "",
         "| method | global error [m] | measured order |",
         "|---|---|---|",

@@ -664,6 +664,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         TOLERANCES,
         argv,
         description="Stability maps of every controller over SPEC's gain boxes (continuous "
-        "and at dt = 0.02 s as implemented), the coupled approach phase in s = v/d, "
+        f"and at dt = {DT:g} s as implemented), the coupled approach phase in s = v/d, "
         "robustness to k_act and drag, and validation against the nonlinear closed loop.",
     )

@@ -20,7 +20,7 @@ from toolbox.avoidance import DWAClassic, SafetyFilter
 from toolbox.codegen import find_compiler
 from toolbox.controllers import PIDController
 from toolbox.model import BatchStep, build_model, rk4
-from toolbox.params import DWAClassicParams, PIDParams, RobotParams, SimParams
+from toolbox.params import DT, DWAClassicParams, PIDParams, RobotParams, SimParams
 from toolbox.sensors import lidar_scan
 from toolbox.simulate import simulate
 from toolbox.world import Scenario, clutter, load_scenario
@@ -87,7 +87,7 @@ def bench_batch(world: Scenario, n: int, backend: str, repeats: int) -> dict[str
 
 def bench_step(n: int, repeats: int) -> dict[str, float]:
     """The RK4 step alone: CasADi's buffer interface against a plain call with conversions."""
-    step = rk4(build_model(), 0.02)
+    step = rk4(build_model(), DT)
     batch = BatchStep(step, n)
     mapped = step.map(n)
     x = np.zeros((n, 5))
