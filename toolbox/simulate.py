@@ -24,6 +24,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Any
 
 import casadi as ca
@@ -476,7 +477,8 @@ def simulate(
     size = _batch_size(scenario, controller, robot, n)
     scenarios = _broadcast(scenario, size, "scenario")
     robots = _broadcast(robot, size, "robot")
-    for s, r in zip(scenarios, robots, strict=True):
+    # Once per distinct (world, robot): a broadcast batch shares the same objects.
+    for s, r in {(id(s), id(r)): (s, r) for s, r in zip(scenarios, robots, strict=True)}.values():
         validate_scenario(s, r)
     paths = [s.path for s in scenarios]
     is_path = paths[0] is not None
@@ -593,6 +595,11 @@ class _Batch:
     sim: SimParams
     scanner: _Scanner
 
+    @cached_property
+    def first_limit(self) -> int:
+        """The earliest time limit of the batch [ticks]."""
+        return int(self.limit_ticks.min())
+
     def initial(self) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
         """Outcome codes at ``k = 0`` and the distance to go from the start."""
         outcome = np.full(self.size, _RUNNING, dtype=np.int8)  # codes into OUTCOMES
@@ -633,7 +640,10 @@ class _Batch:
         reached = d_goal < tolerance
         if self.path is not None:
             reached &= index == self.path.shape[0] - 1
-        ended = collided | reached | (k >= limit_ticks)
+        # A new array: the flags below are read again for the codes.
+        ended = collided | reached if self.obstacles.shape[-2] else reached.copy()
+        if k >= self.first_limit:
+            ended |= k >= limit_ticks
         stalled = None
         if past is not None:
             progress = past - to_go
