@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from toolbox.avoidance import make_filter
+from toolbox.avoidance.base import PassThroughMemory
 from toolbox.codegen import find_compiler
 from toolbox.controllers import (
     CONTROLLERS,
@@ -320,3 +321,57 @@ def test_a_finished_robot_stays_frozen_in_the_logs():
         np.testing.assert_array_equal(
             value[k:, fast], np.broadcast_to(value[k - 1, fast], value[k:, fast].shape)
         )
+
+
+class _Identity:
+    """The identity filter, but not PassThrough: the simulator takes its general path."""
+
+    name = "identity"
+
+    def init(self, n):
+        return PassThroughMemory()
+
+    def step(self, command, scan, state, target, memory):
+        return command, memory
+
+
+@pytest.mark.parametrize("name", ["p", "pid", "pp", "sm"])
+def test_fused_compacted_tick_equals_the_general_path(name):
+    # The fused tick on live rows only against law / filter / RK4 on the whole batch.
+    worlds = [load_scenario(s) for s in ("open_field", "single_obstacle", "goal_behind")]
+    fused = simulate(worlds, make_controller(name), sim=SimParams(record_scans=False))
+    general = simulate(
+        worlds, make_controller(name), _Identity(), sim=SimParams(record_scans=False)
+    )
+    assert fused.outcome.tolist() == general.outcome.tolist()
+    np.testing.assert_array_equal(fused.end_tick, general.end_tick)
+    for key in ("states", "targets", "commands_raw", "commands_filtered", "commands"):
+        np.testing.assert_allclose(getattr(fused, key), getattr(general, key), rtol=0, atol=1e-12)
+    for key, value in fused.controller_memory.items():
+        np.testing.assert_array_equal(value, general.controller_memory[key])
+
+
+def test_a_hand_written_controller_runs_through_its_own_step():
+    class Straight:
+        """A controller of the protocol without a CasADi law: v = 0.5, ω = 0."""
+
+        name, dt, batch_size = "straight", 0.02, None
+
+        def init(self, n):
+            return PassThroughMemory()
+
+        def step(self, state, target, memory):
+            return np.tile([0.5, 0.0], (state.shape[0], 1)), memory
+
+    world = load_scenario("open_field")
+    r = simulate(world, Straight())
+    np.testing.assert_allclose(r.commands_raw[:, 0], [[0.5, 0.0]] * r.commands.shape[0])
+    # Straight along the start heading, the speed rising toward 0.5 k/(k + β) as (4) says.
+    k, beta = RobotParams().k_act, RobotParams().beta_lin
+    theta = world.start[2]
+    np.testing.assert_allclose(r.states[:, 0, 2], theta)
+    travelled = r.states[:, 0, :2] - r.states[0, 0, :2]
+    np.testing.assert_allclose(
+        travelled[:, 0] * math.sin(theta), travelled[:, 1] * math.cos(theta), atol=1e-12
+    )
+    assert r.states[-1, 0, 3] == pytest.approx(0.5 * k / (k + beta), rel=1e-3)
