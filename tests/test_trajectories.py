@@ -87,3 +87,36 @@ def test_bad_figure_eight():
         figure_eight(a=0.0)
     with pytest.raises(ValueError, match="n must be an integer >= 3"):
         figure_eight(n=2)
+
+
+def test_cross_track_error_is_zero_on_the_curve_and_the_offset_along_the_normal():
+    from toolbox.trajectories import cross_track_error
+
+    rng = np.random.default_rng(4)
+    t = rng.uniform(0, 2 * np.pi, 300)
+    a, b = 2.0, 1.0
+    on = np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], axis=1)
+    assert np.max(cross_track_error(on)) < 1e-10
+    # Off along the unit normal by less than the smallest radius of curvature (~0.46 m), and
+    # away from the crossover where the other branch is near: the error is the offset.
+    far = np.abs(np.sin(t)) > 0.3
+    tangent = np.stack([a * np.cos(t), b * np.cos(2 * t)], axis=1)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.hypot(*tangent.T)[:, None]
+    offset = rng.uniform(-0.1, 0.1, t.size)
+    moved = on + offset[:, None] * normal
+    np.testing.assert_allclose(cross_track_error(moved)[far], np.abs(offset)[far], atol=1e-9)
+
+
+def test_cross_track_error_against_brute_force():
+    from toolbox.trajectories import cross_track_error
+
+    rng = np.random.default_rng(5)
+    p = rng.uniform([-2.5, -1.0], [2.5, 1.0], (200, 2))
+    dense = np.linspace(0, 2 * np.pi, 2_000_001)
+    curve = np.stack([2 * np.sin(dense), np.sin(dense) * np.cos(dense)], axis=1)
+    tree = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(curve)
+    brute, _ = tree.query(p)
+    # The dense vertices are h ≈ 7e-6 m apart: the nearest vertex overstates the distance d
+    # by at most h² / (8 d), below 1e-8 m for d > 1 mm (true of every point drawn here).
+    assert brute.min() > 1e-3
+    np.testing.assert_allclose(cross_track_error(p), brute, atol=1e-8)

@@ -63,7 +63,13 @@ from toolbox.stability import (
     pid_stable,
     validate,
 )
-from toolbox.trajectories import curvature, figure_eight, lookahead_index, speed_profile
+from toolbox.trajectories import (
+    cross_track_error,
+    curvature,
+    figure_eight,
+    lookahead_index,
+    speed_profile,
+)
 from toolbox.world import (
     Scenario,
     clearance,
@@ -121,6 +127,7 @@ __all__ = [
     "clutter",
     "collides",
     "controller_tf",
+    "cross_track_error",
     "curvature",
     "emergency_stop",
     "euler",

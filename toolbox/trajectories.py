@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["curvature", "figure_eight", "lookahead_index", "remaining_length", "speed_profile"]
+__all__ = [
+    "cross_track_error",
+    "curvature",
+    "figure_eight",
+    "lookahead_index",
+    "remaining_length",
+    "speed_profile",
+]
 
 
 def figure_eight(
@@ -72,6 +79,64 @@ def curvature(t: ArrayLike, a: float = 2.0, b: float = 1.0) -> NDArray[np.float6
     xd, yd = a * np.cos(t), b * (np.cos(t) ** 2 - np.sin(t) ** 2)
     xdd, ydd = -a * np.sin(t), -4.0 * b * np.sin(t) * np.cos(t)
     return np.asarray(np.abs(xd * ydd - yd * xdd) / (xd**2 + yd**2) ** 1.5)
+
+
+def cross_track_error(
+    points: ArrayLike, a: float = 2.0, b: float = 1.0, *, samples: int = 4096
+) -> NDArray[np.float64]:
+    """Distance from each point to the continuous figure-eight, not to its nearest waypoint [m].
+
+    The nearest of ``samples`` parameter values seeds Newton's method on
+    ``(c(t) - p) · c'(t) = 0``, the foot of the perpendicular; six steps take it to rounding.
+    The sampling is fine enough that the seed lies in the basin of the true nearest point
+    (its spacing is far below the curve's smallest radius of curvature, about 0.46 m for
+    SPEC's shape); at the crossover the nearer of the two branches wins.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., 2)
+        Positions [m].
+    a, b : float
+        Shape of the figure-eight [m].
+    samples : int
+        Parameter values of the coarse search.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Distance to the curve [m].
+
+    Examples
+    --------
+    >>> cross_track_error([[2.0, 0.0], [2.1, 0.0], [0.0, 0.0]]).round(6)  # tip, beyond, crossover
+    array([0. , 0.1, 0. ])
+    """
+    p = np.asarray(points, dtype=float)
+    if p.shape[-1:] != (2,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"points must be finite with a last axis of 2 [m], got shape {p.shape}")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 64:
+        raise ValueError(f"samples must be an integer >= 64, got {samples!r}")
+    flat = p.reshape(-1, 2)
+    grid = 2.0 * np.pi * np.arange(samples) / samples
+    curve = np.stack([a * np.sin(grid), b * np.sin(grid) * np.cos(grid)], axis=1)
+    t = np.empty(flat.shape[0])
+    for start in range(0, flat.shape[0], 256):  # (256, samples) distances at a time
+        chunk = flat[start : start + 256]
+        d2 = ((chunk[:, None, :] - curve[None, :, :]) ** 2).sum(axis=2)
+        t[start : start + 256] = grid[np.argmin(d2, axis=1)]
+    step = 2.0 * np.pi / samples
+    for _ in range(6):
+        s, c = np.sin(t), np.cos(t)
+        ex, ey = a * s - flat[:, 0], b * s * c - flat[:, 1]
+        dx, dy = a * c, b * (c * c - s * s)
+        ddx, ddy = -a * s, -4.0 * b * s * c
+        g = ex * dx + ey * dy  # half the derivative of the squared distance
+        h = dx * dx + dy * dy + ex * ddx + ey * ddy
+        # A Newton step where the squared distance is convex, else stay put; never farther
+        # than one coarse spacing from the seed's basin.
+        t = t - np.clip(np.where(h > 0, g / np.where(h > 0, h, 1.0), 0.0), -step, step)
+    foot = np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], axis=1)
+    return np.asarray(np.hypot(*(foot - flat).T).reshape(p.shape[:-1]))
 
 
 def speed_profile(
