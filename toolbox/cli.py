@@ -53,6 +53,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from toolbox.simulate import simulate
     from toolbox.world import load_scenario
 
+    if args.animate is not None and args.animate.suffix.lower() not in (".gif", ".mp4"):
+        print(
+            "arbiter simulate: error: --animate must end in .gif or .mp4, "
+            f"got {str(args.animate)!r}",
+            file=sys.stderr,
+        )
+        return 2
     scenario = load_scenario(args.scenario, seed=args.seed)
     lidar = LidarParams(noise_std=args.noise)
     result = simulate(
@@ -96,6 +103,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         fig = plot_run(result)
         fig.savefig(out / f"{stem}.png", dpi=FIGURE_DPI, metadata=FIGURE_METADATA)
         print(f"wrote {out / stem}.npz and {out / stem}.png")
+    if args.animate is not None:
+        from toolbox.plotting.animation import frame_ticks, save_animation
+
+        stride = 5
+        bar = Progress(len(frame_ticks(result, stride)), label="animate")
+        frames = save_animation(result, args.animate, scenario.path, stride=stride, progress=bar)
+        print(f"wrote {args.animate} ({frames} frames)")
     return 0
 
 
@@ -211,6 +225,16 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="DIR",
         help="write the run's arrays (.npz) and a figure of world, path and final scan (.png)",
+    )
+    sim.add_argument(
+        "--animate",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write an animation of the run: FILE.gif (always) or FILE.mp4 (with ffmpeg); the "
+        "robot and its heading, the rays of the held scan, the obstacles, the zones r_crit "
+        "and r_warn about the robot, the path so far, the goal and the target; one frame per "
+        "scan (every 5 ticks), in real time",
     )
 
     cmp_ = sub.add_parser(

@@ -74,6 +74,8 @@ class Report:
         ``fig_<key>.png`` files.
     files : dict of str to str
         Other text files (tables), by file name.
+    blobs : dict of str to bytes
+        Binary files (animations), by file name.
     parameters : dict
         Settings recorded in ``manifest.json``.
     seconds : float
@@ -85,6 +87,7 @@ class Report:
     numbers: dict[str, Any] = field(default_factory=dict)
     figures: dict[str, Any] = field(default_factory=dict)
     files: dict[str, str] = field(default_factory=dict)
+    blobs: dict[str, bytes] = field(default_factory=dict)
     parameters: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
 
@@ -228,6 +231,8 @@ def write_report(report: Report, root: str | Path = "reports") -> Path:
             plt.close(fig)
         for fname, content in report.files.items():
             (tmp / fname).write_text(content, encoding="utf-8")
+        for fname, data in report.blobs.items():
+            (tmp / fname).write_bytes(data)
         (tmp / "manifest.json").write_text(
             json.dumps(_plain(manifest(report, base)), indent=2, sort_keys=True) + "\n",
             encoding="utf-8",
