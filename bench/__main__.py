@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import gc
+import math
 import statistics
 import time
 from collections.abc import Callable
@@ -18,11 +19,12 @@ import numpy as np
 
 from toolbox.avoidance import DWAClassic, SafetyFilter
 from toolbox.codegen import find_compiler
-from toolbox.controllers import PIDController
+from toolbox.controllers import MPCController, PIDController
 from toolbox.model import BatchStep, build_model, rk4
-from toolbox.params import DT, DWAClassicParams, PIDParams, RobotParams, SimParams
+from toolbox.params import DT, DWAClassicParams, MPCParams, PIDParams, RobotParams, SimParams
 from toolbox.sensors import lidar_scan
 from toolbox.simulate import simulate
+from toolbox.trajectories import figure_eight
 from toolbox.world import Scenario, clutter, load_scenario
 
 
@@ -147,6 +149,22 @@ def bench_qp(world: Scenario, n: int) -> dict[str, float]:
     }
 
 
+def bench_mpc() -> dict[str, float]:
+    """The MPC's OSQP update + solve per tick, one robot on two laps of the figure-eight."""
+    points, _ = figure_eight()
+    path = np.concatenate([points, points, points[:1]])
+    start = np.array([0.0, 0.0, math.atan2(1.0, 2.0)])  # on the curve, along its tangent
+    world = Scenario(name="eight", start=start, path=path, t_max=150.0)
+    r = simulate(world, MPCController(path=path), sim=SimParams(record_scans=False))
+    solve = r.controller_memory["solve_time"][:, 0]
+    return {
+        "median": float(np.median(solve)),
+        "p99": float(np.percentile(solve, 99)),
+        "ticks": float(solve.size),
+        "horizon": float(MPCParams().horizon),
+    }
+
+
 def bench_dwa_classic(
     world: Scenario, params: DWAClassicParams, n: int, repeats: int
 ) -> dict[str, float]:
@@ -238,6 +256,12 @@ def main() -> int:
                 f"{what:58s} {d['median'] * 1e3:6.2f} / {d['p99'] * 1e3:.2f} ms median / p99 "
                 "(target 1 ms)"
             )
+    mpc = bench_mpc()
+    label = f"mpc, one robot, figure-eight, N = {mpc['horizon']:.0f}: update + solve"
+    print(
+        f"{label:58s} {mpc['median'] * 1e6:6.0f} / {mpc['p99'] * 1e6:.0f} us median / p99 "
+        f"({mpc['ticks']:.0f} ticks; target 1000 / 5000)"
+    )
     for n in (1, 100):
         qp = bench_qp(world, n)
         print(

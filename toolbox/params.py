@@ -31,6 +31,7 @@ __all__ = [
     "DWAClassicParams",
     "DWAParams",
     "LidarParams",
+    "MPCParams",
     "PIDParams",
     "PParams",
     "PotentialFieldParams",
@@ -393,6 +394,46 @@ class StateMachineParams(ControllerParams):
                 f"StateMachineParams.hysteresis must be < tol = {self.tol!r}, "
                 f"got {self.hysteresis!r}"
             )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MPCParams(ControllerParams):
+    """Linear time-varying model-predictive tracking, SPEC §6 (``mpc``).
+
+    Parameters
+    ----------
+    horizon : int
+        Prediction horizon ``N`` [ticks] (SPEC: 20, 0.4 s at 50 Hz).
+    v_nom : float
+        Nominal speed of the reference [m/s] (SPEC: 0.3).
+    c_kappa : float
+        Slow-down length of the speed profile ``v_ref = v_nom / (1 + c_κ κ)`` [m] (SPEC: 1.0).
+    w_position : float
+        Weight on the squared position error to the reference points [1/m²].
+    w_heading : float
+        Weight on the squared heading error to the reference's tangent [1/rad²].
+    w_rate : float
+        Weight on the squared change of the command from tick to tick (``v`` [s²/m²] and
+        ``ω`` [s²/rad²] alike).
+    w_input : float
+        Small weight on the squared change of the plan from the one the model is linearised
+        along, which keeps the QP strictly convex.
+    eps : float
+        OSQP's absolute and relative tolerance (not its loose default 1e-3).
+    max_iter : int
+        OSQP's iteration limit per solve.
+    """
+
+    name: ClassVar[str] = "mpc"
+    horizon: int = field(default=20, metadata={"int": 2})
+    v_nom: float = positive(0.3, "m/s")
+    c_kappa: float = nonnegative(1.0, "m")
+    w_position: float = positive(10.0, "1/m^2")
+    w_heading: float = nonnegative(0.5, "1/rad^2")
+    w_rate: float = nonnegative(0.2, "s^2/m^2")
+    w_input: float = positive(1e-3, "s^2/m^2")
+    eps: float = positive(1e-6, "-")
+    max_iter: int = field(default=400, metadata={"int": 1})
 
 
 def gain_box(params_type: type[ControllerParams], *names: str) -> dict[str, tuple[float, float]]:

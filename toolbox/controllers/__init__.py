@@ -6,6 +6,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from toolbox.controllers.base import Controller, NoMemory, batch_gains, clamp
+from toolbox.controllers.mpc import MPC_STATUSES, MPCController, MPCMemory
 from toolbox.controllers.p import PController
 from toolbox.controllers.pid import PIDController, PIDMemory
 from toolbox.controllers.pure_pursuit import PurePursuit
@@ -21,7 +22,10 @@ from toolbox.params import (
 
 __all__ = [
     "CONTROLLERS",
+    "MPC_STATUSES",
     "Controller",
+    "MPCController",
+    "MPCMemory",
     "Mode",
     "NoMemory",
     "PController",
