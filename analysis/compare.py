@@ -27,7 +27,7 @@ from toolbox.compare import (
     monte_carlo,
     winners,
 )
-from toolbox.controllers import CONTROLLERS, make_controller
+from toolbox.controllers import make_controller
 from toolbox.diagnostics import (
     collision_totals,
     emergency_stop_budget,
@@ -74,6 +74,10 @@ from toolbox.world import (
 NAME = "compare"
 #: Seeds of the Monte-Carlo worlds (``clutter``): 200 per combination.
 SEEDS = range(200)
+#: The seed's four controllers. The MPC is compared where it is meant to work, tracking the
+#: figure-eight (reports/figure_eight); over 200 clutter worlds under every filter it would
+#: cost minutes of the report's budget for point-to-point runs it was not built for.
+REPORT_CONTROLLERS = ("p", "pid", "pp", "sm")
 #: SPEC §4's filters of the seed: the variants (VFH+ rule, raw command) are about them.
 SEED_FILTERS = ("pf", "dwa", "vfh")
 #: States of the invariance check of the ``qp`` filter.
@@ -995,7 +999,7 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
 def build(args: argparse.Namespace) -> Report:
     """Compute the comparison report."""
     robot, lidar, zones, sim = RobotParams(), LidarParams(), ZoneParams(), SimParams()
-    controllers, filters = list(CONTROLLERS), list(FILTERS)
+    controllers, filters = list(REPORT_CONTROLLERS), list(FILTERS)
     shipped = [load_scenario(name) for name in scenario_names()]
     worlds = [*shipped, _probe(load_scenario("u_trap"))]
     avoiding = [f for f in filters if f != "none"]

@@ -197,7 +197,8 @@ def _parser() -> argparse.ArgumentParser:
         required=True,
         choices=list(CONTROLLERS),
         help="p: proportional; pid: PID with anti-windup; pp: pure pursuit; sm: TURN/DRIVE "
-        "state machine (SPEC §3, default gains)",
+        "state machine (SPEC §3); mpc: model-predictive tracking with OSQP (SPEC §6); default "
+        "gains",
     )
     sim.add_argument(
         "--filter",

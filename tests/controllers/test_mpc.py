@@ -88,7 +88,7 @@ def test_a_failed_solve_falls_back_to_the_shifted_plan_then_stops():
     assert MPC_STATUSES[int(memory.status[0])] == "solved"
     planned = memory.plan_v[0].copy()
     # From now on every solve fails (one iteration cannot reach eps): the old plan, shifted.
-    failing = MPCController(dataclasses.replace(mpc.params, max_iter=1))
+    failing = MPCController(dataclasses.replace(mpc.params[0], max_iter=1))
     memory = memory._replace(workspace=type(memory.workspace)())  # its own OSQP problems
     seen = []
     for k in range(7):
@@ -122,7 +122,9 @@ def test_a_batch_equals_single_runs():
 def test_bad_parameters():
     with pytest.raises(ValueError, match=r"MPCParams\.horizon must be >= 2"):
         MPCParams(horizon=1)
-    with pytest.raises(ValueError, match="params must be an MPCParams"):
+    with pytest.raises(ValueError, match="params must be a MPCParams"):
         MPCController(RobotParams())  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="horizon must be the same"):
+        MPCController([MPCParams(horizon=10), MPCParams(horizon=20)])
     with pytest.raises(ValueError, match="path must be finite"):
         MPCController(path=np.zeros((1, 2)))

@@ -41,8 +41,13 @@ def test_batched_gains_equal_one_robot_at_a_time(name):
     sets = [
         params_type(**{k: rng.uniform(lo, hi) for k, (lo, hi) in box.items()}) for _ in range(6)
     ]
-    if not box:  # the state machine has no SPEC-ranged gains; vary its thresholds instead
+    if name == "sm":  # the state machine has no SPEC-ranged gains; vary its thresholds instead
         sets = [dataclasses.replace(params_type(), tol=rng.uniform(0.1, 1.0)) for _ in range(6)]
+    elif name == "mpc":  # nor has the MPC; vary its weights
+        sets = [
+            dataclasses.replace(params_type(), w_position=rng.uniform(1.0, 20.0), v_nom=0.2)
+            for _ in range(6)
+        ]
     batch = make_controller(name, sets)
     assert batch.batch_size == 6
     state, target = random_batch(6)
@@ -84,7 +89,7 @@ def test_bad_construction(name):
 
 
 def test_unknown_controller():
-    with pytest.raises(ValueError, match="controller must be one of p, pid, pp, sm, got 'lqr'"):
+    with pytest.raises(ValueError, match="controller must be one of p, pid, pp, sm, mpc, got 'lqr'"):
         make_controller("lqr")
 
 

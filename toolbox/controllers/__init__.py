@@ -14,6 +14,7 @@ from toolbox.controllers.state_machine import Mode, StateMachine, StateMachineMe
 from toolbox.params import (
     DT,
     ControllerParams,
+    MPCParams,
     PIDParams,
     PParams,
     PurePursuitParams,
@@ -45,6 +46,7 @@ CONTROLLERS: dict[str, tuple[Callable[..., Any], type[ControllerParams]]] = {
     "pid": (PIDController, PIDParams),
     "pp": (PurePursuit, PurePursuitParams),
     "sm": (StateMachine, StateMachineParams),
+    "mpc": (MPCController, MPCParams),
 }
 
 
@@ -55,7 +57,7 @@ def make_controller(
 
     Parameters
     ----------
-    name : {"p", "pid", "pp", "sm"}
+    name : {"p", "pid", "pp", "sm", "mpc"}
         Registry key.
     params : ControllerParams or sequence of them, optional
         Gains (SPEC defaults when omitted), or one set per robot.

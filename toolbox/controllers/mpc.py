@@ -42,6 +42,7 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from toolbox.controllers.base import batch_gains, check_batch
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import DT, MPCParams, RobotParams, check_dt
 
@@ -176,8 +177,9 @@ class MPCController:
 
     Parameters
     ----------
-    params : MPCParams, optional
-        Horizon, reference speed and weights; SPEC defaults when omitted.
+    params : MPCParams or sequence of MPCParams, optional
+        Horizon, reference speed and weights, shared or one set per robot (one horizon for the
+        whole batch); SPEC defaults when omitted.
     dt : float
         Tick [s].
     robot : RobotParams, optional
@@ -194,7 +196,6 @@ class MPCController:
     """
 
     name = "mpc"
-    batch_size = None
 
     def __init__(
         self,
@@ -204,15 +205,18 @@ class MPCController:
         robot: RobotParams | None = None,
         path: Array | None = None,
     ) -> None:
-        if params is not None and not isinstance(params, MPCParams):
-            raise ValueError(f"params must be an MPCParams, got {type(params).__name__}")
         if robot is not None and not isinstance(robot, RobotParams):
             raise ValueError(f"robot must be a RobotParams, got {type(robot).__name__}")
-        self.params = params or MPCParams()
+        self.params, self.batch_size, self.gains = batch_gains(
+            MPCParams() if params is None else params, MPCParams
+        )
+        horizons = {q.horizon for q in self.params}
+        if len(horizons) != 1:
+            raise ValueError(f"params.horizon must be the same for the whole batch, got {horizons}")
         self.dt = check_dt(dt, "MPCController dt")
         self.robot = robot or RobotParams()
         self.path = None if path is None else _Path(np.asarray(path, dtype=float))
-        n = self.params.horizon
+        n = self.horizon = self.params[0].horizon
         self._box = np.tile([self.robot.v_max, self.robot.omega_max], n)
         # The rate penalty's difference operator: (D U)_k = u_k - u_{k-1}, u_{-1} apart.
         eye = np.eye(2 * n)
@@ -224,7 +228,7 @@ class MPCController:
 
     def init(self, n: int) -> MPCMemory:
         """An empty plan (the stop) for ``n`` robots, progress at the path's start."""
-        h = self.params.horizon
+        h = self.horizon
         zeros = np.zeros((n, h))
         return MPCMemory(
             zeros,
@@ -239,9 +243,14 @@ class MPCController:
         )
 
     # ------------------------------------------------------------------------------------
+    def _gains(self, i: int) -> MPCParams:
+        """Robot ``i``'s parameter set."""
+        return self.params[i] if self.batch_size is not None else self.params[0]
+
     def _problem(self, ws: _Workspace, i: int) -> Any:
         if i not in ws.problems:
-            m = 2 * self.params.horizon
+            m = 2 * self.horizon
+            p = self._gains(i)
             ones = np.ones((m, m))
             p_pattern = sp.triu(sp.csc_matrix(ones), format="csc")
             solver = osqp.OSQP()
@@ -251,9 +260,9 @@ class MPCController:
                 sp.identity(m, format="csc"),
                 -self._box,
                 self._box,
-                eps_abs=self.params.eps,
-                eps_rel=self.params.eps,
-                max_iter=self.params.max_iter,
+                eps_abs=p.eps,
+                eps_rel=p.eps,
+                max_iter=p.max_iter,
                 polishing=False,  # it prints when no constraint is active, the usual case here
                 warm_starting=True,
                 verbose=False,
@@ -263,10 +272,10 @@ class MPCController:
         return ws.problems[i]
 
     def _reference(
-        self, state: Array, target: Array, progress: float
+        self, p: MPCParams, state: Array, target: Array, progress: float
     ) -> tuple[Array, Array, Array, float]:
         """Reference points (N, 2), headings (N,), heading weights (N,) and the progress."""
-        p, n = self.params, self.params.horizon
+        n = self.horizon
         xy = state[:2]
         if self.path is not None:
             s0 = self.path.project(xy, progress)
@@ -292,7 +301,8 @@ class MPCController:
         """Commands ``(n, 2)`` for states ``(n, 5)`` and targets ``(n, 2)``."""
         state = np.asarray(state, dtype=float)
         target = np.broadcast_to(np.asarray(target, dtype=float), (state.shape[0], 2))
-        n, h, p = state.shape[0], self.params.horizon, self.params
+        n, h = state.shape[0], self.horizon
+        check_batch(self.batch_size, n, "MPCController")
         plan = np.stack([memory.plan_v, memory.plan_omega], axis=2)  # (n, N, 2)
         guess = np.concatenate([plan[:, 1:], plan[:, -1:]], axis=1)  # shifted by one tick
         if n not in self._mapped:
@@ -314,7 +324,8 @@ class MPCController:
                 # Untrusted input: never a NaN command, never a plan built on one.
                 status[i], fails[i] = _STOP, h + 1
                 continue
-            ref, heading, w_head, progress[i] = self._reference(state[i], target[i], progress[i])
+            p = self._gains(i)
+            ref, heading, w_head, progress[i] = self._reference(p, state[i], target[i], progress[i])
             sm = sens[i][:, :3, :]  # (N, 3, 2N): x, y, θ rows
             u_bar = guess[i].reshape(-1)
             c = x_bar[i][:, :3] - sm @ u_bar  # (N, 3)
