@@ -9,4 +9,5 @@ REPORTS: dict[str, str] = {
     "compare": "analysis.compare",
     "stability": "analysis.stability",
     "bode": "analysis.bode",
+    "figure-eight": "analysis.figure_eight",
 }

@@ -87,3 +87,17 @@ def test_the_command_line_writes_an_animation(tmp_path, capsys):
         main(["simulate", "--scenario", "open_field", "--controller", "p", "--animate", "x.avi"])
         == 2
     )
+
+
+def test_the_mpcs_plan_is_drawn():
+    from toolbox.controllers import MPCController
+
+    world = load_scenario("open_field")
+    near = Scenario(name="near", start=world.start, goal=(1.0, 0.0), obstacles=world.obstacles)
+    r = simulate(near, MPCController())
+    anim = animate_run(r, stride=10)
+    anim._func(1)  # type: ignore[attr-defined]
+    plan = next(line for line in anim.figure.axes[0].get_lines() if line.get_label() == "plan")
+    x, y = plan.get_data()
+    np.testing.assert_array_equal(x, r.controller_memory["plan_x"][10, 0])
+    np.testing.assert_array_equal(y, r.controller_memory["plan_y"][10, 0])

@@ -10,6 +10,7 @@ __all__ = [
     "curvature",
     "figure_eight",
     "lookahead_index",
+    "nearest_on_curve",
     "remaining_length",
     "speed_profile",
 ]
@@ -86,6 +87,21 @@ def cross_track_error(
 ) -> NDArray[np.float64]:
     """Distance from each point to the continuous figure-eight, not to its nearest waypoint [m].
 
+    See :func:`nearest_on_curve`, which also gives the curve parameter of the nearest point.
+
+    Examples
+    --------
+    >>> cross_track_error([[2.0, 0.0], [2.1, 0.0], [0.0, 0.0]]).round(6)  # tip, beyond, crossover
+    array([0. , 0.1, 0. ])
+    """
+    return nearest_on_curve(points, a, b, samples=samples)[0]
+
+
+def nearest_on_curve(
+    points: ArrayLike, a: float = 2.0, b: float = 1.0, *, samples: int = 4096
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The nearest point of the continuous figure-eight to each point: distance and parameter.
+
     The nearest of ``samples`` parameter values seeds Newton's method on
     ``(c(t) - p) · c'(t) = 0``, the foot of the perpendicular; six steps take it to rounding.
     The sampling is fine enough that the seed lies in the basin of the true nearest point
@@ -103,13 +119,16 @@ def cross_track_error(
 
     Returns
     -------
-    ndarray, shape (...)
+    distance : ndarray, shape (...)
         Distance to the curve [m].
+    t : ndarray, shape (...)
+        Curve parameter of the nearest point [rad], in ``[0, 2π)``.
 
     Examples
     --------
-    >>> cross_track_error([[2.0, 0.0], [2.1, 0.0], [0.0, 0.0]]).round(6)  # tip, beyond, crossover
-    array([0. , 0.1, 0. ])
+    >>> d, t = nearest_on_curve([[0.0, 0.5]])
+    >>> bool(d[0] < 0.5), bool(0.0 < t[0] < np.pi)
+    (True, True)
     """
     p = np.asarray(points, dtype=float)
     if p.shape[-1:] != (2,) or not np.all(np.isfinite(p)):
@@ -136,7 +155,8 @@ def cross_track_error(
         # than one coarse spacing from the seed's basin.
         t = t - np.clip(np.where(h > 0, g / np.where(h > 0, h, 1.0), 0.0), -step, step)
     foot = np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], axis=1)
-    return np.asarray(np.hypot(*(foot - flat).T).reshape(p.shape[:-1]))
+    distance = np.hypot(*(foot - flat).T).reshape(p.shape[:-1])
+    return distance, np.mod(t, 2.0 * np.pi).reshape(p.shape[:-1])
 
 
 def speed_profile(

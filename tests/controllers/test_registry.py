@@ -89,7 +89,9 @@ def test_bad_construction(name):
 
 
 def test_unknown_controller():
-    with pytest.raises(ValueError, match="controller must be one of p, pid, pp, sm, mpc, got 'lqr'"):
+    with pytest.raises(
+        ValueError, match="controller must be one of p, pid, pp, sm, mpc, got 'lqr'"
+    ):
         make_controller("lqr")
 
 

@@ -185,7 +185,9 @@ class MPCController:
     robot : RobotParams, optional
         The model's parameters and the clamp's box the plan respects; SPEC defaults.
     path : array_like, shape (k, 2), optional
-        The path to track [m]; without one the MPC drives to the target it is handed.
+        The path to track [m]. Without one the MPC drives to the target it is handed: the
+        goal, or on a path run the simulator's look-ahead point (``make_controller("mpc")``
+        knows no path; pass it here to track one).
 
     Examples
     --------

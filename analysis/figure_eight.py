@@ -1,0 +1,434 @@
+"""Driver of ``reports/figure_eight/``: every controller tracking SPEC §6's figure-eight.
+
+Two laps of the lemniscate of Gerono, for P, PID, pure pursuit (both steerings), the state
+machine and the MPC: without obstacles, and with three obstacles on the path under each
+filter. Cross-track error is measured to the continuous curve
+(:func:`toolbox.trajectories.nearest_on_curve`), not to the nearest waypoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from toolbox.avoidance import make_filter
+from toolbox.controllers import (
+    MPC_STATUSES,
+    MPCController,
+    PurePursuit,
+    make_controller,
+)
+from toolbox.harness import Progress, report_main
+from toolbox.params import DT, PurePursuitParams, SimParams
+from toolbox.plotting import plot_obstacles
+from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.simulate import RunResult, simulate
+from toolbox.trajectories import curvature, figure_eight, nearest_on_curve, speed_profile
+from toolbox.world import Scenario
+
+NAME = "figure_eight"
+LAPS = 2
+A, B = 2.0, 1.0
+WAYPOINTS = 200  # a lap (SPEC §6)
+#: Curvature above which a stretch of the lap counts as a bend [1/m].
+KAPPA_HIGH = 1.5
+#: Obstacles on the path: circles of this radius centred on the curve at these parameters.
+OBSTACLE_T = (1.0, 2.6, 4.4)
+OBSTACLE_RADIUS = 0.15
+#: The filters of the obstacle runs.
+FILTERS = ("pf", "dwa", "vfh", "qp", "dwa_classic")
+T_MAX = 150.0
+TOLERANCES = {
+    "*.solve_time_*": Tolerance(atol=math.inf),  # wall time: not compared
+    "*": Tolerance(rtol=1e-6, atol=1e-9),
+}
+
+
+def _path() -> np.ndarray:
+    points, _ = figure_eight(A, B, WAYPOINTS)
+    return np.concatenate([np.tile(points, (LAPS, 1)), points[:1]])
+
+
+def _controllers(path: np.ndarray) -> dict[str, Callable[[], Any]]:
+    return {
+        "p": lambda: make_controller("p"),
+        "pid": lambda: make_controller("pid"),
+        "pp_seed": lambda: PurePursuit(),
+        "pp_curvature": lambda: PurePursuit(PurePursuitParams(steering="curvature")),
+        "sm": lambda: make_controller("sm"),
+        "mpc": lambda: MPCController(path=path),
+    }
+
+
+def _world(obstacles: bool) -> Scenario:
+    path = _path()
+    obs = np.zeros((0, 3))
+    if obstacles:
+        t = np.array(OBSTACLE_T)
+        obs = np.stack(
+            [A * np.sin(t), B * np.sin(t) * np.cos(t), np.full(t.size, OBSTACLE_RADIUS)], axis=1
+        )
+    start = np.array([0.0, 0.0, math.atan2(B, A)])  # on the curve, along its tangent
+    return Scenario(
+        name="figure_eight" + ("_obstacles" if obstacles else ""),
+        start=start,
+        path=path,
+        obstacles=obs,
+        t_max=T_MAX,
+        lookahead=0.4,
+    )
+
+
+def _metrics(r: RunResult) -> dict[str, Any]:
+    end = int(r.end_tick[0])
+    xy = r.states[: end + 1, 0, :2]
+    error, t = nearest_on_curve(xy, A, B)
+    v = r.states[: end + 1, 0, 3]
+    kappa = curvature(t, A, B)
+    v_ref = speed_profile(kappa)
+    bend = kappa > KAPPA_HIGH
+    out: dict[str, Any] = {
+        "outcome": str(r.outcome[0]),
+        "time_s": float(r.end_time[0]),
+        "lap_time_s": float(r.end_time[0]) / LAPS if r.outcome[0] == "goal" else math.inf,
+        "cross_track_rms_m": float(np.sqrt(np.mean(error**2))),
+        "cross_track_p95_m": float(np.percentile(error, 95)),
+        "cross_track_max_m": float(np.max(error)),
+        "speed_rms_error_m_s": float(np.sqrt(np.mean((v - v_ref) ** 2))),
+        "bend_share_above_reference": float(np.mean(v[bend] > v_ref[bend])) if bend.any() else 0.0,
+        "mean_speed_m_s": float(np.mean(v)),
+        # Where the error is largest: |x| of the robot there, against the lobe tips at ±a.
+        "cross_track_max_abs_x_m": float(abs(xy[int(np.argmax(error)), 0])),
+    }
+    if r.controller == "sm":
+        from toolbox.controllers import Mode
+
+        mode = r.controller_memory["mode"][:end, 0]
+        out["turn_share"] = float(np.mean(mode == int(Mode.TURN)))
+        out["min_speed_in_bends_m_s"] = float(v[bend].min()) if bend.any() else math.inf
+    if r.controller == "mpc":
+        status = r.controller_memory["status"][:end, 0]
+        solve = r.controller_memory["solve_time"][:end, 0]
+        out["status"] = {s: int(np.sum(status == i)) for i, s in enumerate(MPC_STATUSES)}
+        out["solve_time_median_s"] = float(np.median(solve))
+        out["solve_time_p99_s"] = float(np.percentile(solve, 99))
+    return out
+
+
+def _curvature_figure(numbers: dict[str, Any]) -> Figure:
+    fig = Figure(figsize=(8.0, 3.6), layout="constrained")
+    ax = fig.add_subplot()
+    t = np.linspace(0.0, 2.0 * np.pi, 2001)
+    kappa = curvature(t, A, B)
+    ax.plot(t, kappa, color="C0", label="κ(t)")
+    ax2 = ax.twinx()
+    ax2.plot(t, speed_profile(kappa), color="C1", linestyle="--", label="v_ref(t)")
+    ax2.set_ylabel("reference speed v_ref [m/s]")
+    c = numbers["curve"]
+    for tp in c["peak_t_rad"]:
+        ax.axvline(tp, color="C3", linewidth=0.8)
+    ax.plot(
+        c["peak_t_rad"],
+        [c["peak_kappa_per_m"]] * len(c["peak_t_rad"]),
+        "v",
+        color="C3",
+        label=f"peaks, κ = {c['peak_kappa_per_m']:.2f} 1/m",
+    )
+    ax.plot([0.0, np.pi, 2 * np.pi], [0.0, 0.0, 0.0], "o", color="k", label="crossover, κ = 0")
+    ax.set_xlabel("curve parameter t [rad]")
+    ax.set_ylabel("curvature κ [1/m]")
+    ax.grid(True, linewidth=0.4, alpha=0.6)
+    lines = ax.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize="small", loc="upper right")
+    ax.set_title("The figure-eight: curvature and the reference speed along one lap")
+    return fig
+
+
+def _paths_figure(runs: dict[str, RunResult], path: np.ndarray, title: str) -> Figure:
+    names = list(runs)
+    cols = 3
+    rows = math.ceil(len(names) / cols)
+    fig = Figure(figsize=(4.0 * cols, 2.4 * rows + 0.5), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True).ravel()
+    for ax, name in zip(axes, names, strict=False):
+        r = runs[name]
+        end = int(r.end_tick[0])
+        plot_obstacles(r.obstacles, ax)
+        ax.plot(path[:, 0], path[:, 1], color="0.6", linestyle="--", linewidth=1.0, label="path")
+        ax.plot(r.states[: end + 1, 0, 0], r.states[: end + 1, 0, 1], color="C0", linewidth=1.2)
+        ax.set_title(f"{name}: {r.outcome[0]} at {r.end_time[0]:.1f} s", fontsize="small")
+        ax.set_aspect("equal", adjustable="box")
+        ax.grid(True, linewidth=0.4, alpha=0.5)
+    for ax in axes[len(names) :]:
+        ax.set_visible(False)
+    for ax in axes[::cols]:
+        ax.set_ylabel("y [m]")
+    for ax in axes[-cols:]:
+        ax.set_xlabel("x [m]")
+    fig.suptitle(title)
+    return fig
+
+
+def _along_figure(runs: dict[str, RunResult]) -> Figure:
+    fig = Figure(figsize=(9.0, 6.0), layout="constrained")
+    ax_v, ax_e = fig.subplots(2, 1, sharex=True)
+    for i, (name, r) in enumerate(runs.items()):
+        end = int(r.end_tick[0])
+        xy = r.states[1 : end + 1, 0, :2]
+        error, _ = nearest_on_curve(xy, A, B)
+        # Progress in laps: the look-ahead waypoint's index (the curve parameter alone is
+        # ambiguous at the crossover, where both branches meet).
+        progress = r.target_index[:end, 0] / WAYPOINTS
+        ax_v.plot(progress, r.states[1 : end + 1, 0, 3], color=f"C{i}", linewidth=1.0, label=name)
+        ax_e.semilogy(progress, np.maximum(error, 1e-6), color=f"C{i}", linewidth=1.0, label=name)
+    s = np.linspace(0.0, LAPS, 4001)
+    ax_v.plot(
+        s, speed_profile(curvature(2 * np.pi * s, A, B)), color="k", linestyle="--", label="v_ref"
+    )
+    ax_v.set_ylabel("speed v [m/s]")
+    ax_e.set_ylabel("cross-track error [m]")
+    ax_e.set_xlabel("laps (index of the look-ahead waypoint / 200)")
+    for ax in (ax_v, ax_e):
+        ax.grid(True, linewidth=0.4, alpha=0.6)
+    ax_v.legend(fontsize="small", ncol=4)
+    fig.suptitle("Speed against the reference profile, and the error to the curve, along the laps")
+    return fig
+
+
+def build(args: argparse.Namespace) -> Report:
+    """Compute the figure-eight report."""
+    path = _path()
+    makers = _controllers(path)
+    sim = SimParams(record_scans=False)
+    numbers: dict[str, Any] = {}
+    # The curve itself: where it bends and where it crosses.
+    t = np.linspace(0.0, 2.0 * np.pi, 200001)
+    kappa = curvature(t, A, B)
+    peak = float(kappa.max())
+    inner = (kappa[1:-1] >= kappa[:-2]) & (kappa[1:-1] > kappa[2:]) & (kappa[1:-1] > 0.9 * peak)
+    peaks = t[1:-1][inner]  # the local maxima: one near each lobe tip
+    numbers["curve"] = {
+        # 0 exactly; the formula leaves rounding (1e-16), which is not a finding.
+        "kappa_at_crossover_per_m": round(float(curvature(np.array([0.0, np.pi]), A, B).max()), 12),
+        "kappa_at_lobe_tip_per_m": float(curvature(np.array([np.pi / 2]), A, B)[0]),
+        "peak_kappa_per_m": peak,
+        "peak_t_rad": peaks.tolist(),
+        "peak_x_m": [float(A * np.sin(p)) for p in peaks],
+        "v_ref_min_m_s": float(speed_profile(peak)),
+        "v_ref_at_crossover_m_s": float(speed_profile(0.0)),
+        "kappa_high_per_m": KAPPA_HIGH,
+    }
+    free: dict[str, RunResult] = {}
+    progress = Progress(len(makers) * (1 + len(FILTERS)), label="figure-eight")
+    for name, make in makers.items():
+        free[name] = simulate(_world(False), make(), sim=sim)
+        progress()
+    numbers["tracking"] = {name: _metrics(r) for name, r in free.items()}
+    blocked: dict[str, dict[str, RunResult]] = {}
+    for filt in FILTERS:
+        blocked[filt] = {}
+        for name, make in makers.items():
+            blocked[filt][name] = simulate(_world(True), make(), make_filter(filt), sim=sim)
+            progress()
+    numbers["obstacles"] = {
+        filt: {name: _metrics(r) for name, r in runs.items()} for filt, runs in blocked.items()
+    }
+    tr = numbers["tracking"]
+    ranking = sorted(tr, key=lambda k: tr[k]["cross_track_rms_m"])
+    numbers["ranking_by_rms"] = ranking
+    f = format_number
+    c = numbers["curve"]
+    best, second = ranking[0], ranking[1]
+    lines = [
+        "# Tracking the figure-eight",
+        "",
+        "Generated by `arbiter report figure-eight` (driver `analysis/figure_eight.py`); every "
+        "number quoted is in `numbers.json`. Two laps of SPEC §6's lemniscate of Gerono "
+        f"(a = {f(A)} m, b = {f(B)} m, 200 waypoints a lap) from its crossover, along its "
+        f"tangent, at dt = {DT:g} s. The cross-track error is the distance to the continuous "
+        "curve (the foot of the perpendicular, by Newton's method), not to the nearest "
+        "waypoint.",
+        "",
+        "## Where the curve bends",
+        "",
+        "![curvature](fig_curvature.png)",
+        "",
+        'The seed says the robot slows "at high-curvature crossover points". That is wrong: '
+        f"at the crossover (t = 0, π) the curvature is {f(c['kappa_at_crossover_per_m'])} 1/m "
+        "(an inflection point: the curve changes the side it bends to), and the reference "
+        f"speed there is the full {f(c['v_ref_at_crossover_m_s'])} m/s. The curvature peaks "
+        f"at κ = {f(c['peak_kappa_per_m'])} 1/m at t = "
+        + ", ".join(f(p) for p in c["peak_t_rad"])
+        + " rad (x = "
+        + ", ".join(f(x) for x in c["peak_x_m"])
+        + f" m), near the lobe tips (κ = {f(c['kappa_at_lobe_tip_per_m'])} 1/m at the tip "
+        f"itself); that is where v_ref = v_nom / (1 + κ) falls to {f(c['v_ref_min_m_s'])} m/s "
+        "and where a tracker really has to slow down.",
+        "",
+        "## Without obstacles",
+        "",
+        "| controller | outcome | lap [s] | cross-track RMS / p95 / max [m] | speed error RMS "
+        f"[m/s] | share of the bends (κ > {f(KAPPA_HIGH)} 1/m) above v_ref |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in ranking:
+        m = tr[name]
+        lines.append(
+            f"| {name} | {m['outcome']} | {f(m['lap_time_s'])} | {f(m['cross_track_rms_m'])} / "
+            f"{f(m['cross_track_p95_m'])} / {f(m['cross_track_max_m'])} | "
+            f"{f(m['speed_rms_error_m_s'])} | {f(100 * m['bend_share_above_reference'])} % |"
+        )
+    mpc = tr["mpc"]
+    lines += [
+        "",
+        "![paths](fig_paths.png)",
+        "",
+        "![speed and error along the laps](fig_along.png)",
+        "",
+        f"Ranked by RMS cross-track error: {', '.join(ranking)}. {best} tracks the curve "
+        f"{f(tr[second]['cross_track_rms_m'] / tr[best]['cross_track_rms_m'])} times closer "
+        f"than {second}, the next best. "
+        + (
+            "The MPC's preview is why: it plans 0.4 s of the curve ahead, through the model, "
+            "so it starts each bend on time and follows the speed profile (speed error RMS "
+            f"{f(mpc['speed_rms_error_m_s'])} m/s), where the others react to the error they "
+            "already have and drive at the speed their own law gives."
+            if best == "mpc"
+            else "The MPC is not the closest here."
+        )
+        + " Pure pursuit aims at a point L_d ahead on the path and so cuts the bends: "
+        + (
+            "its error is largest in the lobes"
+            if min(tr[k]["cross_track_max_abs_x_m"] for k in ("pp_seed", "pp_curvature")) > 1.2
+            else "its largest error"
+        )
+        + f" ({f(tr['pp_seed']['cross_track_max_m'])} m with seed steering at |x| = "
+        f"{f(tr['pp_seed']['cross_track_max_abs_x_m'])} m, "
+        f"{f(tr['pp_curvature']['cross_track_max_m'])} m with curvature steering). "
+        + (
+            "The state machine stops to turn whenever the heading error to its target exceeds "
+            f"tol: it spends {f(100 * tr['sm']['turn_share'])} % of the run in TURN, which "
+            "commands v = 0, in short bursts in the bends (the actuator's lag keeps the speed "
+            f"above {f(tr['sm']['min_speed_in_bends_m_s'])} m/s there). "
+            if tr["sm"]["turn_share"] > 0
+            else "The state machine never needs to stop and turn on this curve. "
+        )
+        + "None of the seed's "
+        "controllers knows the speed profile, so in the bends they drive above v_ref on "
+        + ", ".join(
+            f"{name} {f(100 * tr[name]['bend_share_above_reference'])} %"
+            for name in ranking
+            if name != "mpc"
+        )
+        + " of the time.",
+        "",
+        f"The MPC's QP: {mpc['status']['solved']} ticks solved, {mpc['status']['fallback']} on "
+        f"the fallback plan, {mpc['status']['stop']} stopped; OSQP update and solve "
+        f"{f(1e3 * mpc['solve_time_median_s'])} ms median, {f(1e3 * mpc['solve_time_p99_s'])} ms "
+        "99th percentile on this machine (wall time, not compared by `--check`).",
+        "",
+        "## With obstacles on the path",
+        "",
+        f"Three circles of radius {f(OBSTACLE_RADIUS)} m sit on the curve (at t = "
+        + ", ".join(f(x) for x in OBSTACLE_T)
+        + " rad); each controller runs both laps under each filter. Outcome and cross-track RMS "
+        "[m]:",
+        "",
+        "| filter | " + " | ".join(makers) + " |",
+        "|---|" + "---|" * len(makers),
+    ]
+    ob = numbers["obstacles"]
+    for filt in FILTERS:
+        lines.append(
+            f"| {filt} | "
+            + " | ".join(
+                f"{ob[filt][n]['outcome']}, {f(ob[filt][n]['cross_track_rms_m'])}" for n in makers
+            )
+            + " |"
+        )
+    collisions = sum(ob[filt][n]["outcome"] == "collision" for filt in FILTERS for n in makers)
+    goals = sum(ob[filt][n]["outcome"] == "goal" for filt in FILTERS for n in makers)
+    numbers["obstacle_summary"] = {
+        "runs": len(FILTERS) * len(makers),
+        "collisions": collisions,
+        "goals": goals,
+    }
+    lines += [
+        "",
+        "![paths with obstacles under qp](fig_obstacles_qp.png)",
+        "",
+        f"Of the {len(FILTERS) * len(makers)} runs, {goals} complete both laps and {collisions} "
+        "collide. Completed: "
+        + (
+            ", ".join(
+                f"{n} under {', '.join(x for x in FILTERS if ob[x][n]['outcome'] == 'goal')}"
+                for n in makers
+                if any(ob[x][n]["outcome"] == "goal" for x in FILTERS)
+            )
+            or "none"
+        )
+        + ". "
+        + (
+            "The MPC and the state machine complete no run with obstacles: each of their runs "
+            "stalls. The MPC knows the path, not the world: its reference runs through the "
+            "obstacles and its plan pulls back toward them while the filter holds it off "
+            "(obstacle-aware references are not part of this MPC). The state machine's TURN "
+            "stops the robot whenever a filter's detour swings its heading error past tol, as "
+            "in the comparison report."
+            if all(ob[x][n]["outcome"] != "goal" for x in FILTERS for n in ("mpc", "sm"))
+            else ""
+        ),
+        "",
+        "Regenerate with `arbiter report figure-eight`; check with "
+        "`arbiter report figure-eight --check`.",
+        "",
+    ]
+    figures = {
+        "curvature": _curvature_figure(numbers),
+        "paths": _paths_figure(free, path, "Two laps of the figure-eight, no obstacles"),
+        "along": _along_figure(free),
+        "obstacles_qp": _paths_figure(
+            blocked["qp"], path, "Two laps with three obstacles on the path, under qp"
+        ),
+    }
+    return Report(
+        name=NAME,
+        text="\n".join(lines),
+        numbers=numbers,
+        figures=figures,
+        parameters={
+            "laps": LAPS,
+            "a_m": A,
+            "b_m": B,
+            "controllers": list(makers),
+            "filters": list(FILTERS),
+            "obstacles_t_rad": list(OBSTACLE_T),
+            "obstacle_radius_m": OBSTACLE_RADIUS,
+            "t_max_s": T_MAX,
+            "dt": DT,
+        },
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Write ``reports/figure_eight/`` or check it."""
+    return report_main(
+        NAME,
+        build,
+        TOLERANCES,
+        argv,
+        description="Every controller (P, PID, pure pursuit in both steerings, the state machine "
+        "and the MPC) on two laps of SPEC §6's figure-eight, without obstacles and with three "
+        "on the path under each filter: cross-track error to the continuous curve, lap time, "
+        "adherence to the speed profile, and the MPC's solver statistics.",
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
