@@ -27,6 +27,7 @@ NumPy's vectorised ones (by one unit in the last place, for a few per cent of ar
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import fields
 from typing import Any, ClassVar
@@ -109,7 +110,7 @@ _COMPILED: dict[tuple[Any, ...], ca.Function | None] = {}
 _MAPPED: dict[tuple[Any, ...], MappedFunction] = {}
 
 
-class SymbolicController:
+class SymbolicController(ABC):
     """Base of the controllers: gains, memory protocol and batch semantics around one law.
 
     Subclasses set :attr:`name`, :attr:`params_type`, :attr:`memory_type` and
@@ -153,6 +154,7 @@ class SymbolicController:
 
     # ---------------------------------------------------------------- the one definition
     @classmethod
+    @abstractmethod
     def expressions(
         cls,
         x: ca.SX,
@@ -163,7 +165,6 @@ class SymbolicController:
         variant: tuple[str, ...],
     ) -> tuple[ca.SX, ca.SX]:
         """The law: ``(raw command[2], next memory[m])`` as CasADi expressions."""
-        raise NotImplementedError
 
     # ---------------------------------------------------------------- derived
     @property
@@ -222,9 +223,9 @@ class SymbolicController:
             return self.law, "vm"
         return fast, "c"
 
+    @abstractmethod
     def init(self, n: int) -> Any:
         """Memory for a batch of ``n`` robots before their first tick."""
-        raise NotImplementedError
 
     def pack(self, memory: Any, n: int) -> NDArray[np.float64]:
         """The NamedTuple memory of ``n`` robots as the law's memory matrix ``(n, m)``."""
