@@ -18,6 +18,7 @@ from toolbox.avoidance import (
 )
 from toolbox.controllers import (
     CONTROLLERS,
+    MPCController,
     PController,
     PIDController,
     PurePursuit,
@@ -26,7 +27,13 @@ from toolbox.controllers import (
     make_controller,
 )
 from toolbox.geometry import Input, State, tracking_errors, wrap_angle
-from toolbox.linear import approach_model, channel_plant, controller_tf, loop_tf
+from toolbox.linear import (
+    approach_model,
+    channel_gains,
+    channel_plant,
+    controller_tf,
+    loop_tf,
+)
 from toolbox.model import (
     BatchStep,
     MappedFunction,
@@ -38,9 +45,11 @@ from toolbox.model import (
     rk4,
 )
 from toolbox.params import (
+    DT,
     DWAClassicParams,
     DWAParams,
     LidarParams,
+    MPCParams,
     PIDParams,
     PotentialFieldParams,
     PParams,
@@ -68,6 +77,7 @@ from toolbox.trajectories import (
     curvature,
     figure_eight,
     lookahead_index,
+    nearest_on_curve,
     speed_profile,
 )
 from toolbox.world import (
@@ -84,6 +94,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "CONTROLLERS",
+    "DT",
     "DWA",
     "FILTERS",
     "OUTCOMES",
@@ -94,6 +105,8 @@ __all__ = [
     "DWAParams",
     "Input",
     "LidarParams",
+    "MPCController",
+    "MPCParams",
     "MappedFunction",
     "Model",
     "PController",
@@ -121,6 +134,7 @@ __all__ = [
     "approach_model",
     "box_fraction",
     "build_model",
+    "channel_gains",
     "channel_plant",
     "clamp",
     "clearance",
@@ -143,6 +157,7 @@ __all__ = [
     "make_filter",
     "margins_control",
     "margins_sweep",
+    "nearest_on_curve",
     "pid_stable",
     "rk4",
     "scenario_names",
