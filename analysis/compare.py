@@ -27,7 +27,7 @@ from toolbox.compare import (
     monte_carlo,
     winners,
 )
-from toolbox.controllers import make_controller
+from toolbox.controllers import SEED_CONTROLLERS, make_controller
 from toolbox.diagnostics import (
     collision_totals,
     emergency_stop_budget,
@@ -77,7 +77,7 @@ SEEDS = range(200)
 #: The seed's four controllers. The MPC is compared where it is meant to work, tracking the
 #: figure-eight (reports/figure_eight); over 200 clutter worlds under every filter it would
 #: cost minutes of the report's budget for point-to-point runs it was not built for.
-REPORT_CONTROLLERS = ("p", "pid", "pp", "sm")
+REPORT_CONTROLLERS = SEED_CONTROLLERS
 #: SPEC §4's filters of the seed: the variants (VFH+ rule, raw command) are about them.
 SEED_FILTERS = ("pf", "dwa", "vfh")
 #: States of the invariance check of the ``qp`` filter.

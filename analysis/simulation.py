@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from toolbox.controllers import make_controller
+from toolbox.controllers import SEED_CONTROLLERS, make_controller
 from toolbox.geometry import tracking_errors
 from toolbox.harness import report_main
 from toolbox.integration import integrator_errors
@@ -22,7 +22,7 @@ from toolbox.world import load_scenario
 NAME = "simulation"
 SCENARIOS = ("open_field", "goal_behind")
 #: The seed's four controllers; the MPC tracks the figure-eight in reports/figure_eight.
-CONTROLLERS = ("p", "pid", "pp", "sm")
+CONTROLLERS = SEED_CONTROLLERS
 #: Declared once: everything here is deterministic floating point on one platform; the
 #: tolerances only absorb last-digit differences between NumPy/CasADi builds. The Euler
 #: and RK4 errors at very small steps are near rounding level, hence the loose relative bound.

@@ -317,14 +317,18 @@ class _TickFunctions:
         x, target = ca.SX.sym("x", 5), ca.SX.sym("target", 2)
         limits, p, goal = ca.SX.sym("limits", 2), ca.SX.sym("p", 3), ca.SX.sym("goal", 2)
         filtered = ca.SX.sym("filtered", 2)
-        post_command = clamp_expression(filtered, limits)
-        post_x = step(x, post_command, p)
-        post_goal = ca.hypot(goal[0] - post_x[0], goal[1] - post_x[1])
+
+        def after_filter(cmd: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+            # SPEC §7 after the filter: the clamp, the RK4 step, the distance to the goal.
+            clamped_cmd = clamp_expression(cmd, limits)
+            nxt = step(x, clamped_cmd, p)
+            return clamped_cmd, nxt, ca.hypot(goal[0] - nxt[0], goal[1] - nxt[1])
+
         functions = {
             "post": ca.Function(
                 "tick_post",
                 [filtered, limits, x, p, goal],
-                [ca.densify(ca.vertcat(post_command, post_x, post_goal))],
+                [ca.densify(ca.vertcat(*after_filter(filtered)))],
             ),
         }
         if law is not None:  # a controller written in CasADi; a hand-written one runs as is
@@ -332,9 +336,7 @@ class _TickFunctions:
             gains = ca.SX.sym("gains", law.size1_in(3))
             raw, clamped, memory_next = law(x, target, memory, gains, limits)
             seen = clamped if clamp_first else raw
-            command = clamp_expression(seen, limits)
-            x_next = step(x, command, p)
-            d_goal = ca.hypot(goal[0] - x_next[0], goal[1] - x_next[1])
+            command, x_next, d_goal = after_filter(seen)  # the identity filter
             inputs = [x, target, memory, gains, limits, p, goal]
             outputs = [raw, seen, command, x_next, memory_next, d_goal]
             if n_obstacles:

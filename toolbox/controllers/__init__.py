@@ -24,6 +24,7 @@ from toolbox.params import (
 __all__ = [
     "CONTROLLERS",
     "MPC_STATUSES",
+    "SEED_CONTROLLERS",
     "Controller",
     "MPCController",
     "MPCMemory",
@@ -48,6 +49,8 @@ CONTROLLERS: dict[str, tuple[Callable[..., Any], type[ControllerParams]]] = {
     "sm": (StateMachine, StateMachineParams),
     "mpc": (MPCController, MPCParams),
 }
+#: The seed's four navigation controllers of SPEC §3 (the registry less the MPC).
+SEED_CONTROLLERS: tuple[str, ...] = ("p", "pid", "pp", "sm")
 
 
 def make_controller(

@@ -31,6 +31,7 @@ other controller.
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from dataclasses import dataclass, field
@@ -119,6 +120,8 @@ class _Path:
         kappa = np.zeros(pts.shape[0])
         kappa[1:-1] = np.abs(turn) / (0.5 * (length[:-1] + length[1:]))
         self.kappa = kappa
+        # Python floats for the scalar look-up of the reference's speed profile.
+        self._s_list, self._kappa_list = self.s.tolist(), kappa.tolist()
 
     @property
     def total(self) -> float:
@@ -139,6 +142,14 @@ class _Path:
         foot = a + t[:, None] * ab
         j = int(np.argmin(np.sum((foot - xy) ** 2, axis=1)))
         return float(self.s[lo + j] + t[j] * (self.s[lo + j + 1] - self.s[lo + j]))
+
+    def kappa_at(self, s: float) -> float:
+        """Curvature at one arc length, as :meth:`at` computes it, without array overhead."""
+        s = min(max(s, 0.0), self.total)
+        i = min(max(bisect.bisect_right(self._s_list, s) - 1, 0), self.heading.size - 1)
+        s0, s1 = self._s_list[i], self._s_list[i + 1]
+        t = (s - s0) / (s1 - s0)
+        return self._kappa_list[i] * (1.0 - t) + self._kappa_list[i + 1] * t
 
     def at(self, s: Array) -> tuple[Array, Array, Array]:
         """Points, tangent headings and curvature at arc lengths ``s`` (clipped to the path)."""
@@ -284,7 +295,7 @@ class MPCController:
             s = np.empty(n)
             at = s0
             for k in range(n):
-                kappa = self.path.at(np.array([at]))[2][0]
+                kappa = self.path.kappa_at(at)
                 at = at + p.v_nom / (1.0 + p.c_kappa * kappa) * self.dt
                 s[k] = at
             ref, heading, _ = self.path.at(s)

@@ -460,7 +460,7 @@ def controller_tf(
     channel: Channel,
     dt: float | None = None,
     *,
-    mode: Literal["drive", "turn"] | None = None,
+    mode: Mode | None = None,
     distance: float | None = None,
 ) -> control.TransferFunction:
     """A controller's channel as a python-control transfer function, as implemented.
@@ -508,7 +508,7 @@ def loop_tf(
     robot: RobotParams | None = None,
     dt: float | None = None,
     *,
-    mode: Literal["drive", "turn"] | None = None,
+    mode: Mode | None = None,
     distance: float | None = None,
 ) -> control.TransferFunction:
     """The loop transfer function ``L = C P`` of one channel (unity negative feedback).
