@@ -329,9 +329,9 @@ def build(args: argparse.Namespace) -> Report:
         + " of the time.",
         "",
         f"The MPC's QP: {mpc['status']['solved']} ticks solved, {mpc['status']['fallback']} on "
-        f"the fallback plan, {mpc['status']['stop']} stopped; OSQP update and solve "
-        f"{f(1e3 * mpc['solve_time_median_s'])} ms median, {f(1e3 * mpc['solve_time_p99_s'])} ms "
-        "99th percentile on this machine (wall time, not compared by `--check`).",
+        f"the fallback plan, {mpc['status']['stop']} stopped. Its OSQP update and solve times "
+        "are wall time on the machine that ran the report, so they stand apart in "
+        "[timing.md](timing.md) (not compared by `--check`).",
         "",
         "## With obstacles on the path",
         "",
@@ -397,11 +397,19 @@ def build(args: argparse.Namespace) -> Report:
             blocked["qp"], path, "Two laps with three obstacles on the path, under qp"
         ),
     }
+    timing = (
+        "# Wall times of the figure-eight report\n\n"
+        "Measured on the machine that ran the report; not compared by `--check`.\n\n"
+        f"- MPC, OSQP update and solve per tick, two laps without obstacles: "
+        f"{f(1e3 * mpc['solve_time_median_s'])} ms median, "
+        f"{f(1e3 * mpc['solve_time_p99_s'])} ms 99th percentile.\n"
+    )
     return Report(
         name=NAME,
         text="\n".join(lines),
         numbers=numbers,
         figures=figures,
+        files={"timing.md": timing},
         parameters={
             "laps": LAPS,
             "a_m": A,
