@@ -152,6 +152,88 @@ def test_rollouts_equal_rk4_stepped_in_a_python_loop(backend):
             np.testing.assert_allclose(traj[i, j], np.array(ref), rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize(
+    "backend",
+    ["vm", pytest.param("c", marks=pytest.mark.skipif(not HAS_C, reason="no C compiler"))],
+)
+def test_the_grid_rollout_keeps_the_per_sample_rollouts_to_the_bit(backend):
+    # CSE may only share work, never change arithmetic: x, y, the heading at the horizon's
+    # end and the last speed of every sample equal the one-sample function's exactly.
+    f = DWAClassic(DWAClassicParams(backend=backend, n_v=4, n_omega=5))
+    state = np.array([[1.0, -2.0, 0.7, 0.4, -0.3], [0.0, 0.0, -3.0, -0.2, 1.5]])
+    _, commands = f.samples(state, np.array([[1.0, 0.0], [-0.5, 0.3]]))
+    full = f.rollout(state, commands)  # (n, S, K, 5), one sample at a time
+    grid = f._grid_rollout(state, commands)  # (n, n_omega, n_v, 2 K + 2)
+    k = full.shape[2]
+    for i_v, i_w in itertools.product(range(4), range(5)):
+        got, ref = grid[:, i_w, i_v], full[:, i_v * 5 + i_w]
+        np.testing.assert_array_equal(got[:, :k], ref[:, :, 0])
+        np.testing.assert_array_equal(got[:, k : 2 * k], ref[:, :, 1])
+        np.testing.assert_array_equal(got[:, -2], ref[:, f.n_hold, 2])
+        np.testing.assert_array_equal(got[:, -1], ref[:, -1, 3])
+
+
+def test_the_compiled_distance_kernel_agrees_with_the_numpy_reference():
+    from toolbox.avoidance.dwa_classic import _rollout_distances
+    from toolbox.kernels import rollout_distances
+
+    rng = np.random.default_rng(3)
+    n, s, k, r = 3, 17, 9, 40
+    rollouts = rng.uniform(-3, 3, (n, s, 2 * k + 2))
+    x0, y0 = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+    qx, qy = rng.uniform(-5, 5, (n, r)), rng.uniform(-5, 5, (n, r))
+    has_return = rng.random((n, r)) < 0.6
+    has_return[2] = False  # a robot without returns: every distance is inf
+    got = rollout_distances(rollouts, k, x0, y0, qx, qy, has_return, 0.5)
+    ref = _rollout_distances(rollouts, k, x0, y0, qx, qy, has_return, 0.5)
+    for a, b in zip(got, ref, strict=True):
+        # The reference expands |p - q|^2 for a matrix product: its rounding grows with
+        # |p|^2 + |q|^2 (here up to ~70 m^2), about 1e-14 m^2 in double precision.
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert np.all(np.isinf(got[0][2])) and np.all(np.isinf(got[1][2]))
+    # A brute-force check of one robot, independent of both.
+    px, py = rollouts[0, :, :k] - x0[0], rollouts[0, :, k : 2 * k] - y0[0]
+    extent = np.sqrt(np.max(px**2 + py**2))
+    kept = has_return[0] & (np.hypot(qx[0], qy[0]) <= extent + 0.5)
+    d = (px[:, :, None] - qx[0, kept]) ** 2 + (py[:, :, None] - qy[0, kept]) ** 2
+    np.testing.assert_array_equal(got[0][0], d[:, :-1].min(axis=(1, 2)))
+    np.testing.assert_array_equal(got[1][0], d[:, -1].min(axis=1))
+
+
+def test_plans_with_the_compiled_kernels_and_the_numpy_references_agree(monkeypatch):
+    from toolbox import kernels
+
+    world = load_scenario("clutter").obstacles
+    rng = np.random.default_rng(8)
+    n = 40
+    state = np.column_stack(
+        [
+            rng.uniform(0, 8, n),
+            rng.uniform(-2, 2, n),
+            rng.uniform(-3, 3, n),
+            rng.uniform(-0.2, 1, n),
+            rng.uniform(-1, 1, n),
+        ]
+    )
+    s = lidar_scan(state[:, :3], world)
+    command = np.column_stack([rng.uniform(-0.5, 1, n), rng.uniform(-1, 1, n)])
+    target = np.tile([10.0, 0.0], (n, 1))
+    f = DWAClassic()
+    plans = {}
+    for name in kernels.KERNELS:
+        previous = kernels.set_kernels(name)
+        try:
+            plans[name] = f.plan(command, s, state, target)
+        finally:
+            kernels.set_kernels(previous)
+    a, b = plans["numba"], plans["numpy"]
+    assert a.admissible.any() and not a.admissible.all()
+    np.testing.assert_array_equal(a.admissible, b.admissible)
+    np.testing.assert_allclose(a.clearance, b.clearance, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.score, b.score, rtol=1e-12)
+    np.testing.assert_array_equal(a.best, b.best)
+
+
 @pytest.mark.skipif(not HAS_C, reason="no C compiler")
 def test_compiled_and_vm_plans_agree_to_round_off():
     s = lidar_scan([[0.0, 0.0, 0.1]], wall(1.2))

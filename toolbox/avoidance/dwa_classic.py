@@ -56,8 +56,9 @@ earns none). Decision: each term is divided by its sum over the admissible sampl
 robot (0 where the sum is 0). Min-max normalisation was measured too: it stretches the
 clearance lost by every moving sample against the stop to the full weight, and with PID the
 robot stalled in front of the obstacles of ``clutter``, ``single_obstacle`` and ``slalom``
-(all three reach the goal with the sums). Ties go to the first sample in grid order (lowest
-``v``, then lowest ``ω``).
+(all three reach the goal with the sums). Ties (scores within :data:`TIE_RTOL` of the best:
+the mirror images of a symmetric world score equal up to rounding) go to the first sample in
+grid order (lowest ``v``, then lowest ``ω``).
 
 **Two decisions for the point-to-point runs.** A rollout that passes within
 ``goal_tolerance`` of the target ends there (the run ends at the goal), so its heading is π:
@@ -86,12 +87,15 @@ With ``follow_command`` off the command is ignored: the textbook planner.
 **Invalid inputs.** A non-finite range, scan pose, state, command or target gives that robot
 the stop ``(0, 0)`` at once, marked ``blocked`` and held like a plan; no NaN is output.
 
-**Cost.** One CasADi function rolls out one sample (:func:`rollout_function`); it is mapped
-over every sample of the robots due and compiled to C when a compiler is found
-(:mod:`toolbox.codegen`): 0.27 ms for 231 rollouts of 26 steps against 1.2 ms in the VM,
-bound by the 104 ``sincos`` of each rollout. Distances use ``|q|² - 2 p·q + |p|²`` as one
-matrix product per chunk of robots. A whole plan of one robot takes about 0.9 ms (2 ms on
-the VM), 0.7 ms per robot in a batch of 100.
+**Cost.** The rollouts are CasADi's: :func:`grid_rollout_function` rolls out one column
+of the grid (the ``n_v`` samples sharing an angular command) with their common
+subexpressions eliminated, so the heading and its ``sin`` and ``cos`` are evaluated once
+per column; it is mapped over the columns of every robot due and compiled to C when a
+compiler is found (:mod:`toolbox.codegen`), half the time of rolling each sample out alone,
+to the bit. The distances to the returns are one compiled pass
+(:func:`toolbox.kernels.rollout_distances`; the numpy reference expands ``|q|² - 2 p·q +
+|p|²`` as one matrix product). A whole plan of one robot, measured by ``make bench``, takes
+about 0.7 ms at the default grid and 0.8 ms at 240 samples of 30 steps.
 """
 
 from __future__ import annotations
@@ -107,11 +111,19 @@ from numpy.typing import NDArray
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, wrap_angle
+from toolbox.kernels import kernels, rollout_distances
 from toolbox.model import MappedFunction, build_model, linearize, rk4
 from toolbox.params import DWAClassicParams
 from toolbox.sensors import Scan
 
-__all__ = ["DETOUR_ANGLES", "DWAClassic", "DWAClassicMemory", "DWAPlan", "rollout_function"]
+__all__ = [
+    "DETOUR_ANGLES",
+    "DWAClassic",
+    "DWAClassicMemory",
+    "DWAPlan",
+    "grid_rollout_function",
+    "rollout_function",
+]
 
 #: Distance still rolled after the stop tail from ``v_max`` [m]; sets the tail's length.
 REST_DISTANCE = 0.01
@@ -120,6 +132,10 @@ REST_DISTANCE = 0.01
 #: to it, so that only a few mapped functions are ever built (building a CasADi map costs
 #: time that grows with its size: 0.2 s for 23,100 samples).
 MAX_CHUNK = 16
+
+#: Scores this close to the best (relative) tie, and ties go to the first sample in grid
+#: order; the terms' rounding is ~1e-16 relative, a real difference in score far larger.
+TIE_RTOL = 1e-9
 
 #: Elements of the distance matrix computed at once (2 MB), to stay in cache.
 DISTANCE_CHUNK = 1 << 18
@@ -259,13 +275,70 @@ def rollout_function(rollout_dt: float, n_hold: int, n_tail: int) -> ca.Function
     return ca.Function(name, [x0, u, p], [by_component], ["x0", "u", "p"], ["trajectory"])
 
 
+def grid_rollout_function(rollout_dt: float, n_hold: int, n_tail: int, n_v: int) -> ca.Function:
+    """One column of the sample grid: ``n_v`` rollouts that share their angular command.
+
+    The same expressions as ``n_v`` calls of :func:`rollout_function`, keeping what a plan
+    uses, with CasADi's common subexpression elimination (:func:`casadi.cse`) over them. In
+    (1)-(5) the heading and ``ω`` depend on the angular command alone, so the rollouts of one
+    column share them and their ``sin`` and ``cos``, which bound a rollout's cost: the column
+    evaluates them once instead of ``n_v`` times. Nothing is rewritten by hand and the
+    arithmetic of each rollout is unchanged, so the values equal :func:`rollout_function`'s
+    to the bit.
+
+    Parameters
+    ----------
+    rollout_dt : float
+        RK4 step [s].
+    n_hold : int
+        Steps with the command held.
+    n_tail : int
+        Steps with a zero command after them.
+    n_v : int
+        Linear commands in the column.
+
+    Returns
+    -------
+    casadi.Function
+        ``(x0[5], v[n_v], omega[1], p[3]) -> rollouts[(2 K + 2) n_v]``: rollout by rollout,
+        ``x_0 .. x_{K-1}``, ``y_0 .. y_{K-1}``, the heading at the horizon's end
+        ``θ_{n_hold}`` and the last speed ``v_{K-1}`` (``K = n_hold + n_tail + 1``).
+
+    Examples
+    --------
+    >>> g, f = grid_rollout_function(0.1, 2, 1, 2), rollout_function(0.1, 2, 1)
+    >>> x0, p = [0, 0, 0, 0.5, 0], [5.0, 0.1, 0.1]
+    >>> both = np.asarray(g(x0, [0.2, 1.0], 0.5, p)).reshape(2, 10)
+    >>> full = np.asarray(f(x0, [1.0, 0.5], p)).reshape(5, 4)  # the second rollout
+    >>> bool(np.all(both[1] == np.r_[full[0], full[1], full[2, 2], full[3, 3]]))
+    True
+    """
+    one = rollout_function(rollout_dt, n_hold, n_tail)
+    k = n_hold + n_tail + 1
+    x0, v, omega, p = ca.SX.sym("x0", 5), ca.SX.sym("v", n_v), ca.SX.sym("omega"), ca.SX.sym("p", 3)
+    kept = []
+    for i in range(n_v):
+        full = one(x0, ca.vertcat(v[i], omega), p)  # x, y, θ, v, ω, each K long
+        kept += [full[: 2 * k], full[2 * k + n_hold], full[3 * k + k - 1]]
+    name = f"dwa_grid_rollout_{n_hold}_{n_tail}_{n_v}"
+    out = ca.cse(ca.vertcat(*kept))
+    return ca.Function(name, [x0, v, omega, p], [out], ["x0", "v", "omega", "p"], ["rollouts"])
+
+
 def _rollout_backend(
-    rollout_dt: float, n_hold: int, n_tail: int, backend: str
+    rollout_dt: float, n_hold: int, n_tail: int, backend: str, n_v: int = 0
 ) -> tuple[ca.Function, str]:
-    """The rollout function as ``backend`` asks, and which one it is (``"c"`` or ``"vm"``)."""
-    key = (rollout_dt, n_hold, n_tail, backend)
+    """The rollout function as ``backend`` asks, and which one it is (``"c"`` or ``"vm"``).
+
+    ``n_v = 0`` gives :func:`rollout_function`, else :func:`grid_rollout_function`.
+    """
+    key = (rollout_dt, n_hold, n_tail, backend, n_v)
     if key not in _FUNCTIONS:
-        function, used = rollout_function(rollout_dt, n_hold, n_tail), "vm"
+        if n_v:
+            function = grid_rollout_function(rollout_dt, n_hold, n_tail, n_v)
+        else:
+            function = rollout_function(rollout_dt, n_hold, n_tail)
+        used = "vm"
         if backend != "vm":
             try:
                 compiled = compile_function(function)
@@ -356,6 +429,10 @@ class DWAClassic:
         self._gamma = np.array([float(forced[_V]), float(forced[_OMEGA])])
         self._limits = np.array([p.robot.v_max, p.robot.omega_max])
         self._grid = (np.linspace(0.0, 1.0, p.n_v), np.linspace(0.0, 1.0, p.n_omega))
+        # Sample i_v n_omega + i_ω of the grid is rollout i_ω n_v + i_v of _grid_rollout.
+        self._column_of_sample = (
+            np.arange(p.n_omega)[None, :] * p.n_v + np.arange(p.n_v)[:, None]
+        ).ravel()
 
     @property
     def n_samples(self) -> int:
@@ -366,7 +443,7 @@ class DWAClassic:
     def backend(self) -> str:
         """``"c"`` or ``"vm"``: how the rollouts are evaluated (compiles on first use)."""
         p = self.params
-        return _rollout_backend(p.rollout_dt, self.n_hold, self.n_tail, p.backend)[1]
+        return _rollout_backend(p.rollout_dt, self.n_hold, self.n_tail, p.backend, p.n_v)[1]
 
     def init(self, n: int) -> DWAClassicMemory:
         """Memory of ``n`` robots before their first tick: nothing planned yet."""
@@ -505,6 +582,42 @@ class DWAClassic:
             )
         return out.transpose(0, 1, 3, 2)
 
+    def _grid_rollout(
+        self, state: NDArray[np.float64], commands: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """What a plan uses of the rollouts of :meth:`samples`' grid, a column at a time.
+
+        Returns an array ``(n, n_omega, n_v, 2 K + 2)`` laid out as
+        :func:`grid_rollout_function`'s output: sample ``i_v n_omega + i_ω`` is
+        ``[:, i_ω, i_v]``.
+        """
+        p = self.params
+        nv, nw = p.n_v, p.n_omega
+        function, _ = _rollout_backend(p.rollout_dt, self.n_hold, self.n_tail, p.backend, nv)
+        x0 = np.asarray(state, dtype=float)[:, :5]
+        grid = commands.reshape(-1, nv, nw, 2)
+        v = np.ascontiguousarray(grid[:, :, 0, Input.V_CMD])  # (n, n_v)
+        omega = np.ascontiguousarray(grid[:, 0, :, Input.OMEGA_CMD])  # (n, n_omega)
+        n = x0.shape[0]
+        k = self.n_hold + self.n_tail + 1
+        out = np.empty((n, nw, nv, 2 * k + 2))
+        model_p = np.ascontiguousarray(p.robot.model_parameters)
+        for start, stop in _chunks(n, MAX_CHUNK):
+            size = (stop - start) * nw
+            key = (function.name(), id(function), size)
+            if key not in _EVALUATORS:
+                if len(_EVALUATORS) > 32:
+                    _EVALUATORS.clear()
+                _EVALUATORS[key] = MappedFunction(function, size)
+            _EVALUATORS[key].into(
+                out[start:stop].reshape(size, -1),
+                np.repeat(x0[start:stop], nw, axis=0),
+                np.repeat(v[start:stop], nw, axis=0),
+                omega[start:stop].reshape(size, 1),
+                np.broadcast_to(model_p, (size, model_p.size)).copy(),
+            )
+        return out
+
     def aim(
         self,
         points: NDArray[np.float64],
@@ -604,7 +717,10 @@ class DWAClassic:
         """
         cmd = check_filter_inputs("DWAClassic", command, scan, state, target)
         tgt = np.asarray(target, dtype=float)
-        return self._plan(cmd, scan.points, ~scan.no_return, _states(state), tgt)
+        x = _states(state)
+        plan = self._plan(cmd, scan.points, ~scan.no_return, x, tgt)
+        # The plan keeps only what it scores; the whole states come from the same step.
+        return plan._replace(trajectories=self.rollout(x, plan.commands))
 
     def _plan(
         self,
@@ -616,57 +732,77 @@ class DWAClassic:
     ) -> DWAPlan:
         p, radius, cap = self.params, self.params.robot.robot_radius, self.params.zones.r_det
         window, commands = self.samples(state, command)
-        traj = self.rollout(state, commands)  # (n, S, K, 5)
-        n, s, k = traj.shape[:3]
+        n, s, k = state.shape[0], self.n_samples, self.n_hold + self.n_tail + 1
+        # Samples in the rollouts' column order (c = i_ω n_v + i_v) until the terms are
+        # permuted back to the grid order of `commands` below.
+        rollouts = self._grid_rollout(state, commands).reshape(n, s, 2 * k + 2)
         # Distances in coordinates relative to each robot (small numbers, little rounding).
         x0, y0 = state[:, _X, None, None], state[:, _Y, None, None]
-        # Rows [p_x, p_y, 1] per robot, the right factor of the distance product.
-        p_aug = np.empty((n, 3, s * k))
-        px, py = p_aug[:, 0].reshape(n, s, k), p_aug[:, 1].reshape(n, s, k)
-        np.subtract(traj[..., _X], x0, out=px)
-        np.subtract(traj[..., _Y], y0, out=py)
-        p_aug[:, 2] = 1.0
-        p_sq = px * px + py * py
-        extent = np.sqrt(np.max(p_sq, axis=(1, 2)))
         qx, qy = points[..., 0] - x0[:, 0], points[..., 1] - y0[:, 0]  # (n, R)
-        keep = has_return & (qx * qx + qy * qy <= ((extent + radius + cap) ** 2)[:, None])
-        d_sq = _min_sq_distance(p_aug, p_sq.reshape(n, -1), qx, qy, keep)
-        dist = np.sqrt(d_sq).reshape(n, s, k)
+        distances = rollout_distances if kernels() == "numba" else _rollout_distances
+        nearest_sq, last_sq, start_sq, extent = distances(
+            rollouts, k, x0[:, 0, 0], y0[:, 0, 0], qx, qy, has_return, radius + cap
+        )
 
         # A robot already inside the margin may take the samples that bring it no closer.
-        threshold = np.minimum(radius + p.margin, dist[:, 0, 0])[:, None]  # (n, 1)
-        rolling = np.abs(traj[:, :, -1, _V]) / self.decay  # still rolled after the tail [m]
-        admissible = np.all(dist[:, :, :-1] >= threshold[:, :, None], axis=2) & (
-            dist[:, :, -1] >= threshold + rolling
+        # Compared as squares (both sides nonnegative), so no square root of every point.
+        # (The start's own square is the threshold then, so the start passes exactly.)
+        threshold_sq = np.minimum((radius + p.margin) ** 2, start_sq)[:, None]  # (n, 1)
+        rolling = np.abs(rollouts[:, :, -1]) / self.decay  # still rolled after the tail [m]
+        admissible: NDArray[np.bool_] = (nearest_sq >= threshold_sq) & (
+            last_sq >= (np.sqrt(threshold_sq) + rolling) ** 2
         )
-        clearance = np.minimum(np.min(dist, axis=2) - radius, cap)
+        clearance = np.minimum(np.sqrt(np.minimum(nearest_sq, last_sq)) - radius, cap)
 
         aim, detour = self.aim(points, has_return, state, target)
-        end = traj[:, :, self.n_hold]
-        ex, ey = aim[:, 0, None] - end[..., _X], aim[:, 1, None] - end[..., _Y]
+        # The horizon's end, in the world frame.
+        hx, hy = rollouts[:, :, self.n_hold], rollouts[:, :, k + self.n_hold]
+        ex, ey = aim[:, 0, None] - hx, aim[:, 1, None] - hy
         alpha = np.where(
-            (ex != 0) | (ey != 0), wrap_angle(np.arctan2(ey, ex) - end[..., _THETA]), 0.0
+            (ex != 0) | (ey != 0), wrap_angle(np.arctan2(ey, ex) - rollouts[:, :, -2]), 0.0
         )
         heading = np.pi - np.abs(alpha)
         # A rollout that passes through the target ends there (the run ends at the goal).
         tx, ty = target[:, 0, None, None] - x0, target[:, 1, None, None] - y0
         near = np.hypot(tx[:, 0, 0], ty[:, 0, 0]) <= extent + p.robot.goal_tolerance
         if near.any():
-            gap = _passage(px[near], py[near], tx[near], ty[near])
+            px = rollouts[near, :, :k] - x0[near]
+            py = rollouts[near, :, k : 2 * k] - y0[near]
+            gap = _passage(px, py, tx[near], ty[near])
             heading[near] = np.where(gap < p.robot.goal_tolerance, np.pi, heading[near])
+        # Back to the grid order: ties go to the first sample in it.
+        order = self._column_of_sample
+        admissible, heading, clearance = (
+            admissible[:, order],
+            heading[:, order],
+            clearance[:, order],
+        )
         speed = np.maximum(commands[..., Input.V_CMD], 0.0)
 
-        weights = np.array([p.alpha_heading, p.alpha_clearance, p.alpha_speed])
-        terms = _normalised(np.stack([heading, clearance, speed]), admissible)  # (3, n, S)
-        total = p.sigma * np.tensordot(weights, terms, axes=1)
-        score = np.where(admissible, total, -np.inf)
-        ok = admissible.any(axis=1)
-        best = np.where(ok, np.argmax(score, axis=1), -1)
+        # Each term over its sum on the admissible samples (0 where that sum is 0), weighted.
+        total = np.zeros_like(speed)
+        for weight, term in (
+            (p.alpha_heading, heading),
+            (p.alpha_clearance, clearance),
+            (p.alpha_speed, speed),
+        ):
+            sums = np.sum(term, axis=1, where=admissible)
+            total += (
+                np.divide(weight, sums, out=np.zeros_like(sums), where=sums > 0)[:, None] * term
+            )
+        score = np.where(admissible, p.sigma * total, -np.inf)
+        ok = np.any(admissible, axis=1, keepdims=True)[:, 0]
+        # Ties go to the first sample in grid order. A tie is a score within TIE_RTOL of the
+        # best: mirror images in a symmetric world score equal up to rounding, and which of
+        # them wins must not hang on the last bit of a sum.
+        top = np.max(score, axis=1, keepdims=True)
+        tied = score >= top - TIE_RTOL * np.abs(top)
+        best = np.where(ok, np.argmax(tied, axis=1), -1)
         chosen = np.where(ok[:, None], commands[np.arange(n), np.maximum(best, 0)], 0.0)
         return DWAPlan(
             window=window,
             commands=commands,
-            trajectories=traj,
+            trajectories=np.empty((n, 0, k, 5)),  # plan() rolls them out
             admissible=admissible,
             heading=heading,
             clearance=clearance,
@@ -806,11 +942,30 @@ def _passage(
     return np.sqrt(np.min(gx * gx + gy * gy, axis=2))
 
 
-def _normalised(term: NDArray[np.float64], admissible: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Terms ``(..., n, S)`` (nonnegative) divided by their sums over the admissible samples."""
-    total = np.sum(np.where(admissible, term, 0.0), axis=-1, keepdims=True)
-    good = total > 0
-    return np.where(good, term / np.where(good, total, 1.0), 0.0)
+def _rollout_distances(
+    rollouts: NDArray[np.float64],
+    k: int,
+    x0: NDArray[np.float64],
+    y0: NDArray[np.float64],
+    qx: NDArray[np.float64],
+    qy: NDArray[np.float64],
+    has_return: NDArray[np.bool_],
+    pad: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The numpy reference of :func:`toolbox.kernels.rollout_distances` (same arguments)."""
+    n, s = rollouts.shape[:2]
+    # Rows [p_x, p_y, 1] per robot, the right factor of the distance product.
+    p_aug = np.empty((n, 3, s * k))
+    px, py = p_aug[:, 0].reshape(n, s, k), p_aug[:, 1].reshape(n, s, k)
+    np.subtract(rollouts[:, :, :k], x0[:, None, None], out=px)
+    np.subtract(rollouts[:, :, k : 2 * k], y0[:, None, None], out=py)
+    p_aug[:, 2] = 1.0
+    p_sq = px * px + py * py
+    extent = np.sqrt(np.max(p_sq, axis=(1, 2)))
+    keep = has_return & (qx * qx + qy * qy <= ((extent + pad) ** 2)[:, None])
+    d_sq = _min_sq_distance(p_aug, p_sq.reshape(n, -1), qx, qy, keep).reshape(n, s, k)
+    d_sq[~keep.any(axis=1)] = np.inf  # not FAR, the padding, for a robot without returns
+    return np.min(d_sq[:, :, :-1], axis=2), d_sq[:, :, -1], d_sq[:, 0, 0], extent
 
 
 def _min_sq_distance(
