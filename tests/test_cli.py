@@ -77,6 +77,41 @@ def test_bad_arguments_give_one_line_and_exit_2(argv, fragment, capsys):
     assert "Traceback" not in err[0]
 
 
+def test_sweep_prints_outcome_counts_and_writes_one_csv_row_per_run(tmp_path, capsys):
+    out = tmp_path / "deep" / "sweep.csv"
+    argv = ["sweep", "--scenario", "clutter", "--seeds", "2", "--filters", "none,vfh"]
+    argv += ["--gain", "kp_lin=0.3,0.6", "--gain", "kp_ang=1,2", "--out", str(out)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "pid        none" in text and "pid        vfh" in text and "16 runs in" in text
+    rows = out.read_text().splitlines()
+    assert len(rows) == 17 and rows[0].startswith("run,outcome,time_to_goal_s")
+    assert rows[1].startswith('"clutter#0 pid(kp_lin=0.3, kp_ang=1.0) none",')
+    assert not list(out.parent.glob(".*.tmp"))  # written atomically, nothing left beside it
+
+
+@pytest.mark.parametrize(
+    ("extra", "fragment"),
+    [
+        (["--gain", "kp=1"], "RunSpec.gains has no field 'kp'"),
+        (["--gain", "kp_lin"], "--gain must look like NAME=V1,V2,..., got 'kp_lin'"),
+        (["--gain", "kp_lin=9"], "PIDParams.kp_lin must be in [0.1, 5.0], got 9.0"),
+        (["--filters", "bug"], "--filters must be a comma-separated list of"),
+        (["--seeds", "0"], "--seeds must be >= 1"),
+        (["--workers", "0"], "workers must be an integer >= 1, got 0"),
+    ],
+)
+def test_bad_sweep_arguments_give_one_line_and_exit_2(extra, fragment, capsys):
+    assert main(["sweep", "--scenario", "open_field", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0], err
+
+
+def test_sweep_out_must_not_be_a_folder(tmp_path, capsys):
+    assert main(["sweep", "--scenario", "open_field", "--out", str(tmp_path)]) == 2
+    assert "--out must be a file path" in capsys.readouterr().err
+
+
 def test_bad_scenario_file_gives_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\nstart = [0, 0, 0]\ngoal = [1, 0]\nwind = 3\n')
@@ -90,6 +125,7 @@ def test_help_explains_every_subcommand():
         ["--help"],
         ["simulate", "--help"],
         ["report", "--help"],
+        ["sweep", "--help"],
         ["report", "simulation", "--help"],
     ):
         out = subprocess.run(

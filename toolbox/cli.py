@@ -1,4 +1,4 @@
-"""The ``arbiter`` command: simulate a scenario, run a comparison, write or check reports.
+"""The ``arbiter`` command: simulate, compare, sweep, write or check reports.
 
 Bad arguments and bad input files print one line and exit with code 2; a failed ``--check``
 lists what moved and exits with code 1.
@@ -165,6 +165,85 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _gain_grid(texts: Sequence[str]) -> list[dict[str, float]]:
+    """``NAME=V1,V2 ...`` options to the list of gain sets of their Cartesian product."""
+    axes: list[tuple[str, list[float]]] = []
+    for text in texts:
+        name, sep, values = text.partition("=")
+        try:
+            numbers = [float(v) for v in values.split(",") if v.strip()]
+        except ValueError:
+            numbers = []
+        if not sep or not name.strip() or not numbers:
+            raise ValueError(f"--gain must look like NAME=V1,V2,..., got {text!r}")
+        axes.append((name.strip(), numbers))
+    grid: list[dict[str, float]] = [{}]
+    for name, numbers in axes:
+        grid = [{**g, name: v} for g in grid for v in numbers]
+    return grid
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import itertools
+    import os
+    import tempfile
+
+    from toolbox.avoidance import FILTERS
+    from toolbox.controllers import CONTROLLERS
+    from toolbox.sweep import RunSpec, sweep
+
+    controllers = _csv(args.controllers, list(CONTROLLERS), "--controllers")
+    filters = _csv(args.filters, list(FILTERS), "--filters")
+    if args.seeds is not None and (args.seeds < 1 or args.first_seed < 0):
+        raise ValueError(
+            f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and {args.first_seed}"
+        )
+    seeds: list[int | None] = (
+        [None] if args.seeds is None else list(range(args.first_seed, args.first_seed + args.seeds))
+    )
+    lidar = {"noise_std": args.noise} if args.noise else {}
+    specs = [
+        RunSpec(args.scenario, ctrl, gains=gains, filter=filt, seed=seed, lidar=lidar)
+        for ctrl, filt in itertools.product(controllers, filters)
+        for gains in _gain_grid(args.gain or [])
+        for seed in seeds
+    ]
+    if args.out is not None and args.out.is_dir():
+        raise ValueError(f"--out must be a file path, got the folder {str(args.out)!r}")
+    bar = Progress(len(specs), label=f"sweep ({len(specs)} runs)")
+    result = sweep(
+        specs,
+        seed=args.seed,
+        workers=args.workers,
+        dask=args.dask,
+        batch_size=args.batch_size,
+        progress=bar,
+    )
+    outcomes: dict[tuple[str, str], dict[str, int]] = {}
+    for spec, outcome in zip(result.specs, result.metrics["outcome"], strict=True):
+        counts = outcomes.setdefault((spec.controller, spec.filter), {})
+        counts[str(outcome)] = counts.get(str(outcome), 0) + 1
+    names = ("goal", "collision", "stalled", "timeout")
+    print(f"{'controller':10s} {'filter':12s} " + " ".join(f"{n:>9s}" for n in names))
+    for (ctrl, filt), counts in outcomes.items():
+        print(f"{ctrl:10s} {filt:12s} " + " ".join(f"{counts.get(n, 0):9d}" for n in names))
+    print(f"{result.n} runs in {result.seconds:.1f} s ({result.executor})")
+    if args.out is not None:
+        out: Path = args.out
+        out.parent.mkdir(parents=True, exist_ok=True)
+        # Written beside the target and renamed into place: a failed run leaves nothing half.
+        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as stream:
+                stream.write(result.to_csv())
+            os.replace(tmp, out)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        print(f"wrote {out} (one row per run, every metric)")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     from toolbox.avoidance import FILTERS
     from toolbox.controllers import CONTROLLERS
@@ -301,6 +380,101 @@ def _parser() -> argparse.ArgumentParser:
         "filter the raw controller output",
     )
 
+    swp = sub.add_parser(
+        "sweep",
+        help="run a grid of gains × controllers × filters × seeded worlds on processes or Dask",
+        description="Run every combination of the chosen controllers, filters, gain values "
+        "(--gain, a Cartesian grid) and world seeds as plain run specifications, in batches, "
+        "in this process, on a local process pool (--workers N) or on a Dask cluster (--dask "
+        "ADDRESS, or --dask local for a LocalCluster of --workers processes). Every executor "
+        "gives the same metrics, bit for bit; each run's LiDAR noise is its own child of "
+        "SeedSequence(--seed). Prints outcome counts per combination; --out writes every "
+        "run's metrics as CSV. A progress bar on stderr shows the sweep when stderr is a "
+        "terminal.",
+    )
+    swp.add_argument(
+        "--scenario",
+        default="clutter",
+        metavar="NAME|FILE",
+        help=f"a shipped scenario ({', '.join(scenario_names())}) or a scenario TOML file "
+        "(default: %(default)s)",
+    )
+    swp.add_argument(
+        "--controllers",
+        default="pid",
+        metavar="LIST",
+        help=f"comma-separated controllers among {', '.join(CONTROLLERS)} (default: %(default)s)",
+    )
+    swp.add_argument(
+        "--filters",
+        default="none",
+        metavar="LIST",
+        help=f"comma-separated filters among {', '.join(FILTERS)} (default: %(default)s)",
+    )
+    swp.add_argument(
+        "--gain",
+        action="append",
+        metavar="NAME=V1,V2,...",
+        help="a gain (a field of the controller's parameters, e.g. kp_lin) and its values; "
+        "repeat for a grid; default: SPEC's gains",
+    )
+    swp.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help="N world seeds (for clutter, N random worlds); default: the scenario's own",
+    )
+    swp.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="first world seed: S .. S+N-1 (default: %(default)s)",
+    )
+    swp.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
+    )
+    swp.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="ROOT",
+        help="root of the noise streams, numpy.random.SeedSequence(ROOT) (default: %(default)s)",
+    )
+    swp.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="processes: a local pool, or the size of --dask local (default: %(default)s)",
+    )
+    swp.add_argument(
+        "--dask",
+        default=None,
+        metavar="ADDRESS",
+        help="run on the Dask scheduler at ADDRESS (tcp://host:8786), or 'local' to start a "
+        "LocalCluster of --workers processes",
+    )
+    swp.add_argument(
+        "--batch-size",
+        type=int,
+        default=256,
+        metavar="B",
+        help="most runs stepped together in one batch (default: %(default)s)",
+    )
+    swp.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="FILE.csv",
+        help="write one CSV row per run: its label and every metric",
+    )
+
     rep = sub.add_parser(
         "report",
         help="regenerate a report in reports/, or --check it against the committed one",
@@ -345,6 +519,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_simulate(args)
         if args.command == "compare":
             return _cmd_compare(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
         if args.command == "scenarios":
             from toolbox.world import load_scenario, scenario_names
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +28,7 @@ from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.metrics import METRICS, run_metrics
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.simulate import OUTCOMES, RunResult, simulate
+from toolbox.sweep import execute
 from toolbox.world import Scenario, load_scenario
 
 __all__ = [
@@ -152,6 +152,7 @@ def compare(
     extra: Callable[[RunResult], dict[str, Any]] | None = None,
     progress: Callable[[int], object] | None = None,
     workers: int = 1,
+    dask: str | None = None,
 ) -> Comparison:
     """Run every controller with every filter on the same worlds, one batch per combination.
 
@@ -182,9 +183,13 @@ def compare(
     progress : callable, optional
         Called with ``1`` after each combination (a :class:`toolbox.harness.Progress` fits).
     workers : int
-        Processes that run the combinations (1: in this process). Each combination is the
-        same batch whichever process runs it, so the metrics do not depend on ``workers``;
-        ``extra`` must then be a module-level function (it is sent to the workers).
+        Processes that run the combinations (1: in this process), through
+        :func:`toolbox.sweep.execute`. Each combination is the same batch whichever process
+        runs it, so the metrics do not depend on ``workers``; ``extra`` must then be a
+        module-level function (it is sent to the workers).
+    dask : str, optional
+        Run the combinations on the Dask scheduler at this address, or ``"local"`` for a
+        :class:`distributed.LocalCluster` of ``workers`` processes.
 
     Returns
     -------
@@ -229,23 +234,13 @@ def compare(
         if done.extras is not None:
             extras[key] = done.extras
 
-    if workers == 1 or len(jobs) == 1:
-        for key, job in zip(keys, jobs, strict=True):
-            store(key, _run_combination(job))
-            if progress is not None:
-                progress(1)
-    else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-            futures = {
-                pool.submit(_run_combination, job): key for key, job in zip(keys, jobs, strict=True)
-            }
-            done_by_key = {}
-            for future in as_completed(futures):
-                done_by_key[futures[future]] = future.result()
-                if progress is not None:
-                    progress(1)
-        for key in keys:  # in table order, whatever order they finished in
-            store(key, done_by_key[key])
+    # Each combination is one job of the sweep executor: this process, a pool or Dask.
+    for key, done in zip(
+        keys,
+        execute(_run_combination, jobs, workers=workers, dask=dask, progress=progress),
+        strict=True,
+    ):
+        store(key, done)
     return Comparison(
         scenarios=tuple(w.name for w in worlds),
         controllers=tuple(ctrls),
@@ -317,6 +312,7 @@ def monte_carlo(
     extra: Callable[[RunResult], dict[str, Any]] | None = None,
     progress: Callable[[int], object] | None = None,
     workers: int = 1,
+    dask: str | None = None,
 ) -> Comparison:
     """The Monte-Carlo sweep: every combination on many seeded worlds, one batch each.
 
@@ -345,6 +341,7 @@ def monte_carlo(
         extra=extra,
         progress=progress,
         workers=workers,
+        dask=dask,
     )
 
 

@@ -425,6 +425,7 @@ def simulate(
     lidar: LidarParams | None = None,
     sim: SimParams | None = None,
     n: int | None = None,
+    noise_seeds: Sequence[np.random.SeedSequence | int] | None = None,
 ) -> RunResult:
     """Simulate the closed loop of SPEC §7 for a batch of robots in lockstep.
 
@@ -446,6 +447,11 @@ def simulate(
         Tick, stall detection and logging; SPEC defaults when omitted.
     n : int, optional
         Batch size when nothing else sets it (for identical robots).
+    noise_seeds : sequence of numpy.random.SeedSequence or int, optional
+        One seed per robot for its LiDAR noise stream (used when ``lidar.noise_std > 0``);
+        each robot's scenario seed when omitted. :func:`toolbox.sweep.sweep` passes children
+        of one :class:`numpy.random.SeedSequence`, so a run's noise does not depend on the
+        batch or the process it runs in.
 
     Returns
     -------
@@ -502,7 +508,10 @@ def simulate(
     lookahead = getattr(controller, "lookahead", None)
     if lookahead is None:
         lookahead = np.array([s.lookahead for s in scenarios])
-    rngs = [np.random.default_rng(s.seed) for s in scenarios] if lidar.noise_std > 0 else None
+    if noise_seeds is not None and len(noise_seeds) != size:
+        raise ValueError(f"simulate: noise_seeds must hold {size} seeds, got {len(noise_seeds)}")
+    seeds = [s.seed for s in scenarios] if noise_seeds is None else list(noise_seeds)
+    rngs = [np.random.default_rng(seed) for seed in seeds] if lidar.noise_std > 0 else None
     window = round(sim.stall_window / sim.dt)
 
     symbolic = hasattr(controller, "law_key")  # a law written in CasADi (every built-in)

@@ -1,0 +1,446 @@
+"""Sweeps: many runs, as plain data, through one executor: in process, a process pool, Dask.
+
+A sweep is a list of :class:`RunSpec` (scenario, controller and gains, filter and its
+parameters, world seed, LiDAR settings), plain data that pickles and prints. :func:`sweep`
+groups the specs into batches (the runs that share a controller, a filter and a sensor, at
+most ``batch_size`` of them; each robot keeps its own gains and world) and runs the batches
+through an executor:
+
+- in this process (the default),
+- a local process pool (``workers=N``),
+- a Dask cluster (``dask="tcp://host:8786"``, or ``dask="local"`` to start a
+  :class:`distributed.LocalCluster` of ``workers`` processes).
+
+The batches do not depend on the executor, and every CasADi and OSQP object is built inside
+the process that runs a batch, from the plain specs. A run's LiDAR noise comes from its own
+child of one :class:`numpy.random.SeedSequence` (:meth:`~numpy.random.SeedSequence.spawn`),
+so it does not depend on the batch or the process either: every executor gives the same
+metrics, bit for bit (tested; the wall time per tick excepted). :func:`execute` is the
+executor layer alone, which :func:`toolbox.compare.compare` uses for its combinations.
+
+Example, a 3 x 3 gain grid of PID on ``slalom`` and on two clutter worlds, on two processes::
+
+    specs = [
+        RunSpec(scenario, "pid", gains={"kp_lin": kp, "kp_ang": ka}, seed=seed)
+        for kp in (0.3, 0.6, 0.9) for ka in (1.0, 2.0, 3.0)
+        for scenario, seed in (("slalom", None), ("clutter", 0), ("clutter", 1))
+    ]
+    result = sweep(specs, workers=2)
+    result.metrics["outcome"]  # one entry per spec, in spec order
+
+On a cluster, start ``dask scheduler`` on one machine and ``dask worker tcp://HOST:8786
+--nthreads 1`` on each of the others (each worker needs this package installed), then pass
+``dask="tcp://HOST:8786"`` (``arbiter sweep --dask tcp://HOST:8786``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from toolbox.metrics import METRICS, run_metrics
+from toolbox.params import LidarParams, RobotParams, SimParams
+from toolbox.world import Scenario, load_scenario
+
+__all__ = ["DEFAULT_BATCH", "RunSpec", "SweepResult", "execute", "sweep"]
+
+#: Most runs in one batch: large enough that the per-tick overhead is shared, small enough
+#: that a sweep splits into work for every process.
+DEFAULT_BATCH = 256
+
+_T = TypeVar("_T")
+_R = TypeVar("_R")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep, as plain data.
+
+    Attributes
+    ----------
+    scenario : str or Scenario
+        A shipped scenario's name or a scenario TOML file (or a :class:`Scenario` object).
+    controller : str
+        Registry name of :data:`toolbox.controllers.CONTROLLERS`.
+    gains : mapping of str to float
+        Fields of the controller's parameter class that differ from SPEC's defaults.
+    filter : str
+        Registry name of :data:`toolbox.avoidance.FILTERS`.
+    filter_params : mapping of str to Any
+        Fields of the filter's parameter class that differ from its defaults.
+    seed : int, optional
+        World seed (for ``clutter`` it picks the world); the scenario's own when omitted.
+    lidar : mapping of str to Any
+        Fields of :class:`~toolbox.params.LidarParams` that differ from SPEC's (``noise_std``).
+
+    Examples
+    --------
+    >>> RunSpec("clutter", "pid", gains={"kp_lin": 0.4}, seed=3).label
+    'clutter#3 pid(kp_lin=0.4) none'
+    """
+
+    scenario: str | Scenario
+    controller: str
+    gains: Mapping[str, float] = field(default_factory=dict)
+    filter: str = "none"
+    filter_params: Mapping[str, Any] = field(default_factory=dict)
+    seed: int | None = None
+    lidar: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from toolbox.avoidance import FILTERS
+        from toolbox.controllers import CONTROLLERS
+
+        if not isinstance(self.scenario, (str, Scenario)):
+            raise ValueError(
+                f"RunSpec.scenario must be a scenario name, file or Scenario, got {self.scenario!r}"
+            )
+        if self.controller not in CONTROLLERS:
+            raise ValueError(
+                f"RunSpec.controller must be one of {', '.join(CONTROLLERS)}, got "
+                f"{self.controller!r}"
+            )
+        if self.filter not in FILTERS:
+            raise ValueError(
+                f"RunSpec.filter must be one of {', '.join(FILTERS)}, got {self.filter!r}"
+            )
+        if self.seed is not None and (
+            isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0
+        ):
+            raise ValueError(f"RunSpec.seed must be an integer >= 0 or None, got {self.seed!r}")
+        from toolbox.avoidance import make_filter
+
+        allowed = {
+            "gains": CONTROLLERS[self.controller][1],
+            "filter_params": type(getattr(make_filter(self.filter), "params", None)),
+            "lidar": LidarParams,
+        }
+        for name, params_type in allowed.items():
+            values = getattr(self, name)
+            if not isinstance(values, Mapping):
+                raise ValueError(f"RunSpec.{name} must be a mapping of field names, got {values!r}")
+            fields = (
+                {f.name for f in dataclasses.fields(params_type)}
+                if dataclasses.is_dataclass(params_type)
+                else set()
+            )
+            unknown = sorted(set(values) - fields)
+            if unknown:
+                raise ValueError(
+                    f"RunSpec.{name} has no field {unknown[0]!r}; allowed: "
+                    f"{', '.join(sorted(fields)) or 'none'}"
+                )
+        # The values are checked here, where the spec is written, not in a worker.
+        CONTROLLERS[self.controller][1](**dict(self.gains))
+        LidarParams(**dict(self.lidar))
+        if self.filter_params:
+            dataclasses.replace(make_filter(self.filter).params, **self.filter_params)
+
+    @property
+    def label(self) -> str:
+        """A short readable name: ``world#seed controller(gains) filter(params)``."""
+        world = self.scenario if isinstance(self.scenario, str) else self.scenario.name
+        world += "" if self.seed is None else f"#{self.seed}"
+
+        def args(values: Mapping[str, Any]) -> str:
+            return (
+                "" if not values else "(" + ", ".join(f"{k}={v}" for k, v in values.items()) + ")"
+            )
+
+        return (
+            f"{world} {self.controller}{args(self.gains)} {self.filter}{args(self.filter_params)}"
+        )
+
+    def group(self) -> str:
+        """The batch key: runs with equal keys can share a batch (same filter and sensor)."""
+        return json.dumps(
+            [self.controller, self.filter, dict(self.filter_params), dict(self.lidar)],
+            sort_keys=True,
+            default=repr,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """The metrics of every run of a sweep, in the order of its specs.
+
+    Attributes
+    ----------
+    specs : tuple of RunSpec
+        The runs.
+    metrics : dict of str to ndarray, shape (n,)
+        :data:`toolbox.metrics.METRICS`, one entry per spec.
+    seconds : float
+        Wall time of the whole sweep [s].
+    executor : str
+        ``"inline"``, ``"processes:N"`` or ``"dask:ADDRESS"``.
+    """
+
+    specs: tuple[RunSpec, ...]
+    metrics: dict[str, NDArray[Any]]
+    seconds: float
+    executor: str
+
+    @property
+    def n(self) -> int:
+        """Number of runs."""
+        return len(self.specs)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One dict per run: its label and every metric, as plain Python values."""
+        out = []
+        for i, spec in enumerate(self.specs):
+            row: dict[str, Any] = {"run": spec.label}
+            for name, values in self.metrics.items():
+                value = values[i]
+                row[name] = value.item() if hasattr(value, "item") else value
+            out.append(row)
+        return out
+
+    def to_csv(self) -> str:
+        """The rows as CSV text, a header line first."""
+        rows = self.rows()
+        header = ["run", *self.metrics]
+        lines = [",".join(header)]
+        for row in rows:
+            cells = []
+            for name in header:
+                value = row[name]
+                text = f"{value:.9g}" if isinstance(value, float) else str(value)
+                cells.append(f'"{text}"' if "," in text else text)
+            lines.append(",".join(cells))
+        return "\n".join(lines) + "\n"
+
+
+def _batches(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:
+    """Spec indices in batches: by group, in first-appearance order, chunks of batch_size."""
+    groups: dict[str, list[int]] = {}
+    for i, spec in enumerate(specs):
+        groups.setdefault(spec.group(), []).append(i)
+    out = []
+    for members in groups.values():
+        for start in range(0, len(members), batch_size):
+            out.append(members[start : start + batch_size])
+    return out
+
+
+def _world(spec: RunSpec) -> Scenario:
+    if isinstance(spec.scenario, Scenario):
+        if spec.seed is None:
+            return spec.scenario
+        return dataclasses.replace(spec.scenario, seed=spec.seed)
+    return load_scenario(spec.scenario, seed=spec.seed)
+
+
+def _run_batch(
+    job: tuple[list[RunSpec], list[np.random.SeedSequence], SimParams],
+) -> dict[str, Any]:
+    """Run one batch of specs that share a group; built from plain data in this process."""
+    from toolbox.avoidance import make_filter
+    from toolbox.controllers import CONTROLLERS, make_controller
+    from toolbox.simulate import simulate
+
+    specs, seeds, sim = job
+    first = specs[0]
+    params_type = CONTROLLERS[first.controller][1]
+    gains = [params_type(**dict(spec.gains)) for spec in specs]
+    controller = make_controller(first.controller, gains, dt=sim.dt)
+    filt = make_filter(first.filter)
+    if first.filter_params:
+        filt = make_filter(first.filter, dataclasses.replace(filt.params, **first.filter_params))
+    lidar = LidarParams(**dict(first.lidar))
+    result = simulate(
+        [_world(spec) for spec in specs],
+        controller,
+        filt,
+        lidar=lidar,
+        sim=sim,
+        noise_seeds=seeds,
+    )
+    return run_metrics(result, RobotParams().wheel_base)
+
+
+def execute(
+    function: Callable[[_T], _R],
+    jobs: Sequence[_T],
+    *,
+    workers: int = 1,
+    dask: str | None = None,
+    progress: Callable[[int], object] | None = None,
+    weights: Sequence[int] | None = None,
+) -> list[_R]:
+    """``[function(job) for job in jobs]`` in this process, a process pool or on Dask.
+
+    Parameters
+    ----------
+    function : callable
+        A module-level function (it is sent to the workers by reference).
+    jobs : sequence
+        Its arguments, picklable.
+    workers : int
+        Processes of the local pool (1: this process); with ``dask="local"``, the processes
+        of the :class:`distributed.LocalCluster` started for the call.
+    dask : str, optional
+        A Dask scheduler's address (``tcp://host:8786``), or ``"local"``.
+    progress : callable, optional
+        Called after each job with its weight (:class:`toolbox.harness.Progress` fits).
+    weights : sequence of int, optional
+        Each job's share of the progress (its runs, say); 1 each when omitted.
+
+    Returns
+    -------
+    list
+        The results in the order of ``jobs``, whatever order they finished in.
+
+    Examples
+    --------
+    >>> execute(abs, [-1, 2, -3])
+    [1, 2, 3]
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"execute: workers must be an integer >= 1, got {workers!r}")
+    if dask is not None and (not isinstance(dask, str) or not dask):
+        raise ValueError(f"execute: dask must be a scheduler address or 'local', got {dask!r}")
+    if weights is not None and len(weights) != len(jobs):
+        raise ValueError(f"execute: weights must hold {len(jobs)} values, got {len(weights)}")
+    share = list(weights) if weights is not None else [1] * len(jobs)
+
+    def finished(i: int) -> None:
+        if progress is not None:
+            progress(share[i])
+
+    if dask is not None:
+        return _execute_dask(function, jobs, workers, dask, finished)
+    if workers == 1 or len(jobs) <= 1:
+        out = []
+        for i, job in enumerate(jobs):
+            out.append(function(job))
+            finished(i)
+        return out
+    results: dict[int, _R] = {}
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        futures = {pool.submit(function, job): i for i, job in enumerate(jobs)}
+        for future in as_completed(futures):
+            results[futures[future]] = future.result()
+            finished(futures[future])
+    return [results[i] for i in range(len(jobs))]
+
+
+def _execute_dask(
+    function: Callable[[_T], _R],
+    jobs: Sequence[_T],
+    workers: int,
+    address: str,
+    finished: Callable[[int], None],
+) -> list[_R]:
+    try:
+        from distributed import Client, LocalCluster
+        from distributed import as_completed as dask_completed
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise ValueError("execute: dask needs the 'distributed' package") from exc
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(address, timeout=10)
+        except OSError as exc:
+            raise ValueError(f"execute: no Dask scheduler at {address!r} ({exc})") from exc
+    try:
+        futures = client.map(function, list(jobs), pure=False)
+        index = {future.key: i for i, future in enumerate(futures)}
+        results: dict[int, _R] = {}
+        for future in dask_completed(futures):
+            results[index[future.key]] = future.result()
+            finished(index[future.key])
+        return [results[i] for i in range(len(jobs))]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def sweep(
+    specs: Iterable[RunSpec],
+    *,
+    seed: int = 0,
+    workers: int = 1,
+    dask: str | None = None,
+    batch_size: int = DEFAULT_BATCH,
+    sim: SimParams | None = None,
+    progress: Callable[[int], object] | None = None,
+) -> SweepResult:
+    """Run every spec and keep its metrics; the same numbers on every executor.
+
+    Parameters
+    ----------
+    specs : iterable of RunSpec
+        The runs.
+    seed : int
+        Root of the LiDAR noise streams: run ``i`` draws from child ``i`` of
+        ``SeedSequence(seed)``.
+    workers : int
+        Processes (1: this process), or the size of a ``dask="local"`` cluster.
+    dask : str, optional
+        A Dask scheduler's address, or ``"local"``.
+    batch_size : int
+        Most runs in one batch.
+    sim : SimParams, optional
+        Tick and stall rules; SPEC defaults with ``record_scans`` off when omitted.
+    progress : callable, optional
+        Called with the number of runs of each finished batch.
+
+    Returns
+    -------
+    SweepResult
+
+    Examples
+    --------
+    >>> specs = [RunSpec("open_field", "pid", gains={"kp_lin": k}) for k in (0.5, 1.0)]
+    >>> sweep(specs).metrics["outcome"].tolist()
+    ['goal', 'goal']
+    """
+    specs = tuple(specs)
+    if not specs or not all(isinstance(s, RunSpec) for s in specs):
+        raise ValueError("sweep: specs must be a non-empty list of RunSpec")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"sweep: seed must be an integer >= 0, got {seed!r}")
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ValueError(f"sweep: batch_size must be an integer >= 1, got {batch_size!r}")
+    sim = sim or SimParams(record_scans=False)
+    children = np.random.SeedSequence(seed).spawn(len(specs))
+    batches = _batches(specs, batch_size)
+    jobs = [([specs[i] for i in b], [children[i] for i in b], sim) for b in batches]
+    t0 = time.perf_counter()
+    done = execute(
+        _run_batch,
+        jobs,
+        workers=workers,
+        dask=dask,
+        progress=progress,
+        weights=[len(b) for b in batches],
+    )
+    seconds = time.perf_counter() - t0
+    metrics: dict[str, NDArray[Any]] = {}
+    for name in METRICS:
+        first = done[0][name]
+        values = np.empty(len(specs), dtype=first.dtype if first.dtype.kind != "U" else object)
+        for batch, out in zip(batches, done, strict=True):
+            values[batch] = out[name]
+        metrics[name] = values.astype(str) if first.dtype.kind == "U" else values
+    if dask is not None:
+        executor = f"dask:{dask}"
+    else:
+        executor = "inline" if workers == 1 else f"processes:{workers}"
+    return SweepResult(specs=specs, metrics=metrics, seconds=seconds, executor=executor)
