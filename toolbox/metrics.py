@@ -20,6 +20,7 @@ from toolbox.world import clearance
 
 __all__ = [
     "METRICS",
+    "MetricAccumulator",
     "angular_acceleration",
     "compute_time_per_tick",
     "control_effort",
@@ -55,13 +56,23 @@ METRICS: dict[str, tuple[str, str]] = {
 _CHANGE_TOL = 1e-12
 
 
+def _full_logs(result: RunResult) -> None:
+    if result.log_every != 1:
+        raise ValueError(
+            "this metric needs the logs of every tick (SimParams.log_every=1); a run with light "
+            f"logs (log_every={result.log_every}) carries its metrics: use run_metrics(result)"
+        )
+
+
 def _alive(result: RunResult) -> NDArray[np.bool_]:
     """Mask ``(T + 1, n)``: the states up to and including each robot's last one."""
+    _full_logs(result)
     return np.arange(result.states.shape[0])[:, None] <= result.end_tick[None, :]
 
 
 def _ticks(result: RunResult) -> NDArray[np.bool_]:
     """Mask ``(T, n)``: the ticks each robot ran (commands ``0 .. end_tick - 1``)."""
+    _full_logs(result)
     return np.arange(result.commands.shape[0])[:, None] < result.end_tick[None, :]
 
 
@@ -296,7 +307,8 @@ def run_metrics(
     Returns
     -------
     dict of str to ndarray, shape (n,)
-        Keys and units as in :data:`METRICS`.
+        Keys and units as in :data:`METRICS`. A run with light logs
+        (``SimParams.log_every != 1``) returns the metrics it accumulated as it ran.
 
     Examples
     --------
@@ -305,6 +317,8 @@ def run_metrics(
     >>> list(m) == list(METRICS), m["outcome"].tolist()
     (True, ['goal'])
     """
+    if result.metrics is not None:  # light logs: accumulated while the run ran
+        return {name: result.metrics[name].copy() for name in METRICS}
     jerk_mean, jerk_peak = jerk(result)
     acc_mean, acc_peak = angular_acceleration(result)
     out: dict[str, NDArray[np.float64] | NDArray[np.str_]] = {
@@ -323,3 +337,143 @@ def run_metrics(
         "tick_time_s": compute_time_per_tick(result),
     }
     return out
+
+
+class MetricAccumulator:
+    """The metrics of :func:`run_metrics`, accumulated tick by tick while a batch runs.
+
+    For light logs (``SimParams.log_every != 1``), where the logs that :func:`run_metrics`
+    reads are not kept. Each tick the simulator hands over the robots that ran it with their
+    states before and after and the tick's commands; sums, minima and maxima are the same
+    expressions as the functions above, element by element, so the numbers agree with those
+    from full logs (tested, to the rounding of a different summation order).
+
+    Parameters
+    ----------
+    start : ndarray, shape (n, 5)
+        Initial states.
+    goals : ndarray, shape (n, 2)
+        Final goals [m].
+    obstacles : ndarray, shape (m, 3) or (n, m, 3)
+        The worlds.
+    radius : ndarray, shape (n,)
+        Robot radii [m].
+    limits : ndarray, shape (n, 2)
+        The clamp's ``[v_max, omega_max]``.
+    clamp_before_filter : bool
+        Whether the filter was handed the clamped controller output.
+    dt : float
+        Tick [s].
+    wheel_base : float, optional
+        For the effort [m]; the SPEC default robot's when omitted.
+    """
+
+    def __init__(
+        self,
+        start: NDArray[np.float64],
+        goals: NDArray[np.float64],
+        obstacles: NDArray[np.float64],
+        radius: NDArray[np.float64],
+        limits: NDArray[np.float64],
+        clamp_before_filter: bool,
+        dt: float,
+        wheel_base: float | None = None,
+    ) -> None:
+        n = start.shape[0]
+        self.n, self.dt = n, float(dt)
+        self.b = RobotParams().wheel_base if wheel_base is None else float(wheel_base)
+        self.goals, self.start = np.asarray(goals, float), np.asarray(start, float).copy()
+        self.obstacles, self.radius, self.limits = obstacles, np.asarray(radius, float), limits
+        self.clamp_before_filter = bool(clamp_before_filter)
+        self.path = np.zeros(n)
+        self.gap = clearance(self.start, obstacles, 0.0) - self.radius
+        self.v_before = np.zeros(n)  # v two states back (valid from a robot's second tick)
+        self.ticks = np.zeros(n, dtype=int)
+        self.jerk_sum, self.jerk_peak = np.zeros(n), np.zeros(n)
+        self.acc_sum, self.acc_peak = np.zeros(n), np.zeros(n)
+        self.effort = np.zeros(n)
+        self.changed = np.zeros(n, dtype=int)
+        self.seconds = np.zeros(n)
+
+    def tick(
+        self,
+        who: NDArray[np.int_],
+        before: NDArray[np.float64],
+        after: NDArray[np.float64],
+        raw: NDArray[np.float64],
+        filtered: NDArray[np.float64],
+        command: NDArray[np.float64],
+    ) -> None:
+        """Add one tick of the robots ``who`` (rows of the other arrays, in that order).
+
+        Parameters
+        ----------
+        who : ndarray of int, shape (r,)
+            The robots that ran this tick.
+        before, after : ndarray, shape (r, 5)
+            Their states before and after it.
+        raw, filtered, command : ndarray, shape (r, 2)
+            The controller's output, the filter's, and the command applied.
+        """
+        step = np.hypot(after[:, 0] - before[:, 0], after[:, 1] - before[:, 1])
+        self.path[who] += step
+        obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[who]
+        gap = clearance(after, obs, 0.0) - self.radius[who]
+        self.gap[who] = np.minimum(self.gap[who], gap)
+        acc = np.abs((after[:, State.OMEGA] - before[:, State.OMEGA]) / self.dt)
+        self.acc_sum[who] += acc
+        self.acc_peak[who] = np.maximum(self.acc_peak[who], acc)
+        v0, v1, v2 = self.v_before[who], before[:, State.V], after[:, State.V]
+        second = np.abs((v2 - 2.0 * v1 + v0) / self.dt**2)
+        counts = self.ticks[who] >= 1  # a triple needs the state before `before`
+        self.jerk_sum[who] += np.where(counts, second, 0.0)
+        self.jerk_peak[who] = np.maximum(self.jerk_peak[who], np.where(counts, second, 0.0))
+        self.v_before[who] = v1
+        left, right = wheel_speeds(command[:, Input.V_CMD], command[:, Input.OMEGA_CMD], self.b)
+        self.effort[who] += 0.5 * (left**2 + right**2)
+        seen = raw
+        if self.clamp_before_filter:
+            seen = np.clip(raw, -self.limits[who], self.limits[who])
+        self.changed[who] += np.any(np.abs(filtered - seen) > _CHANGE_TOL, axis=1)
+        self.ticks[who] += 1
+
+    def tick_time(self, who: NDArray[np.int_], seconds: float) -> None:
+        """Charge each robot of ``who`` its ``1 / n`` share of a batch tick of ``seconds``."""
+        self.seconds[who] += seconds / self.n
+
+    def result(
+        self, outcome: NDArray[np.str_], end_tick: NDArray[np.int_]
+    ) -> dict[str, NDArray[np.float64] | NDArray[np.str_]]:
+        """Every metric of :data:`METRICS`, once the runs have ended.
+
+        Parameters
+        ----------
+        outcome : ndarray of str, shape (n,)
+            Each run's outcome.
+        end_tick : ndarray of int, shape (n,)
+            Ticks each robot ran.
+
+        Returns
+        -------
+        dict of str to ndarray, shape (n,)
+        """
+        end_time = np.asarray(end_tick * self.dt, dtype=float)
+        straight = np.hypot(*(self.goals - self.start[:, :2]).T)
+        ratio = np.where(straight > 0, self.path / np.where(straight > 0, straight, 1.0), 1.0)
+        ticks = np.maximum(self.ticks, 1)
+        triples = np.maximum(self.ticks - 1, 1)
+        return {
+            "outcome": np.asarray(outcome),
+            "time_to_goal_s": np.where(outcome == "goal", end_time, np.inf),
+            "end_time_s": end_time,
+            "path_length_m": self.path.copy(),
+            "path_ratio": ratio,
+            "min_clearance_m": self.gap.copy(),
+            "jerk_mean_m_s3": self.jerk_sum / triples,
+            "jerk_peak_m_s3": self.jerk_peak.copy(),
+            "ang_acc_mean_rad_s2": self.acc_sum / ticks,
+            "ang_acc_peak_rad_s2": self.acc_peak.copy(),
+            "effort_m2_s": self.effort * self.dt,
+            "filter_share": self.changed / ticks,
+            "tick_time_s": self.seconds / ticks,
+        }

@@ -281,6 +281,11 @@ class SimParams(Validated):
         as C and compiled once per machine (``"c"``), by CasADi's virtual machine (``"vm"``),
         or C where a compiler is found and the VM otherwise (``"auto"``). Both give the same
         numbers to round-off; :attr:`~toolbox.simulate.RunResult.backend` records which ran.
+    log_every : int
+        Light logs for large sweeps: keep the logs of every ``log_every``-th tick (and the
+        last), or, with 0, only the first and last states; 1 (default) keeps every tick. With
+        anything but 1 the run's metrics are accumulated tick by tick as it runs
+        (:class:`toolbox.metrics.MetricAccumulator`), the same numbers as from full logs.
     """
 
     dt: float = positive(DT, "s")
@@ -290,6 +295,7 @@ class SimParams(Validated):
     stall_fraction: float = ranged(0.1, 0.0, 1.0, "-", lo_open=True)
     clamp_before_filter: bool = field(default=True, metadata={"bool": True})
     backend: Literal["auto", "c", "vm"] = choice("auto", "auto", "c", "vm")
+    log_every: int = field(default=1, metadata={"int": 0})
 
 
 class ControllerParams(Validated):

@@ -104,6 +104,15 @@ class RunResult:
         The LiDAR's ``range_max`` [m]: a recorded range there had no return.
     backend : {"c", "vm"}
         How the tick's CasADi Functions ran: compiled C or CasADi's virtual machine.
+    log_every : int
+        ``SimParams.log_every`` of the run: 1 for full logs. Otherwise the logs hold only
+        the ticks ``0, k, 2k, ...`` and the last (``t`` says which; ``commands[r]`` is the
+        command of the tick that led to ``states[r + 1]``), or with 0 only the first and
+        last states.
+    metrics : dict of str to ndarray, or None
+        With light logs, every metric of :data:`toolbox.metrics.METRICS` accumulated tick by
+        tick as the run ran (:func:`toolbox.metrics.run_metrics` returns them); None with
+        full logs.
     """
 
     t: NDArray[np.float64]
@@ -132,6 +141,8 @@ class RunResult:
     dt: float
     range_max: float = 10.0
     backend: str = "vm"
+    log_every: int = 1
+    metrics: dict[str, NDArray[Any]] | None = None
 
     @property
     def n(self) -> int:
@@ -201,6 +212,9 @@ class RunResult:
             raise ValueError(f"robot index must be in [0, {self.n}), got {i}")
         i = i % self.n
         k = int(self.end_tick[i])
+        if self.log_every != 1:  # rows are the logged ticks, not every tick
+            logged = np.rint(self.t / self.dt).astype(int)
+            k = max(int(np.searchsorted(logged, k, side="right")) - 1, 0)
         s = slice(i, i + 1)
         scan_sel = self.scan_ticks < max(k, 1)
         return replace(
@@ -228,8 +242,11 @@ class RunResult:
             goals=self.goals[s],
             robot_radius=self.robot_radius[s],
             limits=self.limits[s],
-            tick_seconds=self.tick_seconds[:k],
+            tick_seconds=self.tick_seconds[: int(self.end_tick[i])],
             scenario_names=(self.scenario_names[i],),
+            metrics=None
+            if self.metrics is None
+            else {key: v[s].copy() for key, v in self.metrics.items()},
         )
 
 
@@ -555,9 +572,8 @@ def simulate(
         logs = _run_fused(batch, controller, tick_fns)
     else:
         logs = _run_general(batch, controller, avoidance, tick_fns)
-    k = logs.ticks
     return RunResult(
-        t=np.arange(k + 1, dtype=float) * sim.dt,
+        t=logs.logged.astype(float) * sim.dt,
         states=logs.states,
         targets=logs.targets,
         commands_raw=logs.raw,
@@ -583,6 +599,10 @@ def simulate(
         dt=sim.dt,
         range_max=lidar.range_max,
         backend=tick_fns.path,
+        log_every=sim.log_every,
+        metrics=None
+        if logs.accumulator is None
+        else logs.accumulator.result(np.array(OUTCOMES)[logs.outcome], logs.end_tick),
     )
 
 
@@ -732,6 +752,26 @@ class _Logs:
     outcome: NDArray[np.int8]
     end_tick: NDArray[np.int_]
     tick_seconds: NDArray[np.float64]
+    logged: NDArray[np.int_]
+    accumulator: Any = None
+
+
+def _light_rows(ticks: int, every: int) -> int:
+    """State rows of a log: every tick, every ``every``-th and the last, or first and last."""
+    if every == 1:
+        return ticks + 1
+    return ticks // every + 2 if every else 2
+
+
+def _accumulator(b: _Batch) -> Any:
+    """The tick-by-tick metrics of a light-log run (None with full logs)."""
+    if b.sim.log_every == 1:
+        return None
+    from toolbox.metrics import MetricAccumulator  # metrics imports this module
+
+    return MetricAccumulator(
+        b.start, b.goals, b.obstacles, b.radius, b.limits, b.sim.clamp_before_filter, b.sim.dt
+    )
 
 
 def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
@@ -745,6 +785,10 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
     working rows; its log rows then hold its final state and memory and zero commands.
     """
     size, ticks, m = b.size, b.ticks, controller.memory_size
+    every = b.sim.log_every
+    n_rows = _light_rows(ticks, every)
+    logged = [0]  # the tick of each state row
+    acc = _accumulator(b)
     has_obstacles = b.obstacles.shape[-2] > 0
     width = 12 + m + has_obstacles
     x_slot, mem_slot, goal_slot, clear_slot = slice(6, 11), slice(11, 11 + m), 11 + m, 12 + m
@@ -764,10 +808,12 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
     state = b.start.copy()
     is_path = b.path is not None
     index = np.zeros(size, dtype=int)
-    index_log = np.zeros((ticks, size), dtype=int)
-    targets = np.zeros((ticks, size, 2)) if is_path else None
+    index_log = np.zeros((n_rows - 1, size), dtype=int)
+    targets = np.zeros((n_rows - 1, size, 2)) if is_path else None
     outcome, to_go0 = b.initial()
-    togo = np.zeros((ticks + 1, size))
+    # The distance still to go, kept for the stall window only: a ring of window + 1 rows.
+    ring = b.window + 1
+    togo = np.zeros((ring, size))
     togo[0] = to_go0
     end_tick = np.zeros(size, dtype=int)
     tick_seconds = np.zeros(ticks)
@@ -792,7 +838,8 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
         work = fn.inputs
         out = fn.outputs[0]
         # Untouched pages cost nothing: the chunk may reach to the time limit.
-        chunks.append((k + 1, rows, [0], np.empty((ticks - k, rows.size, width))))
+        left = ticks - k if every == 1 else _light_rows(ticks - k, every)
+        chunks.append((len(logged), rows, [0], np.empty((left, rows.size, width))))
 
     k = 0
     if rows.size:
@@ -800,6 +847,7 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
     while k < ticks and rows.size:
         t0 = time.perf_counter()
         n_live = rows.size
+        who_ran = rows
         full = n_live == size
         sel: Any = slice(None) if full else rows
         if b.scanner.needed:
@@ -807,27 +855,38 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
             b.scanner.at(k, state)
         if is_path:
             assert b.path is not None
-            assert targets is not None
             live_x = work[0][:n_live]
             index[sel] = lookahead_index(b.path, live_x, index[sel], b.lookahead[sel])
-            work[1][:n_live] = targets[k, sel] = b.path[index[sel]]
-            index_log[k, sel] = index[sel]
+            work[1][:n_live] = target_now = b.path[index[sel]]
         fn.evaluate()
         k += 1
         live = out[:n_live]
-        written = chunks[-1][2]
-        chunks[-1][3][written[0]] = live
-        written[0] += 1
+        if acc is not None:
+            acc.tick(
+                rows, work[0][:n_live], live[:, x_slot], live[:, 0:2], live[:, 2:4], live[:, 4:6]
+            )
         work[0][...] = out[:, x_slot]
         work[2][...] = out[:, mem_slot]
         new_state, d_goal = live[:, x_slot], live[:, goal_slot]
         to_go = b.to_go(new_state, index[sel], d_goal) if is_path else d_goal
-        togo[k, sel] = to_go
-        past = togo[k - b.window, sel] if k >= b.window else None
+        togo[k % ring, sel] = to_go
+        past = togo[(k - b.window) % ring, sel] if k >= b.window else None
         collided = live[:, clear_slot] < 0 if has_obstacles else no_collision[:n_live]
         ended, codes = b.ends(
             k, d_goal, to_go, past, collided, live_rows["tolerance"], live_rows["limit"], index[sel]
         )
+        last = k >= ticks or (codes is not None and bool(ended.all()))
+        # Full logs keep every tick; light logs every `every`-th and the last.
+        if every == 1 or (every and k % every == 0) or last:
+            r = len(logged)
+            logged.append(k)
+            written = chunks[-1][2]
+            chunks[-1][3][written[0]] = live
+            written[0] += 1
+            if is_path:
+                assert targets is not None
+                targets[r - 1, sel] = target_now
+                index_log[r - 1, sel] = index[sel]
         if codes is not None:
             who = rows[ended]
             outcome[who] = codes
@@ -838,25 +897,32 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
             if rows.size:
                 gather()
         tick_seconds[k - 1] = time.perf_counter() - t0
+        if acc is not None:
+            acc.tick_time(who_ran, tick_seconds[k - 1])
 
     # Robot-major, so that each robot's rows are contiguous (the scatter of the chunks and
     # the frozen tail are block copies); the result's arrays are time-major views of it.
-    log = np.zeros((size, k + 1, width))
+    ticks_logged = np.array(logged)
+    n_rows = ticks_logged.size
+    log = np.zeros((size, n_rows, width))
     log[:, 0, x_slot] = b.start
     for first, who, written, chunk in chunks:
         log[who, first : first + written[0]] = chunk[: written[0]].transpose(1, 0, 2)
     # A finished robot's log rows: its state and memory at its end, zero commands. Point-to-
     # point runs log the goal as the target while the run lasts.
     held = slice(6, 11 + m)  # state and memory, side by side
-    point_targets = np.zeros((size, k, 2)) if targets is None else None
+    point_targets = np.zeros((size, n_rows - 1, 2)) if targets is None else None
     for i in range(size):
         e = int(end_tick[i])
+        after = int(np.searchsorted(ticks_logged, e, side="right"))  # first row past its end
         if point_targets is not None:
-            point_targets[i, :e] = b.goals[i]
-        if e < k:
-            log[i, e + 1 :, held] = log[i, e, held] if e > 0 else np.r_[b.start[i], memory0[i]]
+            point_targets[i, : after - 1] = b.goals[i]
+        if after < n_rows:
+            log[i, after:, held] = (
+                np.r_[state[i], memory[i]] if e > 0 else np.r_[b.start[i], memory0[i]]
+            )
             if is_path:
-                index_log[e:k, i] = index_log[e - 1, i] if e > 0 else 0
+                index_log[after - 1 :, i] = index[i] if e > 0 else 0
     if point_targets is not None:
         targets = point_targets.transpose(1, 0, 2)
     assert targets is not None
@@ -864,16 +930,18 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
     return _Logs(
         ticks=k,
         states=by_time[:, :, x_slot],
-        targets=targets[:k],
+        targets=targets[: n_rows - 1],
         raw=by_time[1:, :, 0:2],
         filtered=by_time[1:, :, 2:4],
         commands=by_time[1:, :, 4:6],
         controller_memory=dict(controller.unpack(by_time[1:, :, mem_slot])._asdict()),
         filter_memory={},
-        target_index=index_log[:k],
+        target_index=index_log[: n_rows - 1],
         outcome=outcome,
         end_tick=end_tick,
         tick_seconds=tick_seconds[:k],
+        logged=ticks_logged,
+        accumulator=acc,
     )
 
 
@@ -885,28 +953,34 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
     and log zero commands.
     """
     size, ticks = b.size, b.ticks
+    every = b.sim.log_every
+    rows = _light_rows(ticks, every)  # state rows; a tick's logs go with the state after it
     symbolic = hasattr(controller, "law_key")
     if symbolic:
         gains = np.ascontiguousarray(
             np.broadcast_to(controller.gain_matrix, (size, controller.gain_matrix.shape[-1]))
         )
         memory = controller.pack(controller.init(size), size)
-        mem_log = np.zeros((ticks, size, controller.memory_size))
+        mem_log = np.zeros((rows - 1, size, controller.memory_size))
         c_mem = None
     else:
         c_mem = controller.init(size)
     state = b.start.copy()
-    states = np.zeros((ticks + 1, size, 5))
+    states = np.zeros((rows, size, 5))
     states[0] = state
-    targets = np.zeros((ticks, size, 2))
-    raw_log, filt_log, cmd_log = (np.zeros((ticks, size, 2)) for _ in range(3))
-    index_log = np.zeros((ticks, size), dtype=int)
-    togo = np.zeros((ticks + 1, size))
+    targets = np.zeros((rows - 1, size, 2))
+    raw_log, filt_log, cmd_log = (np.zeros((rows - 1, size, 2)) for _ in range(3))
+    index_log = np.zeros((rows - 1, size), dtype=int)
+    # The distance still to go, kept for the stall window only: a ring of window + 1 rows.
+    ring = b.window + 1
+    togo = np.zeros((ring, size))
     tick_seconds = np.zeros(ticks)
-    c_log, f_log = _Log(ticks), _Log(ticks)
+    c_log, f_log = _Log(rows - 1), _Log(rows - 1)
     f_mem = avoidance.init(size)
     index = np.zeros(size, dtype=int)
     outcome, togo[0] = b.initial()
+    acc = _accumulator(b)
+    logged = [0]
     end_tick = np.zeros(size, dtype=int)
     active = outcome == _RUNNING
     b.scanner.first(state)
@@ -935,13 +1009,17 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
             np.ascontiguousarray(filtered, dtype=float), b.limits, state, b.p_model, b.goals
         )[0]
         command = np.where(live, post[:, 0:2], 0.0)
+        before = state
         state = np.where(live, post[:, 2:7], state)
         k += 1
-        togo[k] = np.where(active, b.to_go(state, index, post[:, 7]), togo[k - 1])
-        past = togo[k - b.window] if k >= b.window else None
+        if acc is not None:
+            who = np.flatnonzero(active)
+            acc.tick(who, before[who], state[who], raw[who], filtered[who], command[who])
+        togo[k % ring] = np.where(active, b.to_go(state, index, post[:, 7]), togo[(k - 1) % ring])
+        past = togo[(k - b.window) % ring] if k >= b.window else None
         collided = clearance(state, b.obstacles, b.radius) < 0
         ended, codes = b.ends(
-            k, post[:, 7], togo[k], past, collided, b.tolerance, b.limit_ticks, index
+            k, post[:, 7], togo[k % ring], past, collided, b.tolerance, b.limit_ticks, index
         )
         if codes is not None:
             new = np.full(size, _RUNNING, dtype=np.int8)
@@ -949,31 +1027,41 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
             ended &= active  # a finished robot's rows are not checked again
             outcome[ended] = new[ended]
             end_tick[ended] = k
-        states[k] = state
-        targets[k - 1] = np.where(live, target, 0.0)
-        raw_log[k - 1] = np.where(live, raw, 0.0)
-        filt_log[k - 1] = np.where(live, filtered, 0.0)
-        cmd_log[k - 1] = command
-        index_log[k - 1] = index
-        if symbolic:
-            mem_log[k - 1] = memory
-        else:
-            c_log.put(k - 1, c_mem)
-        f_log.put(k - 1, f_mem)
+        was_active = active
         active = outcome == _RUNNING
+        # Full logs keep every tick; light logs every `every`-th and the last.
+        if every == 1 or (every and k % every == 0) or k >= ticks or not active.any():
+            r = len(logged)
+            logged.append(k)
+            states[r] = state
+            targets[r - 1] = np.where(live, target, 0.0)
+            raw_log[r - 1] = np.where(live, raw, 0.0)
+            filt_log[r - 1] = np.where(live, filtered, 0.0)
+            cmd_log[r - 1] = command
+            index_log[r - 1] = index
+            if symbolic:
+                mem_log[r - 1] = memory
+            else:
+                c_log.put(r - 1, c_mem)
+            f_log.put(r - 1, f_mem)
         tick_seconds[k - 1] = time.perf_counter() - t0
-    memory_logs = dict(controller.unpack(mem_log[:k])._asdict()) if symbolic else c_log.trimmed(k)
+        if acc is not None:
+            acc.tick_time(np.flatnonzero(was_active), tick_seconds[k - 1])
+    n = len(logged) - 1
+    memory_logs = dict(controller.unpack(mem_log[:n])._asdict()) if symbolic else c_log.trimmed(n)
     return _Logs(
         ticks=k,
-        states=states[: k + 1],
-        targets=targets[:k],
-        raw=raw_log[:k],
-        filtered=filt_log[:k],
-        commands=cmd_log[:k],
+        states=states[: n + 1],
+        targets=targets[:n],
+        raw=raw_log[:n],
+        filtered=filt_log[:n],
+        commands=cmd_log[:n],
         controller_memory=memory_logs,
-        filter_memory=f_log.trimmed(k),
-        target_index=index_log[:k],
+        filter_memory=f_log.trimmed(n),
+        target_index=index_log[:n],
         outcome=outcome,
         end_tick=end_tick,
         tick_seconds=tick_seconds[:k],
+        logged=np.array(logged),
+        accumulator=acc,
     )
