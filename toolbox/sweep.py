@@ -397,7 +397,8 @@ def sweep(
     batch_size : int
         Most runs in one batch.
     sim : SimParams, optional
-        Tick and stall rules; SPEC defaults with ``record_scans`` off when omitted.
+        Tick and stall rules; SPEC defaults with ``record_scans`` off and metrics only
+        (``log_every=0``) when omitted.
     progress : callable, optional
         Called with the number of runs of each finished batch.
 
@@ -418,7 +419,9 @@ def sweep(
         raise ValueError(f"sweep: seed must be an integer >= 0, got {seed!r}")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ValueError(f"sweep: batch_size must be an integer >= 1, got {batch_size!r}")
-    sim = sim or SimParams(record_scans=False)
+    # A sweep keeps metrics only: light logs (log_every=0) give the same metrics in a
+    # fraction of the memory.
+    sim = sim or SimParams(record_scans=False, log_every=0)
     children = np.random.SeedSequence(seed).spawn(len(specs))
     batches = _batches(specs, batch_size)
     jobs = [([specs[i] for i in b], [children[i] for i in b], sim) for b in batches]
