@@ -375,3 +375,55 @@ def test_a_hand_written_controller_runs_through_its_own_step():
         travelled[:, 0] * math.sin(theta), travelled[:, 1] * math.cos(theta), atol=1e-12
     )
     assert r.states[-1, 0, 3] == pytest.approx(0.5 * k / (k + beta), rel=1e-3)
+
+
+class _Uncompacted:
+    """A filter wrapped so that the simulator computes every row of the batch to the end."""
+
+    compactable = False
+
+    def __init__(self, inner):
+        self.inner, self.name = inner, inner.name
+
+    def init(self, n):
+        return self.inner.init(n)
+
+    def step(self, command, scan, state, target, memory):
+        return self.inner.step(command, scan, state, target, memory)
+
+
+@pytest.mark.parametrize("filter_name", ["pf", "dwa", "vfh", "dwa_classic"])
+def test_compacting_the_batch_changes_no_robot_s_run(filter_name):
+    # The rows of finished robots are dropped (the filter and the LiDAR run on the live
+    # robots only); every robot's run must be the one computed with every row kept.
+    from toolbox.avoidance import make_filter
+    from toolbox.compare import clutter_worlds
+
+    worlds = clutter_worlds(range(8))
+    gains = [PIDParams(kp_lin=k) for k in np.linspace(0.3, 2.0, 8)]
+    sim = SimParams(record_scans=False)
+    lidar = LidarParams(noise_std=0.01)  # per-robot noise streams, drawn by live robots only
+    a = simulate(worlds, PIDController(gains), make_filter(filter_name), sim=sim, lidar=lidar)
+    b = simulate(
+        worlds, PIDController(gains), _Uncompacted(make_filter(filter_name)), sim=sim, lidar=lidar
+    )
+    assert len(set(a.end_tick.tolist())) > 2  # robots end at different ticks
+    assert a.outcome.tolist() == b.outcome.tolist()
+    assert a.end_tick.tolist() == b.end_tick.tolist()
+    np.testing.assert_array_equal(a.states, b.states)
+    for name in ("commands_raw", "commands_filtered", "commands", "targets"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for key, values in a.controller_memory.items():
+        np.testing.assert_array_equal(values, b.controller_memory[key], err_msg=key)
+    # Filter memory: equal while each robot runs (afterwards it is frozen, not recomputed).
+    # A logged score may differ in its last bit: numpy's row sums (dwa_classic's term sums)
+    # can round differently with the number of rows; the motion above is equal bit for bit.
+    ran = np.arange(a.commands.shape[0])[:, None] < a.end_tick[None, :]
+    for key, values in a.filter_memory.items():
+        other = b.filter_memory[key]
+        mask = ran.reshape(ran.shape + (1,) * (values.ndim - 2))
+        x, y = np.where(mask, values, 0), np.where(mask, other, 0)
+        if x.dtype.kind == "f":
+            np.testing.assert_allclose(x, y, rtol=1e-13, atol=0, err_msg=key)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=key)

@@ -13,6 +13,7 @@ references everywhere.
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,7 +24,15 @@ os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))
 
 import numba  # after NUMBA_CACHE_DIR is set, which it reads on import
 
-__all__ = ["KERNELS", "kernels", "rollout_distances", "set_kernels"]
+__all__ = [
+    "KERNELS",
+    "accumulate_tick",
+    "kernels",
+    "nearest_hits",
+    "rollout_distances",
+    "set_kernels",
+    "vfh_step",
+]
 
 #: The kernel sets: compiled loops, or the numpy references.
 KERNELS = ("numba", "numpy")
@@ -193,3 +202,336 @@ def rollout_distances(
         extent,
     )
     return nearest, last, start, extent
+
+
+@numba.njit(cache=True, nogil=True)
+def _wrap(a: float) -> float:
+    # toolbox.geometry.wrap_angle, element by element.
+    if -np.pi <= a < np.pi:
+        return a
+    return ((a + np.pi) % (2.0 * np.pi)) - np.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def _vfh(
+    ranges: NDArray[np.float64],
+    no_return: NDArray[np.bool_],
+    bin_of_ray: NDArray[np.int64],
+    state: NDArray[np.float64],
+    target: NDArray[np.float64],
+    cmd: NDArray[np.float64],
+    h_free: float,
+    r_det: float,
+    front: NDArray[np.bool_],
+    widest: bool,
+    speed_factor: float,
+    k_gap: float,
+    r_crit: float,
+    ahead: NDArray[np.bool_],
+    behind: NDArray[np.bool_],
+    out: NDArray[np.float64],
+    hist: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    gap_start: NDArray[np.int64],
+    gap_width: NDArray[np.int64],
+    gap_angle: NDArray[np.float64],
+    stopped: NDArray[np.bool_],
+) -> None:
+    n, n_rays = ranges.shape
+    m = hist.shape[1]
+    w = 2.0 * np.pi / m
+    free = np.empty(m, dtype=np.bool_)
+    for i in range(n):
+        # The target's bearing in the body frame, as toolbox.geometry.tracking_errors.
+        beta = _wrap(
+            np.arctan2(target[i, 1] - state[i, 1], target[i, 0] - state[i, 0]) - state[i, 2]
+        )
+        for b in range(m):
+            hist[i, b] = 0.0
+        for r in range(n_rays):
+            if not no_return[i, r] and ranges[i, r] < r_det:
+                hist[i, bin_of_ray[r]] += 1.0 / ranges[i, r]
+        any_free, all_free, first_blocked = False, True, -1
+        act = False
+        for b in range(m):
+            free[b] = hist[i, b] < h_free
+            any_free |= free[b]
+            all_free &= free[b]
+            if not free[b] and first_blocked < 0:
+                first_blocked = b
+            act |= front[b] and not free[b]
+        offset = 0 if all_free else first_blocked + 1
+        # The runs of free bins in rotated order; the first that wins lexicographically.
+        best_len, best_start, best_centre = 0, -1, 0.0
+        best_arc, best_dist = np.inf, np.inf
+        p = 0
+        while p < m:
+            if not free[(offset + p) % m]:
+                p += 1
+                continue
+            q = p
+            while q < m and free[(offset + q) % m]:
+                q += 1
+            length, start = q - p, (offset + p) % m
+            centre = _wrap(-np.pi + w * (start + length / 2.0))
+            dist = abs(_wrap(centre - beta))
+            off = (beta - (-np.pi + w * start)) % (2.0 * np.pi)
+            span = w * length
+            arc = 0.0 if off <= span else min(off - span, 2.0 * np.pi - off)
+            if widest:
+                better = (
+                    best_start < 0 or length > best_len or (length == best_len and dist < best_dist)
+                )
+            else:
+                better = (
+                    best_start < 0
+                    or arc < best_arc
+                    or (
+                        arc == best_arc
+                        and (length > best_len or (length == best_len and dist < best_dist))
+                    )
+                )
+            if better:
+                best_len, best_start, best_centre = length, start, centre
+                best_arc, best_dist = arc, dist
+            p = q
+        v, om = cmd[i, 0], cmd[i, 1]
+        if act:
+            if any_free:
+                v, om = speed_factor * v, k_gap * best_centre
+            else:
+                v = 0.0
+        stop = False
+        for r in range(n_rays):
+            close = not no_return[i, r] and ranges[i, r] < r_crit
+            if close and ((v > 0 and ahead[r]) or (v < 0 and behind[r])):
+                stop = True
+        out[i, 0], out[i, 1] = (0.0 if stop else v), om
+        active[i], stopped[i] = act, stop
+        gap_start[i] = best_start if any_free else -1
+        gap_width[i] = best_len if any_free else 0
+        gap_angle[i] = best_centre if any_free else 0.0
+
+
+def vfh_step(
+    ranges: NDArray[np.float64],
+    no_return: NDArray[np.bool_],
+    bin_of_ray: NDArray[np.int64],
+    state: NDArray[np.float64],
+    target: NDArray[np.float64],
+    command: NDArray[np.float64],
+    front: NDArray[np.bool_],
+    ahead: NDArray[np.bool_],
+    behind: NDArray[np.bool_],
+    *,
+    n_bins: int,
+    h_free: float,
+    r_det: float,
+    widest: bool,
+    speed_factor: float,
+    k_gap: float,
+    r_crit: float,
+) -> tuple[NDArray[Any], ...]:
+    """The VFH filter's tick in one compiled pass: (16), the gap, (17), the emergency stop.
+
+    The compiled twin of :meth:`toolbox.avoidance.vfh.VFH.step` (its numpy reference), with
+    the bins, the front sector and the stop cones precomputed by the filter.
+
+    Parameters
+    ----------
+    ranges, no_return : ndarray, shape (n, n_rays)
+        The scan.
+    bin_of_ray : ndarray of int, shape (n_rays,)
+        Histogram bin of each ray.
+    state : ndarray, shape (n, 5)
+        States (their poses give the target's bearing in the body frame).
+    target : ndarray, shape (n, 2)
+        Targets [m].
+    command : ndarray, shape (n, 2)
+        ``[v_cmd, ω_cmd]``.
+    front : ndarray of bool, shape (n_bins,)
+        Bins that overlap the front sector.
+    ahead, behind : ndarray of bool, shape (n_rays,)
+        Rays in the emergency stop's cones.
+    n_bins, h_free, r_det, widest, speed_factor, k_gap, r_crit
+        The filter's parameters (``widest``: the ``"widest"`` gap rule).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``command (n, 2), histogram (n, n_bins), active, gap_start, gap_width, gap_angle,
+        stopped``, as :class:`toolbox.avoidance.vfh.VFHMemory`.
+    """
+    n = ranges.shape[0]
+    out = np.empty((n, 2))
+    hist = np.empty((n, n_bins))
+    active, stopped = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    gap_start, gap_width = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    gap_angle = np.empty(n)
+    _vfh(
+        np.ascontiguousarray(ranges, dtype=np.float64),
+        np.ascontiguousarray(no_return, dtype=np.bool_),
+        bin_of_ray,
+        np.ascontiguousarray(state, dtype=np.float64),
+        np.ascontiguousarray(target, dtype=np.float64),
+        np.ascontiguousarray(command, dtype=np.float64),
+        float(h_free),
+        float(r_det),
+        front,
+        bool(widest),
+        float(speed_factor),
+        float(k_gap),
+        float(r_crit),
+        ahead,
+        behind,
+        out,
+        hist,
+        active,
+        gap_start,
+        gap_width,
+        gap_angle,
+        stopped,
+    )
+    return out, hist, active, gap_start, gap_width, gap_angle, stopped
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_hits(
+    pose: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    angles: NDArray[np.float64],
+    range_max: float,
+    nearest: NDArray[np.float64],
+) -> None:
+    n, k = nearest.shape
+    m = obs.shape[1]
+    step = 2.0 * np.pi / k
+    shared = obs.shape[0] == 1
+    cos_phi, sin_phi = np.cos(angles), np.sin(angles)
+    for i in range(n):
+        cos_th, sin_th = np.cos(pose[i, 2]), np.sin(pose[i, 2])
+        for r in range(k):
+            nearest[i, r] = np.inf
+        o = 0 if shared else i
+        inside = False
+        for j in range(m):
+            radius = obs[o, j, 2]
+            if radius <= 0:
+                continue  # padding
+            wx = obs[o, j, 0] - pose[i, 0]
+            wy = obs[o, j, 1] - pose[i, 1]
+            dist2 = wx * wx + wy * wy
+            if dist2 <= radius * radius:
+                inside = True
+                break
+            dist = np.sqrt(dist2)
+            if dist - radius > range_max:
+                continue
+            bearing = np.arctan2(wy, wx) - pose[i, 2]
+            half = np.arcsin(min(radius / dist, 1.0))
+            first = int(np.floor((bearing - half + np.pi) / step))
+            last = int(np.ceil((bearing + half + np.pi) / step))
+            count = min(last - first + 1, k)
+            for c in range(count):
+                ray = (first + c) % k
+                # The ray's direction, cos and sin of θ + φ by the sum formulas.
+                ux = cos_th * cos_phi[ray] - sin_th * sin_phi[ray]
+                uy = sin_th * cos_phi[ray] + cos_th * sin_phi[ray]
+                along = wx * ux + wy * uy
+                across = wx * uy - wy * ux
+                disc = radius * radius - across * across
+                t_near = along - np.sqrt(max(disc, 0.0))
+                if disc >= 0 and t_near >= 0 and t_near < nearest[i, ray]:
+                    nearest[i, ray] = t_near
+        if inside:
+            for r in range(k):
+                nearest[i, r] = 0.0
+
+
+def nearest_hits(
+    pose: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    angles: NDArray[np.float64],
+    range_max: float,
+) -> NDArray[np.float64]:
+    """Nearest intersection per ray in one compiled pass (``inf`` for none), ``(n, n_rays)``.
+
+    The compiled twin of :func:`toolbox.sensors._nearest_hits` (its numpy reference): the
+    same window of rays per (robot, circle) pair, circles beyond ``range_max`` skipped.
+
+    Parameters
+    ----------
+    pose : ndarray, shape (n, 3)
+        Sensor poses.
+    obs : ndarray, shape (1, m, 3) or (n, m, 3)
+        Circles; radius 0 is padding.
+    angles : ndarray, shape (n_rays,)
+        Ray angles in the body frame [rad].
+    range_max : float
+        Range limit [m].
+
+    Returns
+    -------
+    ndarray, shape (n, n_rays)
+    """
+    nearest = np.empty((pose.shape[0], angles.size))
+    _nearest_hits(
+        np.ascontiguousarray(pose, dtype=np.float64),
+        np.ascontiguousarray(obs, dtype=np.float64),
+        np.ascontiguousarray(angles, dtype=np.float64),
+        float(range_max),
+        nearest,
+    )
+    return nearest
+
+
+@numba.njit(cache=True, nogil=True)
+def accumulate_tick(
+    who: NDArray[np.int64],
+    before: NDArray[np.float64],
+    after: NDArray[np.float64],
+    raw: NDArray[np.float64],
+    filtered: NDArray[np.float64],
+    command: NDArray[np.float64],
+    gap: NDArray[np.float64],
+    limits: NDArray[np.float64],
+    clamp: bool,
+    dt: float,
+    wheel_base: float,
+    change_tol: float,
+    totals: NDArray[np.float64],
+    ticks: NDArray[np.int64],
+) -> None:
+    """One tick of :class:`toolbox.metrics.MetricAccumulator`, compiled (its numpy twin).
+
+    ``totals`` is ``(n, 10)``: path, minimum gap, the speed two states back, jerk sum and
+    peak, angular acceleration sum and peak, effort sum, changed ticks, wall time (unused
+    here); ``ticks`` the ticks counted so far. Each expression is the numpy one's.
+    """
+    for r in range(who.size):
+        i = who[r]
+        totals[i, 0] += np.hypot(after[r, 0] - before[r, 0], after[r, 1] - before[r, 1])
+        totals[i, 1] = min(totals[i, 1], gap[r])
+        acc = abs((after[r, 4] - before[r, 4]) / dt)
+        totals[i, 5] += acc
+        totals[i, 6] = max(totals[i, 6], acc)
+        if ticks[i] >= 1:
+            second = abs((after[r, 3] - 2.0 * before[r, 3] + totals[i, 2]) / dt**2)
+        else:
+            second = 0.0
+        totals[i, 3] += second
+        totals[i, 4] = max(totals[i, 4], second)
+        totals[i, 2] = before[r, 3]
+        half = 0.5 * wheel_base * command[r, 1]
+        left, right = command[r, 0] - half, command[r, 0] + half
+        totals[i, 7] += 0.5 * (left**2 + right**2)
+        changed = False
+        for c in range(2):
+            seen = raw[r, c]
+            if clamp:
+                seen = min(max(seen, -limits[i, c]), limits[i, c])
+            if abs(filtered[r, c] - seen) > change_tol:
+                changed = True
+        if changed:
+            totals[i, 8] += 1.0
+        ticks[i] += 1

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.geometry import Input, State, wheel_speeds
+from toolbox.kernels import accumulate_tick, kernels
 from toolbox.params import RobotParams
 from toolbox.simulate import RunResult
 from toolbox.world import clearance
@@ -383,17 +384,14 @@ class MetricAccumulator:
         self.n, self.dt = n, float(dt)
         self.b = RobotParams().wheel_base if wheel_base is None else float(wheel_base)
         self.goals, self.start = np.asarray(goals, float), np.asarray(start, float).copy()
-        self.obstacles, self.radius, self.limits = obstacles, np.asarray(radius, float), limits
+        self.obstacles, self.radius = obstacles, np.asarray(radius, float)
+        self.limits = np.ascontiguousarray(limits, dtype=float)
         self.clamp_before_filter = bool(clamp_before_filter)
-        self.path = np.zeros(n)
-        self.gap = clearance(self.start, obstacles, 0.0) - self.radius
-        self.v_before = np.zeros(n)  # v two states back (valid from a robot's second tick)
-        self.ticks = np.zeros(n, dtype=int)
-        self.jerk_sum, self.jerk_peak = np.zeros(n), np.zeros(n)
-        self.acc_sum, self.acc_peak = np.zeros(n), np.zeros(n)
-        self.effort = np.zeros(n)
-        self.changed = np.zeros(n, dtype=int)
-        self.seconds = np.zeros(n)
+        # Per robot: path, smallest gap, v two states back, jerk sum and peak, angular
+        # acceleration sum and peak, effort sum, changed ticks, wall time.
+        self.totals = np.zeros((n, 10))
+        self.totals[:, 1] = clearance(self.start, obstacles, 0.0) - self.radius
+        self.ticks = np.zeros(n, dtype=np.int64)
 
     def tick(
         self,
@@ -403,6 +401,7 @@ class MetricAccumulator:
         raw: NDArray[np.float64],
         filtered: NDArray[np.float64],
         command: NDArray[np.float64],
+        gap: NDArray[np.float64] | None = None,
     ) -> None:
         """Add one tick of the robots ``who`` (rows of the other arrays, in that order).
 
@@ -414,32 +413,55 @@ class MetricAccumulator:
             Their states before and after it.
         raw, filtered, command : ndarray, shape (r, 2)
             The controller's output, the filter's, and the command applied.
+        gap : ndarray, shape (r,), optional
+            The clearance of ``after`` when the caller has it (the simulator's tick computes
+            it for the collision check, with :func:`toolbox.world.clearance`'s formula);
+            computed here when omitted.
         """
-        step = np.hypot(after[:, 0] - before[:, 0], after[:, 1] - before[:, 1])
-        self.path[who] += step
-        obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[who]
-        gap = clearance(after, obs, 0.0) - self.radius[who]
-        self.gap[who] = np.minimum(self.gap[who], gap)
+        if gap is None:
+            obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[who]
+            gap = clearance(after, obs, 0.0) - self.radius[who]
+        if kernels() == "numba":
+            accumulate_tick(
+                np.asarray(who, dtype=np.int64),
+                np.ascontiguousarray(before, dtype=float),
+                np.ascontiguousarray(after, dtype=float),
+                np.ascontiguousarray(raw, dtype=float),
+                np.ascontiguousarray(filtered, dtype=float),
+                np.ascontiguousarray(command, dtype=float),
+                np.ascontiguousarray(gap, dtype=float),
+                self.limits,
+                self.clamp_before_filter,
+                self.dt,
+                self.b,
+                _CHANGE_TOL,
+                self.totals,
+                self.ticks,
+            )
+            return
+        t = self.totals  # the numpy reference of the same sums
+        t[who, 0] += np.hypot(after[:, 0] - before[:, 0], after[:, 1] - before[:, 1])
+        t[who, 1] = np.minimum(t[who, 1], gap)
         acc = np.abs((after[:, State.OMEGA] - before[:, State.OMEGA]) / self.dt)
-        self.acc_sum[who] += acc
-        self.acc_peak[who] = np.maximum(self.acc_peak[who], acc)
-        v0, v1, v2 = self.v_before[who], before[:, State.V], after[:, State.V]
-        second = np.abs((v2 - 2.0 * v1 + v0) / self.dt**2)
+        t[who, 5] += acc
+        t[who, 6] = np.maximum(t[who, 6], acc)
+        v0, v1, v2 = t[who, 2], before[:, State.V], after[:, State.V]
         counts = self.ticks[who] >= 1  # a triple needs the state before `before`
-        self.jerk_sum[who] += np.where(counts, second, 0.0)
-        self.jerk_peak[who] = np.maximum(self.jerk_peak[who], np.where(counts, second, 0.0))
-        self.v_before[who] = v1
+        second = np.where(counts, np.abs((v2 - 2.0 * v1 + v0) / self.dt**2), 0.0)
+        t[who, 3] += second
+        t[who, 4] = np.maximum(t[who, 4], second)
+        t[who, 2] = v1
         left, right = wheel_speeds(command[:, Input.V_CMD], command[:, Input.OMEGA_CMD], self.b)
-        self.effort[who] += 0.5 * (left**2 + right**2)
+        t[who, 7] += 0.5 * (left**2 + right**2)
         seen = raw
         if self.clamp_before_filter:
             seen = np.clip(raw, -self.limits[who], self.limits[who])
-        self.changed[who] += np.any(np.abs(filtered - seen) > _CHANGE_TOL, axis=1)
+        t[who, 8] += np.any(np.abs(filtered - seen) > _CHANGE_TOL, axis=1)
         self.ticks[who] += 1
 
     def tick_time(self, who: NDArray[np.int_], seconds: float) -> None:
         """Charge each robot of ``who`` its ``1 / n`` share of a batch tick of ``seconds``."""
-        self.seconds[who] += seconds / self.n
+        self.totals[who, 9] += seconds / self.n
 
     def result(
         self, outcome: NDArray[np.str_], end_tick: NDArray[np.int_]
@@ -458,22 +480,24 @@ class MetricAccumulator:
         dict of str to ndarray, shape (n,)
         """
         end_time = np.asarray(end_tick * self.dt, dtype=float)
+        t = self.totals
+        path = t[:, 0].copy()
         straight = np.hypot(*(self.goals - self.start[:, :2]).T)
-        ratio = np.where(straight > 0, self.path / np.where(straight > 0, straight, 1.0), 1.0)
+        ratio = np.where(straight > 0, path / np.where(straight > 0, straight, 1.0), 1.0)
         ticks = np.maximum(self.ticks, 1)
         triples = np.maximum(self.ticks - 1, 1)
         return {
             "outcome": np.asarray(outcome),
             "time_to_goal_s": np.where(outcome == "goal", end_time, np.inf),
             "end_time_s": end_time,
-            "path_length_m": self.path.copy(),
+            "path_length_m": path,
             "path_ratio": ratio,
-            "min_clearance_m": self.gap.copy(),
-            "jerk_mean_m_s3": self.jerk_sum / triples,
-            "jerk_peak_m_s3": self.jerk_peak.copy(),
-            "ang_acc_mean_rad_s2": self.acc_sum / ticks,
-            "ang_acc_peak_rad_s2": self.acc_peak.copy(),
-            "effort_m2_s": self.effort * self.dt,
-            "filter_share": self.changed / ticks,
-            "tick_time_s": self.seconds / ticks,
+            "min_clearance_m": t[:, 1].copy(),
+            "jerk_mean_m_s3": t[:, 3] / triples,
+            "jerk_peak_m_s3": t[:, 4].copy(),
+            "ang_acc_mean_rad_s2": t[:, 5] / ticks,
+            "ang_acc_peak_rad_s2": t[:, 6].copy(),
+            "effort_m2_s": t[:, 7] * self.dt,
+            "filter_share": t[:, 8] / ticks,
+            "tick_time_s": t[:, 9] / ticks,
         }

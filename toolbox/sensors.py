@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from toolbox.geometry import State
+from toolbox.kernels import kernels, nearest_hits
 from toolbox.params import LidarParams
 
 __all__ = ["Scan", "check_obstacles", "lidar_scan", "ray_index", "scan_from_returns"]
@@ -143,8 +144,11 @@ def _nearest_hits(
     offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
     ray = (first[pair] + offset) % k
     r_of, c_of = robot[pair], circle[pair]
-    heading = pose[r_of, 2] + angles[ray]
-    ux, uy = np.cos(heading), np.sin(heading)
+    # The ray's direction, cos and sin of θ + φ by the sum formulas (no trigonometry per ray).
+    cos_th, sin_th = np.cos(pose[:, 2])[r_of], np.sin(pose[:, 2])[r_of]
+    cos_phi, sin_phi = np.cos(angles)[ray], np.sin(angles)[ray]
+    ux = cos_th * cos_phi - sin_th * sin_phi
+    uy = sin_th * cos_phi + cos_th * sin_phi
     cx, cy = wx[r_of, c_of], wy[r_of, c_of]
     along = cx * ux + cy * uy  # distance along the ray to the point nearest the centre
     across = cx * uy - cy * ux  # perpendicular miss distance (no cancellation for far circles)
@@ -213,7 +217,10 @@ def lidar_scan(
     if obs.shape[0] not in (1, n):
         raise ValueError(f"obstacles per robot must be {n} sets to match poses, got {obs.shape[0]}")
 
-    nearest = _nearest_hits(pose, obs, angles, params.range_max)
+    if kernels() == "numba":
+        nearest = nearest_hits(pose, obs, angles, params.range_max)
+    else:
+        nearest = _nearest_hits(pose, obs, angles, params.range_max)
     no_return = nearest > params.range_max
     ranges = np.where(no_return, params.range_max, np.maximum(nearest, params.range_min))
     if params.noise_std > 0:

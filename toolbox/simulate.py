@@ -39,7 +39,7 @@ from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.trajectories import lookahead_index, remaining_length
-from toolbox.world import Scenario, clearance, validate_scenario
+from toolbox.world import Scenario, validate_scenario
 
 __all__ = ["OUTCOMES", "RunResult", "simulate"]
 
@@ -341,12 +341,29 @@ class _TickFunctions:
             nxt = step(x, clamped_cmd, p)
             return clamped_cmd, nxt, ca.hypot(goal[0] - nxt[0], goal[1] - nxt[1])
 
+        world = ca.SX.sym("world", 3 * n_obstacles)
+        radius = ca.SX.sym("radius")
+
+        def gap(x_next: ca.SX) -> ca.SX:
+            # The collision check: the clearance of SPEC §7, as toolbox.world computes it
+            # (radius-0 circles are padding).
+            c = ca.reshape(world, 3, n_obstacles)
+            gaps = [
+                ca.if_else(
+                    c[2, j] > 0,
+                    ca.hypot(c[0, j] - x_next[0], c[1, j] - x_next[1]) - c[2, j],
+                    math.inf,
+                )
+                for j in range(n_obstacles)
+            ]
+            return ca.mmin(ca.vertcat(*gaps)) - radius
+
+        post_in, post_out = [filtered, limits, x, p, goal], list(after_filter(filtered))
+        if n_obstacles:
+            post_in += [world, radius]
+            post_out.append(gap(post_out[1]))
         functions = {
-            "post": ca.Function(
-                "tick_post",
-                [filtered, limits, x, p, goal],
-                [ca.densify(ca.vertcat(*after_filter(filtered)))],
-            ),
+            "post": ca.Function("tick_post", post_in, [ca.densify(ca.vertcat(*post_out))]),
         }
         if law is not None:  # a controller written in CasADi; a hand-written one runs as is
             memory = ca.SX.sym("memory", memory_size)
@@ -357,21 +374,8 @@ class _TickFunctions:
             inputs = [x, target, memory, gains, limits, p, goal]
             outputs = [raw, seen, command, x_next, memory_next, d_goal]
             if n_obstacles:
-                # The collision check too: the clearance of SPEC §7, as toolbox.world computes
-                # it (radius-0 circles are padding).
-                world = ca.SX.sym("world", 3 * n_obstacles)
-                radius = ca.SX.sym("radius")
-                c = ca.reshape(world, 3, n_obstacles)
-                gaps = [
-                    ca.if_else(
-                        c[2, j] > 0,
-                        ca.hypot(c[0, j] - x_next[0], c[1, j] - x_next[1]) - c[2, j],
-                        math.inf,
-                    )
-                    for j in range(n_obstacles)
-                ]
                 inputs += [world, radius]
-                outputs.append(ca.mmin(ca.vertcat(*gaps)) - radius)
+                outputs.append(gap(x_next))
             functions["fused"] = ca.Function(
                 "tick_fused", inputs, [ca.densify(ca.vertcat(*outputs))]
             )
@@ -413,7 +417,7 @@ def _tick_functions(
         if len(_TICKS) > 32:
             _TICKS.clear()
         _TICKS[key] = (
-            _TickFunctions(None, 0, dt, clamp_first, backend)
+            _TickFunctions(None, 0, dt, clamp_first, backend, n_obstacles)
             if controller is None
             else _TickFunctions(
                 controller.law, controller.memory_size, dt, clamp_first, backend, n_obstacles
@@ -540,7 +544,7 @@ def simulate(
         sim.dt,
         sim.clamp_before_filter,
         sim.backend,
-        obstacles.shape[-2] if fused else 0,
+        obstacles.shape[-2],
     )
     start = np.zeros((size, 5))
     start[:, :3] = [s.start for s in scenarios]
@@ -714,14 +718,44 @@ class _Scanner:
         if self.needed:
             self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
 
-    def at(self, k: int, state: NDArray[np.float64]) -> Scan | None:
-        """The scan the filter is handed at tick ``k``: new on every ``every``-th tick."""
-        if self.needed and k % self.every == 0:
-            self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
+    def at(self, k: int, state: NDArray[np.float64], rows: Any = None) -> Scan | None:
+        """The scan the filter is handed at tick ``k``: new on every ``every``-th tick.
+
+        With ``rows`` (the robots still running), only their scans are taken and handed
+        back; the held scan of a finished robot stays as it was at its end.
+        """
+        if rows is None:
+            if self.needed and k % self.every == 0:
+                self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
+                self.ticks.append(k)
+                if self.record:
+                    self.kept.append(self.scan.ranges)
+            return self.scan
+        assert self.scan is not None  # a compacted run reads its scans
+        if k % self.every == 0:
+            obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[rows]
+            rngs = None if self.rngs is None else [self.rngs[i] for i in rows]
+            new = lidar_scan(state[rows], obs, self.lidar, rngs)
+            held = self.scan
+            ranges, no_return, poses = held.ranges.copy(), held.no_return.copy(), held.poses.copy()
+            ranges[rows], no_return[rows], poses[rows] = new.ranges, new.no_return, new.poses
+            self.scan = Scan(ranges=ranges, no_return=no_return, angles=held.angles, poses=poses)
             self.ticks.append(k)
             if self.record:
-                self.kept.append(self.scan.ranges)
-        return self.scan
+                self.kept.append(ranges)
+            self.live = new
+        return self.live
+
+    def rows(self, rows: NDArray[np.int_]) -> None:
+        """The robots of the next ticks changed: hand back their rows of the held scan."""
+        assert self.scan is not None
+        held = self.scan
+        self.live = Scan(
+            ranges=held.ranges[rows],
+            no_return=held.no_return[rows],
+            angles=held.angles,
+            poses=held.poses[rows],
+        )
 
     def recorded(self, n: int) -> NDArray[np.float64] | None:
         """The recorded ranges ``(S, n, n_rays)``, or None when not recording."""
@@ -862,8 +896,15 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
         k += 1
         live = out[:n_live]
         if acc is not None:
+            gap = live[:, clear_slot] if has_obstacles else None
             acc.tick(
-                rows, work[0][:n_live], live[:, x_slot], live[:, 0:2], live[:, 2:4], live[:, 4:6]
+                rows,
+                work[0][:n_live],
+                live[:, x_slot],
+                live[:, 0:2],
+                live[:, 2:4],
+                live[:, 4:6],
+                gap,
             )
         work[0][...] = out[:, x_slot]
         work[2][...] = out[:, mem_slot]
@@ -945,38 +986,62 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
     )
 
 
+def _subset(memory: Any, rows: NDArray[np.int_]) -> Any:
+    """A filter memory (a NamedTuple of per-robot arrays) for the robots ``rows``."""
+    return type(memory)(*(np.asarray(field)[rows] for field in memory))
+
+
+def _scatter(full: Any, part: Any, rows: NDArray[np.int_]) -> Any:
+    """``full`` with the robots ``rows`` set from ``part`` (fields copied, then written)."""
+    fields = []
+    for whole, some in zip(full, part, strict=True):
+        whole = np.array(whole)
+        whole[rows] = some
+        fields.append(whole)
+    return type(full)(*fields)
+
+
 def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -> _Logs:
-    """The loop with a filter (or a hand-written controller): the whole batch every tick.
+    """The loop with a filter (or a hand-written controller).
 
     Controller and clamp in one Function (or the controller's own ``step``), the numeric
-    filter, then clamp and RK4 in another; a finished robot's rows keep its state and memory
-    and log zero commands.
+    filter, then clamp and RK4 in another. With a CasADi law and a filter whose memory is
+    per-robot arrays (``compactable``, the default), the batch is compacted to the robots
+    still running, as in :func:`_run_fused`: the Functions run on buckets of live rows
+    (:func:`_bucket`), the filter and the LiDAR on the live robots only. Otherwise (the MPC's
+    and the safety filter's OSQP problems are one per robot row) every row is computed and a
+    finished robot's rows are masked. Either way a finished robot's log rows keep its state
+    and memory and zero commands.
     """
     size, ticks = b.size, b.ticks
     every = b.sim.log_every
-    rows = _light_rows(ticks, every)  # state rows; a tick's logs go with the state after it
+    n_rows = _light_rows(ticks, every)  # state rows; a tick's logs go with the state after it
     symbolic = hasattr(controller, "law_key")
     if symbolic:
         gains = np.ascontiguousarray(
             np.broadcast_to(controller.gain_matrix, (size, controller.gain_matrix.shape[-1]))
         )
         memory = controller.pack(controller.init(size), size)
-        mem_log = np.zeros((rows - 1, size, controller.memory_size))
+        mem_log = np.zeros((n_rows - 1, size, controller.memory_size))
         c_mem = None
     else:
         c_mem = controller.init(size)
     state = b.start.copy()
-    states = np.zeros((rows, size, 5))
+    states = np.zeros((n_rows, size, 5))
     states[0] = state
-    targets = np.zeros((rows - 1, size, 2))
-    raw_log, filt_log, cmd_log = (np.zeros((rows - 1, size, 2)) for _ in range(3))
-    index_log = np.zeros((rows - 1, size), dtype=int)
+    targets = np.zeros((n_rows - 1, size, 2))
+    raw_log, filt_log, cmd_log = (np.zeros((n_rows - 1, size, 2)) for _ in range(3))
+    index_log = np.zeros((n_rows - 1, size), dtype=int)
     # The distance still to go, kept for the stall window only: a ring of window + 1 rows.
     ring = b.window + 1
     togo = np.zeros((ring, size))
     tick_seconds = np.zeros(ticks)
-    c_log, f_log = _Log(rows - 1), _Log(rows - 1)
+    c_log, f_log = _Log(n_rows - 1), _Log(n_rows - 1)
     f_mem = avoidance.init(size)
+    # Compacted when the law is CasADi's and the filter's memory is per-robot arrays (or the
+    # filter says so with `compactable`): then a robot's rows can be dropped when it ends.
+    per_robot = all(isinstance(v, np.ndarray) and v.shape[:1] == (size,) for v in f_mem)
+    compact = symbolic and bool(getattr(avoidance, "compactable", per_robot))
     index = np.zeros(size, dtype=int)
     outcome, togo[0] = b.initial()
     acc = _accumulator(b)
@@ -984,66 +1049,130 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
     end_tick = np.zeros(size, dtype=int)
     active = outcome == _RUNNING
     b.scanner.first(state)
+    has_obstacles = b.obstacles.shape[-2] > 0
+    worlds = np.broadcast_to(b.obstacles, (size, *b.obstacles.shape[-2:])).reshape(size, -1)
+    rows = np.flatnonzero(active)  # the robots computed each tick
+    n_live = rows.size
+    # The Functions' own buffers, for the rows of the current bucket: the constant inputs are
+    # written when the rows change, the rest every tick.
+    post_fn: Any = None
+    pre_fn: Any = None
+    f_live = f_mem  # the filter's memory of the rows computed
+
+    def gather() -> None:
+        nonlocal post_fn, pre_fn, f_live, n_live
+        n_live = rows.size
+        bucket = _bucket(n_live, size) if compact else size
+        pad = np.concatenate([rows, np.full(bucket - n_live, rows[0])])
+        post_fn = tick_fns.mapped("post", bucket)
+        constants = [b.limits, None, b.p_model, b.goals]
+        if has_obstacles:
+            constants += [worlds, b.radius[:, None]]
+        for buffer, value in zip(post_fn.inputs[1:], constants, strict=True):
+            if value is not None:
+                buffer[...] = value[pad]
+        if symbolic:
+            pre_fn = tick_fns.mapped("pre", bucket)
+            pre_fn.inputs[3][...], pre_fn.inputs[4][...] = gains[pad], b.limits[pad]
+            pre_fn.inputs[1][...] = b.goals[pad]
+            pre_fn.inputs[2][...] = memory[pad]
+        if compact and n_live < size:
+            f_live = _subset(f_mem, rows)
+            b.scanner.rows(rows)
+
+    if not compact:
+        rows = np.arange(size)  # every row, finished ones masked
+    if rows.size:
+        gather()
+    no_collision = np.zeros(size, dtype=bool)
     k = 0
     while k < ticks and active.any():
         t0 = time.perf_counter()
-        scan = b.scanner.at(k, state)
+        full = n_live == size
+        sel: Any = slice(None) if full else rows
+        scan = b.scanner.at(k, state, None if full else rows)
+        x = state if full else state[sel]
         if b.path is not None:
-            index = np.where(active, lookahead_index(b.path, state, index, b.lookahead), index)
-            target = b.path[index]
+            index[sel] = np.where(
+                active[sel], lookahead_index(b.path, x, index[sel], b.lookahead[sel]), index[sel]
+            )
+            target = b.path[index[sel]]
         else:
-            target = b.goals
-        live = active[:, None]
+            target = b.goals if full else b.goals[sel]
+        live = active[sel][:, None]
         if symbolic:
-            pre = tick_fns.mapped("pre", size)(state, target, memory, gains, b.limits)[0]
-            raw, seen = pre[:, 0:2], pre[:, 2:4]
-            memory = np.where(live, pre[:, 4:], memory)
+            pre = pre_fn.outputs[0]
+            pre_fn.inputs[0][:n_live] = x
+            pre_fn.inputs[2][:n_live] = memory[sel]
+            if b.path is not None:
+                pre_fn.inputs[1][:n_live] = target
+            pre_fn.evaluate()
+            raw, seen = pre[:n_live, 0:2], pre[:n_live, 2:4]
+            memory[sel] = np.where(live, pre[:n_live, 4:], memory[sel])
         else:
             raw, c_mem = controller.step(state, target, c_mem)
             # SPEC §2: every controller output goes through the clamp, so the filter works on
             # a command the robot can execute; SPEC §7: the filter's output is clamped again
             # (in the post Function).
             seen = clamp(raw, b.limits[:, 0], b.limits[:, 1]) if b.sim.clamp_before_filter else raw
-        filtered, f_mem = avoidance.step(np.ascontiguousarray(seen), scan, state, target, f_mem)
-        post = tick_fns.mapped("post", size)(
-            np.ascontiguousarray(filtered, dtype=float), b.limits, state, b.p_model, b.goals
-        )[0]
-        command = np.where(live, post[:, 0:2], 0.0)
-        before = state
-        state = np.where(live, post[:, 2:7], state)
+        filtered, f_live = avoidance.step(np.ascontiguousarray(seen), scan, x, target, f_live)
+        post = post_fn.outputs[0]
+        post_fn.inputs[0][:n_live], post_fn.inputs[2][:n_live] = filtered, x
+        post_fn.evaluate()
+        command = np.where(live, post[:n_live, 0:2], 0.0)
+        new_x = np.where(live, post[:n_live, 2:7], x)
         k += 1
         if acc is not None:
-            who = np.flatnonzero(active)
-            acc.tick(who, before[who], state[who], raw[who], filtered[who], command[who])
-        togo[k % ring] = np.where(active, b.to_go(state, index, post[:, 7]), togo[(k - 1) % ring])
-        past = togo[(k - b.window) % ring] if k >= b.window else None
-        collided = clearance(state, b.obstacles, b.radius) < 0
+            who = np.flatnonzero(active[sel])
+            ran = who if full else rows[who]
+            gap = post[:n_live, 8][who] if has_obstacles else None
+            acc.tick(ran, x[who], new_x[who], raw[who], filtered[who], command[who], gap)
+        d_goal = post[:n_live, 7]
+        to_go = np.where(active[sel], b.to_go(new_x, index[sel], d_goal), togo[(k - 1) % ring, sel])
+        togo[k % ring, sel] = to_go
+        past = togo[(k - b.window) % ring, sel] if k >= b.window else None
+        # The clearance of the new state, from the post Function (a finished robot's row is
+        # its frozen state's, which `ended &= active` below ignores).
+        collided = post[:n_live, 8] < 0 if has_obstacles else no_collision[:n_live]
         ended, codes = b.ends(
-            k, post[:, 7], togo[k % ring], past, collided, b.tolerance, b.limit_ticks, index
+            k, d_goal, to_go, past, collided, b.tolerance[sel], b.limit_ticks[sel], index[sel]
         )
-        if codes is not None:
-            new = np.full(size, _RUNNING, dtype=np.int8)
-            new[ended] = codes
-            ended &= active  # a finished robot's rows are not checked again
-            outcome[ended] = new[ended]
-            end_tick[ended] = k
+        if full:
+            state = new_x
+        else:
+            state[sel] = new_x
         was_active = active
-        active = outcome == _RUNNING
+        if codes is not None:
+            new = np.full(n_live, _RUNNING, dtype=np.int8)
+            new[ended] = codes
+            ended &= active[sel]  # a finished robot's rows are not checked again
+            who_ended = np.flatnonzero(ended) if full else rows[ended]
+            outcome[who_ended] = new[ended]
+            end_tick[who_ended] = k
+            active = outcome == _RUNNING
         # Full logs keep every tick; light logs every `every`-th and the last.
-        if every == 1 or (every and k % every == 0) or k >= ticks or not active.any():
+        last = k >= ticks or not active.any()
+        logging = every == 1 or (every and k % every == 0) or last
+        regather = compact and codes is not None and not last
+        if logging or regather:  # the whole batch's filter memory, current
+            f_mem = f_live if full else _scatter(f_mem, f_live, rows)
+        if logging:
             r = len(logged)
             logged.append(k)
             states[r] = state
-            targets[r - 1] = np.where(live, target, 0.0)
-            raw_log[r - 1] = np.where(live, raw, 0.0)
-            filt_log[r - 1] = np.where(live, filtered, 0.0)
-            cmd_log[r - 1] = command
+            targets[r - 1, sel] = np.where(live, target, 0.0)
+            raw_log[r - 1, sel] = np.where(live, raw, 0.0)
+            filt_log[r - 1, sel] = np.where(live, filtered, 0.0)
+            cmd_log[r - 1, sel] = command
             index_log[r - 1] = index
             if symbolic:
                 mem_log[r - 1] = memory
             else:
                 c_log.put(r - 1, c_mem)
             f_log.put(r - 1, f_mem)
+        if regather:
+            rows = np.flatnonzero(active)
+            gather()
         tick_seconds[k - 1] = time.perf_counter() - t0
         if acc is not None:
             acc.tick_time(np.flatnonzero(was_active), tick_seconds[k - 1])

@@ -130,7 +130,15 @@ class PotentialField:
         r = scan.ranges
         near = valid & (r < z.r_det)
         inv_sq = np.where(near, 1.0 / np.where(near, r, 1.0) ** 2, 0.0)  # (n, n_rays)
-        force = -np.stack([inv_sq @ np.cos(scan.angles), inv_sq @ np.sin(scan.angles)], axis=1)
+        # Row sums, not a matrix-vector product: BLAS may round a row differently with the
+        # batch's size, and a robot's run must not depend on the batch it is in.
+        force = -np.stack(
+            [
+                np.sum(inv_sq * np.cos(scan.angles), axis=1),
+                np.sum(inv_sq * np.sin(scan.angles), axis=1),
+            ],
+            axis=1,
+        )
         active = np.asarray(near.any(axis=1))
         angle = np.where(active, wrap_angle(np.arctan2(force[:, 1], force[:, 0])), 0.0)
         r_min = np.where(valid, r, np.inf).min(axis=1)

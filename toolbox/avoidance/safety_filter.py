@@ -613,6 +613,9 @@ class SafetyFilter:
     """
 
     name = "qp"
+    #: One OSQP problem per robot row, warm-started from its last solve: the batch is never
+    #: compacted (toolbox.simulate), so a row stays the same robot's.
+    compactable = False
 
     def __init__(self, params: QPParams | None = None) -> None:
         self.params = filter_params(params, QPParams, "QP safety filter")

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop, filter_params
 from toolbox.geometry import Input, tracking_errors, wrap_angle
+from toolbox.kernels import kernels, vfh_step
 from toolbox.params import VFHParams
 from toolbox.sensors import Scan
 
@@ -237,6 +238,21 @@ class VFH:
         a = params.front_half_angle
         #: Bins sharing an arc of positive length with the front sector.
         self.front_bins = (lo < a - ANGLE_EPS) & (lo + w > -a + ANGLE_EPS)
+        self._tables: tuple[NDArray[Any], ...] | None = None
+
+    def _ray_tables(
+        self, angles: NDArray[np.float64]
+    ) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+        """Each ray's bin and whether it lies in the stop's cones (kept for the last angles)."""
+        if self._tables is None or not np.array_equal(self._tables[0], angles):
+            p, width = self.params, 2.0 * np.pi / self.params.n_bins
+            # As polar_histogram and emergency_stop compute them.
+            bins = np.floor((angles + np.pi) / width + ANGLE_EPS).astype(np.int64) % p.n_bins
+            phi = np.abs(angles)
+            ahead = phi <= p.zones.stop_half_angle + ANGLE_EPS
+            behind = phi >= np.pi - p.zones.stop_half_angle - ANGLE_EPS
+            self._tables = (angles.copy(), bins, ahead, behind)
+        return self._tables[1], self._tables[2], self._tables[3]
 
     def init(self, n: int) -> VFHMemory:
         """Memory of ``n`` robots before their first tick: an empty histogram, inactive."""
@@ -282,6 +298,27 @@ class VFH:
         """
         cmd = check_filter_inputs("VFH", command, scan, state, target)
         p = self.params
+        if kernels() == "numba":  # the same tick in one compiled pass
+            bins, ahead, behind = self._ray_tables(scan.angles)
+            out, *fields = vfh_step(
+                scan.ranges,
+                scan.no_return,
+                bins,
+                state,
+                target,
+                cmd,
+                self.front_bins,
+                ahead,
+                behind,
+                n_bins=p.n_bins,
+                h_free=p.h_free,
+                r_det=p.zones.r_det,
+                widest=p.gap_rule == "widest",
+                speed_factor=p.speed_factor,
+                k_gap=p.k_gap,
+                r_crit=p.zones.r_crit,
+            )
+            return out, VFHMemory(*fields)
         hist = polar_histogram(scan, p.n_bins, p.zones.r_det)
         free = hist < p.h_free
         active = np.any(~free & self.front_bins[None, :], axis=1)

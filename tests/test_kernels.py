@@ -1,0 +1,109 @@
+"""The compiled kernels against their numpy references (toolbox.kernels)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from toolbox import kernels
+from toolbox.avoidance import make_filter
+from toolbox.params import LidarParams, VFHParams
+from toolbox.sensors import Scan, lidar_scan
+from toolbox.world import clutter
+
+
+@pytest.fixture
+def both():
+    """Run a callable under each kernel set; give back both results."""
+
+    def run(fn):
+        out = {}
+        for name in kernels.KERNELS:
+            previous = kernels.set_kernels(name)
+            try:
+                out[name] = fn()
+            finally:
+                kernels.set_kernels(previous)
+        return out["numba"], out["numpy"]
+
+    return run
+
+
+def poses(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(-1, 11, n), rng.uniform(-5, 5, n), rng.uniform(-4, 4, n)])
+
+
+@pytest.mark.parametrize("per_robot", [False, True])
+def test_the_lidar_kernel_agrees_with_the_numpy_reference(both, per_robot):
+    n = 300
+    worlds = [clutter(s, n_obstacles=20) for s in range(n if per_robot else 1)]
+    obs = np.stack([w.obstacles for w in worlds]) if per_robot else worlds[0].obstacles
+    pose = poses(n, 1)
+    pose[0, :2] = obs[0, 0, :2] if per_robot else obs[0, :2]  # a sensor inside a circle
+    a, b = both(lambda: lidar_scan(pose, obs))
+    np.testing.assert_array_equal(a.no_return, b.no_return)
+    # numpy's vectorised sin and cos may differ from libm's in the last bit; a range is
+    # along - sqrt(disc), so an ulp of the direction moves it by ~1e-15 m.
+    np.testing.assert_allclose(a.ranges, b.ranges, rtol=0, atol=1e-12)
+    assert np.all(a.ranges[0] == LidarParams().range_min)
+    assert (~a.no_return).sum() > n  # the worlds are seen
+
+
+def random_scans(n: int, seed: int) -> tuple[Scan, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    angles = LidarParams().angles
+    ranges = rng.uniform(0.1, 3.0, (n, angles.size))
+    ranges[rng.random((n, angles.size)) < 0.5] = 10.0
+    ranges[0] = 10.0  # nothing seen: every bin free
+    ranges[1] = 0.5  # surrounded: no bin free
+    ranges[2, :36] = 10.0  # one gap across a half
+    no_return = ranges >= 10.0
+    state = np.column_stack(
+        [
+            rng.uniform(-1, 1, n),
+            rng.uniform(-1, 1, n),
+            rng.uniform(-4, 4, n),
+            rng.uniform(-1, 1, (n, 2)),
+        ]
+    )
+    return Scan(ranges, no_return, angles, state[:, :3].copy()), state
+
+
+@pytest.mark.parametrize("rule", ["widest", "nearest_to_target"])
+def test_the_vfh_kernel_agrees_with_the_numpy_reference(both, rule):
+    n = 500
+    scan, state = random_scans(n, 2)
+    rng = np.random.default_rng(3)
+    command = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-2, 2, n)])
+    target = rng.uniform(-5, 5, (n, 2))
+    f = make_filter("vfh", dataclasses.replace(VFHParams(), gap_rule=rule))
+    (ca, ma), (cb, mb) = both(lambda: f.step(command, scan, state, target, f.init(n)))
+    np.testing.assert_array_equal(ca, cb)
+    for name in ma._fields:
+        np.testing.assert_array_equal(getattr(ma, name), getattr(mb, name), err_msg=name)
+    # The cases the scans were built for, and every branch taken somewhere.
+    assert mb.gap_width[0] == f.params.n_bins and mb.gap_start[1] == -1
+    assert mb.active.any() and (~mb.active).any() and mb.stopped.any()
+
+
+def test_the_compiled_metric_accumulator_agrees_with_its_numpy_reference(both):
+    # No filter, so no scan: the runs are the same and only the accumulator's kernel differs.
+    from toolbox.compare import clutter_worlds
+    from toolbox.controllers import make_controller
+    from toolbox.params import PIDParams, SimParams
+    from toolbox.simulate import simulate
+
+    gains = [PIDParams(kp_lin=k) for k in np.linspace(0.3, 2.0, 6)]
+    worlds = clutter_worlds(range(6))
+
+    def run():
+        sim = SimParams(record_scans=False, log_every=0)
+        return simulate(worlds, make_controller("pid", gains), sim=sim).metrics
+
+    a, b = both(run)
+    for name, values in a.items():
+        if name != "tick_time_s":
+            np.testing.assert_array_equal(values, b[name], err_msg=name)
