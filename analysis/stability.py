@@ -8,6 +8,7 @@ all of it against the nonlinear closed loop.
 from __future__ import annotations
 
 import argparse
+import os
 from collections import Counter
 from collections.abc import Sequence
 from typing import Any
@@ -31,8 +32,10 @@ from toolbox.reporting import Report, Tolerance, format_number
 from toolbox.stability import (
     COUNTERFACTUAL,
     EXPLANATIONS,
+    HEADINGS,
     VALIDATED,
     FractionEstimate,
+    agreement,
     approach_equilibrium,
     approach_indicator,
     approach_limit,
@@ -42,6 +45,7 @@ from toolbox.stability import (
     critical_distance,
     integral_gain_limit,
     margins_sweep,
+    nonlinear_map,
     pid_map,
     pid_slices,
     pid_unstable_indicator,
@@ -58,12 +62,26 @@ CROSSCHECK_POINTS = 20000
 #: Random gain points per loop of the one-tick-map cross-check, and their seed.
 TICK_MAP_POINTS = 200
 TICK_MAP_SEED = 20261216
+#: Nonlinear gain maps: grid points per axis, and the maps (law, two gains). Each cell is
+#: run from every heading of toolbox.stability.nonlinear.HEADINGS.
+NONLINEAR_N = 100
+NONLINEAR_MAPS = (
+    ("p", "kp_lin", "kp_ang"),
+    ("pp_seed", "lookahead", "kp"),
+    ("pid", "kp_lin", "ki_lin"),
+    ("pid", "kp_ang", "kd_ang"),
+)
+#: Processes of the nonlinear maps' sweep (each map is one sweep of 30,000 runs).
+WORKERS = min(2, os.cpu_count() or 1)
 #: Declared once. Every number is deterministic floating point on one machine: the fractions
 #: come from bisection to 2^-40 of a line and sums over fixed grids, the eigenvalues from
 #: LAPACK, the validation from the seeded batch simulation; the tolerances only absorb
 #: last-digit differences between NumPy/LAPACK/CasADi builds. Counts and classes are exact.
 TOLERANCES = {
     "validation.*": Tolerance(),
+    # Shares of 10,000 cells. A run that reaches the goal tolerance at the time limit may
+    # flip between CasADi's C and VM evaluations (equal to 1e-12, not to the bit): 10 cells.
+    "nonlinear_maps.*": Tolerance(atol=1e-3),
     "crosscheck.*": Tolerance(),
     # Eigenvalues of nearly double poles near z = 1 carry round-off of order 1e-12.
     "tick_map.*.max_pole_distance": Tolerance(atol=1e-9),
@@ -307,6 +325,44 @@ def build(args: argparse.Namespace) -> Report:
                 f"{r.near_goal_heading_rad[i]:.2f} |"
             )
     files = {"disagreements.md": "\n".join(table) + "\n"}
+
+    # ---- nonlinear gain maps --------------------------------------------------------------
+    nonlinear: dict[str, Any] = {}
+    panels: list[tuple[str, Any]] = []
+    linear_panels: list[tuple[str, Any]] = []
+    for law, x_name, y_name in NONLINEAR_MAPS:
+        nm = nonlinear_map(law, x_name, y_name, n=NONLINEAR_N, workers=WORKERS)
+        if law == "pid":
+            channel = "linear" if x_name.endswith("_lin") else "angular"
+            lm = pid_map(channel, x_name, y_name, dt=DT, n=NONLINEAR_N)  # type: ignore[arg-type]
+        else:
+            lm = approach_map(law, n=NONLINEAR_N)
+        key = f"{law}.{x_name}.{y_name}"
+        nonlinear[key] = {
+            **agreement(nm, lm),
+            "linear_verdict": "discrete channel (Jury)" if law == "pid" else "approach equilibrium",
+            "reached_share_by_heading": {
+                f"{h:g}": float(nm.reached[..., j].mean()) for j, h in enumerate(nm.headings)
+            },
+        }
+        panels.append((key, nm.as_map()))
+        linear_panels.append((key, lm))
+    numbers["nonlinear_maps"] = {
+        "maps": nonlinear,
+        "settings": {
+            "grid": NONLINEAR_N,
+            "headings_deg": list(HEADINGS),
+            "goal_distance_m": 3.0,
+            "t_max_s": 30.0,
+            "runs": NONLINEAR_N * NONLINEAR_N * len(HEADINGS) * len(NONLINEAR_MAPS),
+        },
+    }
+    figures["nonlinear_maps"] = _grid(
+        panels + linear_panels,
+        len(NONLINEAR_MAPS),
+        f"Top: the nonlinear loop ({NONLINEAR_N} x {NONLINEAR_N} gains, goal reached from "
+        f"{len(HEADINGS)} headings); bottom: the linear verdict on the same grid",
+    )
 
     # Margins at the defaults are in the Bode report; the headline ones are repeated here.
     for ch in CHANNELS:
@@ -653,7 +709,73 @@ def _text(n: dict[str, Any], vals: dict[str, Any]) -> str:
         "heading converges.",
         "",
     ]
+    lines += _nonlinear_text(n["nonlinear_maps"])
     return "\n".join(lines)
+
+
+def _nonlinear_text(nl: dict[str, Any]) -> list[str]:
+    f = format_number
+    st = nl["settings"]
+    lines = [
+        "## Nonlinear gain maps",
+        "",
+        f"The question the linear maps stand for, asked of the simulator over the same boxes: "
+        f"{st['grid']} x {st['grid']} gain points per map, each run from rest with the goal "
+        f"{f(st['goal_distance_m'])} m away at "
+        + ", ".join(f"{f(h)}°" for h in st["headings_deg"])
+        + f" from the initial heading ({st['runs']:,} runs in all, through `toolbox.sweep` with "
+        f"metrics only). A cell reaches when every run came within SPEC's goal tolerance "
+        f"within {f(st['t_max_s'])} s. The linear verdict beside it is the one the maps above "
+        "draw: the discrete PID channel (Jury) and, for P and pure pursuit, a stable approach "
+        "equilibrium in s = v/d.",
+        "",
+        "| map | linear verdict | stable (linear) | reaches (nonlinear) | agree | linear only "
+        "| nonlinear only | reached by heading |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for key, m in nl["maps"].items():
+        by = ", ".join(f"{h}°: {f(v)}" for h, v in m["reached_share_by_heading"].items())
+        lines.append(
+            f"| {key} | {m['linear_verdict']} | {f(m['stable_linear'])} | "
+            f"{f(m['stable_nonlinear'])} | {f(m['agree'])} | {f(m['linear_only'])} | "
+            f"{f(m['nonlinear_only'])} | {by} |"
+        )
+    best = max(nl["maps"].items(), key=lambda kv: kv[1]["agree"])
+    lines += [
+        "",
+        f"The maps agree best for {best[0]} ({f(best[1]['agree'])} of the cells). Where they "
+        "disagree:",
+        "",
+    ]
+    for key, m in nl["maps"].items():
+        if m["agree"] == 1.0:
+            continue
+        heading, share = min(m["reached_share_by_heading"].items(), key=lambda kv: kv[1])
+        if m["linear_only"] >= m["nonlinear_only"]:
+            lines.append(
+                f"- {key}: the linear verdict is the optimistic one, {f(m['linear_only'])} of "
+                f"the cells stable that fail in the nonlinear loop; the runs fail most with the "
+                f"goal {heading}° off the heading (reached in {f(share)} of the cells), a start "
+                "the linearisation about the approach does not describe."
+            )
+        else:
+            why = (
+                "without a stable approach equilibrium in s = v/d the robot still arrives, "
+                "overshooting into the tolerance"
+                if m["linear_verdict"] == "approach equilibrium"
+                else "the clamps and the anti-windup bound the linearly unstable mode, and the "
+                "run reaches the tolerance before it grows"
+            )
+            lines.append(
+                f"- {key}: the linear verdict is the pessimistic one, {f(m['nonlinear_only'])} "
+                f"of the cells unstable that reach the goal: {why}."
+            )
+    lines += [
+        "",
+        "![nonlinear maps](fig_nonlinear_maps.png)",
+        "",
+    ]
+    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -68,7 +68,7 @@ def plot_stability_map(data: StabilityMap, ax: Axes | None = None) -> Figure:
         lo, hi = min(lo, -1e-9), max(hi, 1e-9)
         norm = TwoSlopeNorm(vmin=lo, vcenter=0.0, vmax=hi)
         mesh = ax.pcolormesh(data.x, data.y, z, cmap="RdBu_r", norm=norm, shading="auto")
-        fig.colorbar(mesh, ax=ax, label="slowest mode Re λ [1/s]")
+        fig.colorbar(mesh, ax=ax, label=data.measure_label)
     stable = data.stable.astype(float)
     handles = []
     if 0.0 < stable.mean() < 1.0:

@@ -71,6 +71,7 @@ from toolbox.stability.margins import (
     margins_control_default,
     margins_sweep,
 )
+from toolbox.stability.nonlinear import HEADINGS, NonlinearMap, agreement, nonlinear_map
 from toolbox.stability.polynomials import (
     hurwitz_stable,
     polynomial_roots,
@@ -101,6 +102,7 @@ __all__ = [
     "COUNTERFACTUAL",
     "DRAG_RANGE",
     "EXPLANATIONS",
+    "HEADINGS",
     "K_ACT_RANGE",
     "LABELS",
     "VALIDATED",
@@ -111,11 +113,13 @@ __all__ = [
     "Locus",
     "MarginCheck",
     "Margins",
+    "NonlinearMap",
     "Prediction",
     "RunClasses",
     "Slice",
     "StabilityMap",
     "Validation",
+    "agreement",
     "approach_equilibrium",
     "approach_indicator",
     "approach_limit",
@@ -134,6 +138,7 @@ __all__ = [
     "margins_control",
     "margins_control_default",
     "margins_sweep",
+    "nonlinear_map",
     "parameter_loci",
     "pid_characteristic",
     "pid_map",

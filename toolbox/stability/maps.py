@@ -53,6 +53,8 @@ class StabilityMap:
         A point to mark (the defaults).
     exists : ndarray of bool or None
         For approach maps: where an approach equilibrium exists.
+    measure_label : str
+        What ``measure`` is, with its unit (the colour bar's label).
     """
 
     x_name: str
@@ -66,6 +68,7 @@ class StabilityMap:
     y_label: str
     marker: tuple[float, float] | None = None
     exists: NDArray[np.bool_] | None = None
+    measure_label: str = "slowest mode Re λ [1/s]"
 
     @property
     def unstable_share(self) -> float:
