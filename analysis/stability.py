@@ -55,6 +55,7 @@ from toolbox.stability import (
     validate,
     validation_summary,
 )
+from toolbox.sweep import execute
 
 NAME = "stability"
 #: Random gain points per map on which the classifiers are checked against eigenvalues.
@@ -108,6 +109,11 @@ def _grid(maps: list[tuple[str, Any]], cols: int, title: str) -> Figure:
         ax.set_visible(False)
     fig.suptitle(title)
     return fig
+
+
+def _validate(controller: str) -> Any:
+    """The nonlinear validation of one controller (a module-level job for the executor)."""
+    return validate(controller, seed=11)
 
 
 def build(args: argparse.Namespace) -> Report:
@@ -274,7 +280,8 @@ def build(args: argparse.Namespace) -> Report:
     )
 
     # ---- nonlinear validation -------------------------------------------------------------
-    vals = {c: validate(c, seed=11) for c in VALIDATED}
+    # One job of the sweep executor per controller (each a batch and its re-runs).
+    vals = dict(zip(VALIDATED, execute(_validate, list(VALIDATED), workers=WORKERS), strict=True))
     numbers["validation"] = {
         **validation_summary(vals),
         "settings": {
