@@ -39,7 +39,11 @@ pytest: $(STAMP)  ## the test suite
 check: $(STAMP)  ## regenerate every report in memory and compare its numbers with reports/
 	$(BIN)/arbiter report all --check
 
-bench: $(STAMP)  ## benchmarks (speed targets live here, never in tests)
+$(VENV)/.bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
+	touch $(VENV)/.bench
+
+bench: $(VENV)/.bench  ## benchmarks beside IR-SIM (installs the optional bench group); bench/results.json
 	$(BIN)/python -m bench
 
 clean:  ## remove the virtual environment and caches

@@ -14,9 +14,11 @@ import math
 import statistics
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
+from bench import scale
 from toolbox.avoidance import DWAClassic, SafetyFilter
 from toolbox.codegen import find_compiler
 from toolbox.controllers import MPCController, PIDController
@@ -198,81 +200,246 @@ def bench_dwa_classic(
     }
 
 
+class Figures:
+    """Every figure of one run: printed as it is measured, then written to results.json."""
+
+    def __init__(self) -> None:
+        self.rows: list[dict[str, Any]] = []
+        print(f"{'measure':64s} {'value':>22s}  target")
+
+    def add(
+        self,
+        name: str,
+        value: float,
+        unit: str,
+        *,
+        target: float | None = None,
+        at_least: bool = False,
+        scale: float = 1.0,
+        shown: str = "",
+        **extra: Any,
+    ) -> None:
+        """Record ``value`` (SI units; shown times ``scale`` in ``unit``) and its target."""
+        met = None if target is None else (value >= target if at_least else value <= target)
+        text = shown or f"{value * scale:,.3g} {unit}"
+        goal = "" if target is None else ("≥ " if at_least else "≤ ") + f"{target * scale:,.3g}"
+        verdict = "" if met is None else ("met" if met else "MISSED")
+        print(f"{name:64s} {text:>22s}  {goal} {verdict}")
+        self.rows.append(
+            {
+                "name": name,
+                "value": value,
+                "unit_si": unit if scale == 1.0 else "",
+                "shown": text,
+                "target": target,
+                "at_least": at_least,
+                "met": met,
+                **extra,
+            }
+        )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
     parser.add_argument("--repeats", type=int, default=5, help="repeats per figure (default 5)")
     parser.add_argument("--batch", type=int, default=1000, help="batch size (default 1000)")
+    parser.add_argument(
+        "--quick", action="store_true", help="skip the slow figures (workers, memory, 10,000)"
+    )
+    parser.add_argument(
+        "--out", default="bench/results.json", help="results file (default %(default)s)"
+    )
     args = parser.parse_args()
     world = world_20()
     open_field = load_scenario("open_field")
+    fig = Figures()
+
+    # One robot, PID + VFH + LiDAR, beside an IR-SIM step on the same world, same run.
+    tick = scale.vfh_tick(world, args.repeats)
+    fig.add(
+        "one tick, one robot, PID + VFH + LiDAR, 20 circles: median",
+        tick["median"],
+        "us",
+        target=40e-6,
+        scale=1e6,
+    )
+    fig.add("  mean over the run (with the 10 Hz scans)", tick["mean"], "us", scale=1e6)
+    try:
+        from bench.peers import irsim_step_seconds
+
+        peer = irsim_step_seconds(
+            world.obstacles, list(world.start), list(world.final_point), repeats=3
+        )
+        fig.add(
+            "IR-SIM 2.12 step, same world, 72-ray LiDAR: median",
+            peer["median"],
+            "us",
+            scale=1e6,
+            beams=peer["beams"],
+        )
+        fig.add(
+            "  ratio IR-SIM step / arbiter tick (medians)",
+            peer["median"] / tick["median"],
+            "x",
+            target=40.0,
+            at_least=True,
+            shown=f"{peer['median'] / tick['median']:.0f} x",
+        )
+    except ImportError as err:
+        print(f"IR-SIM: not installed ({err}); `make bench` installs the optional bench group")
+
+    # Throughput against batch size, each robot counted while its run lasts.
+    sizes = (1, 10, 100, 1000) if args.quick else (1, 10, 100, 1000, 10000)
+    for n, rate in scale.vfh_batches(world, sizes).items():
+        fig.add(
+            f"batch of {n:,}, PID + VFH + LiDAR, metrics only: live robot-ticks/s",
+            rate,
+            "/s",
+            target=1e6 if n == 1000 else None,
+            at_least=True,
+        )
+
+    rollout = scale.plant_rollout(args.repeats)
+    fig.add("60 s plant rollout (RK4 mapaccum)", rollout["ours"], "ms", scale=1e3)
+    fig.add(
+        "  python-control input_output_response, same step",
+        rollout["control"],
+        "ms",
+        scale=1e3,
+        max_state_difference=rollout["max_state_difference"],
+    )
+    fig.add(
+        "  ratio python-control / arbiter",
+        rollout["control"] / rollout["ours"],
+        "x",
+        target=20.0,
+        at_least=True,
+        shown=f"{rollout['control'] / rollout['ours']:.0f} x",
+    )
+
+    if not args.quick:
+        w = scale.workers(2000)
+        fig.add("sweep of 2,000 runs (PID + VFH, clutter), one process", w["one"], "s")
+        fig.add("  two processes", w["two"], "s", identical=bool(w["identical"]))
+        fig.add(
+            "  ratio one / two",
+            w["one"] / w["two"],
+            "x",
+            target=1.7,
+            at_least=True,
+            shown=f"{w['one'] / w['two']:.2f} x",
+        )
+        for name in ("none", "vfh"):
+            mem = scale.light_log_memory(10000, name)
+            fig.add(
+                f"10,000 robots x 60 s, PID + {name}, metrics only: peak memory",
+                mem["peak_bytes"],
+                "MiB",
+                target=2 * 2**30,
+                scale=2**-20,
+                robot_ticks=mem["robot_ticks"],
+                seconds=mem["seconds"],
+            )
+
+    # The closed loop with no filter: one fused CasADi Function per tick.
+    for path in ("c", "vm") if find_compiler() else ("vm",):
+        for label, w_ in (("open_field", open_field), ("20 circles", world)):
+            single = bench_single_tick(w_, path, args.repeats)
+            fig.add(
+                f"one tick, one robot, PID, no filter, {label}, {path}",
+                single["tick"],
+                "us",
+                scale=1e6,
+            )
+        batch = bench_batch(open_field, args.batch, path, max(args.repeats // 2, 2))
+        fig.add(
+            f"batch of {args.batch}, PID, no filter, open_field, {path}: live robot-ticks/s",
+            batch["live_robot_ticks_per_s"],
+            "/s",
+            target=1e6,
+            at_least=True,
+        )
     step1 = bench_step(1, args.repeats)
     stepn = bench_step(args.batch, args.repeats)
-    backends = ("c", "vm") if find_compiler() else ("vm",)
-    print(
-        "closed loop, PID and no filter; medians of "
-        f"{args.repeats} repeats; CasADi Functions compiled to C ('c') or on CasADi's VM ('vm')"
+    fig.add(
+        "RK4 step, 1 robot: buffer interface", step1["buffer"], "us", scale=1e6, dm_call=step1["dm"]
     )
-    print(f"{'measure':58s} {'value':>14s}")
-    for path in backends:
-        for label, w in (("open_field", open_field), ("20 circles", world)):
-            single = bench_single_tick(w, path, args.repeats)
-            print(
-                f"{f'one tick, one robot, {label}, {path}':58s} "
-                f"{single['tick'] * 1e6:11.1f} us (target 25)"
-            )
-    for path in backends:
-        batch = bench_batch(open_field, args.batch, path, max(args.repeats // 2, 2))
-        print(
-            f"{f'batch of {args.batch}, open_field, {path}: live robot-ticks/s':58s} "
-            f"{batch['live_robot_ticks_per_s']:14,.0f} (target 1,000,000)"
-        )
-        print(f"{'  first run in the process (fresh log pages)':58s} {batch['first']:14,.0f}")
-        print(
-            f"{'  every row until the last robot ends (old count)':58s} "
-            f"{batch['every_row_per_s']:14,.0f} ({batch['live_share']:.0%} of rows live)"
-        )
-    print(
-        f"{'RK4 step, 1 robot: buffer interface / DM call':58s} "
-        f"{step1['buffer'] * 1e6:6.2f} / {step1['dm'] * 1e6:.2f} us"
+    fig.add(
+        f"RK4 step, {args.batch} robots: buffer interface",
+        stepn["buffer"],
+        "us",
+        scale=1e6,
+        dm_call=stepn["dm"],
     )
-    print(
-        f"{f'RK4 step, {args.batch} robots: buffer interface / DM call':58s} "
-        f"{stepn['buffer'] * 1e6:6.0f} / {stepn['dm'] * 1e6:.0f} us"
-    )
+
+    # The plans of both sizes in interleaved rounds, so that a passing burst of load on this
+    # shared machine falls on both and on few samples: the median of the round medians.
     big = DWAClassicParams(n_v=12, n_omega=20, horizon=3.0)  # PythonRobotics' default size
-    for label, params in (("default", DWAClassicParams()), ("240 x 31", big)):
-        for backend in ("c", "vm"):
-            chosen = dataclasses.replace(params, backend=backend)
-            try:
-                d = bench_dwa_classic(world, chosen, 1, 10 * args.repeats)
-            except RuntimeError as err:  # no C compiler: the VM alone
-                print(f"dwa_classic {label} {backend}: {err}")
-                continue
-            what = (
+    grids = (("default", DWAClassicParams()), ("240 x 31", big))
+    for backend in ("c", "vm"):
+        rounds: dict[str, list[dict[str, float]]] = {label: [] for label, _ in grids}
+        try:
+            for _ in range(5):
+                for label, params in grids:
+                    chosen = dataclasses.replace(params, backend=backend)
+                    rounds[label].append(bench_dwa_classic(world, chosen, 1, 2 * args.repeats))
+        except RuntimeError as err:  # no C compiler: the VM alone
+            print(f"dwa_classic {backend}: {err}")
+            continue
+        for label, runs in rounds.items():
+            d = runs[0]
+            fig.add(
                 f"dwa_classic {label} ({d['samples']:.0f} samples, {d['steps']:.0f} steps), "
-                f"{backend}: one plan"
-            )
-            print(
-                f"{what:58s} {d['median'] * 1e3:6.2f} / {d['p99'] * 1e3:.2f} ms median / p99 "
-                "(target 1 ms)"
+                f"{backend}: one plan",
+                statistics.median(r["median"] for r in runs),
+                "ms",
+                scale=1e3,
+                target=1e-3 if backend == "c" else None,
+                p99=max(r["p99"] for r in runs),
+                rounds=len(runs),
             )
     mpc = bench_mpc()
-    label = f"mpc, one robot, figure-eight, N = {mpc['horizon']:.0f}: update + solve"
-    print(
-        f"{label:58s} {mpc['median'] * 1e6:6.0f} / {mpc['p99'] * 1e6:.0f} us median / p99 "
-        f"({mpc['ticks']:.0f} ticks; target 1000 / 5000)"
+    fig.add(
+        f"mpc, one robot, figure-eight, N = {mpc['horizon']:.0f}: update + solve",
+        mpc["median"],
+        "us",
+        scale=1e6,
+        target=1e-3,
+        p99=mpc["p99"],
     )
     for n in (1, 100):
-        qp = bench_qp(world, n)
-        print(
-            f"{f'qp filter, batch of {n}: update + solve per solve (median / p99)':58s} "
-            f"{qp['solve_median'] * 1e6:6.1f} / {qp['solve_p99'] * 1e6:.1f} us "
-            f"({qp['solves']:.0f} solves; target 60 / 400)"
+        # Three closed-loop runs: the median of their medians, the largest p99.
+        qps = [bench_qp(world, n) for _ in range(3 if n == 1 else 1)]
+        qp = {
+            "solve_median": statistics.median(q["solve_median"] for q in qps),
+            "solve_p99": max(q["solve_p99"] for q in qps),
+            "solves": sum(q["solves"] for q in qps),
+            "step_median": statistics.median(q["step_median"] for q in qps),
+        }
+        fig.add(
+            f"qp filter, batch of {n}: update + solve, median",
+            qp["solve_median"],
+            "us",
+            scale=1e6,
+            target=60e-6 if n == 1 else None,
+            solves=qp["solves"],
         )
-        print(
-            f"{f'qp filter, batch of {n}: whole step per robot (median / p99)':58s} "
-            f"{qp['step_median'] * 1e6:6.1f} / {qp['step_p99'] * 1e6:.1f} us (target 150)"
+        fig.add(
+            f"qp filter, batch of {n}: update + solve, p99",
+            qp["solve_p99"],
+            "us",
+            scale=1e6,
+            target=400e-6 if n == 1 else None,
         )
+        fig.add(
+            f"qp filter, batch of {n}: whole step per robot, median",
+            qp["step_median"],
+            "us",
+            scale=1e6,
+            target=150e-6,
+        )
+    scale.write_results(args.out, fig.rows)
+    print(f"wrote {args.out}")
     return 0
 
 
