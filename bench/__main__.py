@@ -288,6 +288,75 @@ def main() -> int:
     except ImportError as err:
         print(f"IR-SIM: not installed ({err}); `make bench` installs the optional bench group")
 
+    # The filters' per-tick costs, measured before the figures that fill memory with large
+    # batches (a solve of a few microseconds is sensitive to a cold cache).
+    # The plans of both sizes in interleaved rounds, so that a passing burst of load on this
+    # shared machine falls on both and on few samples: the median of the round medians.
+    big = DWAClassicParams(n_v=12, n_omega=20, horizon=3.0)  # PythonRobotics' default size
+    grids = (("default", DWAClassicParams()), ("240 x 31", big))
+    for backend in ("c", "vm"):
+        rounds: dict[str, list[dict[str, float]]] = {label: [] for label, _ in grids}
+        try:
+            for _ in range(5):
+                for label, params in grids:
+                    chosen = dataclasses.replace(params, backend=backend)
+                    rounds[label].append(bench_dwa_classic(world, chosen, 1, 2 * args.repeats))
+        except RuntimeError as err:  # no C compiler: the VM alone
+            print(f"dwa_classic {backend}: {err}")
+            continue
+        for label, runs in rounds.items():
+            d = runs[0]
+            fig.add(
+                f"dwa_classic {label} ({d['samples']:.0f} samples, {d['steps']:.0f} steps), "
+                f"{backend}: one plan",
+                statistics.median(r["median"] for r in runs),
+                "ms",
+                scale=1e3,
+                target=1e-3 if backend == "c" else None,
+                p99=max(r["p99"] for r in runs),
+                rounds=len(runs),
+            )
+    mpc = bench_mpc()
+    fig.add(
+        f"mpc, one robot, figure-eight, N = {mpc['horizon']:.0f}: update + solve",
+        mpc["median"],
+        "us",
+        scale=1e6,
+        target=1e-3,
+        p99=mpc["p99"],
+    )
+    for n in (1, 100):
+        # Three closed-loop runs: the median of their medians, the largest p99.
+        qps = [bench_qp(world, n) for _ in range(3 if n == 1 else 1)]
+        qp = {
+            "solve_median": statistics.median(q["solve_median"] for q in qps),
+            "solve_p99": max(q["solve_p99"] for q in qps),
+            "solves": sum(q["solves"] for q in qps),
+            "step_median": statistics.median(q["step_median"] for q in qps),
+        }
+        fig.add(
+            f"qp filter, batch of {n}: update + solve, median",
+            qp["solve_median"],
+            "us",
+            scale=1e6,
+            target=60e-6 if n == 1 else None,
+            solves=qp["solves"],
+        )
+        fig.add(
+            f"qp filter, batch of {n}: update + solve, p99",
+            qp["solve_p99"],
+            "us",
+            scale=1e6,
+            target=400e-6 if n == 1 else None,
+        )
+        fig.add(
+            f"qp filter, batch of {n}: whole step per robot, median",
+            qp["step_median"],
+            "us",
+            scale=1e6,
+            target=150e-6,
+        )
+
     # Throughput against batch size, each robot counted while its run lasts.
     sizes = (1, 10, 100, 1000) if args.quick else (1, 10, 100, 1000, 10000)
     for n, rate in scale.vfh_batches(world, sizes).items():
@@ -372,72 +441,6 @@ def main() -> int:
         dm_call=stepn["dm"],
     )
 
-    # The plans of both sizes in interleaved rounds, so that a passing burst of load on this
-    # shared machine falls on both and on few samples: the median of the round medians.
-    big = DWAClassicParams(n_v=12, n_omega=20, horizon=3.0)  # PythonRobotics' default size
-    grids = (("default", DWAClassicParams()), ("240 x 31", big))
-    for backend in ("c", "vm"):
-        rounds: dict[str, list[dict[str, float]]] = {label: [] for label, _ in grids}
-        try:
-            for _ in range(5):
-                for label, params in grids:
-                    chosen = dataclasses.replace(params, backend=backend)
-                    rounds[label].append(bench_dwa_classic(world, chosen, 1, 2 * args.repeats))
-        except RuntimeError as err:  # no C compiler: the VM alone
-            print(f"dwa_classic {backend}: {err}")
-            continue
-        for label, runs in rounds.items():
-            d = runs[0]
-            fig.add(
-                f"dwa_classic {label} ({d['samples']:.0f} samples, {d['steps']:.0f} steps), "
-                f"{backend}: one plan",
-                statistics.median(r["median"] for r in runs),
-                "ms",
-                scale=1e3,
-                target=1e-3 if backend == "c" else None,
-                p99=max(r["p99"] for r in runs),
-                rounds=len(runs),
-            )
-    mpc = bench_mpc()
-    fig.add(
-        f"mpc, one robot, figure-eight, N = {mpc['horizon']:.0f}: update + solve",
-        mpc["median"],
-        "us",
-        scale=1e6,
-        target=1e-3,
-        p99=mpc["p99"],
-    )
-    for n in (1, 100):
-        # Three closed-loop runs: the median of their medians, the largest p99.
-        qps = [bench_qp(world, n) for _ in range(3 if n == 1 else 1)]
-        qp = {
-            "solve_median": statistics.median(q["solve_median"] for q in qps),
-            "solve_p99": max(q["solve_p99"] for q in qps),
-            "solves": sum(q["solves"] for q in qps),
-            "step_median": statistics.median(q["step_median"] for q in qps),
-        }
-        fig.add(
-            f"qp filter, batch of {n}: update + solve, median",
-            qp["solve_median"],
-            "us",
-            scale=1e6,
-            target=60e-6 if n == 1 else None,
-            solves=qp["solves"],
-        )
-        fig.add(
-            f"qp filter, batch of {n}: update + solve, p99",
-            qp["solve_p99"],
-            "us",
-            scale=1e6,
-            target=400e-6 if n == 1 else None,
-        )
-        fig.add(
-            f"qp filter, batch of {n}: whole step per robot, median",
-            qp["step_median"],
-            "us",
-            scale=1e6,
-            target=150e-6,
-        )
     scale.write_results(args.out, fig.rows)
     print(f"wrote {args.out}")
     return 0
