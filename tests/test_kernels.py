@@ -107,3 +107,11 @@ def test_the_compiled_metric_accumulator_agrees_with_its_numpy_reference(both):
     for name, values in a.items():
         if name != "tick_time_s":
             np.testing.assert_array_equal(values, b[name], err_msg=name)
+
+
+def test_an_unknown_kernel_set_is_refused_in_one_line(monkeypatch):
+    monkeypatch.setattr(kernels, "_active", "gpu")
+    with pytest.raises(ValueError, match="ARBITER_KERNELS must be one of numba, numpy, got 'gpu'"):
+        kernels.kernels()
+    with pytest.raises(ValueError, match="set_kernels: name must be one of"):
+        kernels.set_kernels("gpu")

@@ -38,18 +38,24 @@ __all__ = [
 KERNELS = ("numba", "numpy")
 
 _active = os.environ.get("ARBITER_KERNELS", "numba")
-if _active not in KERNELS:
-    raise ValueError(f"ARBITER_KERNELS must be one of {KERNELS}, got {_active!r}")
 
 
 def kernels() -> str:
     """The kernel set in use: ``"numba"`` (default) or ``"numpy"``.
+
+    Raises
+    ------
+    ValueError
+        When ``ARBITER_KERNELS`` names neither (raised here, at first use, so that the
+        command line reports it in one line).
 
     Examples
     --------
     >>> kernels() in KERNELS
     True
     """
+    if _active not in KERNELS:
+        raise ValueError(f"ARBITER_KERNELS must be one of {', '.join(KERNELS)}, got {_active!r}")
     return _active
 
 
