@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+import io
+
 import numpy as np
 import pytest
 
@@ -97,14 +100,15 @@ def test_progress_counts_every_run(inline):
 
 def test_rows_and_csv_name_each_run(inline):
     rows = inline.rows()
-    assert rows[0]["run"] == "clutter#0 pid(kp_lin=0.4) none" and rows[0]["outcome"] in (
-        "goal",
-        "collision",
-        "stalled",
-        "timeout",
-    )
-    csv = inline.to_csv().splitlines()
-    assert csv[0].startswith("run,outcome,") and len(csv) == inline.n + 1
+    assert rows[0]["run"] == "clutter#0 pid(kp_lin=0.4) none"
+    # Each row holds its run's metrics as plain values, in spec order.
+    for i, row in enumerate(rows):
+        assert row["outcome"] == inline.metrics["outcome"][i]
+        assert row["path_length_m"] == inline.metrics["path_length_m"][i]
+    table = list(csv.reader(io.StringIO(inline.to_csv())))
+    assert table[0][:2] == ["run", "outcome"] and len(table) == inline.n + 1
+    assert [line[1] for line in table[1:]] == inline.metrics["outcome"].tolist()
+    assert table[1][0] == rows[0]["run"]
 
 
 @pytest.mark.parametrize(
