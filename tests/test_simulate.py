@@ -427,3 +427,28 @@ def test_compacting_the_batch_changes_no_robot_s_run(filter_name):
             np.testing.assert_allclose(x, y, rtol=1e-13, atol=0, err_msg=key)
         else:
             np.testing.assert_array_equal(x, y, err_msg=key)
+
+
+def test_a_compacted_run_of_a_filter_that_reads_no_scan():
+    # A filter of one's own that declares needs_scan = False still runs compacted.
+    from toolbox.compare import clutter_worlds
+
+    class Halve:
+        name, needs_scan = "halve", False
+
+        def init(self, n):
+            return PassThrough().init(n)
+
+        def step(self, command, scan, state, target, memory):
+            assert scan is None
+            return command * 0.5, memory
+
+    from toolbox.avoidance.base import PassThrough
+
+    gains = [PIDParams(kp_lin=k) for k in (0.3, 1.0, 2.0)]
+    sim = SimParams(record_scans=False)  # no scan is taken at all
+    r = simulate(clutter_worlds(range(3)), PIDController(gains), Halve(), sim=sim)
+    assert len(set(r.end_tick.tolist())) > 1  # robots ended apart: rows were dropped
+    np.testing.assert_allclose(
+        r.commands_filtered, 0.5 * np.clip(r.commands_raw, -r.limits, r.limits)
+    )

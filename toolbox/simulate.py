@@ -731,7 +731,9 @@ class _Scanner:
                 if self.record:
                     self.kept.append(self.scan.ranges)
             return self.scan
-        assert self.scan is not None  # a compacted run reads its scans
+        if not self.needed:
+            return None
+        assert self.scan is not None  # taken by first()
         if k % self.every == 0:
             obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[rows]
             rngs = None if self.rngs is None else [self.rngs[i] for i in rows]
@@ -748,7 +750,9 @@ class _Scanner:
 
     def rows(self, rows: NDArray[np.int_]) -> None:
         """The robots of the next ticks changed: hand back their rows of the held scan."""
-        assert self.scan is not None
+        if not self.needed:
+            return
+        assert self.scan is not None  # taken by first()
         held = self.scan
         self.live = Scan(
             ranges=held.ranges[rows],
