@@ -392,7 +392,7 @@ class _Uncompacted:
         return self.inner.step(command, scan, state, target, memory)
 
 
-@pytest.mark.parametrize("filter_name", ["pf", "dwa", "vfh", "dwa_classic"])
+@pytest.mark.parametrize("filter_name", ["pf", "dwa", "vfh", "dwa_classic", "qp"])
 def test_compacting_the_batch_changes_no_robot_s_run(filter_name):
     # The rows of finished robots are dropped (the filter and the LiDAR run on the live
     # robots only); every robot's run must be the one computed with every row kept.
@@ -420,6 +420,8 @@ def test_compacting_the_batch_changes_no_robot_s_run(filter_name):
     # can round differently with the number of rows; the motion above is equal bit for bit.
     ran = np.arange(a.commands.shape[0])[:, None] < a.end_tick[None, :]
     for key, values in a.filter_memory.items():
+        if key == "solve_time":  # wall time, not computed
+            continue
         other = b.filter_memory[key]
         mask = ran.reshape(ran.shape + (1,) * (values.ndim - 2))
         x, y = np.where(mask, values, 0), np.where(mask, other, 0)

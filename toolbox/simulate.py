@@ -990,18 +990,31 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
     )
 
 
-def _subset(memory: Any, rows: NDArray[np.int_]) -> Any:
-    """A filter memory (a NamedTuple of per-robot arrays) for the robots ``rows``."""
-    return type(memory)(*(np.asarray(field)[rows] for field in memory))
+def _per_robot(field: Any, n: int) -> bool:
+    return isinstance(field, np.ndarray) and field.shape[:1] == (n,)
 
 
-def _scatter(full: Any, part: Any, rows: NDArray[np.int_]) -> Any:
-    """``full`` with the robots ``rows`` set from ``part`` (fields copied, then written)."""
+def _subset(memory: Any, rows: NDArray[np.int_], n: int) -> Any:
+    """A filter memory (a NamedTuple) for the robots ``rows`` of ``n``.
+
+    Its per-robot arrays are indexed; any other field (a solver cache) is shared.
+    """
+    return type(memory)(*(v[rows] if _per_robot(v, n) else v for v in memory))
+
+
+def _scatter(full: Any, part: Any, rows: NDArray[np.int_], n: int) -> Any:
+    """``full`` with the robots ``rows`` of ``n`` set from ``part``.
+
+    Per-robot arrays are copied and written; any other field is taken from ``part``.
+    """
     fields = []
     for whole, some in zip(full, part, strict=True):
-        whole = np.array(whole)
-        whole[rows] = some
-        fields.append(whole)
+        if _per_robot(whole, n):
+            whole = np.array(whole)
+            whole[rows] = some
+            fields.append(whole)
+        else:
+            fields.append(some)
     return type(full)(*fields)
 
 
@@ -1044,7 +1057,7 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
     f_mem = avoidance.init(size)
     # Compacted when the law is CasADi's and the filter's memory is per-robot arrays (or the
     # filter says so with `compactable`): then a robot's rows can be dropped when it ends.
-    per_robot = all(isinstance(v, np.ndarray) and v.shape[:1] == (size,) for v in f_mem)
+    per_robot = all(_per_robot(v, size) for v in f_mem)  # (a filter may say otherwise)
     compact = symbolic and bool(getattr(avoidance, "compactable", per_robot))
     index = np.zeros(size, dtype=int)
     outcome, togo[0] = b.initial()
@@ -1081,7 +1094,7 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
             pre_fn.inputs[1][...] = b.goals[pad]
             pre_fn.inputs[2][...] = memory[pad]
         if compact and n_live < size:
-            f_live = _subset(f_mem, rows)
+            f_live = _subset(f_mem, rows, size)
             b.scanner.rows(rows)
 
     if not compact:
@@ -1159,7 +1172,7 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
         logging = every == 1 or (every and k % every == 0) or last
         regather = compact and codes is not None and not last
         if logging or regather:  # the whole batch's filter memory, current
-            f_mem = f_live if full else _scatter(f_mem, f_live, rows)
+            f_mem = f_live if full else _scatter(f_mem, f_live, rows, size)
         if logging:
             r = len(logged)
             logged.append(k)

@@ -569,6 +569,10 @@ class SafetyFilterMemory(NamedTuple):
         Ticks the side is still kept, ticks held in a row, ticks of backing off left.
     stopped : ndarray of bool
         SPEC's emergency stop zeroed ``v`` (only with ``QPParams.emergency_stop``).
+    robot : ndarray of int
+        Which of the run's robots each row is (its OSQP problem in ``workspace``), so that a
+        batch compacted to the robots still running keeps every robot's warm start; not
+        logged.
     workspace : object or None
         The run's OSQP problems (warm starts included), set up on the first step; not
         logged.
@@ -587,11 +591,12 @@ class SafetyFilterMemory(NamedTuple):
     held_ticks: NDArray[np.int_]
     back_ticks: NDArray[np.int_]
     stopped: NDArray[np.bool_]
+    robot: NDArray[np.int_]
     workspace: _Workspace | None
 
     def unlogged(self) -> tuple[str, ...]:
         """Fields the simulator does not log per tick."""
-        return ("workspace",)
+        return ("robot", "workspace")
 
 
 def _freer_side(scan: Scan) -> NDArray[np.int8]:
@@ -613,9 +618,9 @@ class SafetyFilter:
     """
 
     name = "qp"
-    #: One OSQP problem per robot row, warm-started from its last solve: the batch is never
-    #: compacted (toolbox.simulate), so a row stays the same robot's.
-    compactable = False
+    #: One OSQP problem per robot, warm-started from its last solve and found through the
+    #: memory's ``robot`` ids, so the simulator may drop the rows of robots that have ended.
+    compactable = True
 
     def __init__(self, params: QPParams | None = None) -> None:
         self.params = filter_params(params, QPParams, "QP safety filter")
@@ -649,6 +654,7 @@ class SafetyFilter:
             held_ticks=zeros,
             back_ticks=zeros,
             stopped=np.zeros(n, dtype=bool),
+            robot=np.arange(n),
             workspace=None,
         )
 
@@ -760,7 +766,7 @@ class SafetyFilter:
         p = self.params
         n, k = cmd.shape[0], scan.angles.size
         ws = memory.workspace or _Workspace(n, k, p)
-        if (ws.n, ws.k) != (n, k) or memory.status.shape != (n,):
+        if ws.k != k or memory.status.shape != (n,) or memory.robot.shape != (n,):
             raise ValueError(
                 f"QP safety filter: memory is for {memory.status.shape[0]} robots and "
                 f"{ws.k} rays, got {n} and {k}; call init({n}) for this batch"
@@ -804,7 +810,8 @@ class SafetyFilter:
             if rows.size > p.max_rows:
                 order = np.argsort(-violation[lo:hi], kind="stable")[: p.max_rows]
                 rows = lo + np.sort(order)
-            sol = ws.problem(int(i)).solve(g_n[rows], b_n[rows], ref[i], g_n[lo:hi], b_n[lo:hi])
+            problem = ws.problem(int(memory.robot[i]))
+            sol = problem.solve(g_n[rows], b_n[rows], ref[i], g_n[lo:hi], b_n[lo:hi])
             solve_time[i] = sol.seconds
             out[i], status[i] = sol.command, sol.status
             n_active[i], iterations[i] = sol.n_active, sol.iterations
@@ -839,6 +846,7 @@ class SafetyFilter:
             held_ticks=np.where(held, memory.held_ticks + 1, 0),
             back_ticks=np.maximum(back_ticks - 1, 0),
             stopped=stopped,
+            robot=memory.robot,
             workspace=ws,
         )
 
