@@ -359,6 +359,16 @@ _FUNCTIONS: dict[tuple[Any, ...], tuple[ca.Function, str]] = {}
 _EVALUATORS: dict[tuple[Any, ...], MappedFunction] = {}
 
 
+def _evaluator(function: ca.Function, size: int) -> MappedFunction:
+    """``function`` mapped over ``size`` columns, built once and kept (a few dozen at most)."""
+    key = (function.name(), id(function), size)
+    if key not in _EVALUATORS:
+        if len(_EVALUATORS) > 32:
+            _EVALUATORS.clear()
+        _EVALUATORS[key] = MappedFunction(function, size)
+    return _EVALUATORS[key]
+
+
 def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:
     """Split ``range(n)`` into runs whose lengths are powers of two no larger than ``size``."""
     start = 0
@@ -568,13 +578,8 @@ class DWAClassic:
         model_p = np.ascontiguousarray(p.robot.model_parameters)
         for start, stop in _chunks(n, MAX_CHUNK):
             size = (stop - start) * s
-            key = (function.name(), id(function), size)
-            if key not in _EVALUATORS:
-                if len(_EVALUATORS) > 32:
-                    _EVALUATORS.clear()
-                _EVALUATORS[key] = MappedFunction(function, size)
             x = np.repeat(x0[start:stop], s, axis=0)
-            _EVALUATORS[key].into(
+            _evaluator(function, size).into(
                 out[start:stop].reshape(size, -1),
                 x,
                 cmds[start:stop].reshape(size, 2),
@@ -604,12 +609,7 @@ class DWAClassic:
         model_p = np.ascontiguousarray(p.robot.model_parameters)
         for start, stop in _chunks(n, MAX_CHUNK):
             size = (stop - start) * nw
-            key = (function.name(), id(function), size)
-            if key not in _EVALUATORS:
-                if len(_EVALUATORS) > 32:
-                    _EVALUATORS.clear()
-                _EVALUATORS[key] = MappedFunction(function, size)
-            _EVALUATORS[key].into(
+            _evaluator(function, size).into(
                 out[start:stop].reshape(size, -1),
                 np.repeat(x0[start:stop], nw, axis=0),
                 np.repeat(v[start:stop], nw, axis=0),
