@@ -36,6 +36,7 @@ On a cluster, start ``dask scheduler`` on one machine and ``dask worker tcp://HO
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -116,11 +117,10 @@ class RunSpec:
             isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0
         ):
             raise ValueError(f"RunSpec.seed must be an integer >= 0 or None, got {self.seed!r}")
-        from toolbox.avoidance import make_filter
-
+        filter_defaults = _filter_defaults(self.filter)
         allowed = {
             "gains": CONTROLLERS[self.controller][1],
-            "filter_params": type(getattr(make_filter(self.filter), "params", None)),
+            "filter_params": type(filter_defaults),
             "lidar": LidarParams,
         }
         for name, params_type in allowed.items():
@@ -142,7 +142,7 @@ class RunSpec:
         CONTROLLERS[self.controller][1](**dict(self.gains))
         LidarParams(**dict(self.lidar))
         if self.filter_params:
-            dataclasses.replace(make_filter(self.filter).params, **self.filter_params)
+            dataclasses.replace(filter_defaults, **self.filter_params)
 
     @property
     def label(self) -> str:
@@ -218,6 +218,18 @@ class SweepResult:
                 cells.append(f'"{text}"' if "," in text else text)
             lines.append(",".join(cells))
         return "\n".join(lines) + "\n"
+
+
+@functools.cache
+def _filter_defaults(name: str) -> Any:
+    """A registry filter's default parameter set (None for one without), once per name.
+
+    Building some filters (dwa_classic steps the model) costs milliseconds, once per spec
+    before; the parameter sets are frozen, so one instance serves every spec.
+    """
+    from toolbox.avoidance import make_filter
+
+    return getattr(make_filter(name), "params", None)
 
 
 def _batches(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:
