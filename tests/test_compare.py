@@ -103,7 +103,7 @@ def test_summarize_by_hand():
         "min_clearance_m": np.array([0.1, 0.3, -0.01, np.inf]),
     }
     s = summarize(m)
-    assert s["counts"] == {"goal": 2, "collision": 1, "stalled": 1, "timeout": 0}
+    assert s["counts"] == {"goal": 2, "collision": 1, "stalled": 1, "timeout": 0, "diverged": 0}
     assert s["rates"]["goal"] == 0.5
     # goal runs only: 1.0 and 1.5; linear quantiles 1.125, 1.25, 1.375
     assert s["medians"]["path_ratio"] == {"median": 1.25, "q25": 1.125, "q75": 1.375, "n": 2}

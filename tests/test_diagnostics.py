@@ -77,6 +77,7 @@ def test_stall_check_reruns_only_the_stalled_runs_without_the_rule():
         "collision": 0,
         "stalled": 0,
         "timeout": 0,
+        "diverged": 0,
     }
     assert entry["stalled_at_median_s"] == 7.0
     assert entry["ended_without_median_s"] == pytest.approx(alone["end_time_s"])
@@ -95,7 +96,13 @@ def test_stall_totals_by_hand():
         }
     }
     b = {"sm": {"dwa": {"stalled": 1, "without_stall_detection": {"collision": 1}}}}
-    assert stall_totals([a, b]) == {"stalled_runs": 4, "goal": 1, "collision": 1, "timeout": 2}
+    assert stall_totals([a, b]) == {
+        "stalled_runs": 4,
+        "goal": 1,
+        "collision": 1,
+        "timeout": 2,
+        "diverged": 0,
+    }
 
 
 def test_collision_totals_by_hand():

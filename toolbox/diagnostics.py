@@ -399,7 +399,7 @@ def stall_totals(checks: Iterable[Mapping[str, Mapping[str, Mapping[str, Any]]]]
     >>> a = {"pid": {"pf": {"stalled": 2, "without_stall_detection": {"goal": 1, "collision": 0,
     ...      "stalled": 0, "timeout": 1}}}}
     >>> stall_totals([a, {"pid": {"none": {"stalled": 0}}}])
-    {'stalled_runs': 2, 'goal': 1, 'collision': 0, 'timeout': 1}
+    {'stalled_runs': 2, 'goal': 1, 'collision': 0, 'timeout': 1, 'diverged': 0}
     """
     totals = {"stalled_runs": 0, **{o: 0 for o in RESULT_OUTCOMES if o != "stalled"}}
     for per in checks:

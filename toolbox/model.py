@@ -36,6 +36,7 @@ __all__ = [
     "linearize",
     "linearize_discrete",
     "rk4",
+    "step_size",
 ]
 
 STATE_NAMES = ("x", "y", "theta", "v", "omega")
@@ -403,13 +404,40 @@ def linearize(
     return _state_space(a, b, None, model.state_names, model.input_names)
 
 
+def step_size(step: ca.Function) -> float:
+    """The sample time a discrete step of this model advances, measured from the step [s].
+
+    With every model parameter 0 the velocity state ``v`` is constant, so ``x_next =
+    x + dt v cos θ`` exactly for any consistent one-step method (RK4, Euler): at ``θ = 0``,
+    ``v = 1`` the new ``x`` is ``dt``.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``(x, u, p) -> x_next`` from :func:`rk4` or :func:`euler`.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> round(step_size(rk4(build_model(), 0.02)), 12)
+    0.02
+    """
+    x = np.zeros(len(STATE_NAMES))
+    x[3] = 1.0  # v
+    out = step(x, np.zeros(len(INPUT_NAMES)), np.zeros(len(PARAM_NAMES)))
+    return float(np.asarray(out).ravel()[0])
+
+
 def linearize_discrete(
     step: ca.Function,
     x0: ArrayLike,
     u0: ArrayLike,
     robot: RobotParams | None = None,
     *,
-    dt: float,
+    dt: float | None = None,
 ) -> control.StateSpace:
     """Discrete-time linearisation of the very step that the simulator uses.
 
@@ -423,9 +451,11 @@ def linearize_discrete(
         Operating input.
     robot : RobotParams, optional
         Model parameters; SPEC defaults when omitted.
-    dt : float
-        The step's sample time [s], recorded in the returned system (a CasADi function
-        does not carry it).
+    dt : float, optional
+        The step's sample time [s], recorded in the returned system. A CasADi Function does
+        not carry it, so it is measured from the step itself: with every model parameter 0
+        the velocity state is constant and ``x_next = x + dt v`` exactly for RK4 and Euler.
+        When given it must match that measurement; omitted, the measurement is used.
 
     Returns
     -------
@@ -440,10 +470,18 @@ def linearize_discrete(
     (0.02, 0.90303)
     """
     x, u, p = _operating_point(x0, u0, robot or RobotParams())
-    h = check_dt(dt)
+    if not isinstance(step, ca.Function):
+        raise TypeError(f"step must be a casadi.Function from rk4() or euler(), got {step!r:.60}")
     sizes = tuple(step.size1_in(i) for i in range(step.n_in()))
     if sizes != (len(STATE_NAMES), len(INPUT_NAMES), len(PARAM_NAMES)):
         raise ValueError(f"step must take (x[5], u[2], p[3]), got input sizes {sizes}")
+    measured = step_size(step)
+    h = measured if dt is None else check_dt(dt)
+    if abs(h - measured) > 1e-9 * max(measured, 1.0):
+        raise ValueError(
+            f"dt = {h!r} s does not match the step, which advances {measured:.6g} s: the "
+            "Jacobians are those of the step, so the system must carry its sample time"
+        )
     xs, us, ps = (ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x", "u", "p")))
     out = step(xs, us, ps)
     jac = ca.Function("jac_step", [xs, us, ps], [ca.jacobian(out, xs), ca.jacobian(out, us)])

@@ -30,6 +30,7 @@ __all__ = [
     "ControllerParams",
     "DWAClassicParams",
     "DWAParams",
+    "FaultParams",
     "LidarParams",
     "MPCParams",
     "PIDParams",
@@ -286,6 +287,13 @@ class SimParams(Validated):
         last), or, with 0, only the first and last states; 1 (default) keeps every tick. With
         anything but 1 the run's metrics are accumulated tick by tick as it runs
         (:class:`toolbox.metrics.MetricAccumulator`), the same numbers as from full logs.
+    max_scan_age : float
+        SPEC §8: a filter handed a scan older than this stops the robot (command ``(0, 0)``)
+        [s]. The nominal scan is at most ``1/rate - dt`` = 0.08 s old.
+    position_bound : float
+        A state whose ``|x|`` or ``|y|`` exceeds it has left any world the toolbox models: the
+        run ends as ``diverged`` [m]; starts and goals beyond it are refused. At 1e6 m a
+        float64 still resolves positions to 1e-10 m.
     """
 
     dt: float = positive(DT, "s")
@@ -296,6 +304,90 @@ class SimParams(Validated):
     clamp_before_filter: bool = field(default=True, metadata={"bool": True})
     backend: Literal["auto", "c", "vm"] = choice("auto", "auto", "c", "vm")
     log_every: int = field(default=1, metadata={"int": 0})
+    max_scan_age: float = positive(0.3, "s")
+    position_bound: float = positive(1e6, "m")
+
+    def _check_relations(self) -> None:
+        # A window shorter than one tick compares the distance to go with itself one tick
+        # ago and would stall every run at its first tick.
+        if self.stall_window < self.dt:
+            raise ValueError(
+                f"SimParams.stall_window must be at least one tick (dt = {self.dt!r} s), "
+                f"got {self.stall_window!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FaultParams(Validated):
+    """Sensor faults injected between the LiDAR and the filter (SPEC §8), each seeded.
+
+    Per-ray faults are drawn independently for every ray of every new scan: one uniform draw
+    decides whether the ray drops out, reads NaN or reads a spurious range (so the three
+    shares must sum to at most 1). The Gaussian range noise of SPEC §8 is
+    :attr:`LidarParams.noise_std`, applied by the LiDAR itself before these.
+
+    Parameters
+    ----------
+    dropout : float
+        Share of rays that return nothing: they read ``range_max`` and are flagged as no
+        return, a lie no filter can detect [-].
+    nan : float
+        Share of rays that read NaN [-].
+    spurious : float
+        Share of rays that read a short random range, uniform in
+        ``[range_min, spurious_range]`` (a phantom return) [-].
+    spurious_range : float
+        Longest spurious range [m].
+    frozen_after : float or None
+        The scan stops updating at this time [s]: the filter keeps the last scan taken
+        before it, whose age then grows; None (default) never freezes.
+    delay : int
+        Each scan reaches the filter this many scan periods late; before the first delayed
+        scan arrives the filter holds a scan of unknown rays (NaN) that is already stale.
+
+    Examples
+    --------
+    >>> FaultParams(nan=0.1).active, FaultParams().active
+    (True, False)
+    >>> FaultParams(dropout=0.6, nan=0.6)
+    Traceback (most recent call last):
+    ...
+    ValueError: FaultParams: dropout + nan + spurious must be <= 1 (each ray has one fault), got 1.2
+    """
+
+    dropout: float = ranged(0.0, 0.0, 1.0, "-")
+    nan: float = ranged(0.0, 0.0, 1.0, "-")
+    spurious: float = ranged(0.0, 0.0, 1.0, "-")
+    spurious_range: float = positive(1.0, "m")
+    frozen_after: float | None = None
+    delay: int = field(default=0, metadata={"int": 0})
+
+    def _check_relations(self) -> None:
+        total = self.dropout + self.nan + self.spurious
+        if total > 1.0:
+            raise ValueError(
+                "FaultParams: dropout + nan + spurious must be <= 1 (each ray has one fault), "
+                f"got {total:g}"
+            )
+        t = self.frozen_after
+        if t is not None and (
+            isinstance(t, bool)
+            or not isinstance(t, (int, float, np.floating))
+            or not (math.isfinite(t) and t >= 0)
+        ):
+            raise ValueError(
+                f"FaultParams.frozen_after must be None (never) or finite and >= 0 [s], got {t!r}"
+            )
+
+    @property
+    def per_ray(self) -> bool:
+        """Whether any per-ray fault (dropout, NaN, spurious) is on."""
+        return self.dropout + self.nan + self.spurious > 0
+
+    @property
+    def active(self) -> bool:
+        """Whether any fault is on."""
+        return self.per_ray or self.frozen_after is not None or self.delay > 0
 
 
 class ControllerParams(Validated):
@@ -605,6 +697,20 @@ class QPParams(_FilterParams):
         units of the command) nor the box by more than this [-] (1e-5).
     emergency_stop : bool
         Apply SPEC §4's emergency stop after the QP too (the ablation; SPEC: off for ``qp``).
+    held_scans : int
+        Scans whose trusted returns are kept as world points and held as barrier rows: the
+        latest and the ``held_scans - 1`` before it (6, 0.6 s at 10 Hz). Decision (SPEC §8):
+        a return the latest scan lost (a dropout) or read too far (noise) is still held from
+        the scans before; for static obstacles a held world point stays exact while the
+        robot moves, so holding more only adds true surface points. 1 uses the latest only.
+        Measured on 12 clutter worlds with PID: with 3 held scans half the rays dropping out
+        still let 5 of 12 runs graze an obstacle, with 6 none did.
+    noise_margin : float
+        Added margin per metre of the scan's declared range noise σ (``Scan.noise_std``)
+        [m/m] (0.5). The robot slides along the barrier's edge, so a surface point read
+        too far is an underestimate it acts on; the nearest of the held readings lies below
+        the surface on average, and 0.5 σ covers the rest: measured on the same worlds at
+        σ = 0.05, 0.2 and 0.5 m, no collision (without it 1, 7 of 12 at 0.2, 0.5 m).
     """
 
     zones: ZoneParams = field(default_factory=ZoneParams)
@@ -631,6 +737,8 @@ class QPParams(_FilterParams):
     max_rows: int = field(default=16, metadata={"int": 1})
     check_tol: float = positive(1e-5, "-")
     emergency_stop: bool = field(default=False, metadata={"bool": True})
+    held_scans: int = field(default=6, metadata={"int": 1})
+    noise_margin: float = nonnegative(0.5, "m/m")
 
     def _check_relations(self) -> None:
         _FilterParams._check_relations(self)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,26 +16,107 @@ from toolbox.params import LidarParams
 __all__ = ["Scan", "check_obstacles", "lidar_scan", "ray_index", "scan_from_returns"]
 
 
+_SENSOR = LidarParams()
+
+
 @dataclass(frozen=True)
 class Scan:
     """One LiDAR scan per robot.
 
+    Like a ROS ``LaserScan`` it carries its sensor's range limits and its time, so that a
+    filter can tell a reading it must not trust (:attr:`conservative`) and a scan that is
+    too old (SPEC §8).
+
     Attributes
     ----------
     ranges : ndarray, shape (n, n_rays)
-        Measured range per ray [m], in ``[range_min, range_max]``.
+        Measured range per ray [m], in ``[range_min, range_max]`` from a healthy sensor; a
+        faulty one (:mod:`toolbox.faults`) or a caller may hand anything.
     no_return : ndarray of bool, shape (n, n_rays)
         True where the ray hit nothing within ``range_max`` (its range reads ``range_max``).
     angles : ndarray, shape (n_rays,)
         Body-frame ray angles ``φ_k`` [rad].
     poses : ndarray, shape (n, 3)
         Sensor poses ``[x, y, θ]`` the scan was taken from [m, m, rad].
+    range_min, range_max : float
+        The sensor's range limits [m] (SPEC §5 defaults).
+    stamp : ndarray, shape (n,), optional
+        Time each robot's scan was taken [s]; None when unknown (a scan built by hand).
+    noise_std : float
+        The sensor's declared range noise σ [m] (its datasheet value, ``LidarParams
+        .noise_std``), so that a filter can allow for it (the ``qp`` filter's margin does).
     """
 
     ranges: NDArray[np.float64]
     no_return: NDArray[np.bool_]
     angles: NDArray[np.float64]
     poses: NDArray[np.float64]
+    range_min: float = _SENSOR.range_min
+    range_max: float = _SENSOR.range_max
+    stamp: NDArray[np.float64] | None = None
+    noise_std: float = 0.0
+
+    @cached_property
+    def conservative(self) -> Scan:
+        """The scan as every filter reads it: a reading it cannot trust is an obstacle.
+
+        SPEC §8: a non-finite range (NaN, ±inf) or one outside ``[range_min, range_max]``
+        (negative, zero, beyond the sensor's reach) is never free space. Decision: it reads
+        as a return at ``range_min``, the nearest obstacle the sensor could have seen, so
+        every filter's rule (slow down, steer away, stop, keep a barrier) treats it as the
+        worst case. A ray flagged as no return with a bad range is a return too; a healthy
+        scan is handed back unchanged (computed once per scan and kept).
+
+        Examples
+        --------
+        >>> s = scan_from_returns({0.0: float("nan"), 90.0: 2.0})
+        >>> c = s.conservative
+        >>> float(c.ranges[0, 36]), bool(c.no_return[0, 36]), float(c.ranges[0, 54])
+        (0.1, False, 2.0)
+        >>> s.conservative is s.conservative, c.conservative is c
+        (True, True)
+        """
+        bad = self.untrusted
+        if not bad.any():
+            return self
+        return replace(
+            self,
+            ranges=np.where(bad, self.range_min, self.ranges),
+            no_return=self.no_return & ~bad,
+        )
+
+    @cached_property
+    def untrusted(self) -> NDArray[np.bool_]:
+        """Rays whose range is non-finite or outside ``[range_min, range_max]``, (n, n_rays).
+
+        Examples
+        --------
+        >>> scan_from_returns({0.0: -1.0, 90.0: 2.0}).untrusted.sum()
+        np.int64(1)
+        """
+        r = self.ranges
+        # NaN fails both comparisons, so it is caught with the out-of-limits readings.
+        return ~((r >= self.range_min) & (r <= self.range_max))
+
+    def rows(self, rows: NDArray[np.int_] | slice) -> Scan:
+        """The scans of some robots only, with their poses and stamps.
+
+        Parameters
+        ----------
+        rows : ndarray of int or slice
+            Robot indices.
+
+        Returns
+        -------
+        Scan
+        """
+        return replace(
+            self,
+            ranges=self.ranges[rows],
+            no_return=self.no_return[rows],
+            poses=self.poses[rows],
+            stamp=None if self.stamp is None else self.stamp[rows],
+        )
 
     @property
     def points(self) -> NDArray[np.float64]:
@@ -168,6 +250,7 @@ def lidar_scan(
     obstacles: ArrayLike,
     params: LidarParams | None = None,
     rng: np.random.Generator | Sequence[np.random.Generator] | None = None,
+    time: float | None = None,
 ) -> Scan:
     """Simulate one LiDAR scan for each robot pose against circular obstacles, SPEC §5.
 
@@ -189,6 +272,8 @@ def lidar_scan(
         Source of the Gaussian range noise when ``params.noise_std > 0``, required then: one
         generator for the whole batch, or one per robot (each draws its own row, so a robot's
         noise does not depend on the rest of the batch).
+    time : float, optional
+        When the scan is taken [s], recorded as every robot's :attr:`Scan.stamp`.
 
     Returns
     -------
@@ -234,7 +319,16 @@ def lidar_scan(
             noise = np.stack([g.normal(0.0, params.noise_std, size=angles.size) for g in rng])
         noisy = ranges + noise
         ranges = np.where(no_return, ranges, np.clip(noisy, params.range_min, params.range_max))
-    return Scan(ranges=ranges, no_return=no_return, angles=angles, poses=pose.copy())
+    return Scan(
+        ranges=ranges,
+        no_return=no_return,
+        angles=angles,
+        poses=pose.copy(),
+        range_min=params.range_min,
+        range_max=params.range_max,
+        stamp=None if time is None else np.full(n, float(time)),
+        noise_std=params.noise_std,
+    )
 
 
 def ray_index(angle_deg: float, params: LidarParams | None = None) -> int:
@@ -292,4 +386,6 @@ def scan_from_returns(*rows: dict[float, float], params: LidarParams | None = No
         for deg, r in row.items():
             k = ray_index(deg, params)
             ranges[i, k], no_return[i, k] = r, False
-    return Scan(ranges, no_return, params.angles, np.zeros((n, 3)))
+    return Scan(
+        ranges, no_return, params.angles, np.zeros((n, 3)), params.range_min, params.range_max
+    )

@@ -21,7 +21,9 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -31,21 +33,32 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import PassThrough
+from toolbox.avoidance.base import PassThrough, stale_stop
 from toolbox.codegen import compile_function
 from toolbox.controllers.base import clamp
 from toolbox.controllers.law import clamp_expression
+from toolbox.faults import corrupt, fault_streams, unknown_scan
 from toolbox.model import MappedFunction, build_model, rk4
-from toolbox.params import LidarParams, RobotParams, SimParams
+from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.trajectories import lookahead_index, remaining_length
 from toolbox.world import Scenario, validate_scenario
 
-__all__ = ["OUTCOMES", "RunResult", "simulate"]
+__all__ = ["OUTCOMES", "STAGES", "RunResult", "simulate"]
 
-#: Outcome of a run; ``running`` only inside the loop.
-OUTCOMES = ("running", "goal", "collision", "stalled", "timeout")
-_RUNNING, _GOAL, _COLLISION, _STALLED, _TIMEOUT = range(len(OUTCOMES))
+#: Outcome of a run; ``running`` only inside the loop. ``diverged``: the state or a command
+#: went non-finite, or the state left :attr:`SimParams.position_bound` or twice the clamp's
+#: speeds (:attr:`RunResult.diverged_in` names the stage).
+OUTCOMES = ("running", "goal", "collision", "stalled", "timeout", "diverged")
+_RUNNING, _GOAL, _COLLISION, _STALLED, _TIMEOUT, _DIVERGED = range(len(OUTCOMES))
+#: The stages of a tick that can diverge, as :attr:`RunResult.diverged_in` names them.
+STAGES = ("", "controller", "filter", "step")
+#: RK4's stability limit on the negative real axis, |λ dt| < 2.785 (the real root of
+#: 1 + z + z²/2 + z³/6 + z⁴/24 = ±1 nearest 0 is z ≈ -2.7853).
+RK4_LIMIT = 2.785
+#: Beyond this many times the clamp's speeds the velocity states have left the physics: a
+#: first-order lag driven by a clamped command never exceeds the clamp.
+SPEED_BOUND = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,7 +91,7 @@ class RunResult:
     final_scan : Scan
         The last scan of the run.
     outcome : ndarray of str, shape (n,)
-        ``goal``, ``collision``, ``stalled`` or ``timeout`` per robot.
+        ``goal``, ``collision``, ``stalled``, ``timeout`` or ``diverged`` per robot.
     end_tick : ndarray of int, shape (n,)
         Ticks each robot ran; its run ends at ``end_tick * dt``.
     obstacles : ndarray, shape (m, 3) or (n, m, 3)
@@ -113,6 +126,10 @@ class RunResult:
         With light logs, every metric of :data:`toolbox.metrics.METRICS` accumulated tick by
         tick as the run ran (:func:`toolbox.metrics.run_metrics` returns them); None with
         full logs.
+    diverged_in : ndarray of str, shape (n,), or None
+        For a ``diverged`` run the stage of its last tick that produced the bad value
+        (:data:`STAGES`: ``controller``, ``filter`` or ``step``), else ``""``; its
+        ``end_tick`` is that tick (1-based, as every end).
     """
 
     t: NDArray[np.float64]
@@ -143,6 +160,7 @@ class RunResult:
     backend: str = "vm"
     log_every: int = 1
     metrics: dict[str, NDArray[Any]] | None = None
+    diverged_in: NDArray[np.str_] | None = None
 
     @property
     def n(self) -> int:
@@ -247,6 +265,7 @@ class RunResult:
             metrics=None
             if self.metrics is None
             else {key: v[s].copy() for key, v in self.metrics.items()},
+            diverged_in=None if self.diverged_in is None else self.diverged_in[s],
         )
 
 
@@ -447,6 +466,7 @@ def simulate(
     sim: SimParams | None = None,
     n: int | None = None,
     noise_seeds: Sequence[np.random.SeedSequence | int] | None = None,
+    faults: FaultParams | None = None,
 ) -> RunResult:
     """Simulate the closed loop of SPEC §7 for a batch of robots in lockstep.
 
@@ -472,30 +492,47 @@ def simulate(
         One seed per robot for its LiDAR noise stream (used when ``lidar.noise_std > 0``);
         each robot's scenario seed when omitted. :func:`toolbox.sweep.sweep` passes children
         of one :class:`numpy.random.SeedSequence`, so a run's noise does not depend on the
-        batch or the process it runs in.
+        batch or the process it runs in. The same seeds, through another stream, draw the
+        sensor faults.
+    faults : FaultParams, optional
+        Sensor faults between the LiDAR and the filter (SPEC §8); none when omitted. Every
+        filter that reads scans is handed them stamped, and a scan older than
+        ``sim.max_scan_age`` stops the robot (:func:`toolbox.avoidance.stale_stop`).
 
     Returns
     -------
     RunResult
         Logs and outcome; each robot's run ends at the goal, at a collision, when it stalls
-        (less than ``stall_progress`` closer to the goal over ``stall_window``), or at its
-        scenario's ``t_max``.
+        (less than ``stall_progress`` closer to the goal over ``stall_window``), at its
+        scenario's ``t_max``, or when it diverges (a non-finite command or state, or a state
+        beyond ``sim.position_bound`` or twice the clamp's speeds), whichever comes first.
 
     Raises
     ------
     ValueError
-        On mismatched batch sizes, a controller discretised for another ``dt``, a scan rate
-        that is not a whole number of ticks, or a start or goal inside an obstacle.
+        On mismatched batch sizes, a controller discretised for another ``dt``, a ``dt``
+        beyond RK4's stability limit for the robot's actuator, a scan rate that is not a
+        whole number of ticks, a start or goal inside an obstacle or beyond
+        ``sim.position_bound``, a heading beyond ``MAX_HEADING``, or logs larger than this
+        machine's memory.
+    TypeError
+        When ``controller``, ``avoidance`` or ``scenario`` is not what it must be.
     """
     sim = sim or SimParams()
     lidar = lidar or LidarParams()
-    avoidance = avoidance or PassThrough()
+    avoidance = PassThrough() if avoidance is None else avoidance
     robot = robot or RobotParams()
+    faults = faults or FaultParams()
+    _check_types(scenario, controller, avoidance, robot, sim, lidar, faults)
     if abs(controller.dt - sim.dt) > 1e-12:
         raise ValueError(
             f"controller {controller.name!r} is discretised for dt={controller.dt!r}, "
             f"the simulation runs at dt={sim.dt!r}"
         )
+    size = _batch_size(scenario, controller, robot, n)
+    scenarios = _broadcast(scenario, size, "scenario")
+    robots = _broadcast(robot, size, "robot")
+    _check_step_size(sim.dt, robots)
     scan_every_f = 1.0 / (lidar.rate * sim.dt)
     scan_every = round(scan_every_f)
     if scan_every < 1 or abs(scan_every_f - scan_every) > 1e-9:
@@ -503,9 +540,7 @@ def simulate(
             f"LidarParams.rate = {lidar.rate!r} Hz must divide the control rate {1 / sim.dt:g} Hz "
             "into a whole number of ticks"
         )
-    size = _batch_size(scenario, controller, robot, n)
-    scenarios = _broadcast(scenario, size, "scenario")
-    robots = _broadcast(robot, size, "robot")
+    _check_bounds(scenarios, sim.position_bound)
     # Once per distinct (world, robot): a broadcast batch shares the same objects.
     for s, r in {(id(s), id(r)): (s, r) for s, r in zip(scenarios, robots, strict=True)}.values():
         validate_scenario(s, r)
@@ -534,6 +569,7 @@ def simulate(
     seeds = [s.seed for s in scenarios] if noise_seeds is None else list(noise_seeds)
     rngs = [np.random.default_rng(seed) for seed in seeds] if lidar.noise_std > 0 else None
     window = round(sim.stall_window / sim.dt)
+    _check_memory(ticks, size, sim, getattr(avoidance, "needs_scan", True), lidar.n_rays)
 
     symbolic = hasattr(controller, "law_key")  # a law written in CasADi (every built-in)
     # With the identity filter and a CasADi law the whole tick is one Function call, and the
@@ -570,6 +606,9 @@ def simulate(
             scan_every,
             sim.record_scans or getattr(avoidance, "needs_scan", True),
             sim.record_scans,
+            sim.dt,
+            faults,
+            fault_streams(seeds) if faults.per_ray else None,
         ),
     )
     if fused:
@@ -607,7 +646,106 @@ def simulate(
         metrics=None
         if logs.accumulator is None
         else logs.accumulator.result(np.array(OUTCOMES)[logs.outcome], logs.end_tick),
+        diverged_in=np.array(STAGES)[logs.stage],
     )
+
+
+#: Largest start heading accepted [rad]: beyond it float64 cannot resolve one tick's turn
+#: (at 1e4 rad its spacing is 2e-12 rad); a heading is an angle, so wrap it first.
+MAX_HEADING = 1e4
+
+
+def _check_types(
+    scenario: Any,
+    controller: Any,
+    avoidance: Any,
+    robot: Any,
+    sim: Any,
+    lidar: Any,
+    faults: Any,
+) -> None:
+    """The boundary's type checks: each argument is what the loop will call or read."""
+    for value, want, name in (
+        (sim, SimParams, "sim"),
+        (lidar, LidarParams, "lidar"),
+        (faults, FaultParams, "faults"),
+    ):
+        if not isinstance(value, want):
+            raise TypeError(
+                f"simulate: {name} must be a {want.__name__}, got {type(value).__name__}"
+            )
+    if not (hasattr(controller, "step") and hasattr(controller, "dt")):
+        raise TypeError(
+            "simulate: controller must be a controller from toolbox.controllers "
+            f"(make_controller(name)), got {type(controller).__name__} {controller!r:.60}"
+        )
+    if not (hasattr(avoidance, "step") and hasattr(avoidance, "init")):
+        raise TypeError(
+            "simulate: avoidance must be a filter from toolbox.avoidance (make_filter(name)) "
+            f"or None, got {type(avoidance).__name__} {avoidance!r:.60}"
+        )
+    items = [scenario] if isinstance(scenario, Scenario) else scenario
+    if isinstance(scenario, (str, bytes)) or not isinstance(items, Sequence):
+        raise TypeError(
+            "simulate: scenario must be a Scenario (load_scenario(name)) or a sequence of them, "
+            f"got {type(scenario).__name__}"
+        )
+    if len(items) == 0:
+        raise ValueError("simulate: scenario must hold at least one Scenario, got an empty list")
+    bad = next((s for s in items if not isinstance(s, Scenario)), None)
+    if bad is not None:
+        raise TypeError(f"simulate: every scenario must be a Scenario, got {type(bad).__name__}")
+    robots = [robot] if isinstance(robot, RobotParams) else robot
+    if not isinstance(robots, Sequence) or not all(isinstance(r, RobotParams) for r in robots):
+        raise TypeError("simulate: robot must be a RobotParams or a sequence of them")
+
+
+def _check_step_size(dt: float, robots: list[RobotParams]) -> None:
+    """Refuse a tick beyond RK4's stability limit for the fastest actuator pole."""
+    for r in {id(r): r for r in robots}.values():
+        pole = r.k_act + max(r.beta_lin, r.beta_ang)  # the velocity states' pole [1/s]
+        if pole * dt >= RK4_LIMIT:
+            raise ValueError(
+                f"SimParams.dt = {dt!r} s is beyond RK4's stability limit for this robot: the "
+                f"actuator pole k_act + beta = {pole:g} 1/s needs dt < {RK4_LIMIT / pole:.4g} s "
+                f"({RK4_LIMIT} / pole)"
+            )
+
+
+def _check_bounds(scenarios: list[Scenario], bound: float) -> None:
+    """Refuse starts and goals beyond the position bound, and headings beyond MAX_HEADING."""
+    for sc in {id(sc): sc for sc in scenarios}.values():
+        points = [("start", sc.start[:2]), ("goal", sc.final_point)]
+        for what, point in points:
+            if np.any(np.abs(point) > bound):
+                raise ValueError(
+                    f"scenario {sc.name!r}: the {what} ({point[0]:g}, {point[1]:g}) lies beyond "
+                    f"SimParams.position_bound = {bound:g} m"
+                )
+        if abs(sc.start[2]) > MAX_HEADING:
+            raise ValueError(
+                f"scenario {sc.name!r}: the start heading {sc.start[2]:g} rad must be within "
+                f"±{MAX_HEADING:g} rad (wrap it to [-π, π))"
+            )
+
+
+def _check_memory(ticks: int, size: int, sim: SimParams, scans: bool, n_rays: int) -> None:
+    """Refuse logs that cannot fit in this machine's memory, before allocating them."""
+    rows = _light_rows(ticks, sim.log_every)
+    per_row = 5 + 2 * 4 + 1  # state, target and three commands, the waypoint index
+    n_bytes = 8.0 * rows * size * per_row
+    if scans and sim.record_scans:
+        n_bytes += 8.0 * (ticks / 5 + 1) * size * n_rays
+    try:
+        ram = float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # not a POSIX system: no check
+        return
+    if n_bytes > ram:
+        raise ValueError(
+            f"simulate: the logs of {size} robot(s) over {ticks:,} ticks would need "
+            f"{n_bytes / 2**30:,.3g} GiB, more than this machine's {ram / 2**30:.3g} GiB; "
+            "shorten t_max, or keep light logs (SimParams(log_every=0), record_scans=False)"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -647,6 +785,35 @@ class _Batch:
         zero = np.zeros(self.size, dtype=int)
         return outcome, self.to_go(self.start, zero, d_goal)
 
+    def diverged(
+        self,
+        raw: NDArray[np.float64],
+        filtered: NDArray[np.float64] | None,
+        new_x: NDArray[np.float64],
+        rows: Any,
+    ) -> tuple[NDArray[np.bool_], NDArray[np.int8]] | None:
+        """Rows whose tick went non-finite or out of bounds, and the first stage that did.
+
+        ``controller``: its output is not finite; ``filter``: the filter's is not; ``step``:
+        the new state is not, or lies beyond ``position_bound`` or ``SPEED_BOUND`` times the
+        clamp's speeds. None when every row is sound (the common case, one pass each).
+        """
+        limits = self.limits[rows] * SPEED_BOUND
+        bound = self.sim.position_bound
+        # "not within" catches NaN: every comparison with it is false.
+        sound_x = (
+            (np.abs(new_x[:, 0]) <= bound)
+            & (np.abs(new_x[:, 1]) <= bound)
+            & (np.abs(new_x[:, 3]) <= limits[:, 0])
+            & (np.abs(new_x[:, 4]) <= limits[:, 1])
+        )
+        sound_c = np.isfinite(raw).all(axis=1)
+        sound_f = np.isfinite(filtered).all(axis=1) if filtered is not None else sound_c
+        if sound_x.all() and sound_c.all() and sound_f.all():
+            return None
+        stage = np.where(~sound_c, 1, np.where(~sound_f, 2, np.where(~sound_x, 3, 0)))
+        return stage > 0, stage.astype(np.int8)
+
     def to_go(
         self, state: NDArray[np.float64], index: NDArray[np.int_], d_goal: NDArray[np.float64]
     ) -> NDArray[np.float64]:
@@ -665,8 +832,9 @@ class _Batch:
         tolerance: NDArray[np.float64],
         limit_ticks: NDArray[np.int_],
         index: NDArray[np.int_],
+        diverged: NDArray[np.bool_] | None = None,
     ) -> tuple[NDArray[np.bool_], NDArray[np.int8] | None]:
-        """Which robots end after tick ``k`` and how: collision, goal, stall, time limit.
+        """Which robots end after tick ``k`` and how: divergence, collision, goal, stall, limit.
 
         Each that ends takes the first that holds, in that order of precedence. ``past`` is
         the distance to go one stall window ago (None before a window has passed); the
@@ -677,6 +845,8 @@ class _Batch:
             reached &= index == self.path.shape[0] - 1
         # A new array: the flags below are read again for the codes.
         ended = collided | reached if self.obstacles.shape[-2] else reached.copy()
+        if diverged is not None:
+            ended |= diverged
         if k >= self.first_limit:
             ended |= k >= limit_ticks
         stalled = None
@@ -689,14 +859,27 @@ class _Batch:
         if not ended.any():
             return ended, None
         codes = np.full(int(ended.sum()), _TIMEOUT, dtype=np.int8)
-        for flags, code in ((stalled, _STALLED), (reached, _GOAL), (collided, _COLLISION)):
+        for flags, code in (
+            (stalled, _STALLED),
+            (reached, _GOAL),
+            (collided, _COLLISION),
+            (diverged, _DIVERGED),
+        ):
             if flags is not None:
                 codes[flags[ended]] = code  # later ones take precedence
         return ended, codes
 
 
 class _Scanner:
-    """The LiDAR of a run: a scan every ``every`` ticks, held in between; none if unread."""
+    """The LiDAR of a run as its filter sees it: a scan every ``every`` ticks, held between.
+
+    None is taken when no filter reads them (and none is recorded). Each scan is stamped
+    with its time and passes the sensor faults of SPEC §8 on its way to the filter: the
+    per-ray ones (:func:`toolbox.faults.corrupt`) as it is taken, then a freeze (no new scans
+    after ``frozen_after``) and a delay (the filter is handed the scan of ``delay`` periods
+    ago; before one has arrived, :func:`toolbox.faults.unknown_scan`). :attr:`scan` is the
+    whole batch's held scan; with compaction (``rows``), :attr:`live` is the live robots'.
+    """
 
     def __init__(
         self,
@@ -706,17 +889,81 @@ class _Scanner:
         every: int,
         needed: bool,
         record: bool,
+        dt: float = 0.02,
+        faults: FaultParams | None = None,
+        fault_rngs: list[np.random.Generator] | None = None,
     ) -> None:
         self.obstacles, self.lidar, self.rngs, self.every = obstacles, lidar, rngs, every
-        self.needed, self.record = needed, record
+        self.needed, self.record, self.dt = needed, record, dt
+        self.faults = faults or FaultParams()
+        self.fault_rngs = fault_rngs
         self.ticks: list[int] = []
         self.kept: list[NDArray[np.float64]] = []
-        self.scan: Scan | None = None
+        self.scan: Scan | None = None  # what the whole batch's filter holds
+        self.latest: Scan | None = None  # the newest scan taken, before any delay
+        self.queue: deque[Scan] = deque()  # taken, not yet delivered (with a delay)
+        self.live: Scan | None = None
+
+    def _take(self, k: int, state: NDArray[np.float64], rows: Any) -> Scan | None:
+        """A new scan at tick ``k`` of the robots ``rows`` (all when None); None if frozen."""
+        t = k * self.dt
+        frozen = self.faults.frozen_after
+        if frozen is not None and t >= frozen - 1e-12:
+            return None
+        if rows is None:
+            obs, rngs, f_rngs, x = self.obstacles, self.rngs, self.fault_rngs, state
+        else:
+            obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[rows]
+            rngs = None if self.rngs is None else [self.rngs[i] for i in rows]
+            f_rngs = None if self.fault_rngs is None else [self.fault_rngs[i] for i in rows]
+            x = state[rows]
+        new = lidar_scan(x, obs, self.lidar, rngs, time=t)
+        if self.faults.per_ray:
+            assert f_rngs is not None
+            new = corrupt(new, self.faults, f_rngs)
+        return new
+
+    def _deliver(self, new: Scan, rows: Any) -> None:
+        """Merge a new scan into the batch's and hand the filter what has arrived by now."""
+        if rows is None or self.latest is None:
+            latest = new
+        else:
+            held = self.latest
+            assert held.stamp is not None
+            assert new.stamp is not None
+            ranges, no_return = held.ranges.copy(), held.no_return.copy()
+            poses, stamp = held.poses.copy(), held.stamp.copy()
+            ranges[rows], no_return[rows], poses[rows], stamp[rows] = (
+                new.ranges,
+                new.no_return,
+                new.poses,
+                new.stamp,
+            )
+            latest = replace(held, ranges=ranges, no_return=no_return, poses=poses, stamp=stamp)
+        self.latest = latest
+        delay = self.faults.delay
+        if not delay:
+            self.scan = latest
+            return
+        self.queue.append(latest)
+        if len(self.queue) > delay:
+            self.scan = self.queue.popleft()
+        elif self.scan is None:
+            self.scan = unknown_scan(latest)
 
     def first(self, state: NDArray[np.float64]) -> None:
         """The scan before the first tick (a filter may be handed it at ``k = 0``)."""
         if self.needed:
-            self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
+            new = self._take(0, state, None)
+            if new is None:  # frozen from the start: the filter never sees a scan
+                new = lidar_scan(state, self.obstacles, self.lidar, self.rngs, time=0.0)
+                self.latest, self.scan = new, unknown_scan(new)
+            elif self.faults.delay:
+                # Nothing has reached the filter yet; the scan of tick 0 arrives `delay`
+                # periods late.
+                self.latest, self.scan = new, unknown_scan(new)
+            else:
+                self._deliver(new, None)
 
     def at(self, k: int, state: NDArray[np.float64], rows: Any = None) -> Scan | None:
         """The scan the filter is handed at tick ``k``: new on every ``every``-th tick.
@@ -726,26 +973,26 @@ class _Scanner:
         """
         if rows is None:
             if self.needed and k % self.every == 0:
-                self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
-                self.ticks.append(k)
-                if self.record:
-                    self.kept.append(self.scan.ranges)
+                new = self._take(k, state, None)
+                if new is not None:
+                    self._deliver(new, None)
+                    self.ticks.append(k)
+                    if self.record:
+                        assert self.scan is not None
+                        self.kept.append(self.scan.ranges)
             return self.scan
         if not self.needed:
             return None
         assert self.scan is not None  # taken by first()
         if k % self.every == 0:
-            obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[rows]
-            rngs = None if self.rngs is None else [self.rngs[i] for i in rows]
-            new = lidar_scan(state[rows], obs, self.lidar, rngs)
-            held = self.scan
-            ranges, no_return, poses = held.ranges.copy(), held.no_return.copy(), held.poses.copy()
-            ranges[rows], no_return[rows], poses[rows] = new.ranges, new.no_return, new.poses
-            self.scan = Scan(ranges=ranges, no_return=no_return, angles=held.angles, poses=poses)
-            self.ticks.append(k)
-            if self.record:
-                self.kept.append(ranges)
-            self.live = new
+            new = self._take(k, state, rows)
+            if new is not None:
+                self._deliver(new, rows)
+                self.ticks.append(k)
+                if self.record:
+                    self.kept.append(self.scan.ranges)
+                self.live = self.scan.rows(rows)
+        assert self.live is not None
         return self.live
 
     def rows(self, rows: NDArray[np.int_]) -> None:
@@ -753,13 +1000,7 @@ class _Scanner:
         if not self.needed:
             return
         assert self.scan is not None  # taken by first()
-        held = self.scan
-        self.live = Scan(
-            ranges=held.ranges[rows],
-            no_return=held.no_return[rows],
-            angles=held.angles,
-            poses=held.poses[rows],
-        )
+        self.live = self.scan.rows(rows)
 
     def recorded(self, n: int) -> NDArray[np.float64] | None:
         """The recorded ranges ``(S, n, n_rays)``, or None when not recording."""
@@ -791,6 +1032,7 @@ class _Logs:
     end_tick: NDArray[np.int_]
     tick_seconds: NDArray[np.float64]
     logged: NDArray[np.int_]
+    stage: NDArray[np.int8]
     accumulator: Any = None
 
 
@@ -856,6 +1098,7 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
     end_tick = np.zeros(size, dtype=int)
     tick_seconds = np.zeros(ticks)
     b.scanner.first(state)
+    stage = np.zeros(size, dtype=np.int8)  # codes into STAGES
     rows = np.flatnonzero(outcome == _RUNNING)
     work: list[NDArray[np.float64]] = []
     out = np.zeros((0, width))
@@ -899,6 +1142,17 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
         fn.evaluate()
         k += 1
         live = out[:n_live]
+        div = b.diverged(live[:, 0:2], None, live[:, x_slot], sel)
+        if div is not None:
+            # A diverged tick is not executed: the robot keeps its state, its commands read
+            # zero (no NaN reaches the logs or the metrics), and its run ends here.
+            bad, codes_now = div
+            stage[rows[bad]] = codes_now[bad]
+            live[bad, 0:6] = 0.0
+            live[bad, x_slot] = work[0][:n_live][bad]
+            live[bad, mem_slot] = work[2][:n_live][bad]
+            if has_obstacles:
+                live[bad, clear_slot] = np.inf
         if acc is not None:
             gap = live[:, clear_slot] if has_obstacles else None
             acc.tick(
@@ -918,7 +1172,15 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
         past = togo[(k - b.window) % ring, sel] if k >= b.window else None
         collided = live[:, clear_slot] < 0 if has_obstacles else no_collision[:n_live]
         ended, codes = b.ends(
-            k, d_goal, to_go, past, collided, live_rows["tolerance"], live_rows["limit"], index[sel]
+            k,
+            d_goal,
+            to_go,
+            past,
+            collided,
+            live_rows["tolerance"],
+            live_rows["limit"],
+            index[sel],
+            None if div is None else div[0],
         )
         last = k >= ticks or (codes is not None and bool(ended.all()))
         # Full logs keep every tick; light logs every `every`-th and the last.
@@ -986,6 +1248,7 @@ def _run_fused(b: _Batch, controller: Any, tick_fns: _TickFunctions) -> _Logs:
         end_tick=end_tick,
         tick_seconds=tick_seconds[:k],
         logged=ticks_logged,
+        stage=stage,
         accumulator=acc,
     )
 
@@ -1066,6 +1329,15 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
     end_tick = np.zeros(size, dtype=int)
     active = outcome == _RUNNING
     b.scanner.first(state)
+    stage = np.zeros(size, dtype=np.int8)  # codes into STAGES
+    # SPEC §8's stale-scan stop. A healthy scanner's scan is at most (every - 1) ticks old,
+    # so the check only runs when a fault or the settings can make one older.
+    faults = b.scanner.faults
+    check_stale = getattr(avoidance, "needs_scan", True) and (
+        faults.frozen_after is not None
+        or faults.delay > 0
+        or (b.scanner.every - 1) * b.sim.dt > b.sim.max_scan_age
+    )
     has_obstacles = b.obstacles.shape[-2] > 0
     worlds = np.broadcast_to(b.obstacles, (size, *b.obstacles.shape[-2:])).reshape(size, -1)
     rows = np.flatnonzero(active)  # the robots computed each tick
@@ -1133,16 +1405,32 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
             # (in the post Function).
             seen = clamp(raw, b.limits[:, 0], b.limits[:, 1]) if b.sim.clamp_before_filter else raw
         filtered, f_live = avoidance.step(np.ascontiguousarray(seen), scan, x, target, f_live)
+        if check_stale and scan is not None:
+            filtered, _ = stale_stop(filtered, scan, k * b.sim.dt, b.sim.max_scan_age)
         post = post_fn.outputs[0]
         post_fn.inputs[0][:n_live], post_fn.inputs[2][:n_live] = filtered, x
         post_fn.evaluate()
         command = np.where(live, post[:n_live, 0:2], 0.0)
         new_x = np.where(live, post[:n_live, 2:7], x)
         k += 1
+        gaps = post[:n_live, 8] if has_obstacles else None
+        div = b.diverged(raw, filtered, new_x, sel)
+        if div is not None:
+            # A diverged tick is not executed: the robot keeps its state, its commands read
+            # zero (no NaN reaches the logs or the metrics), and its run ends here.
+            bad = div[0] & active[sel]
+            who_bad = np.flatnonzero(bad) if full else rows[bad]
+            stage[who_bad] = div[1][bad]
+            raw, filtered = np.where(bad[:, None], 0.0, raw), np.where(bad[:, None], 0.0, filtered)
+            command = np.where(bad[:, None], 0.0, command)
+            new_x = np.where(bad[:, None], x, new_x)
+            if gaps is not None:
+                gaps = np.where(bad, np.inf, gaps)
+            div = (bad, div[1])
         if acc is not None:
             who = np.flatnonzero(active[sel])
             ran = who if full else rows[who]
-            gap = post[:n_live, 8][who] if has_obstacles else None
+            gap = gaps[who] if gaps is not None else None
             acc.tick(ran, x[who], new_x[who], raw[who], filtered[who], command[who], gap)
         d_goal = post[:n_live, 7]
         to_go = np.where(active[sel], b.to_go(new_x, index[sel], d_goal), togo[(k - 1) % ring, sel])
@@ -1150,9 +1438,17 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
         past = togo[(k - b.window) % ring, sel] if k >= b.window else None
         # The clearance of the new state, from the post Function (a finished robot's row is
         # its frozen state's, which `ended &= active` below ignores).
-        collided = post[:n_live, 8] < 0 if has_obstacles else no_collision[:n_live]
+        collided = gaps < 0 if gaps is not None else no_collision[:n_live]
         ended, codes = b.ends(
-            k, d_goal, to_go, past, collided, b.tolerance[sel], b.limit_ticks[sel], index[sel]
+            k,
+            d_goal,
+            to_go,
+            past,
+            collided,
+            b.tolerance[sel],
+            b.limit_ticks[sel],
+            index[sel],
+            None if div is None else div[0],
         )
         if full:
             state = new_x
@@ -1209,5 +1505,6 @@ def _run_general(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunc
         end_tick=end_tick,
         tick_seconds=tick_seconds[:k],
         logged=np.array(logged),
+        stage=stage,
         accumulator=acc,
     )

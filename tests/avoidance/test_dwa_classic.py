@@ -315,14 +315,27 @@ def test_boxed_in_at_rest_at_the_margin_it_may_only_turn_in_place():
     assert plan.command[0, 0] == 0.0 and plan.command[0, 1] > 0  # turning toward the target
 
 
-@pytest.mark.parametrize("where", ["range", "state", "command", "target"])
+def test_a_non_finite_range_reads_as_a_return_at_range_min():
+    # SPEC §8: never free space; the filter plans around it as around a real return.
+    f = DWAClassic()
+    state, cmd, target = np.zeros((2, 5)), np.tile(FULL, (2, 1)), np.tile(TARGET, (2, 1))
+    for bad in (np.nan, np.inf, -1.0, 0.0, 11.0):
+        s = scan({0: 1.0}, {90: 1.0})
+        s.ranges[0, 10] = bad
+        s.no_return[0, 10] = bad == np.inf
+        near = scan({0: 1.0, -130: s.range_min}, {90: 1.0})
+        out, _ = f.step(cmd, s, state, target, f.init(2))
+        expected, _ = f.step(cmd, near, state, target, f.init(2))
+        np.testing.assert_array_equal(out, expected)
+        assert np.all(np.isfinite(out))
+
+
+@pytest.mark.parametrize("where", ["state", "command", "target"])
 def test_a_non_finite_input_gives_the_stop_and_a_finite_output(where):
     f = DWAClassic()
     s = scan({0: 1.0}, {90: 1.0})
     state, cmd, target = np.zeros((2, 5)), np.tile(FULL, (2, 1)), np.tile(TARGET, (2, 1))
-    if where == "range":
-        s.ranges[0, 10] = np.nan
-    elif where == "state":
+    if where == "state":
         state[0, 3] = np.inf
     elif where == "command":
         cmd[0, 1] = np.nan

@@ -159,16 +159,46 @@ def test_a_solver_that_fails_twice_gives_the_stop_never_an_unsolved_x():
     np.testing.assert_array_equal(sol.command, [0.0, 0.0])
 
 
-@pytest.mark.parametrize("where", ["range", "state", "command"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, -0.5, 0.0, 10.5])
+@pytest.mark.parametrize("ray", [10, 36])
+def test_a_range_it_cannot_trust_reads_as_a_return_at_range_min(bad, ray):
+    # SPEC §8: not an invalid input (the filter still steers by the other rays) and never
+    # free space: the same command as for a return at range_min on that ray.
+    f = SafetyFilter()
+    state, scan = _scene([[0, 0, 0, 0.5, 0], [0, 0, 0, 0.5, 0]], [[1.5, 0.0, 0.3]])
+    cmd = np.array([[0.5, 0.2], [0.5, 0.2]])
+    lying, near = scan.ranges.copy(), scan.ranges.copy()
+    lying[0, ray], near[0, ray] = bad, scan.range_min
+    flags = scan.no_return.copy()
+    flags[0, ray] = False
+    out, mem = f.step(
+        cmd,
+        Scan(lying, scan.no_return, scan.angles, scan.poses),
+        state,
+        np.zeros((2, 2)),
+        f.init(2),
+    )
+    expected, _ = f.step(
+        cmd, Scan(near, flags, scan.angles, scan.poses), state, np.zeros((2, 2)), f.init(2)
+    )
+    assert _status(mem, 0) != "invalid_input"
+    if ray == 36:
+        # Ahead, an untrusted ray stops forward motion (no barrier can hold on a return read
+        # inside the robot); the turn passes.
+        assert out[0, 0] == 0.0 and expected[0, 0] > 0.0
+        np.testing.assert_array_equal(out[:, 1], expected[:, 1])
+        np.testing.assert_array_equal(out[1], expected[1])
+        assert mem.stopped[0]
+    else:
+        np.testing.assert_array_equal(out, expected)
+
+
+@pytest.mark.parametrize("where", ["state", "command"])
 def test_a_non_finite_input_gives_invalid_input_and_the_stop(where):
     f = SafetyFilter()
     state, scan = _scene([[0, 0, 0, 0.5, 0], [0, 0, 0, 0.5, 0]], [[1.5, 0.0, 0.3]])
     cmd = np.array([[0.5, 0.2], [0.5, 0.2]])
-    if where == "range":
-        ranges = scan.ranges.copy()
-        ranges[0, 10] = np.nan
-        scan = Scan(ranges, scan.no_return, scan.angles, scan.poses)
-    elif where == "state":
+    if where == "state":
         state[0, 3] = np.inf
     else:
         cmd[0, 1] = np.nan

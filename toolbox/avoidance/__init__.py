@@ -11,6 +11,7 @@ from toolbox.avoidance.base import (
     PassThroughMemory,
     check_filter_inputs,
     emergency_stop,
+    stale_stop,
 )
 from toolbox.avoidance.dwa import DWA, DWAMemory, sector_ranges
 from toolbox.avoidance.dwa_classic import DWAClassic, DWAClassicMemory, DWAPlan
@@ -42,6 +43,7 @@ __all__ = [
     "make_filter",
     "polar_histogram",
     "sector_ranges",
+    "stale_stop",
 ]
 
 

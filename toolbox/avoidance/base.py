@@ -23,6 +23,7 @@ __all__ = [
     "check_filter_inputs",
     "emergency_stop",
     "filter_params",
+    "stale_stop",
 ]
 
 M = TypeVar("M")
@@ -177,7 +178,9 @@ def emergency_stop(
     or with ``|φ| >= π - stop_half_angle`` when ``v < 0``. ``ω`` passes unchanged so that the
     robot can turn away. Rays with no return are never obstacles. "Inside" is strict: a
     return exactly at ``r_crit`` does not stop the robot (as in every zone test of SPEC §4,
-    ``r_i < r_det`` and ``r_front < r_det``).
+    ``r_i < r_det`` and ``r_front < r_det``). SPEC §8: the scan is read
+    :attr:`~toolbox.sensors.Scan.conservative` (a NaN or out-of-limits range is a return at
+    ``range_min``), and a non-finite ``v`` or ``ω`` becomes 0 (a NaN ``v`` counts as stopped).
 
     Parameters
     ----------
@@ -206,11 +209,63 @@ def emergency_stop(
     array([[-0.5,  0.3]])
     """
     cmd = np.array(command, dtype=float)
+    # SPEC §8: a command that is not a number stops the robot; it never passes on.
+    bad = ~np.isfinite(cmd)
+    if bad.any():
+        cmd[bad] = 0.0
+    scan = scan.conservative  # a reading that cannot be trusted is an obstacle
     close = (~scan.no_return) & (scan.ranges < zones.r_crit)  # (n, n_rays)
     phi = np.abs(scan.angles)
     ahead = phi <= zones.stop_half_angle + ANGLE_EPS
     behind = phi >= np.pi - zones.stop_half_angle - ANGLE_EPS
     v = cmd[:, Input.V_CMD]
     stopped = ((v > 0) & np.any(close & ahead, axis=1)) | ((v < 0) & np.any(close & behind, axis=1))
+    stopped |= bad[:, Input.V_CMD]
     cmd[:, Input.V_CMD] = np.where(stopped, 0.0, v)
     return cmd, stopped
+
+
+def stale_stop(
+    command: NDArray[np.float64], scan: Scan, now: float, max_age: float
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """SPEC §8: a filter handed a scan older than ``max_age`` stops the robot.
+
+    The simulator applies it after every filter that reads scans, as the pipeline's last
+    step before the clamp. A scan without a stamp (one built by hand) is taken as current;
+    a NaN stamp is as stale as can be.
+
+    Parameters
+    ----------
+    command : ndarray, shape (n, 2)
+        Filtered ``[v, ω]`` [m/s, rad/s].
+    scan : Scan
+        The scan the filter was handed; ``stamp`` (n,) is when it was taken [s].
+    now : float
+        The current time [s].
+    max_age : float
+        Oldest scan still acted on [s] (``SimParams.max_scan_age``, SPEC default 0.3 s).
+
+    Returns
+    -------
+    command : ndarray, shape (n, 2)
+        ``(0, 0)`` where the scan is stale, else the command (a new array when any is).
+    stale : ndarray of bool, shape (n,)
+
+    Examples
+    --------
+    >>> from toolbox.sensors import scan_from_returns
+    >>> from dataclasses import replace
+    >>> s = replace(scan_from_returns({}, {}), stamp=np.array([0.9, 0.5]))
+    >>> cmd, stale = stale_stop(np.array([[0.5, 0.1], [0.5, 0.1]]), s, now=1.0, max_age=0.3)
+    >>> cmd.tolist(), stale.tolist()
+    ([[0.5, 0.1], [0.0, 0.0]], [False, True])
+    """
+    n = np.shape(command)[0]
+    if scan.stamp is None:
+        return command, np.zeros(n, dtype=bool)
+    # Compared as "not fresh" so that a NaN stamp is stale; 1e-9 s absorbs the round-off of
+    # tick times k * dt against a limit that is a whole number of ticks.
+    stale = ~(now - scan.stamp <= max_age + 1e-9)
+    if not stale.any():
+        return command, stale
+    return np.where(stale[:, None], 0.0, command), stale

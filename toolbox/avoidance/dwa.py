@@ -72,6 +72,7 @@ def sector_ranges(
     front = np.abs(phi) <= front_half_angle + ANGLE_EPS
     left = (phi > front_half_angle + ANGLE_EPS) & (phi <= side_angle + ANGLE_EPS)
     right = (phi >= -side_angle - ANGLE_EPS) & (phi < -front_half_angle - ANGLE_EPS)
+    scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
     r = np.where(scan.no_return, np.inf, scan.ranges)
     r_front, r_left, r_right = (
         np.asarray(np.where(sector, r, np.inf).min(axis=1, initial=np.inf))
@@ -164,6 +165,7 @@ class DWA:
             This tick's sector ranges, chosen side and flags.
         """
         cmd = check_filter_inputs("DWA", command, scan, state, target)
+        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         p, z = self.params, self.params.zones
         r_front, r_left, r_right = sector_ranges(scan, p.front_half_angle, p.side_angle)
         active = r_front < z.r_det

@@ -716,6 +716,7 @@ class DWAClassic:
             Every sample's rollout and terms, and the choice.
         """
         cmd = check_filter_inputs("DWAClassic", command, scan, state, target)
+        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         tgt = np.asarray(target, dtype=float)
         x = _states(state)
         plan = self._plan(cmd, scan.points, ~scan.no_return, x, tgt)
@@ -846,12 +847,12 @@ class DWAClassic:
             This tick's plan and flags.
         """
         cmd = check_filter_inputs("DWAClassic", command, scan, state, target)
+        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         p, x = self.params, _states(state)
         tgt = np.asarray(target, dtype=float)
         n = cmd.shape[0]
         valid = (
-            np.all(np.isfinite(scan.ranges), axis=1)
-            & np.all(np.isfinite(scan.poses), axis=1)
+            np.all(np.isfinite(scan.poses), axis=1)
             & np.all(np.isfinite(x), axis=1)
             & np.all(np.isfinite(cmd), axis=1)
             & np.all(np.isfinite(tgt), axis=1)

@@ -125,6 +125,7 @@ class PotentialField:
             This tick's force, speed factor and flags.
         """
         cmd = check_filter_inputs("PotentialField", command, scan, state, target)
+        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         z = self.params.zones
         valid = ~scan.no_return
         r = scan.ranges

@@ -75,13 +75,15 @@ box and the rows with ``check_tol``; one that fails is treated as unsolved.
 
 **Fallbacks.** The hard QP; if it fails, the same problem with one slack ``s >= 0`` on every
 barrier row, priced ``slack_penalty`` (an exact penalty: it equals the hard QP whenever that
-is feasible); if that fails too, the stop ``u = (0, 0)``. A non-finite range, state or command
-gives the stop with status ``invalid_input``. An unsolved ``x`` is never applied. A solution
-is then checked on the nonlinear barrier, ``h_i(x⁺(u)) >= min((1 - γ) h_i(x), h_i(x⁺(0))) -
-relief`` and never below 0 where ``h_i(x) >= 0`` (one mapped CasADi call for every return);
-one that breaks it (the linearisation's second-order term, at most a few mm) is scaled toward
-the stop, which keeps it, to the largest of a few scales that passes (status
-``backtracked``). So ``h >= 0`` is forward invariant tick by tick, not only to first order.
+is feasible); if that fails too, the stop ``u = (0, 0)``. A non-finite state, pose or command
+gives the stop with status ``invalid_input``; a non-finite or out-of-limits range is a return
+at ``range_min`` (SPEC §8, :attr:`toolbox.sensors.Scan.conservative`). An unsolved ``x`` is
+never applied. A solution is then checked on the nonlinear barrier,
+``h_i(x⁺(u)) >= min((1 - γ) h_i(x), h_i(x⁺(0))) - relief`` and never below 0 where
+``h_i(x) >= 0`` (one mapped CasADi call for every return); one that breaks it (the
+linearisation's second-order term, at most a few mm) is scaled toward the stop, which keeps
+it, to the largest of a few scales that passes (status ``backtracked``). So ``h >= 0`` is
+forward invariant tick by tick, not only to first order.
 
 **Deadlock.** Barriers that only brake never collide but stop the robot at the first obstacle
 in its way, and a head-on approach is symmetric. With ``break_symmetry`` (default on) a small
@@ -107,7 +109,7 @@ Examples
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar, NamedTuple
 
 import casadi as ca
@@ -576,6 +578,12 @@ class SafetyFilterMemory(NamedTuple):
     workspace : object or None
         The run's OSQP problems (warm starts included), set up on the first step; not
         logged.
+    held_points : ndarray, shape (n, held_scans, n_rays, 2), or None
+        World points of the trusted returns of the latest scans, newest first (NaN where a
+        ray had none); not logged.
+    held_stamp : ndarray, shape (n,), or None
+        Stamp (or, for a scan without one, the pose's x) of the newest held scan, to tell a
+        new scan from the held one; not logged.
     """
 
     status: NDArray[np.int8]
@@ -593,10 +601,12 @@ class SafetyFilterMemory(NamedTuple):
     stopped: NDArray[np.bool_]
     robot: NDArray[np.int_]
     workspace: _Workspace | None
+    held_points: NDArray[np.float64] | None = None
+    held_stamp: NDArray[np.float64] | None = None
 
     def unlogged(self) -> tuple[str, ...]:
         """Fields the simulator does not log per tick."""
-        return ("robot", "workspace")
+        return ("robot", "workspace", "held_points", "held_stamp")
 
 
 def _freer_side(scan: Scan) -> NDArray[np.int8]:
@@ -656,6 +666,8 @@ class SafetyFilter:
             stopped=np.zeros(n, dtype=bool),
             robot=np.arange(n),
             workspace=None,
+            held_points=np.zeros((n, 0, 0, 2)),
+            held_stamp=np.full(n, np.nan),
         )
 
     def _reference(
@@ -684,13 +696,14 @@ class SafetyFilter:
     def _backtrack(
         self,
         state: NDArray[np.float64],
-        scan: Scan,
+        scan: Scan | NDArray[np.float64],
         robot: NDArray[np.int_],
         ray: NDArray[np.int_],
         h0: NDArray[np.float64],
         h1: NDArray[np.float64],
         solved: NDArray[np.int_],
         command: NDArray[np.float64],
+        c: NDArray[np.float64],
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Check solved commands on the nonlinear barrier; halve those that break it.
 
@@ -718,10 +731,11 @@ class SafetyFilter:
         take = np.zeros(cap, dtype=pr.dtype)
         take[:m] = np.tile(pr, scales.size)
         q = np.zeros((cap, 2))
-        q[:m] = np.tile(scan.points_of(pr, pq), (scales.size, 1))
+        pts = scan.points_of(pr, pq) if isinstance(scan, Scan) else scan[pr, pq]
+        q[:m] = np.tile(pts, (scales.size, 1))
         u = np.zeros((cap, 2))
         u[:m] = (scales[:, None, None] * command[local][None]).reshape(-1, 2)
-        (h_after,) = _mapped("after", p.dt, cap)(state[take], u, self._model_p, q, self._c)
+        (h_after,) = _mapped("after", p.dt, cap)(state[take], u, self._model_p, q, c)
         fails = (h_after[:m, 0] < np.tile(bound, scales.size)).reshape(scales.size, -1)
         broken = np.zeros((scales.size, solved.size), dtype=bool)
         for j in range(scales.size):
@@ -763,6 +777,10 @@ class SafetyFilter:
             Status, active rows, ``min h``, intervention, solve time and the rule's state.
         """
         cmd = check_filter_inputs("QP safety filter", command, scan, state, target)
+        # SPEC §8: a range that cannot be trusted is a return at range_min, not an invalid
+        # input: the filter still steers by the other rays.
+        untrusted = scan.untrusted
+        scan = scan.conservative
         p = self.params
         n, k = cmd.shape[0], scan.angles.size
         ws = memory.workspace or _Workspace(n, k, p)
@@ -772,18 +790,33 @@ class SafetyFilter:
                 f"{ws.k} rays, got {n} and {k}; call init({n}) for this batch"
             )
         st = np.asarray(state, dtype=float)[:, :5]
-        valid = np.all(np.isfinite(np.hstack([cmd, st, scan.ranges, scan.poses])), axis=1)
+        valid = np.all(np.isfinite(np.hstack([cmd, st, scan.poses])), axis=1)
         everything_valid = bool(valid.all())
         if not everything_valid:
             st = np.where(valid[:, None], st, 0.0)
         finite_cmd = cmd if everything_valid else np.where(valid[:, None], cmd, 0.0)
         ref, side, side_ticks, back_ticks = self._reference(finite_cmd, scan, memory)
         use = ~scan.no_return & (scan.ranges < p.zones.r_det)
+        held_points, held_stamp = memory.held_points, memory.held_stamp
+        source: Scan | NDArray[np.float64] = scan
+        if p.held_scans > 1:
+            held_points, held_stamp = self._hold(scan, untrusted, memory)
+            # The latest scan's returns as they are, and the trusted returns of the scans
+            # before it that are still within r_det of the robot.
+            older = held_points[:, 1:].reshape(n, -1, 2)
+            near = np.hypot(older[..., 0] - st[:, None, 0], older[..., 1] - st[:, None, 1])
+            source = np.concatenate([scan.points, older], axis=1)
+            use = np.concatenate([use, near < p.zones.r_det], axis=1)  # NaN is not near
         if not everything_valid:
             use &= valid[:, None]
         # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays.
         robot, ray = np.nonzero(use)
-        h0, h1, g = _pairs(st, self._model_p, scan, robot, ray, self._c, p.dt)
+        # The margin allows for the sensor's declared range noise (QPParams.noise_margin).
+        c = self._c
+        if scan.noise_std > 0:
+            c = c.copy()
+            c[0] += p.noise_margin * scan.noise_std
+        h0, h1, g = _pairs(st, self._model_p, source, robot, ray, c, p.dt)
         # Cap each bound at what the stop achieves (g · 0 = 0), relieved by `relief`.
         b = np.minimum((1.0 - p.gamma) * h0 - h1, -p.relief)
         reach = np.abs(g) @ self._box
@@ -818,7 +851,7 @@ class SafetyFilter:
         solved = np.flatnonzero((status == _SOLVED) | (status == _SLACK))
         if solved.size:
             out[solved], backtracked = self._backtrack(
-                st, scan, robot, ray, h0, h1, solved, out[solved]
+                st, source, robot, ray, h0, h1, solved, out[solved], c
             )
             status[solved[backtracked]] = _BACKTRACKED
         if not everything_valid:
@@ -826,6 +859,19 @@ class SafetyFilter:
         stopped = np.zeros(n, dtype=bool)
         if p.emergency_stop:
             out, stopped = emergency_stop(out, scan, p.zones)
+        if untrusted.any():
+            # Decision (SPEC §8): an untrusted ray carries no position, so no barrier holds
+            # on it (read at range_min it lies inside the robot, where the capsule's h is
+            # flat and every command keeps it); in the direction of travel it stops the robot
+            # as §4's emergency stop would, the turn still passing.
+            only = replace(
+                scan,
+                ranges=np.where(untrusted, 0.0, scan.range_max),
+                no_return=~untrusted,
+                range_min=0.0,
+            )
+            out, blind = emergency_stop(out, only, p.zones)
+            stopped |= blind
         v_nom = cmd[:, Input.V_CMD]
         # Backing off is not being held: the hold count restarts after it.
         backing = back_ticks > 0
@@ -848,7 +894,34 @@ class SafetyFilter:
             stopped=stopped,
             robot=memory.robot,
             workspace=ws,
+            held_points=held_points,
+            held_stamp=held_stamp,
         )
+
+    def _hold(
+        self, scan: Scan, untrusted: NDArray[np.bool_], memory: SafetyFilterMemory
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The held scans' trusted world points, newest first, the latest scan pushed in.
+
+        A scan is new when its stamp differs from the newest held one's (for a scan without
+        a stamp, when its pose's x does). Only trusted returns are held (NaN elsewhere):
+        the latest scan's untrusted rays act through the latest scan alone.
+        """
+        n, k, depth = scan.ranges.shape[0], scan.angles.size, self.params.held_scans
+        points, last = memory.held_points, memory.held_stamp
+        if points is None or last is None or points.shape[1:3] != (depth, k):
+            points, last = np.full((n, depth, k, 2), np.nan), np.full(n, np.nan)
+        stamp_now = scan.stamp if scan.stamp is not None else scan.poses[:, 0]
+        new = ~(stamp_now == last)  # NaN (nothing held yet) is new
+        if not new.any():
+            return points, last
+        points, stamp = points.copy(), last.copy()
+        rows = np.flatnonzero(new)
+        points[rows, 1:] = points[rows, :-1]
+        trusted = ~scan.no_return[rows] & ~untrusted[rows]
+        points[rows, 0] = np.where(trusted[..., None], scan.rows(rows).points, np.nan)
+        stamp[rows] = stamp_now[rows]
+        return points, stamp
 
 
 class QPPlane(NamedTuple):

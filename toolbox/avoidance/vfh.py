@@ -96,6 +96,7 @@ def polar_histogram(scan: Scan, n_bins: int, r_det: float) -> NDArray[np.float64
     # Slack so a ray exactly on a bin edge (every other ray at 72 rays and 36 bins) lands in
     # the bin it starts, as SPEC's half-open bins say, whatever its last floating-point bit.
     k = np.floor((scan.angles + np.pi) / width + ANGLE_EPS).astype(int) % n_bins
+    scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
     near = (~scan.no_return) & (scan.ranges < r_det)
     weight = np.where(near, 1.0 / np.where(near, scan.ranges, 1.0), 0.0)  # (n, n_rays)
     onehot = k[:, None] == np.arange(n_bins)[None, :]  # (n_rays, n_bins)
@@ -297,8 +298,14 @@ class VFH:
             This tick's histogram, chosen gap and flags.
         """
         cmd = check_filter_inputs("VFH", command, scan, state, target)
+        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         p = self.params
         if kernels() == "numba":  # the same tick in one compiled pass
+            # The kernel's emergency stop takes finite commands: a non-finite one is zeroed
+            # here and counted as stopped, as emergency_stop does on the numpy path.
+            bad = ~np.isfinite(cmd)
+            if bad.any():
+                cmd = np.where(bad, 0.0, cmd)
             bins, ahead, behind = self._ray_tables(scan.angles)
             out, *fields = vfh_step(
                 scan.ranges,
@@ -318,6 +325,8 @@ class VFH:
                 k_gap=p.k_gap,
                 r_crit=p.zones.r_crit,
             )
+            if bad.any():
+                fields[-1] = fields[-1] | bad[:, Input.V_CMD]
             return out, VFHMemory(*fields)
         hist = polar_histogram(scan, p.n_bins, p.zones.r_det)
         free = hist < p.h_free

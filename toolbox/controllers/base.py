@@ -115,14 +115,17 @@ def clamp(command: ArrayLike, v_max: ArrayLike, omega_max: ArrayLike) -> NDArray
 
     Examples
     --------
-    >>> clamp([[1.5, -3.0], [0.2, 0.1]], 1.0, 2.0)
+    >>> clamp([[1.5, -3.0], [0.2, 0.1], [float("nan"), float("inf")]], 1.0, 2.0)
     array([[ 1. , -2. ],
-           [ 0.2,  0.1]])
+           [ 0.2,  0.1],
+           [ 0. ,  2. ]])
     """
     cmd = np.asarray(command, dtype=float)
     v_lim = np.asarray(v_max, dtype=float)
     w_lim = np.asarray(omega_max, dtype=float)
-    return np.stack([np.clip(cmd[:, 0], -v_lim, v_lim), np.clip(cmd[:, 1], -w_lim, w_lim)], axis=1)
+    out = np.stack([np.clip(cmd[:, 0], -v_lim, v_lim), np.clip(cmd[:, 1], -w_lim, w_lim)], axis=1)
+    # A NaN command is the stop, never passed on (SPEC §8); ±inf clip to the limits.
+    return np.where(np.isnan(out), 0.0, out)
 
 
 def check_batch(controller_batch: int | None, n: int, who: str) -> None:

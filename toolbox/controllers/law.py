@@ -98,10 +98,17 @@ def error_expressions(x: ca.SX, target: ca.SX | ca.DM) -> tuple[ca.SX, ca.SX]:
 
 
 def clamp_expression(raw: ca.SX, limits: ca.SX) -> ca.SX:
-    """SPEC §2's clamp ``|v| <= v_max``, ``|ω| <= ω_max``, as ``np.clip`` computes it."""
+    """SPEC §2's clamp ``|v| <= v_max``, ``|ω| <= ω_max``, as :func:`~toolbox.controllers.clamp`.
+
+    A NaN reads as 0, the stop: C's ``fmax(NaN, -v_max)`` is ``-v_max``, so the bare clamp
+    would turn a NaN command into full reverse. ``x <= inf`` is false only for NaN (CasADi
+    does not simplify it away, as it does ``x == x``).
+    """
     return ca.vertcat(
-        ca.fmin(ca.fmax(raw[0], -limits[0]), limits[0]),
-        ca.fmin(ca.fmax(raw[1], -limits[1]), limits[1]),
+        *(
+            ca.if_else(raw[i] <= ca.inf, ca.fmin(ca.fmax(raw[i], -limits[i]), limits[i]), 0.0)
+            for i in range(2)
+        )
     )
 
 

@@ -35,7 +35,13 @@ __all__ = [
 ]
 
 #: One colour per outcome, the same in every figure.
-OUTCOME_COLOURS = {"goal": "C2", "collision": "C3", "stalled": "C1", "timeout": "0.5"}
+OUTCOME_COLOURS = {
+    "goal": "C2",
+    "collision": "C3",
+    "stalled": "C1",
+    "timeout": "0.5",
+    "diverged": "C4",
+}
 _ZONE_STYLE: dict[str, tuple[str, Any]] = {
     "r_crit": ("C3", ":"),
     "r_warn": ("C1", "--"),
