@@ -42,6 +42,7 @@ from toolbox.params import (
     DT,
     DWAClassicParams,
     DWAParams,
+    FaultParams,
     LidarParams,
     PotentialFieldParams,
     PParams,
@@ -61,6 +62,7 @@ from toolbox.plotting import (
     plot_qp_plane,
 )
 from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.robustness import FAULTS, FaultTable, fault_table, format_fault_table
 from toolbox.simulate import simulate
 from toolbox.world import (
     Scenario,
@@ -85,6 +87,8 @@ INVARIANCE_STATES = 100_000
 #: Processes for the sweeps (each combination is one batch in one process; the numbers do not
 #: depend on it).
 WORKERS = min(2, os.cpu_count() or 1)
+#: The worlds of the fault table (SPEC §8): every filter under every fault and severity.
+FAULT_SEEDS = range(10)
 #: The probe: the U-trap started at x = 1 m instead of 0, closer to the U's mouth (its arms
 #: begin at x = 2 m), where the robot meets
 #: the inside of the U instead of skirting its outside.
@@ -567,6 +571,91 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
     return lines
 
 
+def _fault_text(f: dict[str, Any], setup: dict[str, Any]) -> list[str]:
+    """The fault table and what it says, from the numbers alone."""
+    filters, runs = f["filters"], f["runs_per_filter"]
+    table = f["table"]
+    hits = f["collisions"]
+    others = [x for x in filters if x != "qp"]
+    cells = [(kind, sev) for kind in table if kind != "healthy" for sev in table[kind]]
+    worst: dict[str, tuple[str, str]] = {}
+    for x in others:
+        worst[x] = max(cells, key=lambda ks: int(table[ks[0]][ks[1]][x]["collision"]))
+    qp = f["qp"]
+    qp_line = (
+        f"`qp` collided in none of its {runs} runs"
+        if hits.get("qp", 0) == 0
+        else f"`qp` collided in {hits['qp']} of its {runs} runs"
+    )
+    lines = [
+        "## Sensor faults (SPEC §8)",
+        "",
+        f"Every filter that reads scans, with {f['controller']}, on {f['worlds']} seeded "
+        f"`clutter` worlds (seeds {f['seeds'][0]}–{f['seeds'][1]}), healthy and under each "
+        "fault of SPEC §8 at three severities: a share of rays that drop out (they read "
+        "`range_max`, flagged as no return: a lie no filter can detect), read NaN, or read a "
+        f"spurious range up to {_fmt(f['spurious_range_m'])} m; a scan that freezes at a time "
+        "(earlier is worse); scans delayed by whole scan periods; Gaussian range noise σ. "
+        "The faults are drawn per ray and scan from each world's seed, the same for every "
+        "filter. A cell reads goal/collision/stalled/timeout/diverged runs, then the smallest "
+        "clearance over the runs in cm (negative: a collision).",
+        "",
+        "How the filters read a lying sensor: a NaN, infinite or out-of-limits range is a "
+        f"return at `range_min` = {_fmt(f['range_min_m'])} m (never free space), so the "
+        "emergency stop holds wherever one lies in the direction of travel (in `qp`, which "
+        "has no emergency stop, an untrusted ray ahead zeroes forward speed); a scan older "
+        f"than {_fmt(f['max_scan_age_s'])} s stops the robot (a frozen scan, a delay of "
+        f"{f['stale_delay_periods']} periods). `qp` holds the trusted returns of its last "
+        f"{qp['held_scans']} scans as world points and widens its margin by "
+        f"{_fmt(qp['noise_margin'])} σ of the sensor's declared noise.",
+        "",
+        f["markdown"],
+        f"{qp_line} (every fault, every severity); its smallest clearance was "
+        f"{_fmt(100 * qp['min_clearance_m'])} cm. Collisions over the {runs} runs of each "
+        "other filter: "
+        + "; ".join(
+            f"{x} {hits[x]} (most under {worst[x][0]} {worst[x][1]}: "
+            f"{table[worst[x][0]][worst[x][1]][x]['collision']} of {f['worlds']})"
+            if hits[x]
+            else f"{x} 0"
+            for x in others
+        )
+        + ". Where a fault blinds the sensor (most rays NaN, frozen early, delayed past the "
+        "age limit) every filter stops the robot, and the runs end `stalled` or at the time "
+        "limit instead of in a collision.",
+        "",
+    ]
+    return lines
+
+
+def _fault_numbers(t: FaultTable, lidar: LidarParams, sim: SimParams) -> dict[str, Any]:
+    """The fault table's numbers, with what its text quotes."""
+    table = t.numbers()
+    qp_cells = [cells["qp"] for by_sev in table.values() for cells in by_sev.values()]
+    q = QPParams()
+    return {
+        "controller": t.controller,
+        "filters": list(t.filters),
+        "worlds": len(t.worlds),
+        "seeds": [FAULT_SEEDS[0], FAULT_SEEDS[-1]],
+        "runs_per_filter": len(t.worlds) * sum(len(v) for v in table.values()),
+        "table": table,
+        "markdown": format_fault_table(table, t.filters),
+        "collisions": {f: t.collisions(f) for f in t.filters},
+        "spurious_range_m": FaultParams().spurious_range,
+        "range_min_m": lidar.range_min,
+        "max_scan_age_s": sim.max_scan_age,
+        "stale_delay_periods": math.ceil(sim.max_scan_age * lidar.rate),
+        "qp": {
+            "held_scans": q.held_scans,
+            "noise_margin": q.noise_margin,
+            "min_clearance_m": min(c["min_clearance_m"] for c in qp_cells)
+            if "qp" in t.filters
+            else math.inf,
+        },
+    }
+
+
 def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
     setup, runs, mc, win = n["setup"], n["scenarios"], n["monte_carlo"], n["winners"]
     by_design = setup["stall_check_skips_sm"]
@@ -941,6 +1030,7 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
         + ("rarely" if totals["goal"] <= 0.05 * max(totals["stalled_runs"], 1) else "not always")
         + " one that would still have arrived.",
         "",
+        *_fault_text(n["faults"], setup),
         "## Monte Carlo: clutter worlds",
         "",
         "Rates over the worlds; medians [interquartile range] over the runs that reached the "
@@ -1014,8 +1104,12 @@ def build(args: argparse.Namespace) -> Report:
     pairs = [(c, f) for c in controllers for f in filters if not (c == "sm" and f in skip_sm)]
     progress = Progress(
         # table, sweep; VFH+ table and sweep; strict qp table and sweep; raw-command sweep;
-        # two stall checks
-        2 * combos + 4 * len(controllers) + len(controllers) * len(seed_filters) + 2 * len(pairs),
+        # two stall checks; the fault table
+        2 * combos
+        + 4 * len(controllers)
+        + len(controllers) * len(seed_filters)
+        + 2 * len(pairs)
+        + (1 + sum(len(v) for v in FAULTS.values())) * len(avoiding),
         label="compare report",
     )
 
@@ -1038,6 +1132,9 @@ def build(args: argparse.Namespace) -> Report:
         workers=WORKERS,
     )
     invariance = invariance_check(INVARIANCE_STATES, max_clearance=0.5)
+    faults = fault_table(
+        clutter_worlds(FAULT_SEEDS), "pid", avoiding, progress=progress, workers=WORKERS
+    )
     qp_runs = {
         c: simulate(load_scenario("single_obstacle"), make_controller(c), SafetyFilter())
         for c in controllers
@@ -1116,6 +1213,7 @@ def build(args: argparse.Namespace) -> Report:
             },
         },
         "collision_totals": collision_totals(mc, avoiding),
+        "faults": _fault_numbers(faults, lidar, sim),
         "stall_check": stall,
         # What the stalled runs became without stall detection (they can no longer stall).
         "stall_totals": stall_totals(stall.values()),

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from toolbox.avoidance import FILTERS, make_filter
 from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.metrics import METRICS, run_metrics
-from toolbox.params import LidarParams, RobotParams, SimParams
+from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
 from toolbox.simulate import OUTCOMES, RunResult, simulate
 from toolbox.sweep import execute
 from toolbox.world import Scenario, load_scenario
@@ -148,6 +148,7 @@ def compare(
     robot: RobotParams | None = None,
     lidar: LidarParams | None = None,
     sim: SimParams | None = None,
+    faults: FaultParams | None = None,
     keep_results: bool = True,
     extra: Callable[[RunResult], dict[str, Any]] | None = None,
     progress: Callable[[int], object] | None = None,
@@ -174,6 +175,9 @@ def compare(
     sim : SimParams, optional
         Tick, stall detection and the clamp before the filter; SPEC defaults with
         ``record_scans`` off when omitted.
+    faults : FaultParams, optional
+        Sensor faults of SPEC §8 in every run (seeded by each world's seed); none when
+        omitted.
     keep_results : bool
         Keep every batch's :class:`~toolbox.simulate.RunResult` (for figures); turn off for
         large sweeps, which then keep only the metrics.
@@ -221,7 +225,7 @@ def compare(
     seconds: dict[tuple[str, str], float] = {}
     extras: dict[tuple[str, str], dict[str, Any]] = {}
     jobs = [
-        (worlds, ctrl, filt, robot, lidar, sim, keep_results, extra)
+        (worlds, ctrl, filt, robot, lidar, sim, faults, keep_results, extra)
         for ctrl in ctrls.values()
         for filt in filts.values()
     ]
@@ -263,9 +267,9 @@ class _Done:
 
 def _run_combination(job: tuple[Any, ...]) -> _Done:
     """One (controller, filter) batch: its metrics, and the run and extras when asked."""
-    worlds, ctrl, filt, robot, lidar, sim, keep_results, extra = job
+    worlds, ctrl, filt, robot, lidar, sim, faults, keep_results, extra = job
     t0 = time.perf_counter()
-    res = simulate(worlds, ctrl, filt, robot=robot, lidar=lidar, sim=sim)
+    res = simulate(worlds, ctrl, filt, robot=robot, lidar=lidar, sim=sim, faults=faults)
     seconds = time.perf_counter() - t0
     return _Done(
         seconds=seconds,
@@ -309,6 +313,7 @@ def monte_carlo(
     robot: RobotParams | None = None,
     lidar: LidarParams | None = None,
     sim: SimParams | None = None,
+    faults: FaultParams | None = None,
     extra: Callable[[RunResult], dict[str, Any]] | None = None,
     progress: Callable[[int], object] | None = None,
     workers: int = 1,
@@ -328,7 +333,7 @@ def monte_carlo(
     --------
     >>> mc = monte_carlo(range(4), ["pid"], ["none"])
     >>> mc.n, sorted(mc.summary()["pid"]["none"]["counts"])
-    (4, ['collision', 'goal', 'stalled', 'timeout'])
+    (4, ['collision', 'diverged', 'goal', 'stalled', 'timeout'])
     """
     return compare(
         clutter_worlds(seeds, scenario),
@@ -337,6 +342,7 @@ def monte_carlo(
         robot=robot,
         lidar=lidar,
         sim=sim,
+        faults=faults,
         keep_results=False,
         extra=extra,
         progress=progress,
