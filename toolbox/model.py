@@ -237,8 +237,14 @@ class MappedFunction:
             raise ValueError(
                 f"{self.function.name()} takes {len(self._in)} inputs, got {len(args)}"
             )
-        for buf, arg in zip(self._in, args, strict=True):
-            buf[...] = arg
+        for i, (buf, arg) in enumerate(zip(self._in, args, strict=True)):
+            a = np.asarray(arg, dtype=float)
+            if a.shape not in (buf.shape, buf.shape[1:]):
+                raise ValueError(
+                    f"{self.function.name()}: input {self.function.name_in(i)!r} must have "
+                    f"shape {buf.shape} (or {buf.shape[1:]}, shared by the batch), got {a.shape}"
+                )
+            buf[...] = a
         self._evaluate()
         return [out.copy() for out in self._out]
 

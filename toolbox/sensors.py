@@ -189,7 +189,9 @@ def check_obstacles(obstacles: ArrayLike, name: str = "obstacles") -> NDArray[np
     if not np.all(np.isfinite(obs)):
         raise ValueError(f"{name} must be finite, got a non-finite value in {name}")
     if np.any(obs[..., 2] < 0):
-        raise ValueError(f"{name} radii must be >= 0 (0 marks padding), got {obs[..., 2].min()!r}")
+        raise ValueError(
+            f"{name} radii must be >= 0 (0 marks padding), got {float(obs[..., 2].min())!r}"
+        )
     return obs
 
 
