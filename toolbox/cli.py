@@ -478,10 +478,12 @@ def _parser() -> argparse.ArgumentParser:
     rep = sub.add_parser(
         "report",
         help="regenerate a report in reports/, or --check it against the committed one",
-        description="Regenerate reports/NAME/ (report.md, numbers.json, manifest.json, figures), "
-        "written to a temporary folder and renamed into place. With --check, regenerate in "
-        "memory and compare numbers.json with the committed one. Options after NAME go to the "
-        "report's driver: `arbiter report NAME --help` lists them.",
+        description="Regenerate reports/NAME/ (report.md, numbers.json, manifest.json, figures, "
+        "and timing.md where the report measures wall time), written to a temporary folder and "
+        "swapped into place. With --check, regenerate in memory and compare numbers.json, "
+        "report.md and the other text files with the committed ones (manifest.json and "
+        "timing.md are not compared). Options after NAME go to the report's driver: `arbiter "
+        "report NAME --help` lists them.",
         add_help=True,
     )
     rep.add_argument(

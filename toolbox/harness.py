@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import NoReturn, TextIO
 
-from toolbox.reporting import Report, Tolerance, compare_numbers, load_numbers, write_report
+from toolbox.reporting import Report, Tolerance, check_report, write_report
 
 __all__ = ["OneLineParser", "Progress", "report_main"]
 
@@ -108,8 +108,11 @@ def report_main(
     parser.add_argument(
         "--check",
         action="store_true",
-        help="regenerate in memory and compare numbers.json with the committed one within the "
-        "driver's declared tolerances; writes nothing; exit code 1 on any difference",
+        help="regenerate in memory and compare with the committed report: numbers.json within "
+        "the driver's declared tolerances, report.md and the other text files with their "
+        "numbers compared the same way, the figures and files by name (manifest.json and "
+        "timing.md, which hold the wall-clock values, are not compared); writes nothing; exit "
+        "code 1 on any difference, with a table of what moved",
     )
     parser.add_argument(
         "--reports",
@@ -126,14 +129,11 @@ def report_main(
         report = build(args)
         report.seconds = time.perf_counter() - t0
         if args.check:
-            committed = load_numbers(args.reports / name / "numbers.json")
-            problems = compare_numbers(report.numbers, committed, tolerances)
-            if problems:
-                print(f"{name}: {len(problems)} number(s) moved beyond tolerance:", file=sys.stderr)
-                for line in problems:
-                    print(f"  {line}", file=sys.stderr)
+            result = check_report(report, args.reports / name, tolerances)
+            if not result.ok:
+                print(result.format(), file=sys.stderr)
                 return 1
-            print(f"{name}: numbers.json matches the committed report ({report.seconds:.1f} s)")
+            print(f"{result.format()} ({report.seconds:.1f} s)")
             return 0
         path = write_report(report, args.reports)
         print(f"{name}: wrote {path} ({report.seconds:.1f} s)")

@@ -1,23 +1,41 @@
 """Report folders: written atomically, numbers in JSON, and the regression check.
 
 A report is ``reports/<name>/`` holding ``report.md``, ``numbers.json`` (every number the text
-quotes), ``manifest.json`` (versions, git revision, parameters, run time) and ``fig_*.png``.
-:func:`write_report` writes everything into a temporary folder beside the target and renames
-it into place only when complete, so a failed run never leaves half a report and never loses
-the previous one. :func:`compare_numbers` is the ``--check``: regenerated numbers against the
-committed ones within tolerances that each driver declares once.
+quotes), ``manifest.json`` (versions, git revision and state, parameters, run time, wall-clock
+measurements), ``fig_*.png``, other text files, and ``timing.md`` when the report shows
+wall-clock measurements. Wall-clock values never enter ``numbers.json``, ``report.md`` or the
+other text files: they are :attr:`Report.timing` (recorded in ``manifest.json``) and
+:attr:`Report.timing_text` (``timing.md``, which ``report.md`` links), so that regenerating an
+unchanged report changes only ``manifest.json`` and ``timing.md``.
+
+:func:`write_report` writes everything into a temporary folder beside the target and swaps it
+into place only when complete, so a failed or killed run never leaves half a report and never
+loses the previous one; the next run removes what a killed run left behind.
+:func:`check_report` is the ``--check``: the regenerated numbers against the committed ones
+within tolerances that each driver declares once, and the regenerated text files against the
+committed ones.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import errno
 import fnmatch
+import functools
+import hashlib
 import json
 import math
+import os
 import platform
+import re
+import secrets
 import shutil
+import socket
+import stat
 import subprocess
-import tempfile
-from collections.abc import Mapping
+import sys
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -26,14 +44,24 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "TIMING_FILE",
+    "CheckResult",
+    "Moved",
+    "NumbersDiff",
     "Report",
     "Tolerance",
+    "check_report",
     "compare_numbers",
+    "compare_text",
+    "diff_numbers",
     "flatten",
     "format_number",
+    "git_state",
     "load_numbers",
     "manifest",
+    "remove_leftovers",
     "to_json",
+    "validate_report",
     "write_report",
 ]
 
@@ -42,6 +70,12 @@ DEPENDENCIES = ("arbiter-toolbox", "casadi", "control", "osqp", "numpy", "scipy"
 #: Figures are saved with these settings so an unchanged report regenerates unchanged files.
 FIGURE_DPI = 110
 FIGURE_METADATA: dict[str, Any] = {"Software": None}
+#: The file of wall-clock measurements beside ``report.md``; neither it nor ``manifest.json``
+#: is compared by ``--check``.
+TIMING_FILE = "timing.md"
+#: Files every report folder has, which a driver cannot supply through ``Report.files``.
+_RESERVED = frozenset({"report.md", "numbers.json", "manifest.json", TIMING_FILE})
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
 @dataclass(frozen=True)
@@ -57,6 +91,15 @@ class Tolerance:
     rtol: float = 0.0
     atol: float = 0.0
 
+    def allowed(self, old: float) -> float:
+        """The largest difference allowed from the committed value ``old``."""
+        return self.atol + self.rtol * abs(old)
+
+    def __str__(self) -> str:
+        if self.rtol == 0.0 and self.atol == 0.0:
+            return "exact"
+        return f"rtol {self.rtol:.3g}, atol {self.atol:.3g}"
+
 
 @dataclass
 class Report:
@@ -67,19 +110,27 @@ class Report:
     name : str
         Folder name under ``reports/``.
     text : str
-        Markdown of ``report.md``.
+        Markdown of ``report.md``. No wall-clock values: it links ``timing.md`` instead
+        (``[timing.md](timing.md)``) when :attr:`timing_text` is set.
     numbers : dict
-        Nested numbers for ``numbers.json``.
+        Nested numbers for ``numbers.json``: every number the text quotes, and nothing that
+        depends on the machine's speed.
     figures : dict of str to matplotlib Figure
         ``fig_<key>.png`` files.
     files : dict of str to str
-        Other text files (tables), by file name.
+        Other text files (tables), by file name; compared by ``--check`` like ``report.md``.
     blobs : dict of str to bytes
-        Binary files (animations), by file name.
+        Binary files (animations), by file name; not compared.
     parameters : dict
         Settings recorded in ``manifest.json``.
     seconds : float
         Wall time of the computation, recorded in ``manifest.json``.
+    timing : dict
+        Wall-clock measurements the report made (solve times, time per tick), nested like
+        :attr:`numbers`; recorded under ``"timing"`` in ``manifest.json``, never compared.
+    timing_text : str
+        Markdown of ``timing.md``, formatted from :attr:`timing`; empty for a report that shows
+        no wall-clock values (then no ``timing.md`` is written). Never compared.
     """
 
     name: str
@@ -90,6 +141,56 @@ class Report:
     blobs: dict[str, bytes] = field(default_factory=dict)
     parameters: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    timing: dict[str, Any] = field(default_factory=dict)
+    timing_text: str = ""
+
+
+def validate_report(report: Report) -> None:
+    r"""Check that a report can be written and checked: its name, file names and timing link.
+
+    Parameters
+    ----------
+    report : Report
+        The report.
+
+    Raises
+    ------
+    ValueError
+        Naming the report and what is wrong: a name that is not a plain folder name, a file
+        name that is reserved or not plain, ``timing.md`` given as an ordinary file, or
+        ``report.md`` linking ``timing.md`` without timing text (or not linking it with).
+
+    Examples
+    --------
+    >>> validate_report(Report("demo", text="see [timing.md](timing.md)", timing_text="# t\n"))
+    >>> validate_report(Report("demo", timing_text="# t\n"))
+    Traceback (most recent call last):
+    ...
+    ValueError: report 'demo': report.md must link [timing.md](timing.md) when it has timing text
+    """
+    if not _NAME.fullmatch(report.name):
+        raise ValueError(
+            f"report name must be a plain folder name (letters, digits, _ . -, not starting "
+            f"with . or -), got {report.name!r}"
+        )
+    where = f"report {report.name!r}"
+    for fname in [*report.files, *report.blobs]:
+        if not _NAME.fullmatch(fname):
+            raise ValueError(f"{where}: file name {fname!r} must be a plain file name")
+        if fname == TIMING_FILE:
+            raise ValueError(f"{where}: {TIMING_FILE} comes from Report.timing_text, not files")
+        if fname in _RESERVED or fnmatch.fnmatchcase(fname, "fig_*.png"):
+            raise ValueError(f"{where}: file name {fname!r} is reserved")
+    overlap = set(report.files) & set(report.blobs)
+    if overlap:
+        raise ValueError(f"{where}: {sorted(overlap)} given both as text and as binary files")
+    linked = f"]({TIMING_FILE})" in report.text
+    if report.timing_text and not linked:
+        raise ValueError(
+            f"{where}: report.md must link [{TIMING_FILE}]({TIMING_FILE}) when it has timing text"
+        )
+    if linked and not report.timing_text:
+        raise ValueError(f"{where}: report.md links {TIMING_FILE} but the report has no timing")
 
 
 def _plain(value: Any) -> Any:
@@ -146,10 +247,14 @@ def format_number(value: Any, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
-def _git_revision(root: Path) -> str:
+# ------------------------------------------------------------------------------ manifest
+
+
+def _git(root: Path, *args: str) -> str | None:
+    """Output of ``git args`` run in ``root``; None when git is absent or fails."""
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
+            ["git", *args],
             cwd=root,
             capture_output=True,
             text=True,
@@ -157,23 +262,85 @@ def _git_revision(root: Path) -> str:
             check=False,
         )
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() if out.returncode == 0 else "unknown"
+        return None
+    return out.stdout if out.returncode == 0 else None
 
 
-def manifest(report: Report, root: Path | None = None) -> dict[str, Any]:
-    """The manifest of a report: versions, git revision, CasADi backend, parameters, run time.
+def git_state(root: Path, exclude: Path | None = None) -> dict[str, Any]:
+    """The git revision of the tree holding ``root`` and whether that tree has local changes.
+
+    ``git status --porcelain`` counts modified, staged, deleted and untracked (not ignored)
+    paths. Paths under ``exclude`` do not count: :func:`write_report` excludes the reports
+    folder it writes to, because reports are the output, not the input, of a run (and
+    ``make report``, which regenerates them one after the other, would otherwise record every
+    report after the first as made from a dirty tree).
+
+    Parameters
+    ----------
+    root : Path
+        A folder inside the work tree.
+    exclude : Path, optional
+        A folder whose changes are ignored.
+
+    Returns
+    -------
+    dict
+        ``git_revision`` (the commit, or ``"unknown"``), ``git_dirty`` (True, False, or
+        ``"unknown"`` when git is absent or ``root`` is not in a work tree) and
+        ``git_dirty_paths`` (the changed paths outside ``exclude``, relative to the top of the
+        work tree, sorted; ``"unknown"`` likewise).
+    """
+    unknown = {"git_revision": "unknown", "git_dirty": "unknown", "git_dirty_paths": "unknown"}
+    head = _git(root, "rev-parse", "HEAD")
+    top = _git(root, "rev-parse", "--show-toplevel")
+    status = _git(root, "status", "--porcelain=v1", "-z", "--untracked-files=normal")
+    if head is None or top is None or status is None:
+        return {**unknown, "git_revision": head.strip() if head else "unknown"}
+    skip = None
+    if exclude is not None:
+        with contextlib.suppress(ValueError):  # a folder outside the tree excludes nothing
+            skip = Path(exclude).resolve().relative_to(Path(top.strip()).resolve()).as_posix()
+    entries = status.split("\0")
+    paths: list[str] = []
+    i = 0
+    while i < len(entries):
+        entry = entries[i]
+        i += 1
+        if len(entry) < 4:
+            continue
+        code, path = entry[:2], entry[3:]
+        if "R" in code or "C" in code:
+            i += 1  # a rename or copy is followed by its source path
+        bare = path.rstrip("/")
+        if skip is not None and (skip == "." or bare == skip or bare.startswith(skip + "/")):
+            continue
+        paths.append(path)
+    return {
+        "git_revision": head.strip(),
+        "git_dirty": bool(paths),
+        "git_dirty_paths": sorted(paths),
+    }
+
+
+def manifest(
+    report: Report, root: Path | None = None, *, exclude: Path | None = None
+) -> dict[str, Any]:
+    """The manifest of a report: versions, git state, CasADi backend, parameters, wall time.
 
     Parameters
     ----------
     report : Report
         The report.
     root : Path, optional
-        Folder whose git revision is recorded; the current directory when omitted.
+        Folder whose git revision and state are recorded; the current directory when omitted.
+    exclude : Path, optional
+        Folder whose changes do not make the tree dirty (see :func:`git_state`).
 
     Returns
     -------
     dict
+        Also every wall-clock value: ``seconds`` (the whole computation) and ``timing``
+        (:attr:`Report.timing`).
     """
     versions = {}
     for dist in DEPENDENCIES:
@@ -192,18 +359,186 @@ def manifest(report: Report, root: Path | None = None) -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(terse=True),
         "versions": versions,
-        "git_revision": _git_revision(root or Path.cwd()),
+        **git_state(root or Path.cwd(), exclude),
         "parameters": report.parameters,
         "seconds": round(report.seconds, 2),
+        "timing": report.timing,
     }
+
+
+# --------------------------------------------------------------------------- writing
+
+#: Temporary folders are ``.tmp-<name>-<host>-<pid>-<token>`` and, for the fallback swap,
+#: ``.old-<name>-<host>-<pid>-<token>``: created by one call of mkdir, so they carry their
+#: owner from the first moment, and a later run can tell a dead writer's leftovers from a
+#: live writer's work in progress.
+_LEFTOVER = re.compile(
+    r"\.(?P<kind>tmp|old)-(?P<name>.+)-(?P<host>[0-9a-f]{8})-(?P<pid>\d+)-[0-9a-f]{8}"
+)
+#: This machine, hashed to 8 hex digits: process ids only mean something on the machine (and
+#: in the container) that issued them, so leftovers of other hosts sharing a folder are left
+#: alone.
+_HOST = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+#: renameat2's number for the C libraries that lack the wrapper (glibc < 2.28).
+_SYS_RENAMEAT2 = {"x86_64": 316, "aarch64": 276}
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this machine; True when it cannot be told."""
+    if os.name != "posix" or pid <= 0:
+        # Off POSIX os.kill(pid, 0) would not probe but terminate: never clean up there.
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # EPERM: it exists, owned by someone else
+        return True
+    return True
+
+
+def remove_leftovers(root: str | Path) -> list[Path]:
+    """Remove what killed report writers left in a reports folder; restore a lost report.
+
+    A leftover is a ``.tmp-*`` or ``.old-*`` folder whose writer (the process id in its name,
+    on this host) no longer runs; the folders of a writer that is still running, or of
+    another host, are left alone. A ``.old-<name>-*`` folder holds the previous report while
+    the fallback swap of :func:`write_report` runs; when its writer died between the two
+    renames and ``<name>`` is missing, the previous report is renamed back into place first.
+
+    Parameters
+    ----------
+    root : str or Path
+        The reports folder.
+
+    Returns
+    -------
+    list of Path
+        The folders removed.
+    """
+    base = Path(root)
+    removed: list[Path] = []
+    if not base.is_dir():
+        return removed
+    for entry in sorted(base.iterdir()):
+        m = _LEFTOVER.fullmatch(entry.name)
+        if m is None or m["host"] != _HOST or _alive(int(m["pid"])):
+            continue
+        if entry.is_symlink():  # a report folder that was a link, swapped out by the write
+            entry.unlink()
+            removed.append(entry)
+            continue
+        if not entry.is_dir():
+            continue
+        if m["kind"] == "old" and _NAME.fullmatch(m["name"]):
+            previous, target = entry / m["name"], base / m["name"]
+            if previous.is_dir() and not target.exists():
+                # Another cleaner may win the race; then its restore stands.
+                with contextlib.suppress(OSError):
+                    previous.rename(target)
+        shutil.rmtree(entry, ignore_errors=True)
+        removed.append(entry)
+    return removed
+
+
+def _owned_dir(base: Path, kind: str, name: str) -> Path:
+    """Create ``.<kind>-<name>-<host>-<pid>-<token>`` in ``base`` with the umask's mode."""
+    for _ in range(100):
+        path = base / f".{kind}-{name}-{_HOST}-{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            # Not tempfile.mkdtemp, whose 0o700 would become the report folder's mode: the
+            # umask applies here as to any folder the user makes.
+            path.mkdir(mode=0o777)
+        except FileExistsError:
+            continue
+        return path
+    raise FileExistsError(f"no free temporary folder name for report {name!r} in {base}")
+
+
+@functools.cache
+def _renameat2() -> Callable[..., int] | None:
+    """renameat2(2) through ctypes, or None where the system has none (not Linux)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return None
+    fn = getattr(libc, "renameat2", None)
+    if fn is None:
+        return _renameat2_syscall(libc)
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+def _renameat2_syscall(libc: ctypes.CDLL) -> Callable[..., int] | None:
+    """renameat2 by its system-call number, for C libraries without the wrapper."""
+    number, syscall = _SYS_RENAMEAT2.get(platform.machine()), getattr(libc, "syscall", None)
+    if number is None or syscall is None:
+        return None
+    syscall.restype = ctypes.c_long
+
+    def via_syscall(olddirfd: int, old: bytes, newdirfd: int, new: bytes, flags: int) -> int:
+        return int(
+            syscall(
+                ctypes.c_long(number),
+                ctypes.c_int(olddirfd),
+                ctypes.c_char_p(old),
+                ctypes.c_int(newdirfd),
+                ctypes.c_char_p(new),
+                ctypes.c_uint(flags),
+            )
+        )
+
+    return via_syscall
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (``renameat2(RENAME_EXCHANGE)``).
+
+    Returns
+    -------
+    bool
+        True when swapped; False when the system or the file system cannot swap (nothing
+        happened then).
+
+    Raises
+    ------
+    OSError
+        Any other failure of the call.
+    """
+    fn = _renameat2()
+    if fn is None:
+        return False
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    # ENOSYS: a kernel older than 3.15; EINVAL: a file system without RENAME_EXCHANGE.
+    if err in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(a), None, str(b))
 
 
 def write_report(report: Report, root: str | Path = "reports") -> Path:
     """Write a report folder atomically.
 
-    Everything goes into a temporary folder beside the target first; only when all files are
-    written is the old folder moved aside, the new one renamed into place, and the old one
-    deleted. An exception on the way leaves the previous report untouched.
+    First the leftovers of killed writers are removed (:func:`remove_leftovers`). Everything
+    then goes into a temporary folder beside the target, ``.tmp-<name>-<host>-<pid>-<token>``;
+    only when all files are written does the folder replace the target. On Linux the two are
+    swapped by one ``renameat2(RENAME_EXCHANGE)``, so there is no moment without a report
+    folder, and the old report, now in the temporary folder, is deleted. Where the system or
+    the file system cannot swap, the fallback is two renames: the old folder into
+    ``.old-<name>-...``, the new one into place; between the two the report folder is missing
+    for a moment, and a writer killed right there leaves the old report in the ``.old``
+    folder, which the next run renames back. An exception on the way leaves the previous
+    report untouched and removes the temporary folder; a killed run leaves only folders that
+    the next run removes.
+
+    The new folder gets the mode of the folder it replaces, or the umask's (``0o777 &
+    ~umask``) when there was none; files get the umask's (``0o666 & ~umask``).
 
     Parameters
     ----------
@@ -216,13 +551,20 @@ def write_report(report: Report, root: str | Path = "reports") -> Path:
     -------
     Path
         The report folder.
+
+    Raises
+    ------
+    ValueError
+        When :func:`validate_report` refuses the report.
     """
     import matplotlib.pyplot as plt
 
+    validate_report(report)
     base = Path(root)
     base.mkdir(parents=True, exist_ok=True)
+    remove_leftovers(base)
     target = base / report.name
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{report.name}-", dir=base))
+    tmp = _owned_dir(base, "tmp", report.name)
     try:
         (tmp / "report.md").write_text(report.text, encoding="utf-8")
         (tmp / "numbers.json").write_text(to_json(report.numbers), encoding="utf-8")
@@ -233,21 +575,47 @@ def write_report(report: Report, root: str | Path = "reports") -> Path:
             (tmp / fname).write_text(content, encoding="utf-8")
         for fname, data in report.blobs.items():
             (tmp / fname).write_bytes(data)
+        if report.timing_text:
+            (tmp / TIMING_FILE).write_text(report.timing_text, encoding="utf-8")
         (tmp / "manifest.json").write_text(
-            json.dumps(_plain(manifest(report, base)), indent=2, sort_keys=True) + "\n",
+            json.dumps(_plain(manifest(report, base, exclude=base)), indent=2, sort_keys=True)
+            + "\n",
             encoding="utf-8",
         )
-        old = None
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".old-{report.name}-", dir=base))
-            target.rename(old / report.name)
-        tmp.rename(target)
-        if old is not None:
-            shutil.rmtree(old)
+        if not target.exists():
+            tmp.rename(target)
+        else:
+            os.chmod(tmp, stat.S_IMODE(target.stat().st_mode))
+            if _exchange(tmp, target):
+                # tmp now holds the old report. A failure to delete it is no failure of the
+                # write: the next run removes it.
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                _replace_by_renames(tmp, target, report.name)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return target
+
+
+def _replace_by_renames(tmp: Path, target: Path, name: str) -> None:
+    """The fallback of the swap: move ``target`` aside, ``tmp`` into place, delete the old."""
+    old = _owned_dir(target.parent, "old", name)
+    try:
+        target.rename(old / name)
+        try:
+            tmp.rename(target)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                (old / name).rename(target)  # put the previous report back
+            raise
+    finally:
+        # Keep the previous report only where it is the sole copy: the next run restores it.
+        if target.exists() or not (old / name).exists():
+            shutil.rmtree(old, ignore_errors=True)
+
+
+# -------------------------------------------------------------------------- checking
 
 
 def load_numbers(path: str | Path) -> dict[str, Any]:
@@ -306,6 +674,120 @@ def _as_float(value: Any) -> float | None:
     return None
 
 
+@dataclass(frozen=True)
+class Moved:
+    """A number that moved beyond its tolerance (or a string, flag or infinity that changed).
+
+    Attributes
+    ----------
+    key : str
+        Dotted key.
+    old, new : Any
+        Committed and regenerated value.
+    tolerance : Tolerance or None
+        The tolerance that applied; None for values that must agree exactly (strings, flags,
+        infinities).
+    allowed : float
+        The difference the tolerance allowed (0 for exact values).
+    """
+
+    key: str
+    old: Any
+    new: Any
+    tolerance: Tolerance | None
+    allowed: float = 0.0
+
+    def describe_tolerance(self) -> str:
+        """The tolerance column of the ``--check`` table."""
+        if self.tolerance is None:
+            return "exact (not a finite number)"
+        return f"{self.tolerance} (allowed {self.allowed:.3g})"
+
+
+@dataclass
+class NumbersDiff:
+    """Regenerated numbers against the committed ones.
+
+    Attributes
+    ----------
+    moved : list of Moved
+        Keys beyond their tolerance.
+    added, removed : list of str
+        Keys only in the regenerated, only in the committed numbers.
+    within : dict of str to (float, float)
+        Finite numbers that differ but within their tolerance: ``key -> (old, new)``.
+    """
+
+    moved: list[Moved] = field(default_factory=list)
+    added: list[str] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
+    within: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when no key moved beyond tolerance, none was added and none removed."""
+        return not (self.moved or self.added or self.removed)
+
+    def changed(self) -> dict[str, tuple[float, float]]:
+        """Every finite number that differs, within tolerance or not: ``key -> (old, new)``."""
+        out = dict(self.within)
+        for m in self.moved:
+            xo, xn = _as_float(m.old), _as_float(m.new)
+            if xo is not None and xn is not None and math.isfinite(xo) and math.isfinite(xn):
+                out[m.key] = (xo, xn)
+        return out
+
+
+def diff_numbers(
+    new: Mapping[str, Any],
+    old: Mapping[str, Any],
+    tolerances: Mapping[str, Tolerance],
+) -> NumbersDiff:
+    """Compare regenerated with committed numbers, key by key, within declared tolerances.
+
+    Parameters
+    ----------
+    new, old : mapping
+        Regenerated and committed numbers (nested; compared by dotted key).
+    tolerances : mapping of str to Tolerance
+        Glob patterns of dotted keys to tolerances; the first matching pattern in order
+        applies, keys matching none must agree exactly. Strings, booleans and infinities
+        always must.
+
+    Returns
+    -------
+    NumbersDiff
+
+    Examples
+    --------
+    >>> d = diff_numbers({"a": 1.05, "b": 3}, {"a": 1.0, "c": 2}, {"a": Tolerance(rtol=0.1)})
+    >>> d.ok, d.added, d.removed, d.within
+    (False, ['b'], ['c'], {'a': (1.0, 1.05)})
+    """
+    fn, fo = flatten(_plain(new)), flatten(_plain(old))
+    diff = NumbersDiff(added=sorted(set(fn) - set(fo)), removed=sorted(set(fo) - set(fn)))
+    for key in sorted(set(fn) & set(fo)):
+        a, b = fn[key], fo[key]
+        xa, xb = _as_float(a), _as_float(b)
+        if xa is None or xb is None or math.isinf(xa) or math.isinf(xb):
+            # type: True == 1 in Python, but a flag that became a count did change.
+            if type(a) is not type(b) or a != b:
+                diff.moved.append(Moved(key, b, a, None))
+            continue
+        if xa == xb:
+            continue
+        tol = next(
+            (t for pattern, t in tolerances.items() if fnmatch.fnmatchcase(key, pattern)),
+            Tolerance(),
+        )
+        allowed = tol.allowed(xb)
+        if abs(xa - xb) > allowed:
+            diff.moved.append(Moved(key, b, a, tol, allowed))
+        else:
+            diff.within[key] = (xb, xa)
+    return diff
+
+
 def compare_numbers(
     new: Mapping[str, Any],
     old: Mapping[str, Any],
@@ -318,8 +800,7 @@ def compare_numbers(
     new, old : mapping
         Regenerated and committed numbers (nested; compared by dotted key).
     tolerances : mapping of str to Tolerance
-        Glob patterns of dotted keys to tolerances; the first matching pattern in order
-        applies, keys matching none must agree exactly. Strings and booleans always must.
+        As for :func:`diff_numbers`.
 
     Returns
     -------
@@ -333,28 +814,256 @@ def compare_numbers(
     >>> compare_numbers({"a": 1.5}, {"a": 1.0}, {"*": Tolerance(rtol=0.1)})
     ['a: 1.5 differs from committed 1.0 by 0.5, allowed 0.1']
     """
-    fn, fo = flatten(_plain(new)), flatten(_plain(old))
-    problems = [f"{k}: missing from the regenerated numbers" for k in sorted(set(fo) - set(fn))]
-    problems += [f"{k}: new, not in the committed numbers" for k in sorted(set(fn) - set(fo))]
-    for key in sorted(set(fn) & set(fo)):
-        a, b = fn[key], fo[key]
-        xa, xb = _as_float(a), _as_float(b)
-        if xa is None or xb is None:
-            if a != b:
-                problems.append(f"{key}: {a!r} differs from committed {b!r}")
-            continue
-        if math.isinf(xa) or math.isinf(xb):
-            if xa != xb:
-                problems.append(f"{key}: {a!r} differs from committed {b!r}")
-            continue
-        tol = next(
-            (t for pattern, t in tolerances.items() if fnmatch.fnmatchcase(key, pattern)),
-            Tolerance(),
-        )
-        allowed = tol.atol + tol.rtol * abs(xb)
-        if abs(xa - xb) > allowed:
+    d = diff_numbers(new, old, tolerances)
+    problems = [f"{k}: missing from the regenerated numbers" for k in d.removed]
+    problems += [f"{k}: new, not in the committed numbers" for k in d.added]
+    for m in d.moved:
+        if m.tolerance is None:
+            problems.append(f"{m.key}: {m.new!r} differs from committed {m.old!r}")
+        else:
             problems.append(
-                f"{key}: {a!r} differs from committed {b!r} by {abs(xa - xb):.3g}, "
-                f"allowed {allowed:.3g}"
+                f"{m.key}: {m.new!r} differs from committed {m.old!r} by "
+                f"{abs(m.new - m.old):.3g}, allowed {m.allowed:.3g}"
             )
     return problems
+
+
+#: A number as the text prints it: an optional minus, digits (with thousands commas), a
+#: fraction, an exponent; not part of an identifier such as ``p99`` or ``fig_2``.
+_TEXT_NUMBER = re.compile(
+    r"(?<![\w.])-?(?:\d{1,3}(?:,\d{3})+|\d+)(?:\.\d+)?(?:[eE][-+]?\d+)?(?!\w)"
+)
+#: Factors by which a text quotes a number of numbers.json: as is, in percent, in milli- or
+#: micro-units, in degrees of a value in radians, each with either sign.
+_TEXT_SCALES = np.array(
+    [s * f for s in (1.0, -1.0) for f in (1.0, 100.0, 1e3, 1e6, 1e-3, 1e-2, 180.0 / math.pi)]
+)
+_MASK = "\x00"
+
+
+def _unit(token: str) -> float:
+    """One unit in the last printed digit of a number as printed: ``0.01`` for ``1.25``."""
+    mantissa, _, exponent = token.replace(",", "").lower().partition("e")
+    decimals = len(mantissa.partition(".")[2])
+    return 10.0 ** (int(exponent or 0) - decimals)
+
+
+def _explained(old: str, new: str, moves: np.ndarray) -> bool:
+    """Whether a number of numbers.json that moved explains a printed number that changed.
+
+    True when some moved value, committed ``a`` and regenerated ``b``, quoted under one of
+    the scales ``c``, rounds to both printed numbers: ``|old - c a|`` and ``|new - c b|`` within
+    half a unit of their last printed digits.
+    """
+    if moves.size == 0:
+        return False
+    vo, vn = float(old.replace(",", "")), float(new.replace(",", ""))
+    # Half a unit, and a hair more for the binary representation of the printed decimals.
+    ho, hn = 0.5 * _unit(old) * (1 + 1e-9), 0.5 * _unit(new) * (1 + 1e-9)
+    ca = moves[:, :1] * _TEXT_SCALES  # (moves, scales)
+    cb = moves[:, 1:] * _TEXT_SCALES
+    return bool(np.any((np.abs(vo - ca) <= ho) & (np.abs(vn - cb) <= hn)))
+
+
+def compare_text(
+    new: str,
+    old: str,
+    within: Mapping[str, tuple[float, float]] | None = None,
+    name: str = "report.md",
+) -> list[str]:
+    """Differences between a regenerated and a committed text file of a report.
+
+    The rule, for tolerances above zero: the text with every number masked must be equal,
+    character for character; the numbers are then compared in order. A number printed the
+    same passes. A number printed differently passes only when a number of numbers.json
+    moved (within its tolerance, as ``within`` lists) and explains it: quoted as is, in
+    percent, in milli- or micro-units or in degrees, the moved number's committed and
+    regenerated values round to the committed and the regenerated printed number. So a
+    number that legitimately moves within tolerance may change its last printed digits, while
+    with numbers.json unchanged (``within`` empty, the usual case: the reports are
+    deterministic on one platform) the text must be equal exactly, and an edited number
+    always fails unless it happens to be a rounding of a number that moved. A number that the
+    text derives from several moved ones (a ratio, a difference) and whose printed digits
+    change fails: regenerate the report then.
+
+    Parameters
+    ----------
+    new, old : str
+        Regenerated and committed text.
+    within : mapping of str to (float, float), optional
+        Numbers of numbers.json that moved, ``key -> (committed, regenerated)``
+        (:attr:`NumbersDiff.within`).
+    name : str
+        File name for the messages.
+
+    Returns
+    -------
+    list of str
+        One line per difference; empty when the texts agree.
+
+    Examples
+    --------
+    >>> compare_text("v = 0.124 m/s", "v = 0.123 m/s", {"v": (0.12349, 0.12351)})
+    []
+    >>> compare_text("v = 0.124 m/s", "v = 0.123 m/s")
+    ["report.md line 1: committed 0.123, regenerated 0.124 ('v = 0.124 m/s')"]
+    """
+    if new == old:
+        return []
+    masked_new, masked_old = _TEXT_NUMBER.sub(_MASK, new), _TEXT_NUMBER.sub(_MASK, old)
+    if masked_new != masked_old:
+        import difflib
+
+        lines_new, lines_old = new.splitlines(), old.splitlines()
+        shown = []
+        matcher = difflib.SequenceMatcher(
+            a=masked_old.splitlines(), b=masked_new.splitlines(), autojunk=False
+        )
+        for tag, i1, i2, j1, j2 in matcher.get_opcodes():
+            if tag == "equal":
+                continue
+            shown += [f"  - {_clip(line)}" for line in lines_old[i1:i2]]
+            shown += [f"  + {_clip(line)}" for line in lines_new[j1:j2]]
+        more = f" (first 20 of {len(shown)} lines)" if len(shown) > 20 else ""
+        return [
+            f"{name}: the text differs from the committed one, not only in its numbers "
+            f"(- committed, + regenerated){more}:",
+            *shown[:20],
+        ]
+    moves = np.array(list((within or {}).values()), dtype=float).reshape(-1, 2)
+    problems = []
+    for m_new, m_old in zip(_TEXT_NUMBER.finditer(new), _TEXT_NUMBER.finditer(old), strict=True):
+        a, b = m_old.group(), m_new.group()
+        if a == b or _explained(a, b, moves):
+            continue
+        line = new.count("\n", 0, m_new.start()) + 1
+        text = new.splitlines()[line - 1]
+        problems.append(f"{name} line {line}: committed {a}, regenerated {b} ({_clip(text)!r})")
+    return problems
+
+
+def _clip(line: str, width: int = 160) -> str:
+    return line if len(line) <= width else line[: width - 1] + "…"
+
+
+@dataclass
+class CheckResult:
+    """What ``--check`` found: numbers, text files and the files a report consists of.
+
+    Attributes
+    ----------
+    name : str
+        The report.
+    numbers : NumbersDiff
+        numbers.json.
+    text : dict of str to list of str
+        Per text file (``report.md`` and the driver's files), its differences.
+    files : list of str
+        Figures and text files generated but not committed, or committed but no longer
+        generated.
+    """
+
+    name: str
+    numbers: NumbersDiff
+    text: dict[str, list[str]] = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True when the regenerated report agrees with the committed one."""
+        return self.numbers.ok and not self.files and not any(self.text.values())
+
+    def format(self) -> str:
+        """The findings as text; one line when the check passes.
+
+        Numbers beyond tolerance as a table ``key | old | new | tolerance``, then the keys
+        added and removed, the text differences and the files generated or committed alone.
+        """
+        if self.ok:
+            compared = ", ".join(["numbers.json", *self.text])
+            return f"{self.name}: {compared} match the committed report"
+        out = [f"{self.name}: the regenerated report differs from the committed one"]
+        d = self.numbers
+        if d.moved:
+            out.append(f"numbers.json: {len(d.moved)} key(s) moved beyond tolerance:")
+            rows = [("key", "old", "new", "tolerance")] + [
+                (m.key, _cell(m.old), _cell(m.new), m.describe_tolerance()) for m in d.moved
+            ]
+            widths = [max(len(r[i]) for r in rows) for i in range(3)]
+            for i, row in enumerate(rows):
+                cells = [c.ljust(w) for c, w in zip(row[:3], widths, strict=True)]
+                out.append("  " + " | ".join([*cells, row[3]]).rstrip())
+                if i == 0:
+                    out.append("  " + "-|-".join("-" * w for w in [*widths, len(row[3])]))
+        if d.added:
+            out.append(f"numbers.json: {len(d.added)} key(s) added: " + ", ".join(d.added))
+        if d.removed:
+            out.append(f"numbers.json: {len(d.removed)} key(s) removed: " + ", ".join(d.removed))
+        for problems in self.text.values():
+            out += problems
+        out += self.files
+        return "\n".join(out)
+
+
+def _cell(value: Any) -> str:
+    return repr(value) if isinstance(value, str) else json.dumps(value)
+
+
+def check_report(
+    report: Report, folder: str | Path, tolerances: Mapping[str, Tolerance]
+) -> CheckResult:
+    """Compare a regenerated report with the committed folder: the ``--check``.
+
+    numbers.json is compared within ``tolerances`` (:func:`diff_numbers`); ``report.md`` and
+    every file of :attr:`Report.files` by the rule of :func:`compare_text`; the figures and
+    text files by name (a figure or a file that is no longer generated, or not committed,
+    fails). Not compared: ``manifest.json`` and ``timing.md`` (wall-clock values, versions,
+    the git state), the pixels of the figures and the binary files.
+
+    Parameters
+    ----------
+    report : Report
+        The regenerated report.
+    folder : str or Path
+        The committed report folder.
+    tolerances : mapping of str to Tolerance
+        As for :func:`diff_numbers`.
+
+    Returns
+    -------
+    CheckResult
+
+    Raises
+    ------
+    ValueError
+        When the folder holds no numbers.json, or the report is not valid.
+    """
+    validate_report(report)
+    path = Path(folder)
+    numbers = diff_numbers(report.numbers, load_numbers(path / "numbers.json"), tolerances)
+    result = CheckResult(report.name, numbers)
+    texts = {"report.md": report.text, **report.files}
+    for fname, content in texts.items():
+        committed = path / fname
+        if not committed.is_file():
+            result.files.append(f"{fname}: generated, but not in the committed report")
+            continue
+        # Text that follows from a number beyond tolerance is not reported twice.
+        result.text[fname] = compare_text(
+            content, committed.read_text(encoding="utf-8"), numbers.changed(), fname
+        )
+    figures = {f"fig_{key}.png" for key in report.figures}
+    for entry in sorted(path.iterdir()):
+        fname = entry.name
+        if fname in texts or fname in figures or fname in _RESERVED or fname in report.blobs:
+            continue
+        # Binary files (animations) may be skipped by a driver under --check; figures and
+        # text files may not.
+        if fnmatch.fnmatchcase(fname, "fig_*.png") or fname.endswith((".md", ".txt", ".csv")):
+            result.files.append(f"{fname}: committed, but no longer generated")
+    result.files += [
+        f"{fname}: generated, but not in the committed report"
+        for fname in sorted(figures)
+        if not (path / fname).is_file()
+    ]
+    return result
