@@ -105,13 +105,11 @@ TABLE_METRICS = (
     "effort_m2_s",
     "filter_share",
 )
-#: Declared once. Everything outside ``timing`` is deterministic floating point on one
-#: platform (the same worlds, seeds and code give the same bits); the tolerances only absorb
-#: last-digit differences between NumPy/CasADi builds. Wall-clock times under ``timing`` are
-#: recorded for the reader and never compared (infinite tolerance): they depend on the machine
-#: and on what else runs on it.
+#: Declared once. numbers.json is deterministic floating point on one platform (the same
+#: worlds, seeds and code give the same bits); the tolerances only absorb last-digit
+#: differences between NumPy/CasADi builds. Wall-clock times are not in numbers.json: they go
+#: to Report.timing (manifest.json) and timing.md, which --check does not compare.
 TOLERANCES = {
-    "timing.*": Tolerance(atol=math.inf),
     "*": Tolerance(rtol=1e-6, atol=1e-9),
 }
 
@@ -174,7 +172,7 @@ def _extra(result: Any) -> dict[str, Any]:
 
 
 def _diagnostics(extras: dict[str, Any]) -> dict[str, Any]:
-    # Wall-clock times go under `timing`, which --check does not compare.
+    # Wall-clock times go to the report's timing (manifest.json, timing.md), not numbers.json.
     return {k: v for k, v in extras.items() if k != "timing"}
 
 
@@ -219,6 +217,55 @@ def _timing(comp: Comparison) -> dict[str, Any]:
                 c: {f: ms(c, f, f"{key}_s") for f in comp.filters} for c in comp.controllers
             }
     return out
+
+
+def _timing_text(timing: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
+    """``timing.md``: the wall times per tick of :func:`_timing`, as tables."""
+    mc = timing["monte_carlo"]
+
+    def ms(value: float | None) -> str:
+        return _fmt(value, 2)
+
+    lines = [
+        "# Compute time of the comparison report",
+        "",
+        "Wall time measured on the machine that ran the report (`manifest.json` names it and "
+        "holds these values under `timing`); it depends on the machine and on what else ran "
+        "on it, so `--check` does not compare it. [Back to the report](report.md).",
+        "",
+        f"## Per tick and robot in the {len(SEEDS)} clutter worlds [ms]",
+        "",
+        "The batch's tick shared among the robots still running: the whole closed loop, not "
+        "the filter alone. Each cell: the mean over the runs (the median / the 99th percentile "
+        "over the batch's ticks). `manifest.json` also holds the batches' wall times and the "
+        "same for the shipped scenarios and the strict QP variant.",
+        "",
+        "| filter | " + " | ".join(controllers) + " |",
+        "|---|" + "---|" * len(controllers),
+    ]
+    for f in filters:
+        lines.append(
+            f"| {f} | "
+            + " | ".join(
+                f"{ms(mc['tick_ms_per_robot'][c][f])} ({ms(mc['tick_median_ms'][c][f])} / "
+                f"{ms(mc['tick_p99_ms'][c][f])})"
+                for c in controllers
+            )
+            + " |"
+        )
+    if "qp" in filters:
+        lines += [
+            "",
+            "## The QP safety filter's OSQP update and solve, per solve [ms]",
+            "",
+            "| controller | median | p99 |",
+            "|---|---|---|",
+        ]
+        for c in controllers:
+            median, p99 = mc["solve_median_ms"][c]["qp"], mc["solve_p99_ms"][c]["qp"]
+            lines.append(f"| {c} | {ms(median)} | {ms(p99)} |")
+    lines.append("")
+    return "\n".join(lines)
 
 
 def _dwa_fan_run() -> tuple[Any, int]:
@@ -398,15 +445,12 @@ def _dwa_classic_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
             else " The collisions come from what its rollouts cannot see: a held scan that "
             "has not yet shown an obstacle's flank."
         ),
-        "- Commands changed by the filter (share of ticks), and wall time per tick and robot "
-        "in the clutter batches (median / p99, not compared by `--check`): "
+        "- Commands changed by the filter (share of ticks) in the clutter batches: "
         + "; ".join(
-            f"{c} {_pct(mc[c]['dwa_classic']['diagnostics']['filter']['intervention_share'])}, "
-            f"{_fmt(n['timing']['monte_carlo']['tick_median_ms'][c]['dwa_classic'], 2)} / "
-            f"{_fmt(n['timing']['monte_carlo']['tick_p99_ms'][c]['dwa_classic'], 2)} ms"
+            f"{c} {_pct(mc[c]['dwa_classic']['diagnostics']['filter']['intervention_share'])}"
             for c in controllers
         )
-        + ".",
+        + ". Its wall time per tick is in [timing.md](timing.md).",
         f"- The fan below: pid on single_obstacle at tick {fan['tick']}, the plan with the "
         f"fewest admissible samples of that run, but some ({fan['admissible']} of "
         f"{fan['samples']}).",
@@ -507,10 +551,9 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         ),
         "",
         "| controller | goal | collision | stalled | ticks: nominal / solved / backtracked / "
-        "slack / stop / invalid input | commands changed | min h [m] | tick median / p99 [ms] |",
-        "|---|---|---|---|---|---|---|---|",
+        "slack / stop / invalid input | commands changed | min h [m] |",
+        "|---|---|---|---|---|---|---|",
     ]
-    tm = n["timing"]["monte_carlo"]
     for c in controllers:
         e = mc[c]["qp"]
         d = e["diagnostics"]["filter"]
@@ -520,10 +563,11 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
             f"{_pct(e['rates']['stalled'])} | {st['nominal']} / {st['solved']} / "
             f"{st['backtracked']} / {st['slack']} / {st['stop']} / {st['invalid_input']} | "
             f"{_pct(d['intervention_share'])} | "
-            f"{_fmt(d['min_h_m'], 2)} | {_fmt(tm['tick_median_ms'][c]['qp'], 2)} / "
-            f"{_fmt(tm['tick_p99_ms'][c]['qp'], 2)} |"
+            f"{_fmt(d['min_h_m'], 2)} |"
         )
     lines += [
+        "",
+        "Its wall time per tick and per solve is in [timing.md](timing.md).",
         "",
         "A negative min h is a return a new scan revealed inside the capsule (the held scan "
         "saw the obstacle's flank from farther away); its row is capped like the others, so h "
@@ -577,8 +621,8 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
         "# Obstacle avoidance: every controller beside every filter",
         "",
         "Generated by `arbiter report compare` (driver `analysis/compare.py`). Every number below",
-        "is in `numbers.json`; the wall-clock times under `timing` are recorded but not compared",
-        "by `--check`.",
+        "is in `numbers.json`. Wall-clock times (the compute time per tick) depend on the machine",
+        "and stand apart in [timing.md](timing.md), which `--check` does not compare.",
         "",
         f"**What was run.** The {len(controllers)} controllers ({_and(controllers)}, SPEC "
         f"default gains) with every filter of the registry ({_and(filters)}; SPEC §4 defaults: "
@@ -972,18 +1016,11 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
     ]
     for w, per in runs.items():
         lines += [f"### {w}", "", *_scenario_table(w, per), "", f"![{w}](fig_grid_{w}.png)", ""]
-    tick = n["timing"]["monte_carlo"]["tick_ms_per_robot"]
     lines += [
         "## Compute time",
         "",
-        "Wall time per tick and robot in the Monte-Carlo batches (the batch's tick shared "
-        "among its robots; the whole closed loop, not the filter alone; not compared by "
-        "`--check`): "
-        + "; ".join(
-            f"{f} " + ", ".join(f"{c} {_fmt(tick[c][f], 2)} ms" for c in controllers)
-            for f in filters
-        )
-        + ".",
+        "Wall time per tick and robot of every combination, and the safety filter's solve "
+        "times: [timing.md](timing.md).",
         "",
         "Regenerate with `arbiter report compare`; check with `arbiter report compare --check`; "
         "any subset from the command line with `arbiter compare --controllers pid,pp "
@@ -1119,11 +1156,12 @@ def build(args: argparse.Namespace) -> Report:
         "stall_check": stall,
         # What the stalled runs became without stall detection (they can no longer stall).
         "stall_totals": stall_totals(stall.values()),
-        "timing": {
-            "scenarios": _timing(table),
-            "monte_carlo": _timing(mc),
-            "qp_strict_monte_carlo": _timing(strict_mc),
-        },
+    }
+    # Wall-clock: manifest.json and timing.md only.
+    timing = {
+        "scenarios": _timing(table),
+        "monte_carlo": _timing(mc),
+        "qp_strict_monte_carlo": _timing(strict_mc),
     }
 
     figures: dict[str, Any] = {
@@ -1171,6 +1209,8 @@ def build(args: argparse.Namespace) -> Report:
         text=_text(numbers, filters, controllers),
         numbers=numbers,
         figures=figures,
+        timing=timing,
+        timing_text=_timing_text(timing, filters, controllers),
         parameters={
             "controllers": controllers,
             "filters": filters,

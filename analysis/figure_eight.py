@@ -43,8 +43,8 @@ OBSTACLE_RADIUS = 0.15
 #: The filters of the obstacle runs.
 FILTERS = ("pf", "dwa", "vfh", "qp", "dwa_classic")
 T_MAX = 150.0
+#: The MPC's solve times are wall time: Report.timing and timing.md, not numbers.json.
 TOLERANCES = {
-    "*.solve_time_*": Tolerance(atol=math.inf),  # wall time: not compared
     "*": Tolerance(rtol=1e-6, atol=1e-9),
 }
 
@@ -113,11 +113,14 @@ def _metrics(r: RunResult) -> dict[str, Any]:
         out["min_speed_in_bends_m_s"] = float(v[bend].min()) if bend.any() else math.inf
     if r.controller == "mpc":
         status = r.controller_memory["status"][:end, 0]
-        solve = r.controller_memory["solve_time"][:end, 0]
         out["status"] = {s: int(np.sum(status == i)) for i, s in enumerate(MPC_STATUSES)}
-        out["solve_time_median_s"] = float(np.median(solve))
-        out["solve_time_p99_s"] = float(np.percentile(solve, 99))
     return out
+
+
+def _solve_times(r: RunResult) -> dict[str, float]:
+    """The MPC's OSQP update and solve time per tick of a run [s]: wall time."""
+    solve = r.controller_memory["solve_time"][: int(r.end_tick[0]), 0]
+    return {"median_s": float(np.median(solve)), "p99_s": float(np.percentile(solve, 99))}
 
 
 def _curvature_figure(numbers: dict[str, Any]) -> Figure:
@@ -331,7 +334,7 @@ def build(args: argparse.Namespace) -> Report:
         f"The MPC's QP: {mpc['status']['solved']} ticks solved, {mpc['status']['fallback']} on "
         f"the fallback plan, {mpc['status']['stop']} stopped. Its OSQP update and solve times "
         "are wall time on the machine that ran the report, so they stand apart in "
-        "[timing.md](timing.md) (not compared by `--check`).",
+        "[timing.md](timing.md), which `--check` does not compare.",
         "",
         "## With obstacles on the path",
         "",
@@ -397,19 +400,40 @@ def build(args: argparse.Namespace) -> Report:
             blocked["qp"], path, "Two laps with three obstacles on the path, under qp"
         ),
     }
-    timing = (
-        "# Wall times of the figure-eight report\n\n"
-        "Measured on the machine that ran the report; not compared by `--check`.\n\n"
-        f"- MPC, OSQP update and solve per tick, two laps without obstacles: "
-        f"{f(1e3 * mpc['solve_time_median_s'])} ms median, "
-        f"{f(1e3 * mpc['solve_time_p99_s'])} ms 99th percentile.\n"
+    solve: dict[str, Any] = {
+        "free": _solve_times(free["mpc"]),
+        "obstacles": {filt: _solve_times(blocked[filt]["mpc"]) for filt in FILTERS},
+    }
+    timing = {"mpc_solve": solve}
+    timing_text = "\n".join(
+        [
+            "# Wall times of the figure-eight report",
+            "",
+            "Measured on the machine that ran the report (`manifest.json` names it and holds "
+            "these values under `timing`); not compared by `--check`. "
+            "[Back to the report](report.md).",
+            "",
+            "The MPC's OSQP update and solve per tick, two laps:",
+            "",
+            "| obstacles, filter | median [ms] | p99 [ms] |",
+            "|---|---|---|",
+            *(
+                f"| {label} | {f(1e3 * t['median_s'])} | {f(1e3 * t['p99_s'])} |"
+                for label, t in [
+                    ("none", solve["free"]),
+                    *((f"three, {x}", solve["obstacles"][x]) for x in FILTERS),
+                ]
+            ),
+            "",
+        ]
     )
     return Report(
         name=NAME,
         text="\n".join(lines),
         numbers=numbers,
         figures=figures,
-        files={"timing.md": timing},
+        timing=timing,
+        timing_text=timing_text,
         parameters={
             "laps": LAPS,
             "a_m": A,
