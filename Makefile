@@ -36,7 +36,7 @@ types: $(STAMP)  ## mypy alone
 pytest: $(STAMP)  ## the test suite
 	$(BIN)/pytest -q
 
-check: $(STAMP)  ## regenerate every report in memory and compare its numbers with reports/
+check: $(STAMP)  ## regenerate every report in memory and compare its numbers and text with reports/
 	$(BIN)/arbiter report all --check
 
 $(VENV)/.bench: $(STAMP)
