@@ -634,7 +634,7 @@ def _fault_text(f: dict[str, Any], setup: dict[str, Any]) -> list[str]:
     lines = [
         "## Sensor faults (SPEC §8)",
         "",
-        f"Every filter that reads scans, with {f['controller']}, on {f['worlds']} seeded "
+        f"Every filter that reads scans, with `{f['controller']}`, on {f['worlds']} seeded "
         f"`clutter` worlds (seeds {f['seeds'][0]}–{f['seeds'][1]}), healthy and under each "
         "fault of SPEC §8 at three severities: a share of rays that drop out (they read "
         "`range_max`, flagged as no return: a lie no filter can detect), read NaN, or read a "

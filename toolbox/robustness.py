@@ -255,7 +255,10 @@ def format_fault_table(numbers: Mapping[str, Any], filters: Sequence[str]) -> st
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for kind, by_severity in numbers.items():
         for severity, cells in by_severity.items():
-            sev = "—" if kind == "healthy" else f"{severity}{_UNITS.get(kind, ' m')}"
+            unit = _UNITS.get(kind, " m")
+            if kind == "delay" and float(severity) == 1:
+                unit = " period"
+            sev = "—" if kind == "healthy" else f"{severity}{unit}"
             out = [kind, sev]
             for f in filters:
                 c = cells[f]
