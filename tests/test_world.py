@@ -15,6 +15,7 @@ from toolbox.world import (
     clutter,
     collides,
     load_scenario,
+    load_scenarios,
     scenario_names,
     surface_bounds,
     validate_scenario,
@@ -218,3 +219,86 @@ def test_clutter_refuses_unreachable_settings():
         clutter(0, n_obstacles=-1)
     with pytest.raises(ValueError, match="area must be"):
         clutter(0, area=(1, 0, 0, 1))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"area": (1.0, math.inf, -2.5, 2.5)}, ValueError, r"clutter area must be finite"),
+        ({"area": (1.0, math.nan, -2.5, 2.5)}, ValueError, r"clutter area must be finite"),
+        ({"area": (1.0, 7.0)}, ValueError, r"clutter area must be .* got shape \(2,\)"),
+        ({"area": "big"}, ValueError, r"clutter area must be \[x_min, x_max, y_min, y_max\]"),
+        ({"n_obstacles": -3}, ValueError, r"n_obstacles must be an integer in \[0, 1000\]"),
+        ({"n_obstacles": 10**9}, ValueError, r"n_obstacles must be .* got 1000000000"),
+        ({"n_obstacles": 2.5}, TypeError, r"n_obstacles must be an integer .* got float 2.5"),
+        ({"radius_max": math.inf}, ValueError, r"radius_max must be finite"),
+        ({"radius_min": "small"}, TypeError, r"radius_min must be a number \[m\], got str"),
+        ({"min_gap": math.nan}, ValueError, r"min_gap must be finite"),
+        ({"keep_out": -0.1}, ValueError, r"keep_out must be >= 0"),
+        ({"start": (0.0, 0.0)}, ValueError, r"clutter start must be \[x, y, theta\]"),
+        ({"goal": (math.inf, 0.0)}, ValueError, r"clutter goal must be finite"),
+    ],
+)
+def test_clutter_names_the_bad_argument(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        clutter(0, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("seed", "error"), [(-1, ValueError), (1.5, TypeError), ("3", TypeError), (True, TypeError)]
+)
+def test_clutter_seed_must_be_a_non_negative_integer(seed, error):
+    with pytest.raises(error, match="clutter seed must be an integer >= 0"):
+        clutter(seed)
+
+
+def test_clutter_accepts_numpy_integers_and_gives_the_same_world():
+    np.testing.assert_array_equal(
+        clutter(np.int64(4), n_obstacles=np.int64(12)).obstacles, clutter(4).obstacles
+    )
+
+
+@pytest.mark.parametrize(
+    ("table", "match"),
+    [
+        ("area = [1.0, inf, -2.5, 2.5]", r"clutter.toml: clutter area must be finite"),
+        ("n_obstacles = -1", r"clutter.toml: clutter n_obstacles must be an integer in"),
+        ('radius_min = "x"', r"clutter.toml: clutter radius_min must be a number"),
+    ],
+)
+def test_bad_clutter_files_name_the_file(tmp_path, table, match):
+    path = tmp_path / "clutter.toml"
+    path.write_text(f'name = "c"\nstart = [0, 0, 0]\n[clutter]\n{table}\n')
+    with pytest.raises(ValueError, match=match):
+        load_scenario(path)
+
+
+def test_a_folder_or_an_undecodable_file_is_a_value_error(tmp_path):
+    with pytest.raises(ValueError, match="cannot be read"):
+        load_scenario(tmp_path)  # a folder that exists, no .toml suffix
+    binary = tmp_path / "b.toml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(ValueError, match="cannot be read"):
+        load_scenario(binary)
+
+
+def test_load_scenarios_reads_once_and_equals_load_scenario():
+    many = load_scenarios("clutter", [3, 8])
+    for seed, world in zip((3, 8), many, strict=True):
+        alone = load_scenario("clutter", seed=seed)
+        assert world.name == alone.name
+        np.testing.assert_array_equal(world.obstacles, alone.obstacles)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_to_dict_rebuilds_the_scenario_bit_for_bit_through_json(name):
+    import json
+
+    s = load_scenario(name, seed=7)
+    back = Scenario(**json.loads(json.dumps(s.to_dict())))
+    for key, value in s.to_dict().items():
+        got = getattr(back, key)
+        if isinstance(got, np.ndarray):
+            assert got.tobytes() == getattr(s, key).tobytes(), key
+        else:
+            assert got == value, key

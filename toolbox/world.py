@@ -9,9 +9,10 @@ shipped scenarios live as TOML files in ``toolbox/scenarios/`` and load by name 
 from __future__ import annotations
 
 import math
+import numbers
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -28,12 +29,14 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 __all__ = [
+    "MAX_CLUTTER_OBSTACLES",
     "Scenario",
     "clearance",
     "closed_gap_share",
     "clutter",
     "collides",
     "load_scenario",
+    "load_scenarios",
     "scenario_names",
     "surface_bounds",
     "validate_scenario",
@@ -256,6 +259,24 @@ class Scenario:
         if not (isinstance(self.lookahead, (int, float)) and 0 < self.lookahead < math.inf):
             raise ValueError(f"{who}: lookahead must be finite and > 0 [m], got {self.lookahead!r}")
 
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain JSON-ready values; ``Scenario(**s.to_dict())`` rebuilds ``s``.
+
+        Floats survive a JSON round trip exactly (their shortest repr), so the rebuilt
+        scenario is bit for bit the same.
+
+        Examples
+        --------
+        >>> s = load_scenario("single_obstacle")
+        >>> s.to_dict()["obstacles"], Scenario(**s.to_dict()).t_max == s.t_max
+        ([[3.0, 0.0, 0.5]], True)
+        """
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = value.tolist() if isinstance(value, np.ndarray) else value
+        return out
+
     @property
     def final_point(self) -> NDArray[np.float64]:
         """The goal, or the last waypoint of the path [m], shape (2,)."""
@@ -316,6 +337,16 @@ _SCENARIO_KEYS = {
     "clutter",
 }
 _CLUTTER_KEYS = {"n_obstacles", "radius_min", "radius_max", "area", "min_gap", "keep_out"}
+#: Most circles :func:`clutter` places. Each draw is checked against every circle placed, and
+#: up to 50 draws are made per circle, so the generation grows with the square of the count
+#: (about ten seconds at this limit); the LiDAR's cost grows with it too. The shipped world
+#: has 12.
+MAX_CLUTTER_OBSTACLES = 1000
+
+
+def _typed(value: Any) -> str:
+    """``str 'vfh'``: a value with its type, for messages about a wrong type."""
+    return f"{type(value).__name__} {value!r}"
 
 
 def clutter(
@@ -350,7 +381,8 @@ def clutter(
     goal : array_like, shape (2,)
         Goal [m].
     n_obstacles : int
-        Circles to place; fewer when the area fills up (after a bounded number of draws).
+        Circles to place, at most :data:`MAX_CLUTTER_OBSTACLES`; fewer when the area fills up
+        (after a bounded number of draws).
     radius_min, radius_max : float
         Radius range [m].
     area : array_like, shape (4,)
@@ -370,6 +402,14 @@ def clutter(
     -------
     Scenario
 
+    Raises
+    ------
+    TypeError
+        On a seed or count that is not an integer, or a length that is not a number.
+    ValueError
+        On a negative seed, a count out of range, a length that is not finite, an empty or
+        infinite area, or settings under which the goal could be unreachable.
+
     Examples
     --------
     >>> world = clutter(3)
@@ -377,8 +417,31 @@ def clutter(
     ('clutter-3', 3)
     """
     robot = robot or RobotParams()
-    if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, int) or n_obstacles < 0:
-        raise ValueError(f"clutter n_obstacles must be an integer >= 0, got {n_obstacles!r}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"clutter seed must be an integer >= 0, got {_typed(seed)}")
+    if seed < 0:
+        raise ValueError(f"clutter seed must be an integer >= 0, got {seed!r}")
+    seed = int(seed)  # a numpy integer is welcome; the Scenario keeps a Python int
+    if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, numbers.Integral):
+        raise TypeError(
+            f"clutter n_obstacles must be an integer in [0, {MAX_CLUTTER_OBSTACLES}], "
+            f"got {_typed(n_obstacles)}"
+        )
+    if not 0 <= n_obstacles <= MAX_CLUTTER_OBSTACLES:
+        raise ValueError(
+            f"clutter n_obstacles must be an integer in [0, {MAX_CLUTTER_OBSTACLES}], "
+            f"got {n_obstacles!r}"
+        )
+    for key, value in (
+        ("radius_min", radius_min),
+        ("radius_max", radius_max),
+        ("min_gap", min_gap),
+        ("keep_out", keep_out),
+    ):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise TypeError(f"clutter {key} must be a number [m], got {_typed(value)}")
+        if not math.isfinite(value):
+            raise ValueError(f"clutter {key} must be finite [m], got {value!r}")
     if not 0 < radius_min <= radius_max:
         raise ValueError(
             f"clutter needs 0 < radius_min <= radius_max, got {radius_min!r}, {radius_max!r}"
@@ -388,11 +451,16 @@ def clutter(
             f"clutter min_gap must exceed the robot diameter {2 * robot.robot_radius:g} m so the "
             f"goal stays reachable, got {min_gap!r}"
         )
-    box = np.asarray(area, dtype=float)
-    if box.shape != (4,) or not (box[0] < box[1] and box[2] < box[3]):
-        raise ValueError(f"clutter area must be [x_min, x_max, y_min, y_max], got {area!r}")
-    start_a = np.asarray(start, dtype=float)
-    goal_a = np.asarray(goal, dtype=float)
+    if keep_out < 0:
+        raise ValueError(f"clutter keep_out must be >= 0 [m], got {keep_out!r}")
+    box = _array(area, "[x_min, x_max, y_min, y_max]", "clutter area", 1, 4)
+    if not (box[0] < box[1] and box[2] < box[3]):
+        raise ValueError(
+            f"clutter area must be [x_min, x_max, y_min, y_max] with x_min < x_max and "
+            f"y_min < y_max, got {area!r}"
+        )
+    start_a = _array(start, "[x, y, theta]", "clutter start", 1, 3)
+    goal_a = _array(goal, "[x, y]", "clutter goal", 1, 2)
     rng = np.random.default_rng(seed)
     placed: list[tuple[float, float, float]] = []
     keep = np.array([start_a[:2], goal_a])
@@ -456,14 +524,17 @@ def _from_mapping(data: dict[str, Any], source: str, seed: int | None) -> Scenar
                 f"{source}: a clutter scenario generates its obstacles; drop 'obstacles'"
             )
         extra = {k: data[k] for k in ("t_max",) if k in data}
-        return clutter(
-            data.get("seed", 0) if seed is None else seed,
-            start=data["start"],
-            goal=data.get("goal", (8.0, 0.0)),
-            name=data["name"],
-            **gen,
-            **extra,
-        )
+        try:
+            return clutter(
+                data.get("seed", 0) if seed is None else seed,
+                start=data["start"],
+                goal=data.get("goal", (8.0, 0.0)),
+                name=data["name"],
+                **gen,
+                **extra,
+            )
+        except (TypeError, ValueError) as exc:  # the file's values: name the file
+            raise ValueError(f"{source}: {exc}") from None
     kwargs = {k: v for k, v in data.items() if k != "clutter"}
     if seed is not None:
         kwargs["seed"] = seed
@@ -471,6 +542,27 @@ def _from_mapping(data: dict[str, Any], source: str, seed: int | None) -> Scenar
         return Scenario(**kwargs)
     except TypeError as exc:  # wrong value types in the file
         raise ValueError(f"{source}: {exc}") from None
+
+
+def _read(name_or_file: str | Path) -> tuple[dict[str, Any], Path]:
+    """The parsed TOML of a shipped name or a scenario file, and the file's path."""
+    text = str(name_or_file)
+    path = Path(text)
+    if path.suffix != ".toml" and not path.exists():
+        if text not in scenario_names():
+            raise ValueError(
+                f"scenario must be one of {', '.join(scenario_names())} or a .toml file, "
+                f"got {text!r}"
+            )
+        path = _scenario_dir() / f"{text}.toml"
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8")), path
+    except FileNotFoundError:
+        raise ValueError(f"scenario file {text!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"scenario file {text!r} cannot be read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"scenario file {text!r} is not valid TOML: {exc}") from None
 
 
 def load_scenario(name_or_file: str | Path, *, seed: int | None = None) -> Scenario:
@@ -499,21 +591,30 @@ def load_scenario(name_or_file: str | Path, *, seed: int | None = None) -> Scena
     >>> load_scenario("single_obstacle").obstacles.shape
     (1, 3)
     """
-    text = str(name_or_file)
-    path = Path(text)
-    if path.suffix != ".toml" and not path.exists():
-        if text not in scenario_names():
-            raise ValueError(
-                f"scenario must be one of {', '.join(scenario_names())} or a .toml file, "
-                f"got {text!r}"
-            )
-        path = _scenario_dir() / f"{text}.toml"
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"scenario file {text!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"scenario file {text!r} cannot be read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"scenario file {text!r} is not valid TOML: {exc}") from None
+    data, path = _read(name_or_file)
     return validate_scenario(_from_mapping(data, f"scenario file {path.name}", seed))
+
+
+def load_scenarios(name_or_file: str | Path, seeds: Sequence[int]) -> list[Scenario]:
+    """One scenario per seed, the file read once: ``[load_scenario(f, seed=s) for s in seeds]``.
+
+    Parameters
+    ----------
+    name_or_file : str or Path
+        A shipped name or the path of a TOML file.
+    seeds : sequence of int
+        Seeds, each overriding the file's (for ``clutter``, each picks a world).
+
+    Returns
+    -------
+    list of Scenario
+        Validated as :func:`load_scenario` validates them.
+
+    Examples
+    --------
+    >>> [w.name for w in load_scenarios("clutter", [4, 5])]
+    ['clutter-4', 'clutter-5']
+    """
+    data, path = _read(name_or_file)
+    source = f"scenario file {path.name}"
+    return [validate_scenario(_from_mapping(data, source, seed)) for seed in seeds]
