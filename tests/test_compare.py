@@ -255,3 +255,47 @@ def test_workers_give_the_same_metrics_as_one_process():
 def test_workers_must_be_a_positive_integer():
     with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
         monte_carlo(range(1), ["pid"], ["none"], workers=0)
+
+
+@pytest.mark.parametrize(
+    ("scenarios", "controllers", "filters", "error", "match"),
+    [
+        ([], ["pid"], ["none"], ValueError, r"scenarios must be .* non-empty list .* got \[\]"),
+        ("clutter", ["pid"], ["none"], TypeError, r"scenarios must be .* got str 'clutter'"),
+        ([SINGLE, "slalom"], ["pid"], ["none"], TypeError, r"scenarios\[1\] must be a Scenario"),
+        (
+            SINGLE,
+            ["pid"],
+            {"vfh": "vfh"},
+            TypeError,
+            r"filters\['vfh'\] must be a filter from toolbox.avoidance \(make_filter\(name\)\), "
+            r"got str 'vfh'",
+        ),
+        (
+            SINGLE,
+            {"mine": "pid"},
+            ["none"],
+            TypeError,
+            r"controllers\['mine'\] must be a controller from toolbox.controllers",
+        ),
+        (SINGLE, ["pid"], {"x": 3}, TypeError, r"filters\['x'\] must be a filter .* got int 3"),
+    ],
+)
+def test_wrong_objects_are_refused_before_any_run(scenarios, controllers, filters, error, match):
+    with pytest.raises(error, match=match):
+        compare(scenarios, controllers, filters)
+
+
+def test_wrong_parameter_classes_are_a_type_error():
+    with pytest.raises(TypeError, match="compare: lidar must be a LidarParams or None, got dict"):
+        compare(SINGLE, ["pid"], ["none"], lidar={"noise_std": 0.1})
+
+
+def test_clutter_worlds_reports_progress_and_equals_one_load_per_seed():
+    calls = []
+    worlds = clutter_worlds(range(3, 1203), progress=calls.append)
+    assert sum(calls) == 1200 and len(calls) == 3  # in chunks of one file read each
+    for i in (0, 777, 1199):
+        alone = load_scenario("clutter", seed=3 + i)
+        assert worlds[i].name == alone.name
+        np.testing.assert_array_equal(worlds[i].obstacles, alone.obstacles)

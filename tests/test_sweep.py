@@ -148,3 +148,35 @@ def test_bad_sweep_arguments_are_refused(kwargs, match):
 def test_an_empty_sweep_is_refused():
     with pytest.raises(ValueError, match="non-empty list of RunSpec"):
         sweep([])
+
+
+@pytest.mark.parametrize(
+    ("specs", "kwargs", "match"),
+    [
+        (["open_field"], {}, r"sweep: specs\[0\] must be a RunSpec, got str 'open_field'"),
+        ("open_field", {}, r"sweep: specs must be a list of RunSpec, got str"),
+        ([RunSpec("open_field", "pid")], {"sim": {"dt": 0.02}}, r"sim must be a SimParams"),
+    ],
+)
+def test_wrong_types_are_a_type_error(specs, kwargs, match):
+    with pytest.raises(TypeError, match=match):
+        sweep(specs, **kwargs)
+
+
+def _slow_or_fail(job):
+    import time
+
+    if job == "fail":
+        raise ValueError("this job fails")
+    time.sleep(job)
+    return job
+
+
+def test_a_failed_job_ends_the_pool_without_waiting_for_the_others():
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="this job fails"):
+        execute(_slow_or_fail, ["fail", 30.0, 30.0, 30.0], workers=2)
+    # Before, the pool's shutdown waited for every queued job: two minutes here.
+    assert time.perf_counter() - t0 < 20.0

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,7 +30,7 @@ from toolbox.metrics import METRICS, run_metrics
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.simulate import OUTCOMES, RunResult, simulate
 from toolbox.sweep import execute
-from toolbox.world import Scenario, load_scenario
+from toolbox.world import Scenario, load_scenarios
 
 __all__ = [
     "RESULT_OUTCOMES",
@@ -117,6 +118,33 @@ class Comparison:
         }
 
 
+def _typed(value: Any) -> str:
+    """``str 'vfh'``: a value with its type, for messages about a wrong type."""
+    return f"{type(value).__name__} {value!r}"
+
+
+#: What a mapping's values must be, per argument: the attributes :func:`simulate` reads, and
+#: where such an object comes from (for the message).
+_OBJECTS = {
+    "controllers": (
+        ("name", "dt", "init", "step"),
+        "a controller from toolbox.controllers (make_controller(name))",
+    ),
+    "filters": (("name", "init", "step"), "a filter from toolbox.avoidance (make_filter(name))"),
+}
+
+
+def _check_object(value: Any, what: str, label: str) -> None:
+    """Refuse a value of ``{label: object}`` that is not a controller or filter object.
+
+    Checked here, where the mapping is given: a name in place of the object would otherwise
+    fail deep inside :func:`~toolbox.simulate.simulate` on its first attribute.
+    """
+    needs, expected = _OBJECTS[what]
+    if isinstance(value, str) or not all(hasattr(value, attr) for attr in needs):
+        raise TypeError(f"compare: {what}[{label!r}] must be {expected}, got {_typed(value)}")
+
+
 def _resolve(
     items: Sequence[str] | Mapping[str, Any] | None,
     registry: Mapping[str, Any],
@@ -129,6 +157,8 @@ def _resolve(
     if isinstance(items, Mapping):
         if not items:
             raise ValueError(f"compare: {what} must not be empty")
+        for label, value in items.items():
+            _check_object(value, what, label)
         return dict(items)
     if isinstance(items, str) or not items:
         raise ValueError(f"compare: {what} must be a non-empty list of names, got {items!r}")
@@ -198,7 +228,11 @@ def compare(
     Raises
     ------
     ValueError
-        On an unknown or repeated name, an invalid scenario, or ``workers < 1``.
+        On no scenarios, an unknown or repeated name, an invalid scenario, or ``workers < 1``.
+    TypeError
+        On a scenario that is not a :class:`~toolbox.world.Scenario`, a value of a
+        ``{label: object}`` mapping that is not a controller or filter object (a registry name
+        in its place, say), or a parameter set of the wrong class.
 
     Examples
     --------
@@ -207,9 +241,30 @@ def compare(
     >>> c.run("pid", "none")["outcome"], c.run("pid", "dwa")["outcome"]
     ('collision', 'goal')
     """
+    if isinstance(scenarios, (str, Path)) or not isinstance(scenarios, (Scenario, Iterable)):
+        raise TypeError(
+            "compare: scenarios must be a Scenario or a non-empty list of them "
+            f"(load_scenario(name)), got {_typed(scenarios)}"
+        )
     worlds = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
-    if not worlds or not all(isinstance(w, Scenario) for w in worlds):
-        raise ValueError("compare: scenarios must be a Scenario or a non-empty list of them")
+    if not worlds:
+        raise ValueError(
+            "compare: scenarios must be a Scenario or a non-empty list of them, got []"
+        )
+    for i, w in enumerate(worlds):
+        if not isinstance(w, Scenario):
+            raise TypeError(
+                f"compare: scenarios[{i}] must be a Scenario (load_scenario(name)), got {_typed(w)}"
+            )
+    for name, value, params_type in (
+        ("robot", robot, RobotParams),
+        ("lidar", lidar, LidarParams),
+        ("sim", sim, SimParams),
+    ):
+        if value is not None and not isinstance(value, params_type):
+            raise TypeError(
+                f"compare: {name} must be a {params_type.__name__} or None, got {_typed(value)}"
+            )
     robot = robot or RobotParams()
     sim = sim or SimParams(record_scans=False)
     ctrls = _resolve(controllers, CONTROLLERS, make_controller, "controllers")
@@ -275,7 +330,11 @@ def _run_combination(job: tuple[Any, ...]) -> _Done:
     )
 
 
-def clutter_worlds(seeds: Sequence[int] | range, scenario: str = "clutter") -> list[Scenario]:
+def clutter_worlds(
+    seeds: Sequence[int] | range,
+    scenario: str = "clutter",
+    progress: Callable[[int], object] | None = None,
+) -> list[Scenario]:
     """The seeded worlds of a scenario: for ``clutter``, one random world per seed.
 
     Parameters
@@ -284,6 +343,9 @@ def clutter_worlds(seeds: Sequence[int] | range, scenario: str = "clutter") -> l
         Seeds, each an integer >= 0.
     scenario : str
         Shipped name or TOML file; its generator settings are kept, only the seed changes.
+    progress : callable, optional
+        Called with the number of worlds made, every few hundred worlds (a clutter world
+        takes about half a millisecond, so ten thousand take seconds).
 
     Returns
     -------
@@ -297,7 +359,17 @@ def clutter_worlds(seeds: Sequence[int] | range, scenario: str = "clutter") -> l
     seeds = list(seeds)
     if not seeds:
         raise ValueError("clutter_worlds: seeds must not be empty")
-    return [load_scenario(scenario, seed=int(s)) for s in seeds]
+    worlds: list[Scenario] = []
+    for first in range(0, len(seeds), _WORLDS_PER_READ):
+        chunk = [int(s) for s in seeds[first : first + _WORLDS_PER_READ]]
+        worlds += load_scenarios(scenario, chunk)
+        if progress is not None:
+            progress(len(chunk))
+    return worlds
+
+
+#: Worlds made from one read of the scenario file (and between two progress calls).
+_WORLDS_PER_READ = 500
 
 
 def monte_carlo(

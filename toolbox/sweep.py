@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import signal
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -338,12 +339,31 @@ def execute(
             finished(i)
         return out
     results: dict[int, _R] = {}
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), initializer=_ignore_interrupt)
+    try:
         futures = {pool.submit(function, job): i for i, job in enumerate(jobs)}
         for future in as_completed(futures):
             results[futures[future]] = future.result()
             finished(futures[future])
+    except BaseException:
+        # An interrupt, or a job that failed: end the workers now. A plain shutdown would
+        # wait for the batches they are running (minutes, for a large sweep), and the
+        # workers ignore SIGINT themselves so that they print no traceback of their own.
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        raise
+    pool.shutdown(wait=True)
     return [results[i] for i in range(len(jobs))]
+
+
+def _ignore_interrupt() -> None:
+    """Make a pool worker ignore SIGINT, which is the parent's to handle.
+
+    Ctrl-C reaches the whole process group; the parent then ends the workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _execute_dask(
@@ -418,15 +438,32 @@ def sweep(
     -------
     SweepResult
 
+    Raises
+    ------
+    ValueError
+        On no specs, or a bad seed, batch size, worker count or Dask address.
+    TypeError
+        On a spec that is not a :class:`RunSpec`, or ``sim`` not a
+        :class:`~toolbox.params.SimParams`.
+
     Examples
     --------
     >>> specs = [RunSpec("open_field", "pid", gains={"kp_lin": k}) for k in (0.5, 1.0)]
     >>> sweep(specs).metrics["outcome"].tolist()
     ['goal', 'goal']
     """
+    if isinstance(specs, (str, RunSpec)):
+        raise TypeError(f"sweep: specs must be a list of RunSpec, got {type(specs).__name__}")
     specs = tuple(specs)
-    if not specs or not all(isinstance(s, RunSpec) for s in specs):
-        raise ValueError("sweep: specs must be a non-empty list of RunSpec")
+    if not specs:
+        raise ValueError("sweep: specs must be a non-empty list of RunSpec, got none")
+    for i, spec in enumerate(specs):
+        if not isinstance(spec, RunSpec):
+            raise TypeError(
+                f"sweep: specs[{i}] must be a RunSpec, got {type(spec).__name__} {spec!r}"
+            )
+    if sim is not None and not isinstance(sim, SimParams):
+        raise TypeError(f"sweep: sim must be a SimParams or None, got {type(sim).__name__}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"sweep: seed must be an integer >= 0, got {seed!r}")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
