@@ -167,17 +167,42 @@ class FakeTTY:
         pass
 
 
-def test_progress_bar_only_on_a_terminal():
-    quiet = FakeTTY(False)
-    bar = Progress(3, "sweep", stream=quiet)
-    for _ in range(3):
-        bar()
-    assert quiet.text == ""
+def test_progress_bar_on_a_terminal():
     tty = FakeTTY(True)
     bar = Progress(2, "sweep", stream=tty)
     bar()
     bar()
     assert "sweep [" in tty.text and "2/2" in tty.text and tty.text.endswith("\n")
+    assert tty.text.count("\n") == 1  # redrawn in place with \r, one line in the end
+
+
+def test_progress_off_a_terminal_writes_plain_lines_at_tenths_and_the_end():
+    log = FakeTTY(False)
+    bar = Progress(100, "sweep", stream=log, interval=1e9)
+    for _ in range(100):
+        bar()
+    lines = log.text.splitlines()
+    assert "\r" not in log.text and "[" not in log.text
+    # The first step, each tenth (10 %, 20 %, ..., 100 %): 11 lines, not 100.
+    assert len(lines) == 11, lines
+    assert lines[0].startswith("sweep: 1/100 (1 %), ") and "s elapsed, about" in lines[0]
+    assert lines[-1].startswith("sweep: 100/100 (100 %)")
+
+
+def test_progress_off_a_terminal_writes_a_line_every_interval():
+    log = FakeTTY(False)
+    bar = Progress(1000, "slow", stream=log, interval=0.0)  # every step is past the interval
+    for _ in range(5):
+        bar()
+    assert len(log.text.splitlines()) == 5
+
+
+def test_progress_can_be_silenced():
+    log = FakeTTY(False)
+    bar = Progress(3, "sweep", stream=log, enabled=False)
+    for _ in range(3):
+        bar()
+    assert log.text == ""
 
 
 def test_imports_run_one_way():

@@ -1,7 +1,7 @@
 """The report harness and the progress bar: what every report driver and the CLI share.
 
 :func:`report_main` is the command-line entry of one report driver (write ``reports/<name>/``
-or ``--check`` it); :class:`Progress` draws long work on a terminal; :class:`OneLineParser`
+or ``--check`` it); :class:`Progress` shows long work on stderr; :class:`OneLineParser`
 makes bad arguments one line and exit code 2. They live in the library so that the drivers
 (:mod:`analysis`) and the ``arbiter`` command (:mod:`toolbox.cli`) both import them from
 here, and the imports run one way: ``toolbox.cli`` → ``analysis`` → ``toolbox``.
@@ -30,7 +30,12 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 class Progress:
-    """A one-line progress bar on stderr, silent when stderr is not a terminal.
+    """Progress of long work on stderr: a bar on a terminal, plain lines elsewhere.
+
+    On a terminal the bar is redrawn in place at every step. Written to a file or a pipe (a
+    log, CI), where a redrawn bar would be one endless line, it writes a plain line at the
+    first step, at every tenth of the work, at least every ``interval`` seconds while steps
+    come, and at the end.
 
     Parameters
     ----------
@@ -41,29 +46,57 @@ class Progress:
     stream : file, optional
         Where to draw; ``sys.stderr`` when omitted.
     enabled : bool, optional
-        Force the bar on or off; on exactly when ``stream`` is a terminal by default.
+        False silences it; on by default.
+    interval : float
+        Most seconds between two plain lines [s].
     """
 
     def __init__(
-        self, total: int, label: str = "", stream: TextIO | None = None, enabled: bool | None = None
+        self,
+        total: int,
+        label: str = "",
+        stream: TextIO | None = None,
+        enabled: bool | None = None,
+        interval: float = 10.0,
     ) -> None:
         self.total = max(int(total), 1)
         self.label = label
         self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.enabled = True if enabled is None else enabled
+        self.tty = bool(self.stream.isatty())
+        self.interval = interval
         self.done = 0
         self.t0 = time.perf_counter()
+        self._last_line: float | None = None  # when the last plain line was written
+        self._tenths = 0  # tenths of the work the plain lines have reported
 
     def __call__(self, steps: int = 1) -> None:
-        """Advance by ``steps`` and redraw."""
+        """Advance by ``steps`` and redraw (a terminal) or maybe write a line (elsewhere)."""
         self.done = min(self.done + steps, self.total)
         if not self.enabled:
             return
         frac = self.done / self.total
-        width = 30
-        bar = "#" * round(width * frac) + "-" * (width - round(width * frac))
         elapsed = time.perf_counter() - self.t0
         eta = elapsed / frac - elapsed if frac > 0 else 0.0
+        if not self.tty:
+            tenths = int(10 * frac)
+            now = time.perf_counter()
+            due = (
+                self._last_line is None
+                or tenths > self._tenths
+                or now - self._last_line >= self.interval
+                or self.done >= self.total
+            )
+            if due:
+                self._last_line, self._tenths = now, tenths
+                self.stream.write(
+                    f"{self.label}: {self.done}/{self.total} ({100 * frac:.0f} %), "
+                    f"{elapsed:.1f} s elapsed, about {eta:.1f} s left\n"
+                )
+                self.stream.flush()
+            return
+        width = 30
+        bar = "#" * round(width * frac) + "-" * (width - round(width * frac))
         self.stream.write(
             f"\r{self.label} [{bar}] {self.done}/{self.total} "
             f"{elapsed:5.1f}s elapsed, {eta:5.1f}s left"
