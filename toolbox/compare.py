@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance import FILTERS, make_filter
+from toolbox.budget import Budget, estimate_batch, total
 from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.metrics import METRICS, run_metrics
 from toolbox.params import LidarParams, RobotParams, SimParams
@@ -37,6 +38,7 @@ __all__ = [
     "Comparison",
     "clutter_worlds",
     "compare",
+    "estimate_compare",
     "format_table",
     "mean_tick_time",
     "monte_carlo",
@@ -305,6 +307,52 @@ def compare(
         seconds=seconds,
         saturate=sim.clamp_before_filter,
         extras=extras,
+    )
+
+
+def estimate_compare(
+    scenarios: Scenario | Sequence[Scenario],
+    controllers: Sequence[str] | Mapping[str, Any] | None = None,
+    filters: Sequence[str] | Mapping[str, Any] | None = None,
+    *,
+    lidar: LidarParams | None = None,
+    sim: SimParams | None = None,
+    workers: int = 1,
+) -> Budget:
+    """What :func:`compare` with the same arguments will cost: one batch per combination.
+
+    Parameters
+    ----------
+    scenarios, controllers, filters, lidar, sim, workers
+        As :func:`compare` takes them. Only the number of worlds and their time limits
+        count, so ``[world] * n`` estimates ``n`` seeded variants of ``world`` before they
+        are made.
+
+    Returns
+    -------
+    Budget
+        See :mod:`toolbox.budget`.
+
+    Examples
+    --------
+    >>> from toolbox.world import load_scenario
+    >>> estimate_compare([load_scenario("clutter")] * 100, ["pid"], ["vfh", "qp"]).robot_ticks
+    400000
+    """
+    worlds = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    if not worlds:
+        raise ValueError("estimate_compare: scenarios must not be empty")
+    sim = sim or SimParams(record_scans=False)
+    ctrls = list(controllers.values()) if isinstance(controllers, Mapping) else controllers
+    filts = list(filters.values()) if isinstance(filters, Mapping) else filters
+    t_max = max(float(w.t_max) for w in worlds)
+    return total(
+        (
+            estimate_batch(len(worlds), t_max, c, f, lidar=lidar, sim=sim)
+            for c in (ctrls if ctrls is not None else list(CONTROLLERS))
+            for f in (filts if filts is not None else list(FILTERS))
+        ),
+        workers=workers,
     )
 
 

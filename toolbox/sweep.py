@@ -48,11 +48,12 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.budget import Budget, estimate_batch, total
 from toolbox.metrics import METRICS, run_metrics
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.world import Scenario, load_scenario
 
-__all__ = ["DEFAULT_BATCH", "RunSpec", "SweepResult", "execute", "sweep"]
+__all__ = ["DEFAULT_BATCH", "RunSpec", "SweepResult", "estimate_sweep", "execute", "sweep"]
 
 #: Most runs in one batch: large enough that the per-tick overhead is shared, small enough
 #: that a sweep splits into work for every process.
@@ -243,6 +244,60 @@ def _batches(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:
         for start in range(0, len(members), batch_size):
             out.append(members[start : start + batch_size])
     return out
+
+
+def estimate_sweep(
+    specs: Iterable[RunSpec],
+    *,
+    batch_size: int = DEFAULT_BATCH,
+    sim: SimParams | None = None,
+    workers: int = 1,
+) -> Budget:
+    """What :func:`sweep` with the same arguments will cost, batch by batch.
+
+    Parameters
+    ----------
+    specs : iterable of RunSpec
+        The runs; a named scenario is read once, for its time limit.
+    batch_size, sim, workers
+        As :func:`sweep` takes them.
+
+    Returns
+    -------
+    Budget
+        See :mod:`toolbox.budget`.
+
+    Examples
+    --------
+    >>> specs = [RunSpec("clutter", "pid", seed=s) for s in range(300)]
+    >>> estimate_sweep(specs).robot_ticks  # two batches, 300 runs of 2000 ticks
+    600000
+    """
+    specs = tuple(specs)
+    sim = sim or SimParams(record_scans=False, log_every=0)
+    limits: dict[str, float] = {}
+
+    def t_max(spec: RunSpec) -> float:
+        if isinstance(spec.scenario, Scenario):
+            return float(spec.scenario.t_max)
+        if spec.scenario not in limits:  # the seed picks a world, never its time limit
+            limits[spec.scenario] = float(load_scenario(spec.scenario).t_max)
+        return limits[spec.scenario]
+
+    budgets = []
+    for batch in _batches(specs, batch_size):
+        first = specs[batch[0]]
+        budgets.append(
+            estimate_batch(
+                len(batch),
+                max(t_max(specs[i]) for i in batch),
+                first.controller,
+                first.filter,
+                lidar=LidarParams(**dict(first.lidar)),
+                sim=sim,
+            )
+        )
+    return total(budgets, workers=workers)
 
 
 def _world(spec: RunSpec) -> Scenario:
