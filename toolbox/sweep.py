@@ -35,12 +35,16 @@ On a cluster, start ``dask scheduler`` on one machine and ``dask worker tcp://HO
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
+import logging
 import signal
+import sys
+import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -53,11 +57,22 @@ from toolbox.metrics import METRICS, run_metrics
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.world import Scenario, load_scenario
 
-__all__ = ["DEFAULT_BATCH", "RunSpec", "SweepResult", "estimate_sweep", "execute", "sweep"]
+__all__ = [
+    "DEFAULT_BATCH",
+    "DEFAULT_SIM",
+    "RunSpec",
+    "SweepResult",
+    "estimate_sweep",
+    "execute",
+    "sweep",
+]
 
 #: Most runs in one batch: large enough that the per-tick overhead is shared, small enough
 #: that a sweep splits into work for every process.
 DEFAULT_BATCH = 256
+#: A sweep's simulation settings unless told otherwise: it keeps metrics only, and light logs
+#: (``log_every=0``) give the same metrics in a fraction of the memory.
+DEFAULT_SIM = SimParams(record_scans=False, log_every=0)
 
 _T = TypeVar("_T")
 _R = TypeVar("_R")
@@ -274,7 +289,7 @@ def estimate_sweep(
     600000
     """
     specs = tuple(specs)
-    sim = sim or SimParams(record_scans=False, log_every=0)
+    sim = sim or DEFAULT_SIM
     limits: dict[str, float] = {}
 
     def t_max(spec: RunSpec) -> float:
@@ -433,18 +448,20 @@ def _execute_dask(
         from distributed import as_completed as dask_completed
     except ImportError as exc:  # pragma: no cover - dask is a dependency
         raise ValueError("execute: dask needs the 'distributed' package") from exc
-    cluster = None
-    if address == "local":
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(address, timeout=10)
-        except OSError as exc:
-            raise ValueError(f"execute: no Dask scheduler at {address!r} ({exc})") from exc
+    cluster: Any = None
+    client: Any = None
     try:
+        if address == "local":
+            with _interrupts_ignored():
+                cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(address, timeout=10)
+            except OSError as exc:
+                raise ValueError(f"execute: no Dask scheduler at {address!r} ({exc})") from exc
         futures = client.map(function, list(jobs), pure=False)
         index = {future.key: i for i, future in enumerate(futures)}
         results: dict[int, _R] = {}
@@ -453,9 +470,39 @@ def _execute_dask(
             finished(index[future.key])
         return [results[i] for i in range(len(jobs))]
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        # After an interrupt or a failure, closing with tasks running logs each
+        # cancellation as a warning; the caller hears of it from the exception instead.
+        log = logging.getLogger("distributed")
+        level = log.level
+        if sys.exc_info()[0] is not None:
+            log.setLevel(logging.ERROR)
+        try:
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            log.setLevel(level)
+
+
+@contextlib.contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """Ignore SIGINT while a local cluster starts its processes, which inherit it ignored.
+
+    A Ctrl-C reaches the whole process group, and it is this process's to handle: it closes
+    the cluster. A disposition of SIG_IGN survives fork and exec (a handler or a blocked
+    mask does not reach a spawned process), so the cluster's processes never see the
+    interrupt and print no traceback of their own. The price: a Ctrl-C during the start
+    itself (seconds) is lost; one after it ends the sweep.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread sets signal handlers
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def sweep(
@@ -484,8 +531,8 @@ def sweep(
     batch_size : int
         Most runs in one batch.
     sim : SimParams, optional
-        Tick and stall rules; SPEC defaults with ``record_scans`` off and metrics only
-        (``log_every=0``) when omitted.
+        Tick and stall rules; :data:`DEFAULT_SIM` (SPEC defaults with ``record_scans`` off
+        and metrics only, ``log_every=0``) when omitted.
     progress : callable, optional
         Called with the number of runs of each finished batch.
 
@@ -523,9 +570,7 @@ def sweep(
         raise ValueError(f"sweep: seed must be an integer >= 0, got {seed!r}")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ValueError(f"sweep: batch_size must be an integer >= 1, got {batch_size!r}")
-    # A sweep keeps metrics only: light logs (log_every=0) give the same metrics in a
-    # fraction of the memory.
-    sim = sim or SimParams(record_scans=False, log_every=0)
+    sim = sim or DEFAULT_SIM
     children = np.random.SeedSequence(seed).spawn(len(specs))
     batches = _batches(specs, batch_size)
     jobs = [([specs[i] for i in b], [children[i] for i in b], sim) for b in batches]
