@@ -126,6 +126,7 @@ def test_help_explains_every_subcommand():
         ["simulate", "--help"],
         ["report", "--help"],
         ["sweep", "--help"],
+        ["rerun", "--help"],
         ["report", "simulation", "--help"],
     ):
         out = subprocess.run(

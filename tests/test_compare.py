@@ -213,7 +213,11 @@ def test_cli_compare_prints_the_table(capsys):
         ["pp", "vfh"],
         ["pp", "dwa"],
     ]
-    assert err == ""  # stderr is not a terminal: no progress bar
+    # stderr is not a terminal: progress as plain lines, one per combination here, and the
+    # last says all are done.
+    lines = err.strip().splitlines()
+    assert all(line.startswith("compare: ") for line in lines) and "\r" not in err
+    assert lines[-1].startswith("compare: 4/4 (100 %)")
 
 
 def test_cli_compare_seeds_runs_a_sweep(capsys):

@@ -1,23 +1,146 @@
-"""The ``arbiter`` command: simulate, compare, sweep, write or check reports.
+"""The ``arbiter`` command: simulate, compare, sweep, rerun, write or check reports.
 
-Bad arguments and bad input files print one line and exit with code 2; a failed ``--check``
-lists what moved and exits with code 1.
+One boundary policy for every subcommand: a user error (a bad argument, a missing,
+unreadable or invalid scenario file, an ``--out`` that is a file or cannot be written, a
+full disk, a run estimated beyond the memory or time limit) prints one line, ``arbiter CMD:
+error: ...``, and exits with code 2; an interrupt (Ctrl-C) prints ``arbiter: interrupted``
+and exits with code 130; a failed ``--check`` or a rerun that does not reproduce lists what
+moved and exits with code 1. A traceback means a bug. Every file the command writes is
+written beside its target and renamed into place, so a failure never leaves half a file.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
+import math
+import os
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 from toolbox.harness import OneLineParser, Progress
 
 __all__ = ["main"]
+
+#: Estimated runs longer than this get a note on stderr before they start [s]: a run of
+#: one scenario has no progress bar of its own, so the note says it is working.
+_NOTE_SECONDS = 10.0
+#: Worlds from which ``compare --seeds`` shows the making of the worlds as progress (half
+#: a millisecond each: a second's worth).
+_WORLDS_PROGRESS = 2000
+
+
+def _write_atomically(target: Path, write: Callable[[IO[bytes]], object]) -> None:
+    """Write ``target`` through a temporary file beside it, renamed into place when complete.
+
+    A full disk, a quota or an interrupt leaves the old file (or none) and no temporary;
+    an ``OSError`` becomes a ValueError naming the target, the command's one-line error.
+    """
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            write(stream)
+            stream.flush()
+            os.fsync(stream.fileno())  # a full disk may only tell on the flush to it
+        # mkstemp makes the file private (0600); the target gets the usual permissions.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, target)
+    except BaseException as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise ValueError(f"cannot write {target}: {exc.strerror or exc}") from exc
+        raise
+
+
+def _writable_folder(folder: Path, option: str) -> None:
+    """Make ``folder`` (and its parents) and check a file can be made in it, before a run.
+
+    A run may take minutes; an ``--out`` it cannot write should fail before it, not after.
+    """
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{option} must be a folder, got the file {str(folder)!r}")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"{option} {str(folder)!r} is not a folder this user can write in: "
+            f"{exc.strerror or exc}"
+        ) from None
+
+
+def _writable_file(path: Path, option: str) -> None:
+    """Check that the file ``path`` can be written (its folder made), before a run."""
+    if path.is_dir():
+        raise ValueError(f"{option} must be a file path, got the folder {str(path)!r}")
+    _writable_folder(path.parent, f"{option}'s folder")
+
+
+def _add_budget_arguments(parser: argparse.ArgumentParser) -> None:
+    """The limits of :mod:`toolbox.budget` as options."""
+    parser.add_argument(
+        "--max-memory",
+        type=_positive_float("--max-memory"),
+        default=None,
+        metavar="GIB",
+        help="refuse a run whose logs are estimated above GIB GiB (default: 4, or half the "
+        "available memory if less)",
+    )
+    parser.add_argument(
+        "--max-time",
+        type=_positive_float("--max-time"),
+        default=120.0,
+        metavar="MIN",
+        help="refuse a run estimated (as if every robot ran to its time limit) above MIN "
+        "minutes (default: %(default)g)",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="run whatever the estimate (the estimate is still printed for a long run)",
+    )
+
+
+def _positive_float(option: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not value > 0:  # NaN fails too
+            raise argparse.ArgumentTypeError(f"{option} must be a number > 0, got {text!r}")
+        return value
+
+    return parse
+
+
+def _within_budget(args: argparse.Namespace, budget: Any, what: str) -> None:
+    """Refuse a run beyond the limits (one line, exit 2); note a long one on stderr."""
+    from toolbox.budget import BudgetError, check_budget
+
+    if not args.force:
+        try:
+            check_budget(
+                budget,
+                max_bytes=None if args.max_memory is None else args.max_memory * 2**30,
+                max_seconds=args.max_time * 60.0,
+                what=what,
+            )
+        except BudgetError as exc:
+            raise ValueError(
+                f"{exc}; raise the limits with --max-memory GIB and --max-time MIN, or pass --force"
+            ) from None
+    if budget.seconds > _NOTE_SECONDS:
+        print(f"arbiter {args.command}: note: {what} needs {budget}", file=sys.stderr)
 
 
 def _report_modules() -> dict[str, str]:
@@ -45,30 +168,30 @@ def _cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from toolbox.avoidance import make_filter
+    from toolbox.budget import estimate_simulate
     from toolbox.controllers import make_controller
     from toolbox.metrics import min_clearance, path_length
     from toolbox.params import LidarParams, SimParams
-    from toolbox.plotting import plot_run
-    from toolbox.reporting import FIGURE_DPI, FIGURE_METADATA
+    from toolbox.runfile import META_KEY, run_arrays, run_meta
     from toolbox.simulate import simulate
     from toolbox.world import load_scenario
 
     if args.animate is not None and args.animate.suffix.lower() not in (".gif", ".mp4"):
-        print(
-            "arbiter simulate: error: --animate must end in .gif or .mp4, "
-            f"got {str(args.animate)!r}",
-            file=sys.stderr,
-        )
-        return 2
+        raise ValueError(f"--animate must end in .gif or .mp4, got {str(args.animate)!r}")
     scenario = load_scenario(args.scenario, seed=args.seed)
     lidar = LidarParams(noise_std=args.noise)
-    result = simulate(
-        scenario,
-        make_controller(args.controller),
-        make_filter(args.filter),
-        lidar=lidar,
-        sim=SimParams(),
+    sim = SimParams()
+    controller, avoidance = make_controller(args.controller), make_filter(args.filter)
+    _within_budget(
+        args,
+        estimate_simulate(scenario, controller, avoidance, lidar=lidar, sim=sim),
+        f"simulating {scenario.name} to t_max = {scenario.t_max:g} s",
     )
+    if args.out is not None:
+        _writable_folder(args.out, "--out")
+    if args.animate is not None:
+        _writable_folder(args.animate.parent, "--animate's folder")
+    result = simulate(scenario, controller, avoidance, lidar=lidar, sim=sim)
     lengths, gaps = path_length(result), min_clearance(result)
     for i in range(result.n):
         gap = "inf" if np.isinf(gaps[i]) else f"{gaps[i]:.3f} m"
@@ -78,38 +201,94 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             f"path {lengths[i]:.2f} m, min clearance {gap}"
         )
     if args.out is not None:
+        from toolbox.plotting import plot_run
+        from toolbox.reporting import FIGURE_DPI, FIGURE_METADATA
+
         out: Path = args.out
-        out.mkdir(parents=True, exist_ok=True)
-        arrays: dict[str, Any] = {
-            "t": result.t,
-            "states": result.states,
-            "targets": result.targets,
-            "commands_raw": result.commands_raw,
-            "commands_filtered": result.commands_filtered,
-            "commands": result.commands,
-            "target_index": result.target_index,
-            "scan_ticks": result.scan_ticks,
-            "outcome": result.outcome,
-            "end_tick": result.end_tick,
-            "obstacles": result.obstacles,
-            "goals": result.goals,
-        }
-        if result.scans is not None:
-            arrays["scans"] = result.scans
-        arrays |= {f"controller_memory.{k}": v for k, v in result.controller_memory.items()}
-        arrays |= {f"filter_memory.{k}": v for k, v in result.filter_memory.items()}
+        arrays: dict[str, Any] = run_arrays(result)
+        # The record that rebuilds the run (`arbiter rerun`), as a string array: the file
+        # loads without pickle.
+        meta = run_meta(
+            scenario,
+            controller,
+            avoidance,
+            lidar=lidar,
+            sim=sim,
+            result=result,
+            source=str(args.scenario),
+        )
+        arrays[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
         stem = f"{scenario.name}_{result.controller}_{result.filter}"
-        np.savez_compressed(out / f"{stem}.npz", **arrays)
+        _write_atomically(out / f"{stem}.npz", lambda f: np.savez_compressed(f, **arrays))
         fig = plot_run(result)
-        fig.savefig(out / f"{stem}.png", dpi=FIGURE_DPI, metadata=FIGURE_METADATA)
+        _write_atomically(
+            out / f"{stem}.png",
+            lambda f: fig.savefig(f, format="png", dpi=FIGURE_DPI, metadata=FIGURE_METADATA),
+        )
         print(f"wrote {out / stem}.npz and {out / stem}.png")
     if args.animate is not None:
         from toolbox.plotting.animation import frame_ticks, save_animation
 
         stride = 5
         bar = Progress(len(frame_ticks(result, stride)), label="animate")
-        frames = save_animation(result, args.animate, scenario.path, stride=stride, progress=bar)
+        try:  # written beside the target and renamed by save_animation itself
+            frames = save_animation(
+                result, args.animate, scenario.path, stride=stride, progress=bar
+            )
+        except OSError as exc:
+            raise ValueError(f"cannot write {args.animate}: {exc.strerror or exc}") from exc
         print(f"wrote {args.animate} ({frames} frames)")
+    return 0
+
+
+def _cmd_rerun(args: argparse.Namespace) -> int:
+    import zipfile
+
+    from toolbox.budget import estimate_simulate
+    from toolbox.runfile import META_KEY, differing, rebuild, run_arrays, toolbox_version
+
+    path: Path = args.file
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            recorded = {key: npz[key] for key in npz.files}
+    except FileNotFoundError:
+        raise ValueError(f"{str(path)!r} does not exist") from None
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{str(path)!r} is not a run file (.npz): {exc}") from None
+    if META_KEY not in recorded:
+        raise ValueError(
+            f"{str(path)!r} holds no {META_KEY} record of its run (files of `arbiter simulate "
+            "--out` have one)"
+        )
+    try:
+        meta = json.loads(str(recorded[META_KEY][()]))
+    except (ValueError, IndexError) as exc:
+        raise ValueError(f"{str(path)!r}: the {META_KEY} record is not JSON: {exc}") from None
+    run = rebuild(meta)
+    if run.version != toolbox_version():
+        print(
+            f"arbiter rerun: warning: {path} was written by arbiter-toolbox {run.version}, "
+            f"this is {toolbox_version()}; a difference may be the versions'",
+            file=sys.stderr,
+        )
+    _within_budget(
+        args,
+        estimate_simulate(
+            run.scenario, run.controller, run.avoidance, lidar=run.lidar, sim=run.sim
+        ),
+        f"rerunning {run.scenario.name} to t_max = {run.scenario.t_max:g} s",
+    )
+    differ, skipped = differing(recorded, run_arrays(run.run()))
+    compared = len(recorded) - 1 - len(skipped)  # less the record itself
+    if differ:
+        print(
+            f"{path}: {len(differ)} of {compared} arrays differ from the rerun: "
+            f"{', '.join(differ)}",
+            file=sys.stderr,
+        )
+        return 1
+    note = f"; not compared, being wall time: {', '.join(skipped)}" if skipped else ""
+    print(f"{path}: reproduced bit for bit ({compared} arrays{note})")
     return 0
 
 
@@ -127,7 +306,7 @@ def _csv(text: str, allowed: Sequence[str], option: str) -> list[str]:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from toolbox.avoidance import FILTERS
-    from toolbox.compare import clutter_worlds, compare, format_table
+    from toolbox.compare import clutter_worlds, compare, estimate_compare, format_table
     from toolbox.controllers import CONTROLLERS
     from toolbox.params import LidarParams, SimParams
     from toolbox.world import load_scenario
@@ -135,15 +314,26 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     controllers = _csv(args.controllers, list(CONTROLLERS), "--controllers")
     filters = _csv(args.filters, list(FILTERS), "--filters")
     lidar = LidarParams(noise_std=args.noise)
+    sim = SimParams(record_scans=False, clamp_before_filter=args.pre_clamp)
+    if args.seeds is not None and (args.seeds < 1 or args.first_seed < 0):
+        raise ValueError(
+            f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and {args.first_seed}"
+        )
+    first = load_scenario(args.scenario, seed=None if args.seeds is None else args.first_seed)
+    n = 1 if args.seeds is None else args.seeds
+    # Estimated before the worlds are made: a seed picks a world, never its time limit, so
+    # n copies of the first cost what the n worlds will (making 100 000 takes a minute).
+    _within_budget(
+        args,
+        estimate_compare([first] * n, controllers, filters, lidar=lidar, sim=sim),
+        f"comparing {len(controllers) * len(filters)} combinations on {n} world(s)",
+    )
     if args.seeds is None:
-        worlds = [load_scenario(args.scenario)]
+        worlds = [first]
     else:
-        if args.seeds < 1 or args.first_seed < 0:
-            raise ValueError(
-                f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and "
-                f"{args.first_seed}"
-            )
-        worlds = clutter_worlds(range(args.first_seed, args.first_seed + args.seeds), args.scenario)
+        seeds = range(args.first_seed, args.first_seed + args.seeds)
+        making = Progress(n, label="worlds") if n >= _WORLDS_PROGRESS else None
+        worlds = clutter_worlds(seeds, args.scenario, progress=making)
         generated = worlds[0].name != worlds[-1].name or len(worlds) == 1
         if not generated and lidar.noise_std == 0:
             print(
@@ -157,7 +347,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         controllers,
         filters,
         lidar=lidar,
-        sim=SimParams(record_scans=False, clamp_before_filter=args.pre_clamp),
+        sim=sim,
         keep_results=False,
         progress=progress,
     )
@@ -183,10 +373,40 @@ def _gain_grid(texts: Sequence[str]) -> list[dict[str, float]]:
     return grid
 
 
+def _sweep_budget(
+    args: argparse.Namespace,
+    controllers: Sequence[str],
+    filters: Sequence[str],
+    per_pair: int,
+    lidar: dict[str, Any],
+) -> Any:
+    """:func:`toolbox.sweep.estimate_sweep` of the CLI's specs, from their counts.
+
+    The CLI's specs group by (controller, filter), ``per_pair`` runs each (gain sets ×
+    seeds), cut into batches of ``--batch-size``; a seed never changes a time limit.
+    """
+    from toolbox.budget import estimate_batch, total
+    from toolbox.params import LidarParams
+    from toolbox.sweep import DEFAULT_SIM
+    from toolbox.world import load_scenario
+
+    t_max = load_scenario(args.scenario).t_max
+    sensor = LidarParams(**lidar)
+    full, rest = divmod(per_pair, args.batch_size)
+    budgets = []
+    for ctrl in controllers:
+        for filt in filters:
+            sizes = [args.batch_size] * full + ([rest] if rest else [])
+            one = {
+                n: estimate_batch(n, t_max, ctrl, filt, lidar=sensor, sim=DEFAULT_SIM)
+                for n in set(sizes)
+            }
+            budgets += [one[n] for n in sizes]
+    return total(budgets, workers=args.workers)
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     import itertools
-    import os
-    import tempfile
 
     from toolbox.avoidance import FILTERS
     from toolbox.controllers import CONTROLLERS
@@ -198,18 +418,27 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise ValueError(
             f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and {args.first_seed}"
         )
+    if args.out is not None:
+        _writable_file(args.out, "--out")
     seeds: list[int | None] = (
         [None] if args.seeds is None else list(range(args.first_seed, args.first_seed + args.seeds))
     )
     lidar = {"noise_std": args.noise} if args.noise else {}
+    grid = _gain_grid(args.gain or [])
+    if args.batch_size >= 1 and args.workers >= 1:  # else sweep() says what is wrong
+        # From the counts, before the specs are made: checking a spec takes tens of
+        # microseconds, and a refusal should not wait for a million of them.
+        _within_budget(
+            args,
+            _sweep_budget(args, controllers, filters, len(grid) * len(seeds), lidar),
+            f"a sweep of {len(controllers) * len(filters) * len(grid) * len(seeds)} runs",
+        )
     specs = [
         RunSpec(args.scenario, ctrl, gains=gains, filter=filt, seed=seed, lidar=lidar)
         for ctrl, filt in itertools.product(controllers, filters)
-        for gains in _gain_grid(args.gain or [])
+        for gains in grid
         for seed in seeds
     ]
-    if args.out is not None and args.out.is_dir():
-        raise ValueError(f"--out must be a file path, got the folder {str(args.out)!r}")
     bar = Progress(len(specs), label=f"sweep ({len(specs)} runs)")
     result = sweep(
         specs,
@@ -230,16 +459,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(f"{result.n} runs in {result.seconds:.1f} s ({result.executor})")
     if args.out is not None:
         out: Path = args.out
-        out.parent.mkdir(parents=True, exist_ok=True)
-        # Written beside the target and renamed into place: a failed run leaves nothing half.
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as stream:
-                stream.write(result.to_csv())
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        text = result.to_csv().encode("utf-8")
+        _write_atomically(out, lambda f: f.write(text))
         print(f"wrote {out} (one row per run, every metric)")
     return 0
 
@@ -247,6 +468,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _parser() -> argparse.ArgumentParser:
     from toolbox.avoidance import FILTERS
     from toolbox.controllers import CONTROLLERS
+    from toolbox.runfile import toolbox_version
     from toolbox.world import scenario_names
 
     parser = OneLineParser(
@@ -254,6 +476,9 @@ def _parser() -> argparse.ArgumentParser:
         description="Analysis toolbox for the controllers of a differential-drive robot: "
         "closed-loop simulation with LiDAR and obstacle avoidance, comparison, stability and "
         "Bode reports. Every subcommand has its own --help.",
+    )
+    parser.add_argument(
+        "--version", action="version", version=f"arbiter-toolbox {toolbox_version()}"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
@@ -304,7 +529,8 @@ def _parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="DIR",
-        help="write the run's arrays (.npz) and a figure of world, path and final scan (.png)",
+        help="write the run's arrays (.npz, with a record of scenario, seed and parameters that "
+        "`arbiter rerun` rebuilds it from) and a figure of world, path and final scan (.png)",
     )
     sim.add_argument(
         "--animate",
@@ -316,6 +542,19 @@ def _parser() -> argparse.ArgumentParser:
         "and r_warn about the robot, the path so far, the goal and the target; one frame per "
         "scan (every 5 ticks), in real time",
     )
+    _add_budget_arguments(sim)
+
+    rerun = sub.add_parser(
+        "rerun",
+        help="run a saved run (.npz of simulate --out) again and check it reproduces bit for bit",
+        description="Rebuild the run a file of `arbiter simulate --out` records (scenario, seed, "
+        "controller, filter, robot, LiDAR and simulation parameters, the backend of the tick), "
+        "run it again and compare every array bit for bit: prints 'reproduced bit for bit', or "
+        "lists the arrays that differ and exits with code 1. OSQP solve times are wall time "
+        "and are not compared. A file of another toolbox version is rerun with a warning.",
+    )
+    rerun.add_argument("file", type=Path, metavar="FILE", help="a .npz of simulate --out")
+    _add_budget_arguments(rerun)
 
     cmp_ = sub.add_parser(
         "compare",
@@ -327,7 +566,8 @@ def _parser() -> argparse.ArgumentParser:
         "clearance, mean and peak jerk and angular acceleration, control effort, the share of "
         "ticks the filter changed the command, and wall time per tick. With --seeds N: N "
         "seeded worlds (for clutter, N random worlds), outcome rates and medians [interquartile "
-        "range]. A progress bar on stderr shows the sweep when stderr is a terminal.",
+        "range]. Progress shows on stderr: a bar on a terminal, plain lines elsewhere. A run "
+        "estimated beyond the memory or time limit is refused before it starts.",
     )
     cmp_.add_argument(
         "--controllers",
@@ -379,6 +619,7 @@ def _parser() -> argparse.ArgumentParser:
         "SPEC §2 says of every controller output (default: on); --no-pre-clamp hands the "
         "filter the raw controller output",
     )
+    _add_budget_arguments(cmp_)
 
     swp = sub.add_parser(
         "sweep",
@@ -389,8 +630,9 @@ def _parser() -> argparse.ArgumentParser:
         "ADDRESS, or --dask local for a LocalCluster of --workers processes). Every executor "
         "gives the same metrics, bit for bit; each run's LiDAR noise is its own child of "
         "SeedSequence(--seed). Prints outcome counts per combination; --out writes every "
-        "run's metrics as CSV. A progress bar on stderr shows the sweep when stderr is a "
-        "terminal.",
+        "run's metrics as CSV. Progress shows on stderr: a bar on a terminal, plain lines "
+        "elsewhere. A sweep estimated beyond the memory or time limit is refused before it "
+        "starts.",
     )
     swp.add_argument(
         "--scenario",
@@ -474,6 +716,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE.csv",
         help="write one CSV row per run: its label and every metric",
     )
+    _add_budget_arguments(swp)
 
     rep = sub.add_parser(
         "report",
@@ -503,34 +746,64 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit code: 0 success, 1 failed check, 2 bad input.
+        Exit code: 0 success, 1 failed check or rerun, 2 bad input (one line on stderr),
+        130 interrupted.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = _parser()
-    # `arbiter report NAME ...`: everything after NAME belongs to the driver.
-    if argv[:1] == ["report"] and len(argv) >= 2 and not argv[1].startswith("-"):
-        args, rest = parser.parse_args(argv[:2]), argv[2:]
-    else:
-        args, rest = parser.parse_args(argv), []
+    prog = "arbiter"
     try:
-        if args.command == "report":
-            return _cmd_report(args, rest)
-        if args.command == "simulate":
-            return _cmd_simulate(args)
-        if args.command == "compare":
-            return _cmd_compare(args)
-        if args.command == "sweep":
-            return _cmd_sweep(args)
-        if args.command == "scenarios":
-            from toolbox.world import load_scenario, scenario_names
-
-            for name in scenario_names():
-                print(f"{name:16s} {load_scenario(name).description}")
-            return 0
-    except ValueError as exc:
-        print(f"arbiter {args.command}: error: {exc}", file=sys.stderr)
+        parser = _parser()
+        # `arbiter report NAME ...`: everything after NAME belongs to the driver.
+        if argv[:1] == ["report"] and len(argv) >= 2 and not argv[1].startswith("-"):
+            args, rest = parser.parse_args(argv[:2]), argv[2:]
+        else:
+            args, rest = parser.parse_args(argv), []
+        prog = f"arbiter {args.command}"
+        commands: dict[str, Callable[[], int]] = {
+            "report": lambda: _cmd_report(args, rest),
+            "simulate": lambda: _cmd_simulate(args),
+            "rerun": lambda: _cmd_rerun(args),
+            "compare": lambda: _cmd_compare(args),
+            "sweep": lambda: _cmd_sweep(args),
+            "scenarios": _cmd_scenarios,
+        }
+        if args.command not in commands:
+            parser.error(f"unknown command {args.command!r}")
+        return commands[args.command]()
+    except KeyboardInterrupt:
+        print("arbiter: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # The reader of stdout left (`arbiter scenarios | head -1`): nothing to tell it.
+        # stdout is pointed at /dev/null so that the flush at exit does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except (ValueError, OSError) as exc:
+        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    parser.error(f"unknown command {args.command!r}")
+    except MemoryError as exc:  # beyond what the estimate saw: still the user's input
+        print(
+            f"{prog}: error: out of memory ({_one_line(exc)}); a smaller run, or --max-memory",
+            file=sys.stderr,
+        )
+        return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (an OSError's reason and file, not its errno)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        text = exc.strerror if exc.filename is None else f"{exc.filename}: {exc.strerror}"
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
+
+
+def _cmd_scenarios() -> int:
+    from toolbox.world import load_scenario, scenario_names
+
+    for name in scenario_names():
+        print(f"{name:16s} {load_scenario(name).description}")
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
