@@ -44,12 +44,14 @@ import numpy as np
 from toolbox.params import LidarParams, SimParams
 
 __all__ = [
+    "DEFAULT_MAX_BYTES",
     "DEFAULT_MAX_SECONDS",
     "ROBOT_BYTES",
     "ROBOT_TICK_SECONDS",
     "TICK_SECONDS",
     "Budget",
     "BudgetError",
+    "available_memory",
     "check_budget",
     "estimate_batch",
     "estimate_simulate",
@@ -369,11 +371,22 @@ def memory_limit() -> int:
     >>> 0 < memory_limit() <= 4 * 2**30
     True
     """
-    available = _available_memory()
+    available = available_memory()
     return DEFAULT_MAX_BYTES if available is None else min(DEFAULT_MAX_BYTES, available // 2)
 
 
-def _available_memory() -> int | None:
+def available_memory() -> int | None:
+    """Memory this process could still take [bytes], or None when it cannot be told.
+
+    The kernel's ``MemAvailable`` (or the free pages), within the control group's limit
+    less its use when there is one (a container's).
+
+    Examples
+    --------
+    >>> m = available_memory()
+    >>> m is None or m >= 0
+    True
+    """
     found: list[int] = []
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
