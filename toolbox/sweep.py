@@ -35,11 +35,16 @@ On a cluster, start ``dask scheduler`` on one machine and ``dask worker tcp://HO
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
+import logging
+import signal
+import sys
+import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -47,15 +52,27 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.budget import Budget, estimate_batch, total
 from toolbox.metrics import METRICS, run_metrics
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.world import Scenario, load_scenario
 
-__all__ = ["DEFAULT_BATCH", "RunSpec", "SweepResult", "execute", "sweep"]
+__all__ = [
+    "DEFAULT_BATCH",
+    "DEFAULT_SIM",
+    "RunSpec",
+    "SweepResult",
+    "estimate_sweep",
+    "execute",
+    "sweep",
+]
 
 #: Most runs in one batch: large enough that the per-tick overhead is shared, small enough
 #: that a sweep splits into work for every process.
 DEFAULT_BATCH = 256
+#: A sweep's simulation settings unless told otherwise: it keeps metrics only, and light logs
+#: (``log_every=0``) give the same metrics in a fraction of the memory.
+DEFAULT_SIM = SimParams(record_scans=False, log_every=0)
 
 _T = TypeVar("_T")
 _R = TypeVar("_R")
@@ -244,6 +261,60 @@ def _batches(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:
     return out
 
 
+def estimate_sweep(
+    specs: Iterable[RunSpec],
+    *,
+    batch_size: int = DEFAULT_BATCH,
+    sim: SimParams | None = None,
+    workers: int = 1,
+) -> Budget:
+    """What :func:`sweep` with the same arguments will cost, batch by batch.
+
+    Parameters
+    ----------
+    specs : iterable of RunSpec
+        The runs; a named scenario is read once, for its time limit.
+    batch_size, sim, workers
+        As :func:`sweep` takes them.
+
+    Returns
+    -------
+    Budget
+        See :mod:`toolbox.budget`.
+
+    Examples
+    --------
+    >>> specs = [RunSpec("clutter", "pid", seed=s) for s in range(300)]
+    >>> estimate_sweep(specs).robot_ticks  # two batches, 300 runs of 2000 ticks
+    600000
+    """
+    specs = tuple(specs)
+    sim = sim or DEFAULT_SIM
+    limits: dict[str, float] = {}
+
+    def t_max(spec: RunSpec) -> float:
+        if isinstance(spec.scenario, Scenario):
+            return float(spec.scenario.t_max)
+        if spec.scenario not in limits:  # the seed picks a world, never its time limit
+            limits[spec.scenario] = float(load_scenario(spec.scenario).t_max)
+        return limits[spec.scenario]
+
+    budgets = []
+    for batch in _batches(specs, batch_size):
+        first = specs[batch[0]]
+        budgets.append(
+            estimate_batch(
+                len(batch),
+                max(t_max(specs[i]) for i in batch),
+                first.controller,
+                first.filter,
+                lidar=LidarParams(**dict(first.lidar)),
+                sim=sim,
+            )
+        )
+    return total(budgets, workers=workers)
+
+
 def _world(spec: RunSpec) -> Scenario:
     if isinstance(spec.scenario, Scenario):
         if spec.seed is None:
@@ -338,12 +409,31 @@ def execute(
             finished(i)
         return out
     results: dict[int, _R] = {}
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), initializer=_ignore_interrupt)
+    try:
         futures = {pool.submit(function, job): i for i, job in enumerate(jobs)}
         for future in as_completed(futures):
             results[futures[future]] = future.result()
             finished(futures[future])
+    except BaseException:
+        # An interrupt, or a job that failed: end the workers now. A plain shutdown would
+        # wait for the batches they are running (minutes, for a large sweep), and the
+        # workers ignore SIGINT themselves so that they print no traceback of their own.
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        raise
+    pool.shutdown(wait=True)
     return [results[i] for i in range(len(jobs))]
+
+
+def _ignore_interrupt() -> None:
+    """Make a pool worker ignore SIGINT, which is the parent's to handle.
+
+    Ctrl-C reaches the whole process group; the parent then ends the workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _execute_dask(
@@ -358,18 +448,20 @@ def _execute_dask(
         from distributed import as_completed as dask_completed
     except ImportError as exc:  # pragma: no cover - dask is a dependency
         raise ValueError("execute: dask needs the 'distributed' package") from exc
-    cluster = None
-    if address == "local":
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(address, timeout=10)
-        except OSError as exc:
-            raise ValueError(f"execute: no Dask scheduler at {address!r} ({exc})") from exc
+    cluster: Any = None
+    client: Any = None
     try:
+        if address == "local":
+            with _interrupts_ignored():
+                cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(address, timeout=10)
+            except OSError as exc:
+                raise ValueError(f"execute: no Dask scheduler at {address!r} ({exc})") from exc
         futures = client.map(function, list(jobs), pure=False)
         index = {future.key: i for i, future in enumerate(futures)}
         results: dict[int, _R] = {}
@@ -378,9 +470,39 @@ def _execute_dask(
             finished(index[future.key])
         return [results[i] for i in range(len(jobs))]
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        # After an interrupt or a failure, closing with tasks running logs each
+        # cancellation as a warning; the caller hears of it from the exception instead.
+        log = logging.getLogger("distributed")
+        level = log.level
+        if sys.exc_info()[0] is not None:
+            log.setLevel(logging.ERROR)
+        try:
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            log.setLevel(level)
+
+
+@contextlib.contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """Ignore SIGINT while a local cluster starts its processes, which inherit it ignored.
+
+    A Ctrl-C reaches the whole process group, and it is this process's to handle: it closes
+    the cluster. A disposition of SIG_IGN survives fork and exec (a handler or a blocked
+    mask does not reach a spawned process), so the cluster's processes never see the
+    interrupt and print no traceback of their own. The price: a Ctrl-C during the start
+    itself (seconds) is lost; one after it ends the sweep.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread sets signal handlers
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def sweep(
@@ -409,8 +531,8 @@ def sweep(
     batch_size : int
         Most runs in one batch.
     sim : SimParams, optional
-        Tick and stall rules; SPEC defaults with ``record_scans`` off and metrics only
-        (``log_every=0``) when omitted.
+        Tick and stall rules; :data:`DEFAULT_SIM` (SPEC defaults with ``record_scans`` off
+        and metrics only, ``log_every=0``) when omitted.
     progress : callable, optional
         Called with the number of runs of each finished batch.
 
@@ -418,22 +540,37 @@ def sweep(
     -------
     SweepResult
 
+    Raises
+    ------
+    ValueError
+        On no specs, or a bad seed, batch size, worker count or Dask address.
+    TypeError
+        On a spec that is not a :class:`RunSpec`, or ``sim`` not a
+        :class:`~toolbox.params.SimParams`.
+
     Examples
     --------
     >>> specs = [RunSpec("open_field", "pid", gains={"kp_lin": k}) for k in (0.5, 1.0)]
     >>> sweep(specs).metrics["outcome"].tolist()
     ['goal', 'goal']
     """
+    if isinstance(specs, (str, RunSpec)):
+        raise TypeError(f"sweep: specs must be a list of RunSpec, got {type(specs).__name__}")
     specs = tuple(specs)
-    if not specs or not all(isinstance(s, RunSpec) for s in specs):
-        raise ValueError("sweep: specs must be a non-empty list of RunSpec")
+    if not specs:
+        raise ValueError("sweep: specs must be a non-empty list of RunSpec, got none")
+    for i, spec in enumerate(specs):
+        if not isinstance(spec, RunSpec):
+            raise TypeError(
+                f"sweep: specs[{i}] must be a RunSpec, got {type(spec).__name__} {spec!r}"
+            )
+    if sim is not None and not isinstance(sim, SimParams):
+        raise TypeError(f"sweep: sim must be a SimParams or None, got {type(sim).__name__}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"sweep: seed must be an integer >= 0, got {seed!r}")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ValueError(f"sweep: batch_size must be an integer >= 1, got {batch_size!r}")
-    # A sweep keeps metrics only: light logs (log_every=0) give the same metrics in a
-    # fraction of the memory.
-    sim = sim or SimParams(record_scans=False, log_every=0)
+    sim = sim or DEFAULT_SIM
     children = np.random.SeedSequence(seed).spawn(len(specs))
     batches = _batches(specs, batch_size)
     jobs = [([specs[i] for i in b], [children[i] for i in b], sim) for b in batches]
