@@ -132,7 +132,9 @@ def test_stale_stop_holds_for_old_scans_and_nan_stamps():
 @pytest.mark.parametrize("name", READERS)
 def test_a_frozen_scan_stops_every_filter_once_it_is_stale(name):
     frozen = 1.0
-    r = simulate(SLALOM, PIDController(), make_filter(name), faults=FaultParams(frozen_after=frozen))
+    r = simulate(
+        SLALOM, PIDController(), make_filter(name), faults=FaultParams(frozen_after=frozen)
+    )
     assert r.scan_ticks.max() * r.dt < frozen  # no scan after the freeze
     last_scan = r.scan_ticks.max() * r.dt
     stale = r.t[1:] - r.dt > last_scan + 0.3 + 1e-9  # ticks whose held scan is too old

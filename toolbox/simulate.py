@@ -21,7 +21,6 @@ Examples
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -736,15 +735,17 @@ def _check_memory(ticks: int, size: int, sim: SimParams, scans: bool, n_rays: in
     n_bytes = 8.0 * rows * size * per_row
     if scans and sim.record_scans:
         n_bytes += 8.0 * (ticks / 5 + 1) * size * n_rays
-    try:
-        ram = float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):  # not a POSIX system: no check
+    from toolbox.budget import available_memory
+
+    ram = available_memory()  # within a container's limit
+    if ram is None:  # it cannot be told here: no check
         return
     if n_bytes > ram:
         raise ValueError(
             f"simulate: the logs of {size} robot(s) over {ticks:,} ticks would need "
-            f"{n_bytes / 2**30:,.3g} GiB, more than this machine's {ram / 2**30:.3g} GiB; "
-            "shorten t_max, or keep light logs (SimParams(log_every=0), record_scans=False)"
+            f"{n_bytes / 2**30:,.3g} GiB, more than the {ram / 2**30:.3g} GiB this process can "
+            "still take; shorten t_max, or keep light logs (SimParams(log_every=0), "
+            "record_scans=False)"
         )
 
 
