@@ -166,6 +166,50 @@ def _cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
     return worst
 
 
+def _add_fault_arguments(parser: argparse.ArgumentParser) -> None:
+    """The sensor faults of SPEC §8 as options (toolbox.params.FaultParams)."""
+    group = parser.add_argument_group(
+        "sensor faults (SPEC §8)",
+        "injected between the LiDAR and the filter, drawn from each world's seed; a filter "
+        "reads a NaN or out-of-limits range as an obstacle, and a scan older than 0.3 s "
+        "stops the robot",
+    )
+    for flag, what in (
+        ("--dropout", "share of rays that return nothing (read range_max)"),
+        ("--nan", "share of rays that read NaN"),
+        ("--spurious", "share of rays that read a short random range"),
+    ):
+        group.add_argument(
+            flag, type=float, default=0.0, metavar="SHARE", help=f"{what} (default: 0)"
+        )
+    group.add_argument(
+        "--frozen-after",
+        type=float,
+        default=None,
+        metavar="T",
+        help="the scan stops updating at T seconds (default: never)",
+    )
+    group.add_argument(
+        "--delay",
+        type=int,
+        default=0,
+        metavar="K",
+        help="each scan reaches the filter K scan periods late (default: 0)",
+    )
+
+
+def _faults(args: argparse.Namespace) -> Any:
+    from toolbox.params import FaultParams
+
+    return FaultParams(
+        dropout=args.dropout,
+        nan=args.nan,
+        spurious=args.spurious,
+        frozen_after=args.frozen_after,
+        delay=args.delay,
+    )
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from toolbox.avoidance import make_filter
     from toolbox.budget import estimate_simulate
@@ -181,6 +225,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, seed=args.seed)
     lidar = LidarParams(noise_std=args.noise)
     sim = SimParams()
+    faults = _faults(args)
     controller, avoidance = make_controller(args.controller), make_filter(args.filter)
     _within_budget(
         args,
@@ -191,7 +236,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         _writable_folder(args.out, "--out")
     if args.animate is not None:
         _writable_folder(args.animate.parent, "--animate's folder")
-    result = simulate(scenario, controller, avoidance, lidar=lidar, sim=sim)
+    result = simulate(scenario, controller, avoidance, lidar=lidar, sim=sim, faults=faults)
     lengths, gaps = path_length(result), min_clearance(result)
     for i in range(result.n):
         gap = "inf" if np.isinf(gaps[i]) else f"{gaps[i]:.3f} m"
@@ -214,6 +259,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             avoidance,
             lidar=lidar,
             sim=sim,
+            faults=faults,
             result=result,
             source=str(args.scenario),
         )
@@ -315,6 +361,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     filters = _csv(args.filters, list(FILTERS), "--filters")
     lidar = LidarParams(noise_std=args.noise)
     sim = SimParams(record_scans=False, clamp_before_filter=args.pre_clamp)
+    faults = _faults(args)
     if args.seeds is not None and (args.seeds < 1 or args.first_seed < 0):
         raise ValueError(
             f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and {args.first_seed}"
@@ -348,6 +395,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         filters,
         lidar=lidar,
         sim=sim,
+        faults=faults,
         keep_results=False,
         progress=progress,
     )
@@ -524,6 +572,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="STD",
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
+    _add_fault_arguments(sim)
     sim.add_argument(
         "--out",
         type=Path,
@@ -611,6 +660,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="STD",
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
+    _add_fault_arguments(cmp_)
     cmp_.add_argument(
         "--pre-clamp",
         action=argparse.BooleanOptionalAction,

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.params import LidarParams, RobotParams, SimParams
+from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
 from toolbox.simulate import RunResult, simulate
 from toolbox.world import Scenario
 
@@ -122,6 +122,7 @@ def run_meta(
     robot: RobotParams | None = None,
     lidar: LidarParams | None = None,
     sim: SimParams | None = None,
+    faults: FaultParams | None = None,
     result: RunResult | None = None,
     source: str | None = None,
 ) -> dict[str, Any]:
@@ -137,6 +138,8 @@ def run_meta(
         A registry filter; the identity filter when omitted.
     robot, lidar, sim : optional
         The parameter sets of the run; SPEC defaults when omitted, as :func:`simulate`.
+    faults : FaultParams, optional
+        The run's sensor faults (SPEC §8); none when omitted.
     result : RunResult, optional
         The run: its backend (``"c"`` or ``"vm"``) is recorded so that the rerun steps the
         same code, and the time limit it ran to.
@@ -148,7 +151,7 @@ def run_meta(
     dict
         JSON-ready: ``format``, ``toolbox_version``, ``scenario`` (:meth:`Scenario.to_dict`),
         ``scenario_source``, ``seed``, ``controller`` and ``filter`` (``name`` and
-        ``params``), ``robot``, ``lidar``, ``sim``.
+        ``params``), ``robot``, ``lidar``, ``sim``, ``faults``.
     """
     sim = sim or SimParams()
     sim_dict = dataclasses.asdict(sim)
@@ -173,6 +176,7 @@ def run_meta(
         "robot": dataclasses.asdict(robot or RobotParams()),
         "lidar": dataclasses.asdict(lidar or LidarParams()),
         "sim": sim_dict,
+        "faults": dataclasses.asdict(faults or FaultParams()),
     }
 
 
@@ -210,6 +214,8 @@ class Rebuilt:
     robot : RobotParams
     lidar : LidarParams
     sim : SimParams
+    faults : FaultParams
+        None in a record means none (records from before faults).
     version : str
         The toolbox version that recorded the run.
     """
@@ -221,6 +227,7 @@ class Rebuilt:
     lidar: LidarParams
     sim: SimParams
     version: str
+    faults: FaultParams = dataclasses.field(default_factory=FaultParams)
 
     def run(self) -> RunResult:
         """Simulate the run again."""
@@ -231,6 +238,7 @@ class Rebuilt:
             robot=self.robot,
             lidar=self.lidar,
             sim=self.sim,
+            faults=self.faults,
         )
 
 
@@ -289,6 +297,7 @@ def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
         lidar=_from_dict(LidarParams, meta["lidar"], "lidar"),
         sim=sim,
         version=str(meta.get("toolbox_version", "unknown")),
+        faults=_from_dict(FaultParams, meta.get("faults") or {}, "faults"),
     )
 
 
