@@ -56,7 +56,7 @@ class Scan:
     stamp: NDArray[np.float64] | None = None
     noise_std: float = 0.0
 
-    @cached_property
+    @property
     def conservative(self) -> Scan:
         """The scan as every filter reads it: a reading it cannot trust is an obstacle.
 
@@ -76,14 +76,19 @@ class Scan:
         >>> s.conservative is s.conservative, c.conservative is c
         (True, True)
         """
+        kept = self.__dict__.get("_conservative")
+        if kept is not None:
+            return kept
         bad = self.untrusted
         if not bad.any():
-            return self
-        return replace(
+            return self  # not kept: a scan that refers to itself lives until the cyclic GC
+        out = replace(
             self,
             ranges=np.where(bad, self.range_min, self.ranges),
             no_return=self.no_return & ~bad,
         )
+        object.__setattr__(self, "_conservative", out)  # computed once per scan
+        return out
 
     @cached_property
     def untrusted(self) -> NDArray[np.bool_]:
