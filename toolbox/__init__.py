@@ -26,6 +26,7 @@ from toolbox.controllers import (
     clamp,
     make_controller,
 )
+from toolbox.faults import corrupt, fault_streams
 from toolbox.geometry import Input, State, tracking_errors, wrap_angle
 from toolbox.linear import (
     approach_model,
@@ -43,11 +44,13 @@ from toolbox.model import (
     linearize,
     linearize_discrete,
     rk4,
+    step_size,
 )
 from toolbox.params import (
     DT,
     DWAClassicParams,
     DWAParams,
+    FaultParams,
     LidarParams,
     MPCParams,
     PIDParams,
@@ -62,6 +65,7 @@ from toolbox.params import (
     ZoneParams,
     gain_box,
 )
+from toolbox.robustness import FaultTable, fault_table
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.simulate import OUTCOMES, RunResult, simulate
 from toolbox.stability import (
@@ -103,6 +107,8 @@ __all__ = [
     "DWAClassic",
     "DWAClassicParams",
     "DWAParams",
+    "FaultParams",
+    "FaultTable",
     "Input",
     "LidarParams",
     "MPCController",
@@ -141,10 +147,13 @@ __all__ = [
     "clutter",
     "collides",
     "controller_tf",
+    "corrupt",
     "cross_track_error",
     "curvature",
     "emergency_stop",
     "euler",
+    "fault_streams",
+    "fault_table",
     "figure_eight",
     "gain_box",
     "lidar_scan",
@@ -163,6 +172,7 @@ __all__ = [
     "scenario_names",
     "simulate",
     "speed_profile",
+    "step_size",
     "tracking_errors",
     "validate",
     "validate_scenario",
