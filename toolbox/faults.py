@@ -11,6 +11,7 @@ range-noise stream, so a run's faults do not depend on its batch.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -104,17 +105,7 @@ def corrupt(scan: Scan, faults: FaultParams, rngs: Sequence[np.random.Generator]
     ranges = np.where(nan, np.nan, ranges)
     if spur is not None:
         ranges = np.where(ghost, spur, ranges)
-    no_return = (scan.no_return | drop) & ~nan & ~ghost
-    return Scan(
-        ranges=ranges,
-        no_return=no_return,
-        angles=scan.angles,
-        poses=scan.poses,
-        range_min=scan.range_min,
-        range_max=scan.range_max,
-        stamp=scan.stamp,
-        noise_std=scan.noise_std,
-    )
+    return replace(scan, ranges=ranges, no_return=(scan.no_return | drop) & ~nan & ~ghost)
 
 
 def unknown_scan(like: Scan) -> Scan:
