@@ -653,7 +653,7 @@ def _fault_text(f: dict[str, Any], setup: dict[str, Any]) -> list[str]:
         f"{qp['held_scans']} scans as world points and widens its margin by "
         f"{_fmt(qp['noise_margin'])} σ of the sensor's declared noise.",
         "",
-        f["markdown"],
+        format_fault_table(table, filters),
         f"{qp_line} (every fault, every severity); its smallest clearance was "
         f"{_fmt(100 * qp['min_clearance_m'])} cm. Collisions over the {runs} runs of each "
         "other filter: "
@@ -684,7 +684,6 @@ def _fault_numbers(t: FaultTable, lidar: LidarParams, sim: SimParams) -> dict[st
         "seeds": [FAULT_SEEDS[0], FAULT_SEEDS[-1]],
         "runs_per_filter": len(t.worlds) * sum(len(v) for v in table.values()),
         "table": table,
-        "markdown": format_fault_table(table, t.filters),
         "collisions": {f: t.collisions(f) for f in t.filters},
         "spurious_range_m": FaultParams().spurious_range,
         "range_min_m": lidar.range_min,

@@ -253,8 +253,16 @@ def format_fault_table(numbers: Mapping[str, Any], filters: Sequence[str]) -> st
     order = ("goal", "collision", "stalled", "timeout", "diverged")
     header = ["fault", "severity", *filters]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for kind, by_severity in numbers.items():
-        for severity, cells in by_severity.items():
+    # Rows in the order of FAULTS (healthy first), whatever order the mapping has (a
+    # numbers.json sorts its keys).
+    known = ["healthy", *FAULTS]
+    kinds = sorted(numbers, key=lambda k: known.index(k) if k in known else len(known))
+    for kind in kinds:
+        by_severity = numbers[kind]
+        rank = [f"{float(v):g}" for v in FAULTS.get(kind, ())]
+        severities = sorted(by_severity, key=lambda v: rank.index(v) if v in rank else len(rank))
+        for severity in severities:
+            cells = by_severity[severity]
             unit = _UNITS.get(kind, " m")
             if kind == "delay" and float(severity) == 1:
                 unit = " period"
