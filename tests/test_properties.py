@@ -240,20 +240,14 @@ def test_every_controller_command_is_finite_and_inside_the_clamp(name, data):
 
 # ------------------------------------------------------- 2. no speed-up toward a return
 FILTER_TICKS = 3
-#: Filters whose v_safe may leave the interval by round-off, and how (issue 11). They are
-#: checked to ROUND_OFF_ULPS units in the last place of v_cmd, and exactly as a strict xfail.
-ROUND_OFF: dict[str, str] = {
-    "dwa_classic": "issue 11: dwa_classic scales a held plan by v_cmd / v_held, which rounds "
-    "1 ulp above v_cmd; minimal: at rest at the origin, target (0, 0), every ray a return at "
-    "1 m, commands (1, 0) then (0.03, 0): v = 0.030000000000000002",
-}
+#: Filters whose v_safe may leave the interval by round-off, and how. They are checked to
+#: ROUND_OFF_ULPS units in the last place of v_cmd, and exactly as a strict xfail. Empty since
+#: dwa_classic clips a held plan's scaled speed to the bound (it rounded 1 ulp past it).
+ROUND_OFF: dict[str, str] = {}
 ROUND_OFF_ULPS = 2
-#: Filter -> why it fails on subnormal commands today (issue 11).
-KNOWN_SUBNORMAL: dict[str, str] = {
-    "dwa_classic": "issue 11: dwa_classic divides each score term by its sum over the "
-    "samples, which overflows for a subnormal sum (RuntimeWarning); minimal: at rest at the "
-    "origin, target (0, 0), every ray a return at 1 m, command (2.2e-313, 0)",
-}
+#: Filter -> why it fails on subnormal commands. Empty since dwa_classic treats a score
+#: term's sum below 1e-300 as 0 (weight / sum overflowed).
+KNOWN_SUBNORMAL: dict[str, str] = {}
 
 
 def _speed_cases() -> list[Any]:
@@ -386,90 +380,12 @@ def test_every_filter_takes_subnormal_commands(name):
 # ---------------------------------------------------------------- 3. bad readings
 #: The scene every minimal failing input below was shrunk to, but for the ray it names.
 _RING = "one robot at rest at the origin (θ = 0), target (0, 0), every ray a return at 1 m"
-#: (filter, kind) -> why it fails today (issue 11: SPEC §8's conservative readings), with the
-#: minimal failing input.
-KNOWN_NONFINITE: dict[tuple[str, str], str] = {
-    ("pf", "nan"): f"issue 11: pf's r_min is np.min of the ranges, NaN with one NaN, so v = "
-    f"v_cmd NaN; minimal: {_RING}, the ray at -180° reading NaN, command (0, 0): [nan, π]",
-    ("pf", "negative"): f"issue 11: pf's 1/r² divides by zero (RuntimeWarning) for |r| < "
-    f"1.5e-154; minimal: {_RING}, the ray at -180° reading -2.0e-275, command (0, 0)",
-    ("pf", "zero"): f"issue 11: pf's 1/r² divides by zero (RuntimeWarning); minimal: {_RING}, "
-    "the ray at -180° reading 0, command (0, 0)",
-    ("pf", "below_min"): "issue 11: pf's 1/r² divides by zero (RuntimeWarning) for r < "
-    f"1.5e-154; minimal: {_RING}, the ray at -180° reading 5e-324, command (0, 0)",
-    ("pf", "above_max"): "issue 11: pf's speed factor (r_min - r_crit) / (r_warn - r_crit) "
-    "overflows (RuntimeWarning) for r_min > 7e307; minimal: one robot at rest at the origin, "
-    "target (0, 0), every ray a return reading 1.8e308, command (0, 0)",
-    ("dwa", "negative"): "issue 11: dwa's (14), (r_front - r_crit) / r_warn, overflows "
-    "(RuntimeWarning) for r_front < -1.26e308; minimal: "
-    f"{_RING}, the ray at -30° reading -1.26e308, command (0, 0)",
-    ("dwa", "above_max"): "issue 11: dwa's (14) overflows (RuntimeWarning) for r_front > "
-    "1.26e308, computed even where inactive; minimal: one robot at rest at the origin, target "
-    "(0, 0), every ray a return reading 1.8e308, command (0, 0)",
-    ("vfh", "zero"): "issue 11: vfh's compiled kernel (kernels.vfh_step) adds 1/r: "
-    f"ZeroDivisionError; minimal: {_RING}, the ray at -180° reading 0, command (0, 0)",
-    ("qp", "negative"): "issue 11: qp's barrier of the world point of r = -1.34e154 squares "
-    "to inf, inf - inf (RuntimeWarning 'invalid value'); minimal: "
-    f"{_RING}, the ray at -180° reading -1.34e154, command (0, 0)",
-    ("dwa_classic", "inf"): "issue 11: dwa_classic takes Scan.points before its non-finite "
-    "check, and r cos φ cos θ ... of r = inf gives inf·0 or inf - inf (RuntimeWarning "
-    f"'invalid value'); minimal: {_RING}, the ray at -180° reading inf, command (0, 0)",
-    ("dwa_classic", "-inf"): "issue 11: as for inf, Scan.points of r = -inf warns 'invalid "
-    f"value'; minimal: {_RING}, the ray at -180° reading -inf, command (0, 0)",
-    ("dwa_classic", "negative"): "issue 11: dwa_classic squares the distance to the world "
-    "point of r = -1.34e154: overflow (RuntimeWarning); minimal: "
-    f"{_RING}, the ray at -180° reading -1.34e154, command (0, 0)",
-    ("dwa_classic", "above_max"): "issue 11: dwa_classic squares the distance to the world "
-    "point of r = 1.34e154: overflow (RuntimeWarning); minimal: "
-    f"{_RING}, the ray at -180° reading 1.34e154, command (0, 0)",
-}
-KNOWN_FREE_SPACE: dict[tuple[str, str], str] = {
-    ("pf", "nan"): "issue 11: pf's r_min takes the NaN: v = NaN; minimal: "
-    f"{_RING} but the one ahead, which reads NaN, command (1, 0)",
-    ("pf", "inf"): "issue 11: pf skips r = inf as beyond r_det (and the stop does): v = 1 "
-    f"against 0 at range_min; minimal: {_RING} but the one ahead, reading inf, command (1, 0)",
-    ("pf", "negative"): "issue 11: pf's 1/r² divides by zero (RuntimeWarning) for |r| < "
-    f"1.5e-154; minimal: {_RING} but the one ahead, reading -9.2e-281, command (1, 0)",
-    ("pf", "zero"): "issue 11: pf's 1/r² divides by zero (RuntimeWarning); minimal: "
-    f"{_RING} but the one ahead, reading 0, command (1, 0)",
-    ("pf", "below_min"): "issue 11: pf's 1/r² divides by zero (RuntimeWarning) for r < "
-    f"1.5e-154; minimal: {_RING} but the one ahead, reading 5e-324, command (1, 0)",
-    ("dwa", "nan"): "issue 11: dwa's r_front is NaN, so (14) is inactive and the stop's "
-    "r < r_crit is false: v = 1 against 0 at range_min; minimal: "
-    f"{_RING} but the one ahead, reading NaN, command (1, 0)",
-    ("dwa", "inf"): "issue 11: dwa reads r = inf as beyond r_det: v = 1 against 0 at "
-    f"range_min; minimal: {_RING} but the one ahead, reading inf, command (1, 0)",
-    ("dwa", "negative"): "issue 11: dwa's (14) overflows (RuntimeWarning) for r_front < "
-    f"-1.26e308; minimal: {_RING} but the one ahead, reading -1.8e308, command (1, 0)",
-    ("vfh", "nan"): "issue 11: vfh's histogram and the stop skip r = NaN: v = 1 against 0 at "
-    "range_min; minimal: one robot at rest at the origin, target (0, 0), no returns but the "
-    "ray ahead, reading NaN, command (1, 0)",
-    ("vfh", "inf"): "issue 11: vfh reads r = inf as beyond r_det: v = 1 against 0 at "
-    "range_min; minimal: one robot at rest at the origin, target (0, 0), no returns but the "
-    "ray ahead, reading inf, command (1, 0)",
-    ("vfh", "zero"): "issue 11: vfh's compiled kernel adds 1/r: ZeroDivisionError; minimal: "
-    f"{_RING} but the one ahead, reading 0, command (1, 0)",
-    ("qp", "negative"): "issue 11: qp takes r = -1 ahead as a return 1 m behind: v = 1 "
-    "against 0.461 at range_min; minimal: the robot at the origin, θ = 0, v = 0, ω = 1 rad/s, "
-    "target (0, 0), every ray a return at 1 m but the one ahead, reading -1, command (1, 0) "
-    "(and r = -1.34e154 overflows, as in the finite-output property)",
-    ("qp", "zero"): "issue 11: qp takes r = 0 at face value: v = 1 against 0.461 at "
-    "range_min; minimal: the robot at the origin, θ = 0, v = 0, ω = 1 rad/s, target (0, 0), "
-    "every ray a return at 1 m but the one ahead, reading 0, command (1, 0)",
-    ("qp", "below_min"): "issue 11: qp takes r < range_min at face value: v = 0.0050893 "
-    "against 0.0050802 at range_min; minimal: the robot at the origin, θ = 0, v = -1 m/s, "
-    "ω = 0, target (0, 0), every ray a return at 0.109375 m but the one ahead, reading "
-    "0.0078125, command (1, 0)",
-    ("dwa_classic", "inf"): "issue 11: Scan.points of r = inf warns 'invalid value' (inf·0) "
-    f"before the non-finite check; minimal: {_RING} but the one ahead, reading inf, "
-    "command (1, 0)",
-    ("dwa_classic", "-inf"): "issue 11: Scan.points of r = -inf warns 'invalid value' "
-    f"(inf·0) before the non-finite check; minimal: {_RING} but the one ahead, reading -inf, "
-    "command (1, 0)",
-    ("dwa_classic", "negative"): "issue 11: dwa_classic squares the distance to the world "
-    f"point of r = -1.34e154: overflow (RuntimeWarning); minimal: {_RING} but the one ahead, "
-    "reading -1.34e154, command (1, 0)",
-}
+#: (filter, kind) -> why a case fails, with its minimal failing input (strict xfails). Empty
+#: since every filter reads an untrusted range as a return at range_min (Scan.conservative):
+#: the 30 cases found before that (NaN, ±inf, negative, zero, huge readings in pf, dwa, vfh,
+#: qp and dwa_classic) all pass.
+KNOWN_NONFINITE: dict[tuple[str, str], str] = {}
+KNOWN_FREE_SPACE: dict[tuple[str, str], str] = {}
 FREE_SPACE_KINDS = ["nan", "inf", "-inf", "negative", "zero", "below_min"]
 
 

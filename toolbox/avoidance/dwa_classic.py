@@ -788,8 +788,10 @@ class DWAClassic:
             (p.alpha_speed, speed),
         ):
             sums = np.sum(term, axis=1, where=admissible)
+            # A sum below 1e-300 (a subnormal speed) is 0: weight / sums would overflow.
             total += (
-                np.divide(weight, sums, out=np.zeros_like(sums), where=sums > 0)[:, None] * term
+                np.divide(weight, sums, out=np.zeros_like(sums), where=sums >= 1e-300)[:, None]
+                * term
             )
         score = np.where(admissible, p.sigma * total, -np.inf)
         ok = np.any(admissible, axis=1, keepdims=True)[:, 0]
@@ -878,6 +880,13 @@ class DWAClassic:
             moving = held != 0
             factor = np.where(moving, np.clip(bound / np.where(moving, held, 1.0), 0.0, 1.0), 1.0)
             held_command = held_command * factor[:, None]
+            # held * (bound / held) may round one ulp past the bound: never faster than asked.
+            v = held_command[:, Input.V_CMD]
+            held_command[:, Input.V_CMD] = np.where(
+                held > 0,
+                np.minimum(v, np.maximum(bound, 0.0)),
+                np.maximum(v, np.minimum(bound, 0.0)),
+            )
 
         keep = active[:, None]
         out = np.where(keep, held_command, cmd)
