@@ -148,7 +148,9 @@ def test_starts_and_goals_beyond_physics_are_refused(scenario, message):
 
 def test_logs_beyond_this_machine_s_memory_are_refused_before_allocating():
     huge = Scenario(name="long", start=[0.0, 0.0, 0.0], goal=[1.0, 0.0], t_max=1e12)
-    with pytest.raises(ValueError, match=r"would need .* GiB, more than the .* GiB this process can"):
+    with pytest.raises(
+        ValueError, match=r"would need .* GiB, more than the .* GiB this process can"
+    ):
         simulate(huge, PIDController())
 
 
