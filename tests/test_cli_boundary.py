@@ -274,31 +274,28 @@ def test_an_interrupt_prints_one_line_and_exits_130(tmp_path):
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     argv = [sys.executable, "-m", "toolbox.cli", "simulate", "--scenario", path]
-    proc = subprocess.Popen(
-        [*argv, "--controller", "pid", "--filter", "vfh"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
+    # A suite started as a background job of a non-interactive shell (as CI may start it)
+    # runs with SIGINT ignored, and an ignored signal stays ignored across exec: the command
+    # would then rightly ignore Ctrl-C too. A Python handler is reset to the default on exec,
+    # so with one installed while the child starts, the child starts as from a terminal.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen(
+            [*argv, "--controller", "pid", "--filter", "vfh"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+    finally:
+        signal.signal(signal.SIGINT, previous)
     try:
         assert proc.stderr is not None
         note = proc.stderr.readline()  # the run has begun once the note is out
         assert "arbiter simulate: note: simulating far" in note, note
         time.sleep(0.5)
-        # Once, in a fresh clone's `make test` on the loaded 2-core machine, the first SIGINT
-        # went unanswered and the run completed (exit 0); the cause was not found (it did not
-        # repeat in 8 runs since). A second Ctrl-C 10 s later is what a user would press, and the
-        # run takes minutes, so a swallowed first one cannot make this pass by finishing.
-        for _ in range(3):
-            proc.send_signal(signal.SIGINT)
-            try:
-                out, err = proc.communicate(timeout=10)
-                break
-            except subprocess.TimeoutExpired:
-                continue
-        else:
-            out, err = proc.communicate(timeout=60)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
