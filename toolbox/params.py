@@ -704,7 +704,8 @@ class QPParams(_FilterParams):
         the scans before; for static obstacles a held world point stays exact while the
         robot moves, so holding more only adds true surface points. 1 uses the latest only.
         Measured on 12 clutter worlds with PID: with 3 held scans half the rays dropping out
-        still let 5 of 12 runs graze an obstacle, with 6 none did.
+        still let 5 of 12 runs graze an obstacle, with 6 none did. A held point becomes a
+        barrier row only where the latest scan lacks it (see ``safety_filter._lost``).
     noise_margin : float
         Added margin per metre of the scan's declared range noise σ (``Scan.noise_std``)
         [m/m] (0.5). The robot slides along the barrier's edge, so a surface point read
