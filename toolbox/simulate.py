@@ -799,9 +799,19 @@ class _Batch:
         the new state is not, or lies beyond ``position_bound`` or ``SPEED_BOUND`` times the
         clamp's speeds. None when every row is sound (the common case, one pass each).
         """
-        limits = self.limits[rows] * SPEED_BOUND
         bound = self.sim.position_bound
-        # "not within" catches NaN: every comparison with it is false.
+        limits = self.limits[rows] * SPEED_BOUND
+        # The common case in a few whole-array calls (this runs every tick): a sum is finite
+        # only if every term is (an overflow falls through to the detailed test), and NaN
+        # fails every comparison.
+        total = raw.sum() + (0.0 if filtered is None else filtered.sum())
+        mag = np.abs(new_x)
+        if (
+            math.isfinite(total)
+            and mag[:, :2].max(initial=0.0) <= bound
+            and bool((mag[:, 3:5] <= limits).all())
+        ):
+            return None
         sound_x = (
             (np.abs(new_x[:, 0]) <= bound)
             & (np.abs(new_x[:, 1]) <= bound)
