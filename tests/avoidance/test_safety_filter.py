@@ -301,3 +301,30 @@ def test_compiled_rows_equal_the_virtual_machine_s():
         np.testing.assert_allclose(
             np.asarray(vm.after(x, u, PM, q, C)), np.asarray(fast.after(x, u, PM, q, C)), atol=1e-12
         )
+
+
+def test_a_held_scan_s_returns_are_reused_without_changing_a_command():
+    # The filter derives a scan's returns once and reuses them while the scan is held (it
+    # is taken at 10 Hz, the filter runs at 50 Hz): the commands must be those of a filter
+    # that derives them afresh every tick, and a new memory (a compacted batch) must miss.
+    f = SafetyFilter(QPParams(held_scans=3))
+    obstacles = [[1.2, 0.1, 0.3], [0.8, -0.9, 0.2], [1.6, 1.0, 0.25]]
+    state = np.array([[0.0, 0.0, 0.0, 0.8, 0.1], [0.2, -0.3, 0.4, 0.5, -0.2]])
+    cmd = np.array([[1.0, 0.0], [0.9, 0.3]])
+    target = np.array([[5.0, 0.0], [5.0, 0.0]])
+    cached, fresh = f.init(2), f.init(2)
+    for tick in range(12):
+        if tick % 5 == 0:  # a new scan every fifth tick, from the pose of that tick
+            scan = lidar_scan(state[:, :3], obstacles)
+        if cached.workspace is not None:  # reused exactly while the scan is held
+            assert (cached.workspace.returns(scan, cached) is not None) == (tick % 5 != 0)
+        a, cached = f.step(cmd, scan, state, target, cached)
+        # A memory rebuilt field by field has new arrays: its step derives the returns anew.
+        fresh = fresh._replace(
+            held_points=None if fresh.held_points is None else fresh.held_points.copy()
+        )
+        b, fresh = f.step(cmd, scan, state, target, fresh)
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(cached.min_h, fresh.min_h)
+        np.testing.assert_array_equal(cached.n_rows, fresh.n_rows)
+        state = np.asarray(STEP.map(2)(state.T, a.T, np.tile(PM, (2, 1)).T)).T

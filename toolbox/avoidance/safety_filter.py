@@ -62,7 +62,10 @@ solution is checked on the nonlinear barrier, below.)
 **Solver.** One OSQP problem per robot, set up on its first solve and kept for the run, with a
 fixed sparsity (two command variables and the slack, the box rows and ``max_rows`` barrier
 rows: the binding rows most violated by the nominal command; every binding row is post-
-checked), then ``update`` and a warm-started ``solve(raise_error=False)`` each tick; a tick
+checked), then an update and a warm-started solve each tick (:class:`toolbox.warm_qp.WarmQP`:
+OSQP's own update and solve calls without its Python layer's per-call bookkeeping, which
+cost half the time of a solve here; the public ``solve(raise_error=False)`` where the
+extension is not found); a tick
 whose nominal command already satisfies every row is not solved at all (the QP's minimum is
 then the nominal command itself). Statuses are compared by name. Tolerances: ``eps_abs =
 eps_rel = 1e-4`` with polishing (OSQP's default 1e-3 without polishing returns solutions that
@@ -114,7 +117,6 @@ from typing import Any, ClassVar, NamedTuple
 
 import casadi as ca
 import numpy as np
-import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
@@ -124,6 +126,7 @@ from toolbox.geometry import Input, State
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import QPParams
 from toolbox.sensors import Scan
+from toolbox.warm_qp import WarmQP
 
 __all__ = [
     "STATUSES",
@@ -392,7 +395,7 @@ class RobotQP:
     """
 
     #: OSQP settings that are not parameters: fixed so that runs are reproducible.
-    SETTINGS: ClassVar[dict[str, object]] = {
+    SETTINGS: ClassVar[dict[str, Any]] = {
         "verbose": False,
         "polishing": True,
         "warm_starting": True,
@@ -422,8 +425,7 @@ class RobotQP:
         self._q = np.array([0.0, 0.0, params.slack_penalty])
         self._slack_open = False
         self._seconds = 0.0
-        self._solver = osqp.OSQP()
-        self._solver.setup(
+        self._solver = WarmQP(
             p_mat,
             self._q,
             a,
@@ -453,12 +455,10 @@ class RobotQP:
             self._slack_open = slack
         else:
             self._solver.update(q=self._q, l=self._lo, Ax=self._ax)
-        result = self._solver.solve(raise_error=False)
+        solved, z, iters = self._solver.solve()
         self._seconds += time.perf_counter() - t0
-        iters = int(result.info.iter)
-        if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+        if not solved:
             return None, iters
-        z = result.x
         v, w, s = float(z[0]), float(z[1]), float(z[2])
         tol = self.params.check_tol
         # The post-check, with the stated tolerance: finite, the box, and every binding row
@@ -528,13 +528,48 @@ class RobotQP:
         return QPSolution(np.zeros(2), _STOP, 0, iterations, self._seconds)
 
 
+@dataclass(frozen=True)
+class _ScanReturns:
+    """What the filter derives from one scan and the held scans, whatever the robot's state.
+
+    A scan is held for several ticks (10 Hz against 50 Hz), so this is computed when a scan
+    arrives and used until the next.
+    """
+
+    held_points: NDArray[np.float64] | None
+    held_stamp: NDArray[np.float64] | None
+    source: Scan | NDArray[np.float64]  # the returns: the scan, or its points and the held
+    latest: NDArray[np.bool_]  # (n, k): the latest scan's returns within r_det
+    lost: NDArray[np.bool_] | None  # (n, m): held points the latest scan lacks
+    lost_at: tuple[NDArray[np.intp], NDArray[np.intp]] | None  # their (robot, point) indices
+    blind: Scan | None  # the untrusted rays as returns, for the stop in their direction
+
+
 class _Workspace:
-    """The run's OSQP problems, one per robot (a cache of solver state, not logged)."""
+    """The run's OSQP problems, one per robot, and the held scan's returns (not logged)."""
 
     def __init__(self, n: int, k: int, params: QPParams) -> None:
         self.n, self.k, self.params = n, k, params
         # Set up on a robot's first solve: most robots of a sweep never need one.
         self._problems: dict[int, RobotQP] = {}
+        self._scan_key: tuple[object, object] | None = None
+        self._scan_returns: _ScanReturns | None = None
+
+    def returns(self, scan: Scan, memory: SafetyFilterMemory) -> _ScanReturns | None:
+        """The returns derived last tick, if this tick has the same scan and held memory.
+
+        Compared by identity: a scan is immutable once taken, and a batch compacted by the
+        simulator (or any memory not returned by the last step) has new arrays, so it misses.
+        """
+        key = self._scan_key
+        if key is not None and key[0] is scan and key[1] is memory.held_points:
+            return self._scan_returns
+        return None
+
+    def keep(self, scan: Scan, returns: _ScanReturns) -> None:
+        """Remember the returns derived from ``scan`` for the ticks that hold it."""
+        self._scan_key = (scan, returns.held_points)
+        self._scan_returns = returns
 
     def problem(self, i: int) -> RobotQP:
         """Robot ``i``'s OSQP problem, set up on first use and kept for the run."""
@@ -803,6 +838,7 @@ class SafetyFilter:
         cmd = check_filter_inputs("QP safety filter", command, scan, state, target)
         # SPEC §8: a range that cannot be trusted is a return at range_min, not an invalid
         # input: the filter still steers by the other rays.
+        scan_in = scan
         untrusted = scan.untrusted
         scan = scan.conservative
         p = self.params
@@ -814,26 +850,35 @@ class SafetyFilter:
                 f"{ws.k} rays, got {n} and {k}; call init({n}) for this batch"
             )
         st = np.asarray(state, dtype=float)[:, :5]
-        valid = np.all(np.isfinite(np.hstack([cmd, st, scan.poses])), axis=1)
-        everything_valid = bool(valid.all())
+        everything_valid = bool(
+            np.isfinite(cmd).all() and np.isfinite(st).all() and np.isfinite(scan.poses).all()
+        )
+        valid = (
+            np.ones(n, dtype=bool)
+            if everything_valid
+            else np.all(np.isfinite(np.hstack([cmd, st, scan.poses])), axis=1)
+        )
         if not everything_valid:
             st = np.where(valid[:, None], st, 0.0)
         finite_cmd = cmd if everything_valid else np.where(valid[:, None], cmd, 0.0)
         ref, side, side_ticks, back_ticks = self._reference(finite_cmd, scan, memory)
-        use = ~scan.no_return & (scan.ranges < p.zones.r_det)
-        held_points, held_stamp = memory.held_points, memory.held_stamp
-        source: Scan | NDArray[np.float64] = scan
-        if p.held_scans > 1:
-            held_points, held_stamp = self._hold(scan, untrusted, memory)
+        returns = ws.returns(scan_in, memory)
+        if returns is None:
+            returns = self._returns(scan, untrusted, memory)
+            ws.keep(scan_in, returns)
+        source, use = returns.source, returns.latest
+        if returns.lost is not None and returns.lost_at is not None:
             # The latest scan's returns as they are, and the trusted returns of the scans
-            # before it that are still within r_det of the robot.
-            older = held_points[:, 1:].reshape(n, -1, 2)
-            near = np.hypot(older[..., 0] - st[:, None, 0], older[..., 1] - st[:, None, 1])
-            source = np.concatenate([scan.points, older], axis=1)
-            keep = (near < p.zones.r_det) & _lost(older, scan)  # NaN is neither
+            # before it that it lacks and that are still within r_det of the robot.
+            keep = np.zeros_like(returns.lost)
+            who, which = returns.lost_at
+            if who.size:
+                pts = np.asarray(source)[who, k + which]
+                d = np.hypot(pts[:, 0] - st[who, 0], pts[:, 1] - st[who, 1])
+                keep[who, which] = d < p.zones.r_det
             use = np.concatenate([use, keep], axis=1)
         if not everything_valid:
-            use &= valid[:, None]
+            use = use & valid[:, None]
         # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays.
         robot, ray = np.nonzero(use)
         # The margin allows for the sensor's declared range noise (QPParams.noise_margin).
@@ -884,29 +929,20 @@ class SafetyFilter:
         stopped = np.zeros(n, dtype=bool)
         if p.emergency_stop:
             out, stopped = emergency_stop(out, scan, p.zones)
-        if untrusted.any():
-            # Decision (SPEC §8): an untrusted ray carries no position, so no barrier holds
-            # on it (read at range_min it lies inside the robot, where the capsule's h is
-            # flat and every command keeps it); in the direction of travel it stops the robot
-            # as §4's emergency stop would, the turn still passing.
-            only = replace(
-                scan,
-                ranges=np.where(untrusted, 0.0, scan.range_max),
-                no_return=~untrusted,
-                range_min=0.0,
-            )
-            out, blind = emergency_stop(out, only, p.zones)
+        if returns.blind is not None:
+            out, blind = emergency_stop(out, returns.blind, p.zones)
             stopped |= blind
         v_nom = cmd[:, Input.V_CMD]
         # Backing off is not being held: the hold count restarts after it.
         backing = back_ticks > 0
         held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
         min_h = np.full(n, np.inf)
-        np.minimum.at(min_h, robot, h0)
+        if robot.size:
+            np.minimum.at(min_h, robot, h0)
         return out, SafetyFilterMemory(
             status=status,
             n_active=n_active,
-            n_rows=np.diff(bounds),
+            n_rows=bounds[1:] - bounds[:-1],
             min_h=min_h,
             intervention=np.hypot(*(out - finite_cmd).T),
             solve_time=solve_time,
@@ -919,9 +955,39 @@ class SafetyFilter:
             stopped=stopped,
             robot=memory.robot,
             workspace=ws,
-            held_points=held_points,
-            held_stamp=held_stamp,
+            held_points=returns.held_points,
+            held_stamp=returns.held_stamp,
         )
+
+    def _returns(
+        self, scan: Scan, untrusted: NDArray[np.bool_], memory: SafetyFilterMemory
+    ) -> _ScanReturns:
+        """The returns of the latest scan (``scan.conservative``) and of the held scans."""
+        p = self.params
+        n = scan.ranges.shape[0]
+        latest = ~scan.no_return & (scan.ranges < p.zones.r_det)
+        blind = None
+        if untrusted.any():
+            # Decision (SPEC §8): an untrusted ray carries no position, so no barrier holds
+            # on it (read at range_min it lies inside the robot, where the capsule's h is
+            # flat and every command keeps it); in the direction of travel it stops the robot
+            # as §4's emergency stop would, the turn still passing.
+            blind = replace(
+                scan,
+                ranges=np.where(untrusted, 0.0, scan.range_max),
+                no_return=~untrusted,
+                range_min=0.0,
+            )
+        if p.held_scans <= 1:
+            return _ScanReturns(
+                memory.held_points, memory.held_stamp, scan, latest, None, None, blind
+            )
+        held_points, held_stamp = self._hold(scan, untrusted, memory)
+        older = held_points[:, 1:].reshape(n, -1, 2)
+        lost = _lost(older, scan)  # NaN (nothing held) is never lost
+        source = np.concatenate([scan.points, older], axis=1)
+        who, which = np.nonzero(lost)
+        return _ScanReturns(held_points, held_stamp, source, latest, lost, (who, which), blind)
 
     def _hold(
         self, scan: Scan, untrusted: NDArray[np.bool_], memory: SafetyFilterMemory
