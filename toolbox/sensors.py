@@ -17,6 +17,8 @@ __all__ = ["Scan", "check_obstacles", "lidar_scan", "ray_index", "scan_from_retu
 
 
 _SENSOR = LidarParams()
+#: What :attr:`Scan.conservative` keeps for a scan with nothing to correct.
+_HEALTHY = object()
 
 
 @dataclass(frozen=True)
@@ -78,10 +80,12 @@ class Scan:
         """
         kept = self.__dict__.get("_conservative")
         if kept is not None:
-            return kept
+            return self if kept is _HEALTHY else kept
         bad = self.untrusted
         if not bad.any():
-            return self  # not kept: a scan that refers to itself lives until the cyclic GC
+            # A marker, not self: a scan that refers to itself lives until the cyclic GC.
+            object.__setattr__(self, "_conservative", _HEALTHY)
+            return self
         out = replace(
             self,
             ranges=np.where(bad, self.range_min, self.ranges),

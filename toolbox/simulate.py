@@ -309,18 +309,20 @@ class _Log:
     def __init__(self, ticks: int) -> None:
         self.ticks = ticks
         self.arrays: dict[str, NDArray[Any]] = {}
+        self._logged: list[int] = []  # positions of the logged fields in the memory
 
     def put(self, k: int, memory: Any) -> None:
         # A memory may carry fields that are not per-tick data (a solver's workspace); its
         # ``unlogged()`` names them.
-        skip = memory.unlogged() if hasattr(memory, "unlogged") else ()
-        for key, value in memory._asdict().items():
-            if key in skip:
-                continue
-            value = np.asarray(value)
-            if key not in self.arrays:
-                self.arrays[key] = np.zeros((self.ticks, *value.shape), dtype=value.dtype)
-            self.arrays[key][k] = value
+        if not self.arrays:
+            skip = memory.unlogged() if hasattr(memory, "unlogged") else ()
+            for key, value in zip(memory._fields, memory, strict=True):
+                if key not in skip:
+                    value = np.asarray(value)
+                    self.arrays[key] = np.zeros((self.ticks, *value.shape), dtype=value.dtype)
+            self._logged = [i for i, key in enumerate(memory._fields) if key in self.arrays]
+        for i, log in zip(self._logged, self.arrays.values(), strict=True):
+            log[k] = memory[i]
 
     def trimmed(self, k: int) -> dict[str, NDArray[Any]]:
         return {key: v[:k] for key, v in self.arrays.items()}
@@ -770,6 +772,19 @@ class _Batch:
     scanner: _Scanner
 
     @cached_property
+    def state_bounds(self) -> NDArray[np.float64]:
+        """Bounds of ``|x|`` per robot, shape (n, 5).
+
+        ``position_bound`` on the position, none on the heading (but it must be a number),
+        ``SPEED_BOUND`` times the clamp's limits on the speeds.
+        """
+        bound = self.sim.position_bound
+        out = np.empty((self.size, 5))
+        out[:, :2], out[:, 2] = bound, np.inf
+        out[:, 3:] = self.limits * SPEED_BOUND
+        return out
+
+    @cached_property
     def first_limit(self) -> int:
         """The earliest time limit of the batch [ticks]."""
         return int(self.limit_ticks.min())
@@ -799,25 +814,14 @@ class _Batch:
         the new state is not, or lies beyond ``position_bound`` or ``SPEED_BOUND`` times the
         clamp's speeds. None when every row is sound (the common case, one pass each).
         """
-        bound = self.sim.position_bound
-        limits = self.limits[rows] * SPEED_BOUND
         # The common case in a few whole-array calls (this runs every tick): a sum is finite
         # only if every term is (an overflow falls through to the detailed test), and NaN
-        # fails every comparison.
+        # fails every comparison (the heading's bound is inf: it only has to be a number).
         total = raw.sum() + (0.0 if filtered is None else filtered.sum())
-        mag = np.abs(new_x)
-        if (
-            math.isfinite(total)
-            and mag[:, :2].max(initial=0.0) <= bound
-            and bool((mag[:, 3:5] <= limits).all())
-        ):
+        inside = np.abs(new_x) <= self.state_bounds[rows]
+        if math.isfinite(total) and bool(inside.all()):
             return None
-        sound_x = (
-            (np.abs(new_x[:, 0]) <= bound)
-            & (np.abs(new_x[:, 1]) <= bound)
-            & (np.abs(new_x[:, 3]) <= limits[:, 0])
-            & (np.abs(new_x[:, 4]) <= limits[:, 1])
-        )
+        sound_x = inside.all(axis=1)
         sound_c = np.isfinite(raw).all(axis=1)
         sound_f = np.isfinite(filtered).all(axis=1) if filtered is not None else sound_c
         if sound_x.all() and sound_c.all() and sound_f.all():

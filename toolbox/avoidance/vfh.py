@@ -245,15 +245,19 @@ class VFH:
         self, angles: NDArray[np.float64]
     ) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
         """Each ray's bin and whether it lies in the stop's cones (kept for the last angles)."""
-        if self._tables is None or not np.array_equal(self._tables[0], angles):
+        kept = self._tables
+        if kept is not None and kept[0] is angles:  # a scan's angles: one array per sensor
+            return kept[1], kept[2], kept[3]
+        if kept is None or not np.array_equal(kept[4], angles):
             p, width = self.params, 2.0 * np.pi / self.params.n_bins
             # As polar_histogram and emergency_stop compute them.
             bins = np.floor((angles + np.pi) / width + ANGLE_EPS).astype(np.int64) % p.n_bins
             phi = np.abs(angles)
             ahead = phi <= p.zones.stop_half_angle + ANGLE_EPS
             behind = phi >= np.pi - p.zones.stop_half_angle - ANGLE_EPS
-            self._tables = (angles.copy(), bins, ahead, behind)
-        return self._tables[1], self._tables[2], self._tables[3]
+            kept = (angles, bins, ahead, behind, angles.copy())
+        self._tables = (angles, *kept[1:])
+        return kept[1], kept[2], kept[3]
 
     def init(self, n: int) -> VFHMemory:
         """Memory of ``n`` robots before their first tick: an empty histogram, inactive."""
@@ -303,8 +307,8 @@ class VFH:
         if kernels() == "numba":  # the same tick in one compiled pass
             # The kernel's emergency stop takes finite commands: a non-finite one is zeroed
             # here and counted as stopped, as emergency_stop does on the numpy path.
-            bad = ~np.isfinite(cmd)
-            if bad.any():
+            bad = None if np.isfinite(cmd).all() else ~np.isfinite(cmd)
+            if bad is not None:
                 cmd = np.where(bad, 0.0, cmd)
             bins, ahead, behind = self._ray_tables(scan.angles)
             out, *fields = vfh_step(
@@ -325,7 +329,7 @@ class VFH:
                 k_gap=p.k_gap,
                 r_crit=p.zones.r_crit,
             )
-            if bad.any():
+            if bad is not None:
                 fields[-1] = fields[-1] | bad[:, Input.V_CMD]
             return out, VFHMemory(*fields)
         hist = polar_histogram(scan, p.n_bins, p.zones.r_det)
