@@ -507,7 +507,7 @@ CLI: list[Case] = [
     _cli(
         "`arbiter simulate ... --max-memory 0`",
         ["simulate", "--scenario", "open_field", "--controller", "p", "--max-memory", "0"],
-        "--max-memory must be a number > 0, got '0'",
+        "argument --max-memory: must be a number > 0, got '0'",
     ),
     _cli(
         "`arbiter compare --seeds 0`",
@@ -539,6 +539,11 @@ CLI: list[Case] = [
         "`arbiter sweep --seeds 0`",
         ["sweep", "--seeds", "0"],
         "--seeds must be >= 1 and --first-seed >= 0",
+    ),
+    _cli(
+        "`arbiter sweep --workers 0`",
+        ["sweep", "--workers", "0"],
+        "argument --workers: must be an integer >= 1, got '0'",
     ),
     _cli(
         "`arbiter rerun /nonexistent.npz`",

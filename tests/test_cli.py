@@ -98,11 +98,16 @@ def test_sweep_prints_outcome_counts_and_writes_one_csv_row_per_run(tmp_path, ca
         (["--gain", "kp_lin=9"], "PIDParams.kp_lin must be in [0.1, 5.0], got 9.0"),
         (["--filters", "bug"], "--filters must be a comma-separated list of"),
         (["--seeds", "0"], "--seeds must be >= 1"),
-        (["--workers", "0"], "workers must be an integer >= 1, got 0"),
+        (["--workers", "0"], "argument --workers: must be an integer >= 1, got '0'"),
+        (["--batch-size", "x"], "argument --batch-size: must be an integer >= 1, got 'x'"),
     ],
 )
 def test_bad_sweep_arguments_give_one_line_and_exit_2(extra, fragment, capsys):
-    assert main(["sweep", "--scenario", "open_field", *extra]) == 2
+    try:
+        code = main(["sweep", "--scenario", "open_field", *extra])
+    except SystemExit as stop:  # argparse's own checks of an option's type
+        code = stop.code
+    assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0], err
 

@@ -230,7 +230,7 @@ def test_the_limits_can_be_tightened_and_lifted(capsys):
 @pytest.mark.parametrize("value", ["0", "-2", "nan", "many"])
 def test_limits_must_be_positive_numbers(value, capsys):
     code, _, err = run([*QUICK, "--max-time", value], capsys)
-    assert_one_error_line(code, err, f"--max-time must be a number > 0, got {value!r}")
+    assert_one_error_line(code, err, f"argument --max-time: must be a number > 0, got {value!r}")
 
 
 def test_the_sweep_estimate_from_counts_equals_the_one_from_specs():

@@ -89,7 +89,7 @@ def _add_budget_arguments(parser: argparse.ArgumentParser) -> None:
     """The limits of :mod:`toolbox.budget` as options."""
     parser.add_argument(
         "--max-memory",
-        type=_positive_float("--max-memory"),
+        type=_positive_float(),
         default=None,
         metavar="GIB",
         help="refuse a run whose logs are estimated above GIB GiB (default: 4, or half the "
@@ -97,7 +97,7 @@ def _add_budget_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-time",
-        type=_positive_float("--max-time"),
+        type=_positive_float(),
         default=120.0,
         metavar="MIN",
         help="refuse a run estimated (as if every robot ran to its time limit) above MIN "
@@ -110,14 +110,28 @@ def _add_budget_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _positive_float(option: str) -> Callable[[str], float]:
+def _positive_float() -> Callable[[str], float]:
+    # An argparse type: argparse names the option in its message ("argument --max-time: ...").
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
             value = math.nan
         if not value > 0:  # NaN fails too
-            raise argparse.ArgumentTypeError(f"{option} must be a number > 0, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+        return value
+
+    return parse
+
+
+def _integer_at_least(low: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}")
         return value
 
     return parse
@@ -473,14 +487,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     lidar = {"noise_std": args.noise} if args.noise else {}
     grid = _gain_grid(args.gain or [])
-    if args.batch_size >= 1 and args.workers >= 1:  # else sweep() says what is wrong
-        # From the counts, before the specs are made: checking a spec takes tens of
-        # microseconds, and a refusal should not wait for a million of them.
-        _within_budget(
-            args,
-            _sweep_budget(args, controllers, filters, len(grid) * len(seeds), lidar),
-            f"a sweep of {len(controllers) * len(filters) * len(grid) * len(seeds)} runs",
-        )
+    # From the counts, before the specs are made: checking a spec takes tens of
+    # microseconds, and a refusal should not wait for a million of them.
+    _within_budget(
+        args,
+        _sweep_budget(args, controllers, filters, len(grid) * len(seeds), lidar),
+        f"a sweep of {len(controllers) * len(filters) * len(grid) * len(seeds)} runs",
+    )
     specs = [
         RunSpec(args.scenario, ctrl, gains=gains, filter=filt, seed=seed, lidar=lidar)
         for ctrl, filt in itertools.product(controllers, filters)
@@ -740,7 +753,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     swp.add_argument(
         "--workers",
-        type=int,
+        type=_integer_at_least(1),
         default=1,
         metavar="N",
         help="processes: a local pool, or the size of --dask local (default: %(default)s)",
@@ -754,7 +767,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     swp.add_argument(
         "--batch-size",
-        type=int,
+        type=_integer_at_least(1),
         default=256,
         metavar="B",
         help="most runs stepped together in one batch (default: %(default)s)",
