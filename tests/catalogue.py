@@ -289,6 +289,14 @@ LIBRARY: list[Case] = [
         "simulate: noise_seeds must hold 1 seeds, got 2",
     ),
     _lib(
+        "a LiDAR whose `range_min` lies beyond the filter's `r_crit`",
+        lambda: simulate(
+            _open(), PIDController(), make_filter("vfh"), lidar=LidarParams(range_min=0.3)
+        ),
+        ValueError,
+        "LidarParams.range_min = 0.3 m must be < the filter's ZoneParams.r_crit = 0.3 m",
+    ),
+    _lib(
         "`simulate(world, pid, n=0)`",
         lambda: simulate(_open(), PIDController(), n=0),
         ValueError,

@@ -38,7 +38,7 @@ from toolbox.controllers.base import clamp
 from toolbox.controllers.law import clamp_expression
 from toolbox.faults import corrupt, fault_streams, unknown_scan
 from toolbox.model import MappedFunction, build_model, rk4
-from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
+from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams, ZoneParams
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.trajectories import lookahead_index, remaining_length
 from toolbox.world import Scenario, validate_scenario
@@ -540,6 +540,15 @@ def simulate(
         raise ValueError(
             f"LidarParams.rate = {lidar.rate!r} Hz must divide the control rate {1 / sim.dt:g} Hz "
             "into a whole number of ticks"
+        )
+    zones = getattr(getattr(avoidance, "params", None), "zones", None)
+    if isinstance(zones, ZoneParams) and lidar.range_min >= zones.r_crit:
+        # SPEC §8: a range the filter cannot trust reads as a return at range_min, which must
+        # lie inside the critical zone for the emergency stop to act on it.
+        raise ValueError(
+            f"LidarParams.range_min = {lidar.range_min!r} m must be < the filter's "
+            f"ZoneParams.r_crit = {zones.r_crit!r} m (an untrusted range reads as a return at "
+            "range_min, which must lie in the stop's zone)"
         )
     _check_bounds(scenarios, sim.position_bound)
     # Once per distinct (world, robot): a broadcast batch shares the same objects.
