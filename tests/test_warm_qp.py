@@ -41,9 +41,12 @@ def test_lean_and_public_calls_agree_bit_for_bit_over_a_run_of_updates() -> None
         b = rng.uniform(-1.5, 0.2, size=4)
         ax = np.concatenate([[1.0], g[:, 0], [1.0], g[:, 1]])  # CSC order: column by column
         lo = np.concatenate([[-1.0, -1.0], b])
+        start = rng.uniform(-1, 1, size=2) if rng.uniform() < 0.5 else None
         answers = []
         for qp in (lean, public):
             qp.update(q=q, l=lo, Ax=ax)
+            if start is not None:
+                qp.warm_start(start)
             answers.append(qp.solve())
         (s1, x1, i1), (s2, x2, i2) = answers
         assert s1 == s2

@@ -121,6 +121,19 @@ class WarmQP:
         if Ax is not None or Px is not None:
             self._check(self._ext.update_data_mat(Px, None, Ax, None), "update_data_mat")
 
+    def warm_start(self, x: NDArray[np.float64]) -> None:
+        """Start the next solve from the primal point ``x`` (OSQP's ``warm_start(x=x)``).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            The primal start.
+        """
+        if self._ext is None:
+            self._osqp.warm_start(x=x)
+        else:
+            self._check(self._ext.warm_start(x, None), "warm_start")
+
     def solve(self) -> tuple[bool, NDArray[np.float64], int]:
         """Solve from the last solution (warm start).
 

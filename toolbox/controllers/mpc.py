@@ -19,7 +19,8 @@ Each tick, for each robot:
    tracks its reference exactly off it). It keeps the QP strictly convex and the plan near
    the linearisation. There is one OSQP problem per robot, set up
    once with a fixed dense pattern; each tick it is updated (``P``, ``q``), warm-started, and
-   solved at ``eps = 1e-6`` (OSQP's default 1e-3 is loose for a tracker). The status is
+   solved at ``eps = 1e-6`` (OSQP's default 1e-3 is loose for a tracker), through
+   :class:`toolbox.warm_qp.WarmQP` as the safety filter's problems are. The status is
    compared by name and every solution is post-checked against the box.
 4. **Fallback** on any failure: the previous plan shifted by one tick, at most ``N`` times
    running, then the stop.
@@ -39,13 +40,13 @@ from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
-import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from toolbox.controllers.base import batch_gains, check_batch
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import DT, MPCParams, RobotParams, check_dt
+from toolbox.warm_qp import WarmQP
 
 __all__ = ["MPC_STATUSES", "MPCController", "MPCMemory"]
 
@@ -266,8 +267,7 @@ class MPCController:
             p = self._gains(i)
             ones = np.ones((m, m))
             p_pattern = sp.triu(sp.csc_matrix(ones), format="csc")
-            solver = osqp.OSQP()
-            solver.setup(
+            solver = WarmQP(
                 p_pattern,
                 np.zeros(m),
                 sp.identity(m, format="csc"),
@@ -357,12 +357,12 @@ class MPCController:
             solver = self._problem(memory.workspace, i)
             t0 = time.perf_counter()
             solver.update(Px=hess[self._csc], q=grad)
-            solver.warm_start(x=np.clip(u_bar, -self._box, self._box))
-            result = solver.solve(raise_error=False)
+            solver.warm_start(np.clip(u_bar, -self._box, self._box))
+            converged, x, _ = solver.solve()
             seconds[i] = time.perf_counter() - t0
-            u = np.asarray(result.x, dtype=float)
+            u = np.asarray(x, dtype=float)
             solved = (
-                result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+                converged
                 and u.shape == (2 * h,)
                 and bool(np.all(np.isfinite(u)))
                 and bool(np.all(np.abs(u) <= self._box + 1e-6))
