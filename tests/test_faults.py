@@ -156,6 +156,27 @@ def test_a_delayed_scan_is_the_one_taken_a_period_earlier():
     np.testing.assert_array_equal(r.commands[:5], 0.0)
 
 
+@pytest.mark.parametrize("delay", [0, 2])
+def test_a_recorded_scan_carries_the_pose_it_was_taken_from(delay):
+    # With a delay the filter is handed a scan at one tick that was taken `delay` periods
+    # earlier: RunResult.scan_at must give it with that earlier pose, so that its world
+    # points land on the obstacles (a plot or a replay draws the rays from it).
+    r = simulate(SLALOM, PIDController(), make_filter("vfh"), faults=FaultParams(delay=delay))
+    every = round(1 / (LidarParams().rate * r.dt))
+    for j in range(delay + 1, min(len(r.scan_ticks), 20)):
+        tick = int(r.scan_ticks[j])
+        taken = tick - delay * every
+        scan = r.scan_at(tick)
+        np.testing.assert_array_equal(scan.poses[0], r.states[taken, 0, :3])
+        hit = ~scan.no_return[0]
+        assert hit.any()
+        gap = np.hypot(
+            *(scan.points[0][hit, None, :] - r.obstacles[None, :, :2]).transpose(2, 0, 1)
+        )
+        surface = np.min(gap - r.obstacles[None, :, 2], axis=1)  # distance to the nearest circle
+        np.testing.assert_allclose(surface, 0.0, atol=1e-9)
+
+
 def test_a_delay_beyond_the_age_limit_keeps_the_robot_stopped():
     r = simulate(SLALOM, PIDController(), make_filter("pf"), faults=FaultParams(delay=3))
     # Three periods late is at least 0.3 s old: stale on most ticks; it never gets anywhere.

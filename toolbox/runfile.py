@@ -85,9 +85,10 @@ def run_arrays(result: RunResult) -> dict[str, NDArray[Any]]:
     -------
     dict of str to ndarray
         Logs (``t``, ``states``, ``targets``, the three commands, ``target_index``), scan
-        ticks and scans when recorded, outcomes and end ticks, worlds and goals, and each
-        memory field as ``controller_memory.NAME`` and ``filter_memory.NAME``. The wall
-        time per tick is left out: it is measured, not computed.
+        ticks and scans (with their poses) when recorded, outcomes and end ticks, worlds and
+        goals, and each memory field as ``controller_memory.NAME`` and
+        ``filter_memory.NAME``. The wall time per tick is left out: it is measured, not
+        computed.
     """
     arrays: dict[str, NDArray[Any]] = {
         "t": result.t,
@@ -105,6 +106,8 @@ def run_arrays(result: RunResult) -> dict[str, NDArray[Any]]:
     }
     if result.scans is not None:
         arrays["scans"] = result.scans
+    if result.scan_poses is not None:
+        arrays["scan_poses"] = result.scan_poses
     arrays |= {f"controller_memory.{k}": v for k, v in result.controller_memory.items()}
     arrays |= {f"filter_memory.{k}": v for k, v in result.filter_memory.items()}
     return arrays

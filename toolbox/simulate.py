@@ -125,6 +125,9 @@ class RunResult:
         With light logs, every metric of :data:`toolbox.metrics.METRICS` accumulated tick by
         tick as the run ran (:func:`toolbox.metrics.run_metrics` returns them); None with
         full logs.
+    scan_poses : ndarray, shape (S, n, 3), or None
+        The pose each of :attr:`scans` was taken from (with a delay fault, earlier than its
+        scan tick: the scan reached the filter late); None when ``scans`` is.
     diverged_in : ndarray of str, shape (n,), or None
         For a ``diverged`` run the stage of its last tick that produced the bad value
         (:data:`STAGES`: ``controller``, ``filter`` or ``step``), else ``""``; its
@@ -160,6 +163,7 @@ class RunResult:
     log_every: int = 1
     metrics: dict[str, NDArray[Any]] | None = None
     diverged_in: NDArray[np.str_] | None = None
+    scan_poses: NDArray[np.float64] | None = None
 
     @property
     def n(self) -> int:
@@ -210,7 +214,10 @@ class RunResult:
             raise ValueError(f"tick must be in [0, {self.commands.shape[0]}), got {tick}")
         held = int(np.searchsorted(self.scan_ticks, tick, side="right") - 1)
         ranges = self.scans[held, robot][None]
-        pose = self.states[int(self.scan_ticks[held]), robot, :3][None]
+        if self.scan_poses is not None:
+            pose = self.scan_poses[held, robot][None]
+        else:  # a result saved before scan poses were kept: taken when handed over
+            pose = self.states[int(self.scan_ticks[held]), robot, :3][None]
         return Scan(ranges, ranges >= self.range_max, self.final_scan.angles, pose)
 
     def robot(self, i: int) -> RunResult:
@@ -247,6 +254,7 @@ class RunResult:
             target_index=self.target_index[:k, s],
             scan_ticks=self.scan_ticks[scan_sel],
             scans=None if self.scans is None else self.scans[scan_sel][:, s],
+            scan_poses=None if self.scan_poses is None else self.scan_poses[scan_sel][:, s],
             final_scan=Scan(
                 self.final_scan.ranges[s],
                 self.final_scan.no_return[s],
@@ -637,6 +645,7 @@ def simulate(
         target_index=logs.target_index,
         scan_ticks=np.array(batch.scanner.ticks, dtype=int),
         scans=batch.scanner.recorded(size),
+        scan_poses=batch.scanner.recorded_poses(size),
         final_scan=batch.scanner.final(logs.states[-1]),
         outcome=np.array(OUTCOMES)[logs.outcome],
         end_tick=logs.end_tick,
@@ -923,6 +932,7 @@ class _Scanner:
         self.fault_rngs = fault_rngs
         self.ticks: list[int] = []
         self.kept: list[NDArray[np.float64]] = []
+        self.kept_poses: list[NDArray[np.float64]] = []
         self.scan: Scan | None = None  # what the whole batch's filter holds
         self.latest: Scan | None = None  # the newest scan taken, before any delay
         self.queue: deque[Scan] = deque()  # taken, not yet delivered (with a delay)
@@ -1004,6 +1014,7 @@ class _Scanner:
                     if self.record:
                         assert self.scan is not None
                         self.kept.append(self.scan.ranges)
+                        self.kept_poses.append(self.scan.poses)
             return self.scan
         if not self.needed:
             return None
@@ -1015,6 +1026,7 @@ class _Scanner:
                 self.ticks.append(k)
                 if self.record:
                     self.kept.append(self.scan.ranges)
+                    self.kept_poses.append(self.scan.poses)
                 self.live = self.scan.rows(rows)
         assert self.live is not None
         return self.live
@@ -1031,6 +1043,12 @@ class _Scanner:
         if not self.record:
             return None
         return np.array(self.kept).reshape(-1, n, self.lidar.n_rays)
+
+    def recorded_poses(self, n: int) -> NDArray[np.float64] | None:
+        """The poses the recorded scans were taken from ``(S, n, 3)``, or None."""
+        if not self.record:
+            return None
+        return np.array(self.kept_poses).reshape(-1, n, 3)
 
     def final(self, state: NDArray[np.float64]) -> Scan:
         """The last scan of the run; one from the final state if none was needed."""
