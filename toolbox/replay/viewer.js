@@ -1,0 +1,590 @@
+// arbiter-toolbox replay viewer. Reads the JSON of <script id="replay-data"> (written by
+// toolbox/replay/data.py) and draws it on a canvas in metres; fetches nothing.
+(function () {
+  'use strict';
+
+  var COLORS = ['#1f77b4', '#d62728', '#2ca02c', '#9467bd', '#ff7f0e',
+    '#17becf', '#8c564b', '#e377c2', '#7f7f7f', '#bcbd22'];
+  var SPEEDS = [0.25, 0.5, 1, 2, 4, 8];
+  var BACKGROUND = '#ffffff';
+  var MARGIN = { l: 58, r: 14, t: 12, b: 42 };  // room for the axes' labels [CSS px]
+
+  var data = JSON.parse(document.getElementById('replay-data').textContent);
+  if (data.version !== 1) {
+    throw new Error('replay data of version ' + data.version + ' is not supported');
+  }
+  var robots = data.robots;
+  var world = data.world;
+  var ticks = data.frame_ticks;
+  var frames = ticks.length;
+  var dt = data.dt;
+  var endTime = ticks[frames - 1] * dt;
+
+  var st = {
+    frame: 0, playing: false, speed: 1, focus: 0,
+    allRays: robots.length === 1, simTime: 0, last: null
+  };
+
+  var $ = function (id) { return document.getElementById(id); };
+  var view = $('view');
+  var wrap = $('view-wrap');
+  var ctx = view.getContext('2d');
+  var hist = $('histogram');
+  var histWrap = $('histogram-wrap');
+  var hctx = hist.getContext('2d');
+  var scrub = $('scrub');
+  var playButton = $('play');
+  var speedSelect = $('speed');
+  var geo = null;
+
+  function color(i) { return COLORS[i % COLORS.length]; }
+
+  function fmt(value, digits) {
+    if (value === null || value === undefined || !isFinite(value)) { return '—'; }
+    return Number(value).toFixed(digits);
+  }
+
+  // ----------------------------------------------------------------- geometry
+
+  function layout() {
+    var w = Math.max(1, wrap.clientWidth);
+    var h = Math.max(1, wrap.clientHeight);
+    var dpr = window.devicePixelRatio || 1;
+    view.style.width = w + 'px';
+    view.style.height = h + 'px';
+    // Backing store at device pixels: sharp on a high-density screen.
+    view.width = Math.max(1, Math.round(w * dpr));
+    view.height = Math.max(1, Math.round(h * dpr));
+    var b = world.bounds;
+    var pw = Math.max(10, w - MARGIN.l - MARGIN.r);
+    var ph = Math.max(10, h - MARGIN.t - MARGIN.b);
+    var s = Math.min(pw / (b[2] - b[0]), ph / (b[3] - b[1]));
+    var cx = (b[0] + b[2]) / 2;
+    var cy = (b[1] + b[3]) / 2;
+    geo = {
+      w: w, h: h, dpr: dpr, s: s, pw: pw, ph: ph,
+      ox: MARGIN.l + pw / 2 - cx * s, oy: MARGIN.t + ph / 2 + cy * s,
+      x0: cx - pw / (2 * s), x1: cx + pw / (2 * s),
+      y0: cy - ph / (2 * s), y1: cy + ph / (2 * s)
+    };
+    var hw = Math.max(1, histWrap.clientWidth);
+    var hh = Math.max(1, histWrap.clientHeight);
+    hist.style.width = hw + 'px';
+    hist.style.height = hh + 'px';
+    hist.width = Math.max(1, Math.round(hw * dpr));
+    hist.height = Math.max(1, Math.round(hh * dpr));
+  }
+
+  function X(x) { return geo.ox + x * geo.s; }
+  function Y(y) { return geo.oy - y * geo.s; }
+
+  function niceStep(span, count) {
+    var raw = span / Math.max(1, count);
+    var p = Math.pow(10, Math.floor(Math.log10(raw)));
+    var m = raw / p;
+    return (m < 1.5 ? 1 : m < 3 ? 2 : m < 7 ? 5 : 10) * p;
+  }
+
+  function tickValues(lo, hi, step) {
+    var out = [];
+    for (var v = Math.ceil(lo / step - 1e-9) * step; v <= hi + 1e-9; v += step) {
+      out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
+    }
+    return out;
+  }
+
+  // ----------------------------------------------------------------- drawing
+
+  function drawGrid(xs, ys) {
+    ctx.lineWidth = 1;
+    ctx.strokeStyle = '#eceff2';
+    ctx.beginPath();
+    xs.forEach(function (v) { ctx.moveTo(X(v), MARGIN.t); ctx.lineTo(X(v), MARGIN.t + geo.ph); });
+    ys.forEach(function (v) { ctx.moveTo(MARGIN.l, Y(v)); ctx.lineTo(MARGIN.l + geo.pw, Y(v)); });
+    ctx.stroke();
+  }
+
+  function drawAxes(xs, ys, step) {
+    var digits = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
+    ctx.strokeStyle = '#6b737b';
+    ctx.lineWidth = 1;
+    ctx.strokeRect(MARGIN.l, MARGIN.t, geo.pw, geo.ph);
+    ctx.fillStyle = '#3b434b';
+    ctx.font = '11px system-ui, sans-serif';
+    ctx.textAlign = 'center';
+    ctx.textBaseline = 'top';
+    ctx.beginPath();
+    xs.forEach(function (v) {
+      ctx.moveTo(X(v), MARGIN.t + geo.ph);
+      ctx.lineTo(X(v), MARGIN.t + geo.ph + 4);
+      ctx.fillText(v.toFixed(digits), X(v), MARGIN.t + geo.ph + 6);
+    });
+    ctx.textAlign = 'right';
+    ctx.textBaseline = 'middle';
+    ys.forEach(function (v) {
+      ctx.moveTo(MARGIN.l - 4, Y(v));
+      ctx.lineTo(MARGIN.l, Y(v));
+      ctx.fillText(v.toFixed(digits), MARGIN.l - 6, Y(v));
+    });
+    ctx.stroke();
+    ctx.font = '12px system-ui, sans-serif';
+    ctx.textAlign = 'center';
+    ctx.textBaseline = 'bottom';
+    ctx.fillText('x [m]', MARGIN.l + geo.pw / 2, geo.h - 3);
+    ctx.save();
+    ctx.translate(13, MARGIN.t + geo.ph / 2);
+    ctx.rotate(-Math.PI / 2);
+    ctx.textBaseline = 'middle';
+    ctx.fillText('y [m]', 0, 0);
+    ctx.restore();
+  }
+
+  function circle(x, y, r) {
+    ctx.beginPath();
+    ctx.arc(X(x), Y(y), Math.max(r * geo.s, 0.5), 0, 2 * Math.PI);
+  }
+
+  function drawWorld() {
+    var z = world.zones;
+    if (world.path) {
+      ctx.strokeStyle = '#b4b9be';
+      ctx.lineWidth = 1.2;
+      ctx.setLineDash([6, 4]);
+      polyline(world.path.map(function (p) { return p[0]; }),
+        world.path.map(function (p) { return p[1]; }), world.path.length - 1);
+      ctx.setLineDash([]);
+    }
+    var rings = [[z.r_det, '#6b8fb3', 'rgba(107,143,179,0.06)'],
+      [z.r_warn, '#e08a00', 'rgba(224,138,0,0.07)'],
+      [z.r_crit, '#d62728', 'rgba(214,39,40,0.08)']];
+    world.obstacles.forEach(function (o) {
+      rings.forEach(function (ring) {
+        circle(o[0], o[1], o[2] + ring[0]);
+        ctx.fillStyle = ring[2];
+        ctx.fill();
+        ctx.setLineDash([4, 3]);
+        ctx.strokeStyle = ring[1];
+        ctx.lineWidth = 1;
+        ctx.stroke();
+        ctx.setLineDash([]);
+      });
+    });
+    world.obstacles.forEach(function (o) {
+      circle(o[0], o[1], o[2]);
+      ctx.fillStyle = '#4a4f55';
+      ctx.fill();
+    });
+  }
+
+  function polyline(xs, ys, upto) {
+    ctx.beginPath();
+    var pen = false;
+    for (var k = 0; k <= upto; k++) {
+      if (xs[k] === null || ys[k] === null) { pen = false; continue; }
+      if (pen) { ctx.lineTo(X(xs[k]), Y(ys[k])); } else { ctx.moveTo(X(xs[k]), Y(ys[k])); pen = true; }
+    }
+    ctx.stroke();
+  }
+
+  function running(r, f) { return ticks[f] < r.end_tick; }
+
+  function drawRays(r) {
+    var sc = r.scans;
+    if (!sc) { return; }
+    var s = sc.frame_scan[st.frame];
+    if (s < 0) { return; }
+    var pose = sc.poses[s];
+    var ranges = sc.ranges[s];
+    var angles = data.lidar.angles;
+    var rmax = data.lidar.range_max;
+    ctx.lineWidth = 0.8;
+    for (var k = 0; k < angles.length; k++) {
+      var a = pose[2] + angles[k];
+      var rk = ranges[k];
+      var valid = rk !== null && rk < rmax - 1e-9;
+      var len = valid ? rk : rmax;
+      ctx.strokeStyle = valid ? 'rgba(214,39,40,0.55)' : 'rgba(130,130,130,0.14)';
+      ctx.beginPath();
+      ctx.moveTo(X(pose[0]), Y(pose[1]));
+      ctx.lineTo(X(pose[0] + len * Math.cos(a)), Y(pose[1] + len * Math.sin(a)));
+      ctx.stroke();
+      if (valid) {
+        ctx.fillStyle = 'rgba(214,39,40,0.8)';
+        ctx.fillRect(X(pose[0] + len * Math.cos(a)) - 1.2, Y(pose[1] + len * Math.sin(a)) - 1.2, 2.4, 2.4);
+      }
+    }
+  }
+
+  function star(x, y, size, fill) {
+    ctx.beginPath();
+    for (var k = 0; k < 10; k++) {
+      var rad = k % 2 === 0 ? size : size * 0.45;
+      var a = -Math.PI / 2 + k * Math.PI / 5;
+      var px = X(x) + rad * Math.cos(a);
+      var py = Y(y) + rad * Math.sin(a);
+      if (k === 0) { ctx.moveTo(px, py); } else { ctx.lineTo(px, py); }
+    }
+    ctx.closePath();
+    ctx.fillStyle = fill;
+    ctx.fill();
+    ctx.strokeStyle = '#222';
+    ctx.lineWidth = 0.6;
+    ctx.stroke();
+  }
+
+  function drawRobot(r, i) {
+    var f = st.frame;
+    var c = color(i);
+    var x = r.x[f], y = r.y[f], th = r.theta[f];
+    star(r.goal[0], r.goal[1], 7, c);
+    if (x === null || y === null) { return; }
+    var live = running(r, f);
+    var cv = r.controller_vectors || {};
+    if (live && cv.plan_x && cv.plan_x[f]) {
+      ctx.strokeStyle = c;
+      ctx.lineWidth = 1.4;
+      ctx.setLineDash([3, 2]);
+      polyline(cv.plan_x[f], cv.plan_y[f], cv.plan_x[f].length - 1);
+      ctx.setLineDash([]);
+    }
+    if (live && r.target) {
+      var tx = X(r.target[0][f]), ty = Y(r.target[1][f]);
+      ctx.strokeStyle = c;
+      ctx.lineWidth = 2;
+      ctx.beginPath();
+      ctx.moveTo(tx - 5, ty - 5); ctx.lineTo(tx + 5, ty + 5);
+      ctx.moveTo(tx - 5, ty + 5); ctx.lineTo(tx + 5, ty - 5);
+      ctx.stroke();
+    }
+    var fm = r.filter_memory || {};
+    if (live && i === st.focus && fm.gap_angle && fm.active && fm.active.values[f] &&
+        fm.gap_width && fm.gap_width.values[f] > 0) {
+      var ga = th + fm.gap_angle.values[f];
+      ctx.strokeStyle = '#2ca02c';
+      ctx.lineWidth = 2;
+      ctx.beginPath();
+      ctx.moveTo(X(x), Y(y));
+      ctx.lineTo(X(x + 0.8 * Math.cos(ga)), Y(y + 0.8 * Math.sin(ga)));
+      ctx.stroke();
+    }
+    var rad = Math.max(r.radius * geo.s, 3);
+    ctx.beginPath();
+    ctx.arc(X(x), Y(y), rad, 0, 2 * Math.PI);
+    ctx.globalAlpha = 0.45;
+    ctx.fillStyle = c;
+    ctx.fill();
+    ctx.globalAlpha = 1;
+    ctx.lineWidth = i === st.focus ? 2.2 : 1.2;
+    ctx.strokeStyle = i === st.focus ? '#111' : c;
+    ctx.stroke();
+    ctx.strokeStyle = '#111';
+    ctx.lineWidth = 1.6;
+    ctx.beginPath();
+    ctx.moveTo(X(x), Y(y));
+    ctx.lineTo(X(x) + 1.7 * rad * Math.cos(th), Y(y) - 1.7 * rad * Math.sin(th));
+    ctx.stroke();
+  }
+
+  function draw() {
+    if (!geo) { return; }
+    ctx.setTransform(geo.dpr, 0, 0, geo.dpr, 0, 0);
+    ctx.fillStyle = BACKGROUND;
+    ctx.fillRect(0, 0, geo.w, geo.h);
+    var step = niceStep(Math.max(geo.x1 - geo.x0, geo.y1 - geo.y0), Math.max(geo.pw, geo.ph) / 80);
+    var xs = tickValues(geo.x0, geo.x1, step);
+    var ys = tickValues(geo.y0, geo.y1, step);
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(MARGIN.l, MARGIN.t, geo.pw, geo.ph);
+    ctx.clip();
+    drawGrid(xs, ys);
+    drawWorld();
+    robots.forEach(function (r, i) {
+      ctx.strokeStyle = color(i);
+      ctx.lineWidth = 1.6;
+      polyline(r.x, r.y, st.frame);
+    });
+    robots.forEach(function (r, i) {
+      if (st.allRays || i === st.focus) { drawRays(r); }
+    });
+    robots.forEach(drawRobot);
+    ctx.restore();
+    drawAxes(xs, ys, step);
+    drawHistogram();
+  }
+
+  function drawHistogram() {
+    var r = robots[st.focus];
+    var h = (r.filter_vectors || {}).histogram;
+    histWrap.hidden = !h;
+    if (!h) { return; }
+    var dpr = geo.dpr;
+    var w = hist.width / dpr, hh = hist.height / dpr;
+    hctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    hctx.fillStyle = '#ffffff';
+    hctx.fillRect(0, 0, w, hh);
+    var f = st.frame;
+    var bins = h[f];
+    var peak = r.histogramPeak;
+    var fm = r.filter_memory;
+    var start = fm.gap_start ? fm.gap_start.values[f] : -1;
+    var width = fm.gap_width ? fm.gap_width.values[f] : 0;
+    var n = bins.length;
+    var left = 6, right = 6, top = 6, bottom = 18;
+    var bw = (w - left - right) / n;
+    for (var k = 0; k < n; k++) {
+      var inGap = start >= 0 && ((k - start + n) % n) < width;
+      var v = bins[k] === null ? 0 : bins[k];
+      var bh = peak > 0 ? (hh - top - bottom) * Math.min(v / peak, 1) : 0;
+      hctx.fillStyle = inGap ? 'rgba(44,160,44,0.35)' : 'rgba(0,0,0,0)';
+      hctx.fillRect(left + k * bw, top, bw, hh - top - bottom);
+      hctx.fillStyle = '#4a6d8c';
+      hctx.fillRect(left + k * bw + 0.5, hh - bottom - bh, Math.max(bw - 1, 0.5), bh);
+    }
+    hctx.strokeStyle = '#888';
+    hctx.lineWidth = 1;
+    hctx.beginPath();
+    hctx.moveTo(left, hh - bottom + 0.5);
+    hctx.lineTo(w - right, hh - bottom + 0.5);
+    hctx.stroke();
+    hctx.fillStyle = '#3b434b';
+    hctx.font = '10px system-ui, sans-serif';
+    hctx.textBaseline = 'top';
+    [[-180, 'left'], [-90, 'center'], [0, 'center'], [90, 'center'], [180, 'right']].forEach(function (t) {
+      hctx.textAlign = t[1];
+      hctx.fillText(t[0] + '°', left + (t[0] + 180) / 360 * (w - left - right), hh - bottom + 3);
+    });
+  }
+
+  // ----------------------------------------------------------------- panel
+
+  function poseText(r, f) {
+    var p = running(r, f) ? [r.x[f], r.y[f], r.theta[f]] : r.final_pose;
+    return 'x ' + fmt(p[0], 3) + ' m, y ' + fmt(p[1], 3) + ' m, θ ' + fmt(p[2], 3) + ' rad';
+  }
+
+  function fieldText(entry, f) {
+    var v = entry.values[f];
+    if (v === null || v === undefined) { return '—'; }
+    if (entry.kind === 'enum') { return entry.names[String(v)] || String(v); }
+    if (entry.kind === 'bool') { return v ? 'yes' : 'no'; }
+    if (entry.kind === 'int') { return String(v); }
+    return fmt(v, 3);
+  }
+
+  function fillFields(el, side, memory, vectors, f) {
+    el.textContent = '';
+    function row(key, text) {
+      var dt_ = document.createElement('dt');
+      dt_.textContent = key;
+      var dd = document.createElement('dd');
+      dd.id = side + '-' + key;
+      dd.className = 'mono';
+      dd.textContent = text;
+      el.appendChild(dt_);
+      el.appendChild(dd);
+    }
+    var keys = Object.keys(memory);
+    // The safety filter's active constraints: barrier rows binding at the solution.
+    if (memory.n_active && memory.n_rows) {
+      row('active', memory.n_active.values[f] + ' of ' + memory.n_rows.values[f] + ' rows');
+    }
+    if (memory.gap_angle) {
+      row('gap', memory.gap_width.values[f] > 0
+        ? 'bins ' + memory.gap_start.values[f] + '+' + memory.gap_width.values[f] + ' at ' +
+          fmt(memory.gap_angle.values[f] * 180 / Math.PI, 1) + '°'
+        : 'none free');
+    }
+    if (vectors.plan_x && vectors.plan_x[f]) {
+      var px = vectors.plan_x[f], py = vectors.plan_y[f];
+      row('plan', px.length + ' steps to (' + fmt(px[px.length - 1], 2) + ', ' +
+        fmt(py[py.length - 1], 2) + ') m');
+    }
+    keys.forEach(function (key) { row(key, fieldText(memory[key], f)); });
+    if (!el.childElementCount) { row('memory', 'none logged'); }
+  }
+
+  var legendItems = [];
+
+  function buildLegend() {
+    var ul = $('legend');
+    robots.forEach(function (r, i) {
+      var li = document.createElement('li');
+      li.className = 'legend-entry';
+      li.dataset.robot = String(i);
+      li.title = 'focus this robot' + (i < 9 ? ' (' + (i + 1) + ')' : '');
+      var sw = document.createElement('span');
+      sw.className = 'swatch';
+      sw.style.background = color(i);
+      var name = document.createElement('span');
+      name.className = 'name';
+      name.textContent = r.label;
+      var out = document.createElement('span');
+      out.className = 'outcome';
+      out.id = 'outcome-' + i;
+      var pose = document.createElement('span');
+      pose.className = 'pose mono';
+      pose.id = 'pose-' + i;
+      li.appendChild(sw);
+      li.appendChild(name);
+      li.appendChild(out);
+      li.appendChild(pose);
+      li.addEventListener('click', function () { setFocus(i); });
+      ul.appendChild(li);
+      legendItems.push({ li: li, outcome: out, pose: pose });
+      var h = (r.filter_vectors || {}).histogram;
+      var peak = 0;
+      if (h) {
+        h.forEach(function (bins) {
+          bins.forEach(function (v) { if (v !== null && v > peak) { peak = v; } });
+        });
+      }
+      r.histogramPeak = peak;
+    });
+  }
+
+  function update() {
+    var f = st.frame;
+    var t = ticks[f] * dt;
+    $('time').textContent = 't = ' + t.toFixed(2) + ' s / ' + endTime.toFixed(2) + ' s';
+    scrub.value = String(f);
+    robots.forEach(function (r, i) {
+      var item = legendItems[i];
+      var ended = !running(r, f);
+      item.outcome.textContent = ended ? r.outcome : 'running';
+      item.outcome.className = 'outcome' + (ended ? ' ' + r.outcome : '');
+      item.pose.textContent = poseText(r, f);
+      item.li.classList.toggle('focused', i === st.focus);
+    });
+    var r = robots[st.focus];
+    var live = running(r, f);
+    $('focus-title').textContent = 'Focus: ' + r.label;
+    $('f-time').textContent = fmt(t, 2) + ' s (run ends at ' + fmt(r.end_time, 2) + ' s)';
+    $('f-speed').textContent = fmt(r.v[f], 3) + ' m/s';
+    $('f-turn').textContent = fmt(r.omega[f], 3) + ' rad/s';
+    $('f-command').textContent = live && r.command
+      ? 'v ' + fmt(r.command[0][f], 3) + ' m/s, ω ' + fmt(r.command[1][f], 3) + ' rad/s' : '—';
+    $('f-target').textContent = live && r.target
+      ? '(' + fmt(r.target[0][f], 3) + ', ' + fmt(r.target[1][f], 3) + ') m' : '—';
+    $('f-pose').textContent = poseText(r, f);
+    $('f-outcome').textContent = live ? 'running' : r.outcome + ' at ' + fmt(r.end_time, 2) + ' s';
+    $('f-outcome').className = 'outcome' + (live ? '' : ' ' + r.outcome);
+    $('controller-name').textContent = r.controller;
+    $('filter-name').textContent = r.filter;
+    fillFields($('controller-fields'), 'controller', r.controller_memory || {}, r.controller_vectors || {}, f);
+    fillFields($('filter-fields'), 'filter', r.filter_memory || {}, r.filter_vectors || {}, f);
+    draw();
+  }
+
+  // ----------------------------------------------------------------- playback
+
+  function frameAt(time) {
+    if (time >= endTime) { return frames - 1; }
+    var f = Math.floor(time / (data.stride * dt) + 1e-9);
+    return Math.max(0, Math.min(frames - 1, f));
+  }
+
+  function seek(f) {
+    st.frame = Math.max(0, Math.min(frames - 1, Math.round(f)));
+    st.simTime = ticks[st.frame] * dt;
+    update();
+  }
+
+  function setFocus(i) {
+    if (i >= 0 && i < robots.length) { st.focus = i; update(); }
+  }
+
+  function setSpeed(s) {
+    st.speed = s;
+    speedSelect.value = String(s);
+  }
+
+  function showPlay() {
+    playButton.textContent = st.playing ? 'Pause' : 'Play';
+    playButton.setAttribute('aria-pressed', st.playing ? 'true' : 'false');
+  }
+
+  function loop(now) {
+    if (!st.playing) { st.last = null; return; }
+    if (st.last !== null) { st.simTime += (now - st.last) / 1000 * st.speed; }
+    st.last = now;
+    if (st.simTime >= endTime) {
+      st.simTime = endTime;
+      st.playing = false;
+      showPlay();
+    }
+    var f = frameAt(st.simTime);
+    if (f !== st.frame) { st.frame = f; update(); }
+    if (st.playing) { window.requestAnimationFrame(loop); }
+  }
+
+  function play() {
+    if (st.playing) { return; }
+    if (st.frame >= frames - 1) { seek(0); }
+    st.playing = true;
+    st.last = null;
+    showPlay();
+    window.requestAnimationFrame(loop);
+  }
+
+  function pause() {
+    st.playing = false;
+    showPlay();
+  }
+
+  function stepSpeed(dir) {
+    var k = SPEEDS.indexOf(st.speed) + dir;
+    setSpeed(SPEEDS[Math.max(0, Math.min(SPEEDS.length - 1, k))]);
+  }
+
+  playButton.addEventListener('click', function () { if (st.playing) { pause(); } else { play(); } });
+  scrub.max = String(frames - 1);
+  scrub.addEventListener('input', function () { seek(Number(scrub.value)); });
+  speedSelect.addEventListener('change', function () { setSpeed(Number(speedSelect.value)); });
+
+  document.addEventListener('keydown', function (e) {
+    if (e.ctrlKey || e.metaKey || e.altKey) { return; }
+    var perSecond = Math.max(1, Math.round(1 / (data.stride * dt)));
+    var handled = true;
+    switch (e.key) {
+      case ' ': if (st.playing) { pause(); } else { play(); } break;
+      case 'ArrowRight': pause(); seek(st.frame + (e.shiftKey ? perSecond : 1)); break;
+      case 'ArrowLeft': pause(); seek(st.frame - (e.shiftKey ? perSecond : 1)); break;
+      case 'Home': pause(); seek(0); break;
+      case 'End': pause(); seek(frames - 1); break;
+      case '+': case '=': stepSpeed(1); break;
+      case '-': case '_': stepSpeed(-1); break;
+      case 'r': case 'R': st.allRays = !st.allRays; draw(); break;
+      default:
+        if (e.key >= '1' && e.key <= '9') { setFocus(Number(e.key) - 1); } else { handled = false; }
+    }
+    if (handled) { e.preventDefault(); }
+  });
+
+  function resized() { layout(); draw(); }
+  if (window.ResizeObserver) { new window.ResizeObserver(resized).observe(wrap); }
+  window.addEventListener('resize', resized);  // also when the pixel ratio changes (zoom)
+
+  var scanTicks = null;
+  robots.some(function (r) { if (r.scans && r.scans.ticks.length > 1) { scanTicks = r.scans.ticks; } return scanTicks; });
+  var scanRate = scanTicks ? 1 / ((scanTicks[1] - scanTicks[0]) * dt) : null;
+  $('subtitle').textContent = robots.length + (robots.length === 1 ? ' robot' : ' robots') +
+    ' · ' + frames + ' frames at ' + fmt(1 / (data.stride * dt), 1) + ' Hz (tick ' + dt + ' s)' +
+    (scanRate ? ' · held scans at ' + fmt(scanRate, 1) + ' Hz' : ' · no scans recorded') +
+    ' · ' + endTime.toFixed(2) + ' s';
+
+  buildLegend();
+  layout();
+  update();
+  showPlay();
+
+  // For tests and the curious: the state, and where a point of the world lands on the canvas.
+  window.replay = {
+    frames: frames,
+    frame: function () { return st.frame; },
+    playing: function () { return st.playing; },
+    speed: function () { return st.speed; },
+    seek: seek,
+    toPixel: function (x, y) { return [X(x) * geo.dpr, Y(y) * geo.dpr]; }
+  };
+}());
