@@ -61,7 +61,8 @@ from toolbox.plotting import (
     plot_outcome_rates,
     plot_qp_plane,
 )
-from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.replay import replay_html
+from toolbox.reporting import Replay, Report, Tolerance, format_number
 from toolbox.robustness import FAULTS, FaultTable, fault_table, format_fault_table
 from toolbox.simulate import simulate
 from toolbox.world import (
@@ -94,6 +95,9 @@ FAULT_SEEDS = range(10)
 #: the inside of the U instead of skirting its outside.
 PROBE = "u_trap_mouth"
 PROBE_START = (1.0, 0.0, 0.0)
+#: The replays (index.html links them): per world, PID under every filter, and every
+#: controller under this filter, each a batch in one world.
+REPLAY_CONTROLLER, REPLAY_FILTER = "pid", "qp"
 #: Metrics quoted per run: everything of toolbox.metrics.METRICS except wall time.
 TABLE_METRICS = (
     "outcome",
@@ -1122,6 +1126,50 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
 # ------------------------------------------------------------------------------------ build
 
 
+def _replays(
+    worlds: list[Scenario],
+    table: Comparison,
+    controllers: list[str],
+    filters: list[str],
+    zones: ZoneParams,
+) -> dict[str, Replay]:
+    """Replays of the table's runs: per world, PID beside every filter, every controller on qp.
+
+    The table's runs do not record their scans; these combinations run again with them (the
+    same runs: the scans are only logged), and a run whose outcome differs from the table's
+    is an error, not a replay.
+    """
+    sim = SimParams(record_scans=True)
+    by_filter = compare(worlds, [REPLAY_CONTROLLER], filters, sim=sim)
+    by_controller = compare(worlds, controllers, [REPLAY_FILTER], sim=sim)
+    replays: dict[str, Replay] = {}
+    for i, w in enumerate(table.scenarios):
+        for kind, rerun, pairs in (
+            ("filters", by_filter, [(REPLAY_CONTROLLER, f) for f in filters]),
+            ("controllers", by_controller, [(c, REPLAY_FILTER) for c in controllers]),
+        ):
+            runs = [rerun.results[pair].robot(i) for pair in pairs]
+            for (c, f), run in zip(pairs, runs, strict=True):
+                if run.outcome[0] != table.metrics[(c, f)]["outcome"][i]:
+                    raise RuntimeError(f"the replay of {c}/{f} on {w} is not the table's run")
+            caption = (
+                f"{w}: {REPLAY_CONTROLLER} under every filter"
+                if kind == "filters"
+                else f"{w}: every controller under {REPLAY_FILTER}"
+            )
+            replays[f"replay_{w}_{kind}.html"] = Replay(
+                caption,
+                replay_html(
+                    runs,
+                    path=worlds[i].path,
+                    zones=zones,
+                    labels=[f"{c}/{f}" for c, f in pairs],
+                    title=caption,
+                ),
+            )
+    return replays
+
+
 def build(args: argparse.Namespace) -> Report:
     """Compute the comparison report."""
     robot, lidar, zones, sim = RobotParams(), LidarParams(), ZoneParams(), SimParams()
@@ -1301,11 +1349,14 @@ def build(args: argparse.Namespace) -> Report:
             },
         }
 
+    # The replays hold no number of the report: not rebuilt under --check.
+    replays = {} if args.check else _replays(worlds, table, controllers, filters, zones)
     return Report(
         name=NAME,
         text=_text(numbers, filters, controllers),
         numbers=numbers,
         figures=figures,
+        replays=replays,
         timing=timing,
         timing_text=_timing_text(timing, filters, controllers),
         parameters={

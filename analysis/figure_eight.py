@@ -26,7 +26,8 @@ from toolbox.controllers import (
 from toolbox.harness import Progress, report_main
 from toolbox.params import DT, PurePursuitParams, SimParams
 from toolbox.plotting import plot_obstacles
-from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.replay import replay_html
+from toolbox.reporting import Replay, Report, Tolerance, format_number
 from toolbox.simulate import RunResult, simulate
 from toolbox.trajectories import curvature, figure_eight, nearest_on_curve, speed_profile
 from toolbox.world import Scenario
@@ -208,7 +209,8 @@ def build(args: argparse.Namespace) -> Report:
     """Compute the figure-eight report."""
     path = _path()
     makers = _controllers(path)
-    sim = SimParams(record_scans=False)
+    # The scans are logged for the replays (a few MB in all; the runs are the same).
+    sim = SimParams(record_scans=True)
     numbers: dict[str, Any] = {}
     # The curve itself: where it bends and where it crosses.
     t = np.linspace(0.0, 2.0 * np.pi, 200001)
@@ -427,11 +429,20 @@ def build(args: argparse.Namespace) -> Report:
             "",
         ]
     )
+    replays: dict[str, Replay] = {}
+    if not args.check:  # the replays hold no number of the report
+        for fname, caption, runs in (
+            ("replay_free.html", "Two laps, no obstacles: every controller", free),
+            ("replay_obstacles_qp.html", "Two laps, three obstacles, under qp", blocked["qp"]),
+        ):
+            page = replay_html(list(runs.values()), path=path, labels=list(runs), title=caption)
+            replays[fname] = Replay(caption, page)
     return Report(
         name=NAME,
         text="\n".join(lines),
         numbers=numbers,
         figures=figures,
+        replays=replays,
         timing=timing,
         timing_text=timing_text,
         parameters={

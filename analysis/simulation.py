@@ -15,7 +15,8 @@ from toolbox.integration import integrator_errors
 from toolbox.metrics import path_length
 from toolbox.params import DT
 from toolbox.plotting import plot_runs_grid
-from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.replay import replay_html
+from toolbox.reporting import Replay, Report, Tolerance, format_number
 from toolbox.simulate import RunResult, simulate
 from toolbox.world import load_scenario
 
@@ -55,8 +56,15 @@ def _time_series(results: dict[str, RunResult]) -> Figure:
 ANIMATION = "anim_slalom_pid_qp.gif"
 
 
-def _animation() -> bytes:
-    """The README's animation as GIF bytes (not rendered under ``--check``: no numbers)."""
+#: The same run as a replay in the browser (index.html links it).
+REPLAY = "replay_slalom_pid_qp.html"
+
+
+def _animation() -> tuple[bytes, Replay]:
+    """The README's animation as GIF bytes, and the same run's replay.
+
+    Neither is made under ``--check``: they hold no number.
+    """
     import tempfile
     from pathlib import Path
 
@@ -64,10 +72,14 @@ def _animation() -> bytes:
     from toolbox.plotting.animation import save_animation
 
     run = simulate(load_scenario("slalom"), make_controller("pid"), make_filter("qp"))
+    replay = Replay(
+        "PID through the slalom under the qp safety filter",
+        replay_html(run, title="slalom: PID under the qp safety filter"),
+    )
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / ANIMATION
         save_animation(run, path, stride=5, panel_size=6.0, dpi=64.0)
-        return path.read_bytes()
+        return path.read_bytes(), replay
 
 
 def build(args: argparse.Namespace) -> Report:
@@ -155,13 +167,17 @@ def build(args: argparse.Namespace) -> Report:
         "start of its distance curve.",
         "",
     ]
-    blobs = {} if args.check else {ANIMATION: _animation()}
+    blobs: dict[str, bytes] = {}
+    replays: dict[str, Replay] = {}
+    if not args.check:
+        blobs[ANIMATION], replays[REPLAY] = _animation()
     return Report(
         name=NAME,
         text="\n".join(lines),
         numbers=numbers,
         figures=figures,
         blobs=blobs,
+        replays=replays,
         parameters={
             "scenarios": list(SCENARIOS),
             "controllers": list(CONTROLLERS),

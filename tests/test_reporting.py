@@ -47,6 +47,7 @@ def test_write_report_creates_the_folder(tmp_path):
     path = write_report(small_report(), tmp_path)
     assert sorted(p.name for p in path.iterdir()) == [
         "fig_line.png",
+        "index.html",
         "manifest.json",
         "numbers.json",
         "report.md",

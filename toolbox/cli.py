@@ -222,6 +222,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     if args.animate is not None and args.animate.suffix.lower() not in (".gif", ".mp4"):
         raise ValueError(f"--animate must end in .gif or .mp4, got {str(args.animate)!r}")
+    if args.html is not None and args.html.suffix.lower() not in (".html", ".htm"):
+        raise ValueError(f"--html must end in .html or .htm, got {str(args.html)!r}")
     scenario = load_scenario(args.scenario, seed=args.seed)
     lidar = LidarParams(noise_std=args.noise)
     sim = SimParams()
@@ -236,6 +238,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         _writable_folder(args.out, "--out")
     if args.animate is not None:
         _writable_folder(args.animate.parent, "--animate's folder")
+    if args.html is not None:
+        _writable_folder(args.html.parent, "--html's folder")
     result = simulate(scenario, controller, avoidance, lidar=lidar, sim=sim, faults=faults)
     lengths, gaps = path_length(result), min_clearance(result)
     for i in range(result.n):
@@ -284,6 +288,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise ValueError(f"cannot write {args.animate}: {exc.strerror or exc}") from exc
         print(f"wrote {args.animate} ({frames} frames)")
+    if args.html is not None:
+        from toolbox.replay import embedded_data, replay_html
+
+        # The zones the filter works with, where it has them; SPEC's otherwise.
+        zones = getattr(getattr(avoidance, "params", None), "zones", None)
+        page = replay_html(result, path=scenario.path, zones=zones).encode("utf-8")
+        _write_atomically(args.html, lambda f: f.write(page))
+        n_frames = len(embedded_data(page.decode("utf-8"))["frame_ticks"])
+        print(f"wrote {args.html} ({n_frames} frames, {len(page) / 1e6:.2f} MB)")
     return 0
 
 
@@ -590,6 +603,17 @@ def _parser() -> argparse.ArgumentParser:
         "robot and its heading, the rays of the held scan, the obstacles, the zones r_crit "
         "and r_warn about the robot, the path so far, the goal and the target; one frame per "
         "scan (every 5 ticks), in real time",
+    )
+    sim.add_argument(
+        "--html",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write a replay of the run to open in any browser, offline: one self-contained "
+        "FILE.html (below 5 MB) with play, pause, a scrubber and speeds 0.25x to 8x; the world "
+        "in metres with the obstacles' detection, warning and critical zones, the robot, its "
+        "path, target and held scan, and beside it the speeds, the controller's mode or plan, "
+        "the filter's internals and the outcome",
     )
     _add_budget_arguments(sim)
 

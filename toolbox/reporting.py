@@ -2,9 +2,11 @@
 
 A report is ``reports/<name>/`` holding ``report.md``, ``numbers.json`` (every number the text
 quotes), ``manifest.json`` (versions, git revision and state, parameters, run time, wall-clock
-measurements), ``fig_*.png``, other text files, and ``timing.md`` when the report shows
-wall-clock measurements. Wall-clock values never enter ``numbers.json``, ``report.md`` or the
-other text files: they are :attr:`Report.timing` (recorded in ``manifest.json``) and
+measurements), ``fig_*.png``, other text files, ``timing.md`` when the report shows
+wall-clock measurements, ``index.html`` (the text and figures as a web page, with links to
+the report's replays) and the replays themselves (``replay_*.html``, :mod:`toolbox.replay`).
+Wall-clock values never enter ``numbers.json``, ``report.md``, the other text files or the
+pages: they are :attr:`Report.timing` (recorded in ``manifest.json``) and
 :attr:`Report.timing_text` (``timing.md``, which ``report.md`` links), so that regenerating an
 unchanged report changes only ``manifest.json`` and ``timing.md``.
 
@@ -13,7 +15,8 @@ into place only when complete, so a failed or killed run never leaves half a rep
 loses the previous one; the next run removes what a killed run left behind.
 :func:`check_report` is the ``--check``: the regenerated numbers against the committed ones
 within tolerances that each driver declares once, and the regenerated text files against the
-committed ones.
+committed ones. ``index.html`` and the replays are not compared: the index is made from
+``report.md``, which is, and a replay shows runs whose numbers are.
 """
 
 from __future__ import annotations
@@ -44,10 +47,12 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "INDEX_FILE",
     "TIMING_FILE",
     "CheckResult",
     "Moved",
     "NumbersDiff",
+    "Replay",
     "Report",
     "Tolerance",
     "check_report",
@@ -57,6 +62,7 @@ __all__ = [
     "flatten",
     "format_number",
     "git_state",
+    "index_page",
     "load_numbers",
     "manifest",
     "remove_leftovers",
@@ -73,9 +79,28 @@ FIGURE_METADATA: dict[str, Any] = {"Software": None}
 #: The file of wall-clock measurements beside ``report.md``; neither it nor ``manifest.json``
 #: is compared by ``--check``.
 TIMING_FILE = "timing.md"
+#: The web page of a report folder: its text, figures and replays; made by write_report.
+INDEX_FILE = "index.html"
 #: Files every report folder has, which a driver cannot supply through ``Report.files``.
-_RESERVED = frozenset({"report.md", "numbers.json", "manifest.json", TIMING_FILE})
+_RESERVED = frozenset({"report.md", "numbers.json", "manifest.json", TIMING_FILE, INDEX_FILE})
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+_REPLAY_NAME = re.compile(r"replay_[A-Za-z0-9_.-]*\.html")
+
+
+@dataclass(frozen=True)
+class Replay:
+    """A replay of runs in a report folder (:func:`toolbox.replay.replay_html`).
+
+    Attributes
+    ----------
+    caption : str
+        What it shows: the link text in ``index.html``.
+    html : str
+        The self-contained page.
+    """
+
+    caption: str
+    html: str
 
 
 @dataclass(frozen=True)
@@ -121,6 +146,9 @@ class Report:
         Other text files (tables), by file name; compared by ``--check`` like ``report.md``.
     blobs : dict of str to bytes
         Binary files (animations), by file name; not compared.
+    replays : dict of str to Replay
+        Replays of runs (``replay_<what>.html``), linked from ``index.html``; not compared
+        (a driver may leave them out under ``--check``).
     parameters : dict
         Settings recorded in ``manifest.json``.
     seconds : float
@@ -139,6 +167,7 @@ class Report:
     figures: dict[str, Any] = field(default_factory=dict)
     files: dict[str, str] = field(default_factory=dict)
     blobs: dict[str, bytes] = field(default_factory=dict)
+    replays: dict[str, Replay] = field(default_factory=dict)
     parameters: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
     timing: dict[str, Any] = field(default_factory=dict)
@@ -184,6 +213,14 @@ def validate_report(report: Report) -> None:
     overlap = set(report.files) & set(report.blobs)
     if overlap:
         raise ValueError(f"{where}: {sorted(overlap)} given both as text and as binary files")
+    for fname in report.replays:
+        if not _REPLAY_NAME.fullmatch(fname):
+            raise ValueError(
+                f"{where}: replay file name must be replay_<letters, digits, _ . ->.html, got "
+                f"{fname!r}"
+            )
+        if fname in report.files or fname in report.blobs:
+            raise ValueError(f"{where}: {fname!r} given both as a replay and as another file")
     linked = f"]({TIMING_FILE})" in report.text
     if report.timing_text and not linked:
         raise ValueError(
@@ -577,6 +614,9 @@ def write_report(report: Report, root: str | Path = "reports") -> Path:
             (tmp / fname).write_bytes(data)
         if report.timing_text:
             (tmp / TIMING_FILE).write_text(report.timing_text, encoding="utf-8")
+        for fname, replay in report.replays.items():
+            (tmp / fname).write_text(replay.html, encoding="utf-8")
+        (tmp / INDEX_FILE).write_text(index_page(report), encoding="utf-8")
         (tmp / "manifest.json").write_text(
             json.dumps(_plain(manifest(report, base, exclude=base)), indent=2, sort_keys=True)
             + "\n",
@@ -596,6 +636,36 @@ def write_report(report: Report, root: str | Path = "reports") -> Path:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return target
+
+
+def index_page(report: Report) -> str:
+    """The ``index.html`` of a report: its text, figures and replays as one web page.
+
+    Made from what the folder holds, nothing else (no wall-clock values: ``timing.md`` is
+    linked, as ``report.md`` links it), so an unchanged report regenerates it unchanged.
+
+    Parameters
+    ----------
+    report : Report
+        The report.
+
+    Returns
+    -------
+    str
+        The page (:func:`toolbox.replay.report_index`).
+    """
+    from toolbox.replay import report_index
+
+    files = ["numbers.json", "manifest.json"]
+    files += [TIMING_FILE] if report.timing_text else []
+    files += sorted(report.files)
+    return report_index(
+        report.name,
+        report.text,
+        figures=[f"fig_{key}.png" for key in report.figures],
+        replays={fname: replay.caption for fname, replay in report.replays.items()},
+        files=files,
+    )
 
 
 def _replace_by_renames(tmp: Path, target: Path, name: str) -> None:
@@ -1018,7 +1088,8 @@ def check_report(
     every file of :attr:`Report.files` by the rule of :func:`compare_text`; the figures and
     text files by name (a figure or a file that is no longer generated, or not committed,
     fails). Not compared: ``manifest.json`` and ``timing.md`` (wall-clock values, versions,
-    the git state), the pixels of the figures and the binary files.
+    the git state), the pixels of the figures, the binary files, ``index.html`` (made from
+    ``report.md``, which is compared) and the replays.
 
     Parameters
     ----------
