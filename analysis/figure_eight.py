@@ -209,8 +209,10 @@ def build(args: argparse.Namespace) -> Report:
     """Compute the figure-eight report."""
     path = _path()
     makers = _controllers(path)
-    # The scans are logged for the replays (a few MB in all; the runs are the same).
-    sim = SimParams(record_scans=True)
+    # The obstacle runs log their scans for the replays (the runs are the same); without
+    # obstacles every ray reads "no return", which a replay need not carry.
+    sim = SimParams(record_scans=False)
+    sim_scans = SimParams(record_scans=True)
     numbers: dict[str, Any] = {}
     # The curve itself: where it bends and where it crosses.
     t = np.linspace(0.0, 2.0 * np.pi, 200001)
@@ -239,7 +241,9 @@ def build(args: argparse.Namespace) -> Report:
     for filt in FILTERS:
         blocked[filt] = {}
         for name, make in makers.items():
-            blocked[filt][name] = simulate(_world(True), make(), make_filter(filt), sim=sim)
+            blocked[filt][name] = simulate(
+                _world(True), make(), make_filter(filt), sim=sim_scans if filt == "qp" else sim
+            )
             progress()
     numbers["obstacles"] = {
         filt: {name: _metrics(r) for name, r in runs.items()} for filt, runs in blocked.items()

@@ -6,14 +6,22 @@ frames per second and below :data:`MAX_BYTES`); :func:`replay_data` is that data
 :func:`report_index` is the ``index.html`` of a report folder (its text, figures and replays).
 """
 
-from toolbox.replay.data import FORMAT_VERSION, frame_stride, replay_data
+from toolbox.replay.data import (
+    FORMAT_VERSION,
+    decode_ranges,
+    encode_ranges,
+    frame_stride,
+    replay_data,
+)
 from toolbox.replay.index import markdown_html, report_index
 from toolbox.replay.page import MAX_BYTES, embedded_data, render_page, replay_html
 
 __all__ = [
     "FORMAT_VERSION",
     "MAX_BYTES",
+    "decode_ranges",
     "embedded_data",
+    "encode_ranges",
     "frame_stride",
     "markdown_html",
     "render_page",

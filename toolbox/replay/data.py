@@ -12,6 +12,7 @@ Wall-clock values (solve times) are left out, so the same runs give the same rep
 
 from __future__ import annotations
 
+import base64
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -22,7 +23,14 @@ from numpy.typing import NDArray
 from toolbox.params import ZoneParams
 from toolbox.simulate import RunResult
 
-__all__ = ["FORMAT_VERSION", "WALL_CLOCK_FIELDS", "replay_data"]
+__all__ = [
+    "FORMAT_VERSION",
+    "WALL_CLOCK_FIELDS",
+    "decode_ranges",
+    "encode_ranges",
+    "frame_stride",
+    "replay_data",
+]
 
 #: Version of the embedded data's layout; the viewer checks it.
 FORMAT_VERSION = 1
@@ -31,6 +39,10 @@ WALL_CLOCK_FIELDS = frozenset({"solve_time"})
 #: Digits kept after the decimal point: poses and speeds (0.1 mm), scan ranges and plans (1 mm).
 _DIGITS_STATE = 4
 _DIGITS_COARSE = 3
+#: A plan is drawn, not read: 1 cm.
+_DIGITS_PLAN = 2
+#: The 16-bit code of a scan reading that is no finite range.
+_NO_RANGE = 65535
 #: Margin about everything drawn [m] (as the GIF animation's panels).
 _MARGIN = 0.8
 
@@ -145,9 +157,65 @@ def _memory(
             if kind == "enum":
                 entry["names"] = names[(side, key)]
             scalars[key] = entry
-        elif key in ("histogram", "plan_x", "plan_y") and picked.ndim == 2:
+        elif key == "histogram" and picked.ndim == 2:
             vectors[key] = _plain(picked, _DIGITS_COARSE)
+        elif key in ("plan_x", "plan_y") and picked.ndim == 2:
+            vectors[key] = _plain(picked, _DIGITS_PLAN)
     return scalars, vectors
+
+
+def encode_ranges(ranges: NDArray[np.float64], range_max: float) -> dict[str, Any]:
+    """Scan ranges as little-endian unsigned 16-bit fixed point, base64 (``scale`` m a unit).
+
+    About half the size of the same ranges as JSON numbers. ``65535`` stands for a reading
+    that is not a finite range in ``[0, range_max]`` (a faulty sensor's NaN or negative).
+
+    Parameters
+    ----------
+    ranges : ndarray, shape (S, n_rays)
+        Ranges [m].
+    range_max : float
+        The sensor's largest range [m]; sets the unit (1 mm up to 65.534 m).
+
+    Returns
+    -------
+    dict
+        ``scale`` [m], ``rays`` (per scan) and ``data`` (base64 of ``S * rays`` values).
+
+    Examples
+    --------
+    >>> enc = encode_ranges(np.array([[0.5, 10.0, np.nan]]), 10.0)
+    >>> enc["scale"], enc["rays"], decode_ranges(enc).tolist()
+    (0.001, 3, [[0.5, 10.0, nan]])
+    """
+    scale = 0.001
+    while range_max / scale >= _NO_RANGE:
+        scale *= 10.0
+    arr = np.asarray(ranges, dtype=float)
+    ok = np.isfinite(arr) & (arr >= 0.0) & (arr <= range_max)
+    units = np.where(ok, np.rint(np.where(ok, arr, 0.0) / scale), _NO_RANGE).astype("<u2")
+    return {
+        "scale": scale,
+        "rays": int(arr.shape[1]) if arr.ndim == 2 else 0,
+        "data": base64.b64encode(units.tobytes()).decode("ascii"),
+    }
+
+
+def decode_ranges(encoded: dict[str, Any]) -> NDArray[np.float64]:
+    """The ranges :func:`encode_ranges` encoded, shape (S, n_rays) [m]; NaN for ``65535``.
+
+    Parameters
+    ----------
+    encoded : dict
+        As :func:`encode_ranges` returns it.
+
+    Returns
+    -------
+    ndarray
+    """
+    units = np.frombuffer(base64.b64decode(encoded["data"]), dtype="<u2")
+    out = np.where(units == _NO_RANGE, np.nan, units * float(encoded["scale"]))
+    return out.reshape(-1, int(encoded["rays"]))
 
 
 def _robot(
@@ -155,8 +223,13 @@ def _robot(
     label: str,
     ticks: NDArray[np.int_],
 ) -> dict[str, Any]:
-    """One robot's embedded record at the frame ``ticks`` (a batch of one, trimmed)."""
+    """One robot's embedded record at the frame ``ticks`` (a batch of one, trimmed).
+
+    Its arrays stop at its first frame at or after its end: the viewer holds a robot that
+    ended where it ended.
+    """
     end = int(r.end_tick[0])
+    ticks = ticks[: int(np.searchsorted(ticks, end, side="left")) + 1]
     k_state = np.minimum(ticks, end)
     # The command, target and memory of the tick that starts at the frame's state; a frame
     # after the end shows the last tick's.
@@ -214,7 +287,7 @@ def _robot(
         "frame_scan": index.tolist(),
         "ticks": r.scan_ticks[used].tolist(),
         "poses": _plain(poses, _DIGITS_STATE),
-        "ranges": _plain(r.scans[used, 0], _DIGITS_COARSE),
+        "ranges": encode_ranges(r.scans[used, 0], r.range_max),
     }
     return out
 
@@ -299,7 +372,9 @@ def replay_data(
         JSON-ready: ``version``, ``title``, ``dt``, ``stride``, ``frame_ticks`` (the tick of
         each frame, the last run's end included), ``world`` (``obstacles`` as ``[x, y, r]``
         rows, ``zones``, ``path``, ``bounds`` ``[x_min, y_min, x_max, y_max]``), ``lidar``
-        (``angles``, ``range_max``) and ``robots`` (one record each, arrays per frame).
+        (``angles``, ``range_max``) and ``robots`` (one record each, arrays per frame up to
+        the robot's end: a robot's last entry holds after it ended; scan ranges encoded by
+        :func:`encode_ranges`).
 
     Raises
     ------

@@ -1,4 +1,4 @@
-// arbiter-toolbox replay viewer. Reads the JSON of <script id="replay-data"> (written by
+// arbiter-toolbox replay viewer. Reads the JSON of the element #replay-data (written by
 // toolbox/replay/data.py) and draws it on a canvas in metres; fetches nothing.
 (function () {
   'use strict';
@@ -67,12 +67,19 @@
       x0: cx - pw / (2 * s), x1: cx + pw / (2 * s),
       y0: cy - ph / (2 * s), y1: cy + ph / (2 * s)
     };
+  }
+
+  // The histogram's box exists only while it is shown: size its canvas when it is drawn.
+  function sizeHistogram() {
+    var dpr = geo.dpr;
     var hw = Math.max(1, histWrap.clientWidth);
     var hh = Math.max(1, histWrap.clientHeight);
-    hist.style.width = hw + 'px';
-    hist.style.height = hh + 'px';
-    hist.width = Math.max(1, Math.round(hw * dpr));
-    hist.height = Math.max(1, Math.round(hh * dpr));
+    if (hist.width !== Math.round(hw * dpr) || hist.height !== Math.round(hh * dpr)) {
+      hist.style.width = hw + 'px';
+      hist.style.height = hh + 'px';
+      hist.width = Math.max(1, Math.round(hw * dpr));
+      hist.height = Math.max(1, Math.round(hh * dpr));
+    }
   }
 
   function X(x) { return geo.ox + x * geo.s; }
@@ -188,13 +195,34 @@
 
   function running(r, f) { return ticks[f] < r.end_tick; }
 
+  // A robot's arrays stop at its end: frame f of the replay is entry idx(r, f) of its own.
+  function idx(r, f) { return Math.min(f, r.x.length - 1); }
+
+  // Scan ranges come as base64 of little-endian uint16 (data.py, encode_ranges).
+  function decodeRanges(enc) {
+    var bin = window.atob(enc.data);
+    var out = [];
+    var n = bin.length / 2;
+    for (var s = 0; s * enc.rays < n; s++) {
+      var row = new Array(enc.rays);
+      for (var k = 0; k < enc.rays; k++) {
+        var j = 2 * (s * enc.rays + k);
+        var u = bin.charCodeAt(j) | (bin.charCodeAt(j + 1) << 8);
+        row[k] = u === 65535 ? null : u * enc.scale;
+      }
+      out.push(row);
+    }
+    return out;
+  }
+  robots.forEach(function (r) { if (r.scans) { r.scans.rangeRows = decodeRanges(r.scans.ranges); } });
+
   function drawRays(r) {
     var sc = r.scans;
     if (!sc) { return; }
-    var s = sc.frame_scan[st.frame];
+    var s = sc.frame_scan[idx(r, st.frame)];
     if (s < 0) { return; }
     var pose = sc.poses[s];
-    var ranges = sc.ranges[s];
+    var ranges = sc.rangeRows[s];
     var angles = data.lidar.angles;
     var rmax = data.lidar.range_max;
     ctx.lineWidth = 0.8;
@@ -234,21 +262,22 @@
 
   function drawRobot(r, i) {
     var f = st.frame;
+    var g = idx(r, f);
     var c = color(i);
-    var x = r.x[f], y = r.y[f], th = r.theta[f];
+    var x = r.x[g], y = r.y[g], th = r.theta[g];
     star(r.goal[0], r.goal[1], 7, c);
     if (x === null || y === null) { return; }
     var live = running(r, f);
     var cv = r.controller_vectors || {};
-    if (live && cv.plan_x && cv.plan_x[f]) {
+    if (live && cv.plan_x && cv.plan_x[g]) {
       ctx.strokeStyle = c;
       ctx.lineWidth = 1.4;
       ctx.setLineDash([3, 2]);
-      polyline(cv.plan_x[f], cv.plan_y[f], cv.plan_x[f].length - 1);
+      polyline(cv.plan_x[g], cv.plan_y[g], cv.plan_x[g].length - 1);
       ctx.setLineDash([]);
     }
     if (live && r.target) {
-      var tx = X(r.target[0][f]), ty = Y(r.target[1][f]);
+      var tx = X(r.target[0][g]), ty = Y(r.target[1][g]);
       ctx.strokeStyle = c;
       ctx.lineWidth = 2;
       ctx.beginPath();
@@ -257,9 +286,9 @@
       ctx.stroke();
     }
     var fm = r.filter_memory || {};
-    if (live && i === st.focus && fm.gap_angle && fm.active && fm.active.values[f] &&
-        fm.gap_width && fm.gap_width.values[f] > 0) {
-      var ga = th + fm.gap_angle.values[f];
+    if (live && i === st.focus && fm.gap_angle && fm.active && fm.active.values[g] &&
+        fm.gap_width && fm.gap_width.values[g] > 0) {
+      var ga = th + fm.gap_angle.values[g];
       ctx.strokeStyle = '#2ca02c';
       ctx.lineWidth = 2;
       ctx.beginPath();
@@ -302,7 +331,7 @@
     robots.forEach(function (r, i) {
       ctx.strokeStyle = color(i);
       ctx.lineWidth = 1.6;
-      polyline(r.x, r.y, st.frame);
+      polyline(r.x, r.y, idx(r, st.frame));
     });
     robots.forEach(function (r, i) {
       if (st.allRays || i === st.focus) { drawRays(r); }
@@ -318,12 +347,13 @@
     var h = (r.filter_vectors || {}).histogram;
     histWrap.hidden = !h;
     if (!h) { return; }
+    sizeHistogram();
     var dpr = geo.dpr;
     var w = hist.width / dpr, hh = hist.height / dpr;
     hctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     hctx.fillStyle = '#ffffff';
     hctx.fillRect(0, 0, w, hh);
-    var f = st.frame;
+    var f = idx(r, st.frame);
     var bins = h[f];
     var peak = r.histogramPeak;
     var fm = r.filter_memory;
@@ -359,7 +389,8 @@
   // ----------------------------------------------------------------- panel
 
   function poseText(r, f) {
-    var p = running(r, f) ? [r.x[f], r.y[f], r.theta[f]] : r.final_pose;
+    var g = idx(r, f);
+    var p = running(r, f) ? [r.x[g], r.y[g], r.theta[g]] : r.final_pose;
     return 'x ' + fmt(p[0], 3) + ' m, y ' + fmt(p[1], 3) + ' m, θ ' + fmt(p[2], 3) + ' rad';
   }
 
@@ -458,21 +489,22 @@
     });
     var r = robots[st.focus];
     var live = running(r, f);
+    var g = idx(r, f);
     $('focus-title').textContent = 'Focus: ' + r.label;
     $('f-time').textContent = fmt(t, 2) + ' s (run ends at ' + fmt(r.end_time, 2) + ' s)';
-    $('f-speed').textContent = fmt(r.v[f], 3) + ' m/s';
-    $('f-turn').textContent = fmt(r.omega[f], 3) + ' rad/s';
+    $('f-speed').textContent = fmt(r.v[g], 3) + ' m/s';
+    $('f-turn').textContent = fmt(r.omega[g], 3) + ' rad/s';
     $('f-command').textContent = live && r.command
-      ? 'v ' + fmt(r.command[0][f], 3) + ' m/s, ω ' + fmt(r.command[1][f], 3) + ' rad/s' : '—';
+      ? 'v ' + fmt(r.command[0][g], 3) + ' m/s, ω ' + fmt(r.command[1][g], 3) + ' rad/s' : '—';
     $('f-target').textContent = live && r.target
-      ? '(' + fmt(r.target[0][f], 3) + ', ' + fmt(r.target[1][f], 3) + ') m' : '—';
+      ? '(' + fmt(r.target[0][g], 3) + ', ' + fmt(r.target[1][g], 3) + ') m' : '—';
     $('f-pose').textContent = poseText(r, f);
     $('f-outcome').textContent = live ? 'running' : r.outcome + ' at ' + fmt(r.end_time, 2) + ' s';
     $('f-outcome').className = 'outcome' + (live ? '' : ' ' + r.outcome);
     $('controller-name').textContent = r.controller;
     $('filter-name').textContent = r.filter;
-    fillFields($('controller-fields'), 'controller', r.controller_memory || {}, r.controller_vectors || {}, f);
-    fillFields($('filter-fields'), 'filter', r.filter_memory || {}, r.filter_vectors || {}, f);
+    fillFields($('controller-fields'), 'controller', r.controller_memory || {}, r.controller_vectors || {}, g);
+    fillFields($('filter-fields'), 'filter', r.filter_memory || {}, r.filter_vectors || {}, g);
     draw();
   }
 
