@@ -490,6 +490,11 @@ CLI: list[Case] = [
         "--animate must end in .gif or .mp4, got 'run.avi'",
     ),
     _cli(
+        "`arbiter simulate ... --html run.txt`",
+        ["simulate", "--scenario", "open_field", "--controller", "p", "--html", "run.txt"],
+        "--html must end in .html or .htm, got 'run.txt'",
+    ),
+    _cli(
         "`arbiter simulate ... --out /dev/null/x` (below a file)",
         ["simulate", "--scenario", "open_field", "--controller", "p", "--out", "/dev/null/x"],
         "--out '/dev/null/x' is not a folder this user can write in",
