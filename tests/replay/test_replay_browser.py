@@ -274,3 +274,27 @@ def test_the_canvas_is_sharp_at_any_density_and_follows_the_window(open_page, sl
     assert page.pixel(start[0], start[1]) not in (BACKGROUND, GRID)  # redrawn at the new size
     assert np.isclose(page.page.evaluate("window.devicePixelRatio"), 2.0)
     assert page.errors == [] and page.requests == []
+
+
+def test_the_panel_shows_the_state_machines_mode_and_the_mpcs_plan(open_page):
+    from toolbox.controllers.state_machine import Mode
+
+    run = simulate(load_scenario("goal_behind"), make_controller("sm"))
+    page = open_page(replay_html(run), viewport={"width": 1100, "height": 700})
+    ticks = page.page.evaluate("JSON.parse(document.getElementById('replay-data').textContent)")[
+        "frame_ticks"
+    ]
+    seen = set()
+    for frame in (1, len(ticks) // 2):
+        page.page.evaluate(f"window.replay.seek({frame})")
+        mode = Mode(int(run.controller_memory["mode"][ticks[frame], 0])).name
+        assert page.text("#controller-mode") == mode
+        seen.add(mode)
+    assert seen == {"TURN", "DRIVE"}  # the goal is behind: it turns, then drives
+    mpc = simulate(load_scenario("open_field"), make_controller("mpc"))
+    page = open_page(replay_html(mpc), viewport={"width": 1100, "height": 700})
+    page.page.evaluate("window.replay.seek(5)")
+    horizon = mpc.controller_memory["plan_x"].shape[2]
+    assert page.text("#controller-plan").startswith(f"{horizon} steps to (")
+    assert page.text("#controller-status") == "solved"
+    assert page.errors == [] and page.requests == []
