@@ -53,6 +53,12 @@ def render_page(data: dict[str, Any]) -> str:
     -------
     str
         The whole page.
+
+    Examples
+    --------
+    >>> page = render_page({"version": 1, "title": "a <b> run"})
+    >>> "<title>a &lt;b&gt; run</title>" in page, page.count("<script")
+    (True, 2)
     """
     page = _asset("template.html")
     # The data goes in last, so that nothing in it is taken for a placeholder.
@@ -81,6 +87,11 @@ def embedded_data(page: str) -> dict[str, Any]:
     ------
     ValueError
         When the page holds no replay data.
+
+    Examples
+    --------
+    >>> embedded_data(render_page({"version": 1, "title": "</script> & more"}))["title"]
+    '</script> & more'
     """
     start_tag = f'<script type="application/json" id="{DATA_ELEMENT_ID}">'
     start = page.find(start_tag)
