@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 export MPLBACKEND := Agg
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: help install report test lint types pytest check bench clean
+.PHONY: help install report test lint types pytest check docs bench clean
 
 help:  ## list the targets
 	@grep -E '^[a-z]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -23,12 +23,13 @@ install: $(STAMP)  ## create .venv and install the toolbox with its dev tools
 report: $(STAMP)  ## regenerate every report in reports/
 	$(BIN)/arbiter report all
 
-test: lint pytest check  ## lint and types, the tests, and the regression check of reports/
+test: lint pytest check docs  ## lint and types, the tests, the regression check of reports/, the docs
 
-lint: $(STAMP)  ## ruff (lint and format) and mypy
-	$(BIN)/ruff check toolbox analysis tests bench
-	$(BIN)/ruff format --check toolbox analysis tests bench
+lint: $(VENV)/.docs  ## ruff (lint and format), mypy, and numpydoc's validation of the public docstrings
+	$(BIN)/ruff check toolbox analysis tests bench examples docs
+	$(BIN)/ruff format --check toolbox analysis tests bench examples docs
 	$(BIN)/mypy
+	$(BIN)/python docs/apicheck.py
 
 types: $(STAMP)  ## mypy alone
 	$(BIN)/mypy
@@ -43,8 +44,17 @@ $(VENV)/.bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
 	touch $(VENV)/.bench
 
+$(VENV)/.docs: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,docs]'
+	touch $(VENV)/.docs
+
+# Warnings are errors, and every example of examples/ runs during the build.
+docs: $(VENV)/.docs  ## the HTML documentation (installs the optional docs group); open docs/_build/html/index.html
+	$(BIN)/sphinx-build -b html -W --keep-going -q docs docs/_build/html
+
 bench: $(VENV)/.bench  ## benchmarks beside IR-SIM (installs the optional bench group); bench/results.json
 	$(BIN)/python -m bench
 
 clean:  ## remove the virtual environment and caches
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf docs/_build docs/api/generated docs/auto_examples docs/gen_modules docs/sg_execution_times.rst

@@ -94,6 +94,7 @@ from toolbox.world import (
     validate_scenario,
 )
 
+#: The version of the toolbox (as in pyproject.toml; ``arbiter --version``).
 __version__ = "0.1.0"
 
 __all__ = [

@@ -46,6 +46,8 @@ __all__ = [
     "plant_polynomials",
 ]
 
+#: The two decoupled loops: ``"linear"`` (distance ``d`` to speed ``v``) and ``"angular"``
+#: (bearing ``α`` to turn rate ``ω``), SPEC (7)-(8).
 Channel = Literal["linear", "angular"]
 #: The two loops of every controller.
 CHANNELS: tuple[Channel, ...] = ("linear", "angular")

@@ -199,6 +199,7 @@ def approach_map(
 
 #: Robustness ranges of SPEC's guessed plant (issue): actuator gain and drag [1/s].
 K_ACT_RANGE = (1.0, 20.0)
+#: Range of the drag ``β`` (linear and angular alike) of the robustness maps [1/s].
 DRAG_RANGE = (0.0, 1.0)
 
 

@@ -1,0 +1,140 @@
+"""Sphinx configuration of the arbiter-toolbox documentation (``make docs``).
+
+The build is offline: no intersphinx, no downloads. Mathematics is rendered in the browser by
+MathJax (an external script, loaded by the reader's browser, never by the build). Warnings are
+errors (``sphinx-build -W --keep-going``), and every example of the gallery runs during the
+build, so a broken reference or a broken example fails ``make docs`` and so ``make test``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+# Headless figures, in the build and in every example it runs.
+matplotlib.use("Agg")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import toolbox  # noqa: E402  (after the path and the backend are set)
+
+project = "arbiter-toolbox"
+author = "arbiter-toolbox developers"
+copyright = "arbiter-toolbox developers, MIT licence"
+version = release = toolbox.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+    "sphinx_gallery.gen_gallery",
+]
+
+templates_path = ["_templates"]
+exclude_patterns = ["_build", "**.ipynb_checkpoints"]
+root_doc = "index"
+
+# -- API reference --------------------------------------------------------------------------
+# One page per public object, generated from the autosummary tables of docs/api/*.rst into
+# docs/api/generated/ (ignored by git).
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_typehints = "none"  # the numpydoc sections carry the types, shapes and units
+autodoc_member_order = "bysource"
+autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
+numpydoc_show_class_members = False  # members are documented by the class template
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+# Docstring validation runs in `make lint` (docs/apicheck.py), on exactly the objects listed
+# here, so the build does not validate a second time.
+numpydoc_validation_checks: set[str] = set()
+
+# -- Examples gallery -----------------------------------------------------------------------
+sphinx_gallery_conf = {
+    "examples_dirs": str(ROOT / "examples"),
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",  # every plot_*.py runs during the build
+    "abort_on_example_error": True,
+    "only_warn_on_example_error": False,
+    "backreferences_dir": "gen_modules/backreferences",
+    "doc_module": ("toolbox",),
+    "reference_url": {"toolbox": None},
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "matplotlib_animations": False,
+    "within_subsection_order": "FileNameSortKey",
+    "image_scrapers": ("matplotlib",),
+    "show_memory": False,
+}
+
+# -- HTML -----------------------------------------------------------------------------------
+html_theme = "pydata_sphinx_theme"
+html_title = f"arbiter-toolbox {release}"
+html_static_path: list[str] = []
+html_theme_options = {
+    "navigation_with_keys": False,
+    "show_toc_level": 2,
+    "header_links_before_dropdown": 6,
+}
+html_show_sourcelink = False
+
+
+# -- Data re-exported by a package ----------------------------------------------------------
+def _comment_doc(qualname: str) -> list[str] | None:
+    """The ``#:`` comment that documents a module-level name where it is defined.
+
+    A constant re-exported by a package (``toolbox.avoidance.STATUSES``) has its comment in
+    the module that defines it (``toolbox.avoidance.safety_filter``), where autodoc does not
+    look; without this it shows the docstring of the value's type (``tuple``).
+
+    Parameters
+    ----------
+    qualname : str
+        Dotted name of the constant, as documented.
+
+    Returns
+    -------
+    list of str or None
+        The comment's lines, or None when no toolbox module documents the name.
+    """
+    from sphinx.pycode import ModuleAnalyzer
+
+    package, _, name = qualname.rpartition(".")
+    value = getattr(sys.modules[package], name)
+    for modname, module in sorted(sys.modules.items()):
+        if not modname.startswith("toolbox") or getattr(module, name, None) is not value:
+            continue
+        try:
+            docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
+        except Exception:  # a module without source: look further
+            continue
+        if ("", name) in docs:
+            return list(docs[("", name)])
+    return None
+
+
+def _data_docstring(
+    app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]
+) -> None:
+    if what != "data":
+        return
+    comment = _comment_doc(name)
+    if comment is not None:
+        lines[:] = comment
+    else:
+        from sphinx.util import logging
+
+        logging.getLogger(__name__).warning(
+            "%s: a public constant needs a #: comment where it is defined", name
+        )
+
+
+def setup(app: Any) -> None:  # noqa: D103  (Sphinx's hook)
+    app.connect("autodoc-process-docstring", _data_docstring)
