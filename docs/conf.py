@@ -17,6 +17,7 @@ import matplotlib
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "docs"))  # the gallery's scraper is named "conf._library_figures"
 # Headless figures, in the build and in every example it runs.
 matplotlib.use("Agg")
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -70,9 +71,52 @@ sphinx_gallery_conf = {
     "remove_config_comments": True,
     "matplotlib_animations": False,
     "within_subsection_order": "FileNameSortKey",
-    "image_scrapers": ("matplotlib",),
+    "image_scrapers": ("conf._library_figures", "matplotlib"),
     "show_memory": False,
 }
+
+
+_SAVED: dict[str, set[int]] = {}
+
+
+def _library_figures(block: Any, block_vars: dict[str, Any], gallery_conf: Any) -> str:
+    """Image scraper for the figures the toolbox's ``plot_*`` functions return.
+
+    They build a :class:`matplotlib.figure.Figure` without pyplot (the library never shows a
+    figure), which sphinx-gallery's matplotlib scraper does not see: this one saves every such
+    Figure bound to a name of the example, once, after the block that made it. It runs
+    before the matplotlib scraper, so a pyplot figure (closed once that one saved it) is
+    recognised and left alone.
+
+    Parameters
+    ----------
+    block : tuple
+        The code block just run (unused).
+    block_vars : dict
+        sphinx-gallery's state of the example: its globals and the image paths.
+    gallery_conf : dict
+        The gallery's configuration.
+
+    Returns
+    -------
+    str
+        The reST of the saved images.
+    """
+    from matplotlib.figure import Figure
+    from sphinx_gallery.scrapers import figure_rst
+
+    seen = _SAVED.setdefault(str(block_vars["src_file"]), set())
+    paths = []
+    for value in list(block_vars["example_globals"].values()):
+        if not isinstance(value, Figure) or id(value) in seen:
+            continue
+        seen.add(id(value))
+        if value.canvas.manager is None:  # pyplot's figures are the next scraper's
+            path = next(block_vars["image_path_iterator"])
+            value.savefig(path, dpi=100, bbox_inches="tight")
+            paths.append(path)
+    return figure_rst(paths, gallery_conf["src_dir"])
+
 
 # -- HTML -----------------------------------------------------------------------------------
 html_theme = "pydata_sphinx_theme"
