@@ -114,7 +114,14 @@ class Comparison:
         return {k: (str(v[i]) if k == "outcome" else float(v[i])) for k, v in m.items()}
 
     def summary(self) -> dict[str, dict[str, dict[str, Any]]]:
-        """:func:`summarize` of every combination, ``[controller][filter]``."""
+        """:func:`summarize` of every combination, ``[controller][filter]``.
+
+        Returns
+        -------
+        dict
+            ``summary[controller][filter]``: the :func:`summarize` of that combination's
+            runs (rates, the Wilson interval of the goal rate, medians).
+        """
         return {
             c: {f: summarize(self.metrics[(c, f)]) for f in self.filters} for c in self.controllers
         }
@@ -230,6 +237,7 @@ def compare(
     Returns
     -------
     Comparison
+        Every combination's metrics per world, and its results when ``keep_results``.
 
     Raises
     ------
@@ -327,7 +335,7 @@ def estimate_compare(
 
     Parameters
     ----------
-    scenarios, controllers, filters, lidar, sim, workers
+    scenarios, controllers, filters, lidar, sim, workers : as for :func:`compare`
         As :func:`compare` takes them. Only the number of worlds and their time limits
         count, so ``[world] * n`` estimates ``n`` seeded variants of ``world`` before they
         are made.
@@ -402,6 +410,7 @@ def clutter_worlds(
     Returns
     -------
     list of Scenario
+        One world per seed, named ``{scenario}-{seed}``.
 
     Examples
     --------
@@ -442,7 +451,34 @@ def monte_carlo(
     """The Monte-Carlo sweep: every combination on many seeded worlds, one batch each.
 
     Each (controller, filter) combination steps all worlds of :func:`clutter_worlds` together
-    as one batch; only the metrics are kept (see :func:`compare` for the parameters).
+    as one batch; only the metrics are kept.
+
+    Parameters
+    ----------
+    seeds : sequence of int
+        World seeds, each an integer >= 0 (``clutter`` world ``N`` is always the same).
+    controllers : sequence of str or mapping, optional
+        As for :func:`compare`: registry names (all when omitted) or ``{label: controller}``.
+    filters : sequence of str or mapping, optional
+        As for :func:`compare`: registry names (all when omitted) or ``{label: filter}``.
+    scenario : str
+        The seeded scenario, a shipped name or a TOML file (see :func:`clutter_worlds`).
+    robot : RobotParams, optional
+        The robot; SPEC defaults when omitted.
+    lidar : LidarParams, optional
+        The sensor; SPEC defaults when omitted.
+    sim : SimParams, optional
+        Simulation settings, as for :func:`compare`.
+    faults : FaultParams, optional
+        Sensor faults of SPEC §8 (seeded by each world's seed); none when omitted.
+    extra : callable, optional
+        ``extra(result) -> dict`` on every batch, as for :func:`compare`.
+    progress : callable, optional
+        Called with ``1`` after each combination.
+    workers : int
+        Processes that run the combinations (1: this process).
+    dask : str, optional
+        A Dask scheduler's address, or ``"local"``, as for :func:`compare`.
 
     Returns
     -------
@@ -484,6 +520,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     Returns
     -------
     low, high : float
+        Bounds of the interval, within ``[0, 1]``.
 
     Examples
     --------
@@ -627,6 +664,16 @@ def mean_tick_time(comparison: Comparison) -> dict[str, dict[str, float]]:
     The batch's tick shared among its robots (the metric ``tick_time_s``), averaged over the
     worlds: the whole closed loop, not the filter alone. Not deterministic.
 
+    Parameters
+    ----------
+    comparison : Comparison
+        From :func:`compare` or :func:`monte_carlo`.
+
+    Returns
+    -------
+    dict
+        ``[controller][filter]``: mean wall time per tick and robot [s].
+
     Examples
     --------
     >>> c = Comparison(("a", "b"), ("pid",), ("none",),
@@ -693,6 +740,7 @@ def format_table(comparison: Comparison, world: int | str | None = None) -> str:
     Returns
     -------
     str
+        The table, aligned columns, a header and a rule first.
 
     Examples
     --------

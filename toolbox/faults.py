@@ -38,6 +38,7 @@ def fault_streams(
     Returns
     -------
     list of numpy.random.Generator
+        One per robot, in order.
 
     Examples
     --------

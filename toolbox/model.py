@@ -425,6 +425,7 @@ def step_size(step: ca.Function) -> float:
     Returns
     -------
     float
+        The step's ``dt`` [s].
 
     Examples
     --------

@@ -139,7 +139,13 @@ class FaultTable:
     rows: tuple[FaultRow, ...]
 
     def numbers(self) -> dict[str, Any]:
-        """The table as nested numbers: ``{fault: {severity: {filter: {...}}}}``."""
+        """The table as nested numbers: ``{fault: {severity: {filter: {...}}}}``.
+
+        Returns
+        -------
+        dict
+            For each cell its outcome counts and smallest clearance [m], for ``numbers.json``.
+        """
         out: dict[str, Any] = {}
         for r in self.rows:
             cell = {**r.counts, "min_clearance_m": r.min_clearance_m}
@@ -147,7 +153,18 @@ class FaultTable:
         return out
 
     def collisions(self, filter_name: str) -> int:
-        """Collisions of one filter summed over every fault and severity (healthy included)."""
+        """Collisions of one filter summed over every fault and severity (healthy included).
+
+        Parameters
+        ----------
+        filter_name : str
+            A filter of the table.
+
+        Returns
+        -------
+        int
+            The number of runs that ended in a collision.
+        """
         return sum(r.counts["collision"] for r in self.rows if r.filter == filter_name)
 
 
@@ -187,6 +204,7 @@ def fault_table(
     Returns
     -------
     FaultTable
+        Outcome counts and smallest clearance of every (fault, severity, filter) cell.
 
     Examples
     --------

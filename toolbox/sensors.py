@@ -114,6 +114,7 @@ class Scan:
         Returns
         -------
         Scan
+            A new scan of those robots.
         """
         return replace(
             self,

@@ -224,6 +224,7 @@ class RunResult:
         Returns
         -------
         RunResult
+            A new result of one robot, its logs ending at its own ``end_tick``.
         """
         if not -self.n <= i < self.n:
             raise ValueError(f"robot index must be in [0, {self.n}), got {i}")

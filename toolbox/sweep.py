@@ -177,7 +177,13 @@ class RunSpec:
         )
 
     def group(self) -> str:
-        """The batch key: runs with equal keys can share a batch (same filter and sensor)."""
+        """The batch key: runs with equal keys can share a batch (same filter and sensor).
+
+        Returns
+        -------
+        str
+            The controller, filter and its parameters, and the LiDAR settings, as JSON.
+        """
         return json.dumps(
             [self.controller, self.filter, dict(self.filter_params), dict(self.lidar)],
             sort_keys=True,
@@ -212,7 +218,13 @@ class SweepResult:
         return len(self.specs)
 
     def rows(self) -> list[dict[str, Any]]:
-        """One dict per run: its label and every metric, as plain Python values."""
+        """One dict per run: its label and every metric, as plain Python values.
+
+        Returns
+        -------
+        list of dict
+            In spec order.
+        """
         out = []
         for i, spec in enumerate(self.specs):
             row: dict[str, Any] = {"run": spec.label}
@@ -223,7 +235,13 @@ class SweepResult:
         return out
 
     def to_csv(self) -> str:
-        """The rows as CSV text, a header line first."""
+        """The rows as CSV text, a header line first.
+
+        Returns
+        -------
+        str
+            The CSV text (``arbiter sweep --out``).
+        """
         rows = self.rows()
         header = ["run", *self.metrics]
         lines = [",".join(header)]
@@ -274,7 +292,7 @@ def estimate_sweep(
     ----------
     specs : iterable of RunSpec
         The runs; a named scenario is read once, for its time limit.
-    batch_size, sim, workers
+    batch_size, sim, workers : as for :func:`sweep`
         As :func:`sweep` takes them.
 
     Returns
@@ -539,6 +557,7 @@ def sweep(
     Returns
     -------
     SweepResult
+        The specs, their metrics in spec order, the wall time and the executor used.
 
     Raises
     ------

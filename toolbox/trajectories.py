@@ -89,6 +89,20 @@ def cross_track_error(
 
     See :func:`nearest_on_curve`, which also gives the curve parameter of the nearest point.
 
+    Parameters
+    ----------
+    points : array_like, shape (..., 2)
+        Positions [m].
+    a, b : float
+        Shape of the figure-eight [m] (SPEC §6: 2 and 1).
+    samples : int
+        Parameter values of the coarse search.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Distance of each point to the curve [m].
+
     Examples
     --------
     >>> cross_track_error([[2.0, 0.0], [2.1, 0.0], [0.0, 0.0]]).round(6)  # tip, beyond, crossover
@@ -212,6 +226,7 @@ def lookahead_index(
     Returns
     -------
     ndarray of int, shape (n,)
+        The look-ahead waypoint of each robot.
 
     Examples
     --------

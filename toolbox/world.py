@@ -96,6 +96,7 @@ def collides(positions: ArrayLike, obstacles: ArrayLike, robot_radius: float) ->
     Returns
     -------
     ndarray of bool, shape (n,)
+        True where the disc overlaps some circle.
 
     Examples
     --------
@@ -265,6 +266,11 @@ class Scenario:
         Floats survive a JSON round trip exactly (their shortest repr), so the rebuilt
         scenario is bit for bit the same.
 
+        Returns
+        -------
+        dict
+            Field name to value, arrays as nested lists.
+
         Examples
         --------
         >>> s = load_scenario("single_obstacle")
@@ -401,6 +407,7 @@ def clutter(
     Returns
     -------
     Scenario
+        The world, named ``{name}-{seed}``, its seed recorded.
 
     Raises
     ------
@@ -491,6 +498,11 @@ def _scenario_dir() -> Path:
 
 def scenario_names() -> list[str]:
     """Names of the scenarios shipped with the toolbox.
+
+    Returns
+    -------
+    list of str
+        Sorted names, each loadable by :func:`load_scenario`.
 
     Examples
     --------

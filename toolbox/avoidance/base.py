@@ -51,7 +51,18 @@ class Filter(Protocol[M]):
     name: str
 
     def init(self, n: int) -> M:
-        """Memory for a batch of ``n`` robots before their first tick."""
+        """Memory for a batch of ``n`` robots before their first tick.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        M
+            The filter's memory, one row per robot.
+        """
         ...
 
     def step(
@@ -62,7 +73,28 @@ class Filter(Protocol[M]):
         target: NDArray[np.float64],
         memory: M,
     ) -> tuple[NDArray[np.float64], M]:
-        """Safe commands ``(n, 2)`` from commands, the latest scan, states and targets."""
+        """Safe commands ``(n, 2)`` from commands, the latest scan, states and targets.
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            The (clamped) controller commands ``[v_cmd, ω_cmd]`` [m/s, rad/s].
+        scan : Scan
+            The latest LiDAR scan, ranges ``(n, n_rays)`` [m], held between scans (SPEC §5).
+        state : ndarray, shape (n, 5)
+            Robot states ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : ndarray, shape (n, 2)
+            The controller's targets (goal or look-ahead point) [m].
+        memory : M
+            The filter's memory from :meth:`init` or the previous tick.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            The safe commands ``[v_safe, ω_safe]`` [m/s, rad/s].
+        memory : M
+            The memory after this tick.
+        """
         ...
 
 
@@ -86,7 +118,18 @@ class PassThrough:
     needs_scan = False
 
     def init(self, n: int) -> PassThroughMemory:
-        """Empty memory."""
+        """Empty memory.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        PassThroughMemory
+            Empty.
+        """
         return PassThroughMemory()
 
     def step(
@@ -97,7 +140,28 @@ class PassThrough:
         target: NDArray[np.float64],
         memory: PassThroughMemory,
     ) -> tuple[NDArray[np.float64], PassThroughMemory]:
-        """Return the command unchanged."""
+        """Return the command unchanged.
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            The (clamped) controller commands ``[v_cmd, ω_cmd]`` [m/s, rad/s].
+        scan : Scan or None
+            The latest LiDAR scan, ranges ``(n, n_rays)`` [m], held between scans (SPEC §5).
+        state : ndarray, shape (n, 5)
+            Robot states ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : ndarray, shape (n, 2)
+            The controller's targets (goal or look-ahead point) [m].
+        memory : PassThroughMemory
+            The filter's memory from :meth:`init` or the previous tick.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            The safe commands ``[v_safe, ω_safe]`` [m/s, rad/s].
+        memory : PassThroughMemory
+            The memory after this tick.
+        """
         return command, memory
 
 
@@ -250,6 +314,7 @@ def stale_stop(
     command : ndarray, shape (n, 2)
         ``(0, 0)`` where the scan is stale, else the command (a new array when any is).
     stale : ndarray of bool, shape (n,)
+        Where the scan was older than ``max_age``.
 
     Examples
     --------

@@ -60,6 +60,7 @@ def sector_ranges(
     Returns
     -------
     r_front, r_left, r_right : ndarray, shape (n,)
+        Each sector's smallest range [m]; ``inf`` without a return.
 
     Examples
     --------
@@ -123,7 +124,18 @@ class DWA:
         self.params = filter_params(params, DWAParams, "DWA")
 
     def init(self, n: int) -> DWAMemory:
-        """Memory of ``n`` robots before their first tick: empty sectors, inactive."""
+        """Memory of ``n`` robots before their first tick: empty sectors, inactive.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        DWAMemory
+            One row per robot.
+        """
         return DWAMemory(
             r_front=np.full(n, np.inf),
             r_left=np.full(n, np.inf),

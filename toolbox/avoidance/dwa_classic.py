@@ -456,7 +456,18 @@ class DWAClassic:
         return _rollout_backend(p.rollout_dt, self.n_hold, self.n_tail, p.backend, p.n_v)[1]
 
     def init(self, n: int) -> DWAClassicMemory:
-        """Memory of ``n`` robots before their first tick: nothing planned yet."""
+        """Memory of ``n`` robots before their first tick: nothing planned yet.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        DWAClassicMemory
+            One row per robot.
+        """
         return DWAClassicMemory(
             command=np.zeros((n, 2)),
             age=np.zeros(n, dtype=int),

@@ -84,7 +84,18 @@ class PotentialField:
         self.params = filter_params(params, PotentialFieldParams, "PotentialField")
 
     def init(self, n: int) -> PotentialFieldMemory:
-        """Memory of ``n`` robots before their first tick: no force, full speed."""
+        """Memory of ``n`` robots before their first tick: no force, full speed.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        PotentialFieldMemory
+            One row per robot.
+        """
         return PotentialFieldMemory(
             force=np.zeros((n, 2)),
             force_angle=np.zeros(n),

@@ -605,7 +605,13 @@ class SafetyFilterMemory(NamedTuple):
     held_stamp: NDArray[np.float64] | None = None
 
     def unlogged(self) -> tuple[str, ...]:
-        """Fields the simulator does not log per tick."""
+        """Fields the simulator does not log per tick.
+
+        Returns
+        -------
+        tuple of str
+            Field names: the robot index, the OSQP workspaces, the held points and their stamps.
+        """
         return ("robot", "workspace", "held_points", "held_stamp")
 
 
@@ -672,6 +678,16 @@ class SafetyFilter:
 
         The OSQP problems (one per robot, one barrier row per ray) are set up on the first
         ``step``, when the number of rays is known, and kept for the run.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        SafetyFilterMemory
+            One row per robot, no OSQP problem yet.
         """
         zeros = np.zeros(n, dtype=int)
         return SafetyFilterMemory(
@@ -1004,6 +1020,9 @@ def qp_plane(
     Returns
     -------
     QPPlane
+        The rows as half-planes ``g · u >= b`` of the ``(v, ω)`` plane (normalised, those
+        that can bind inside the box), which are active, the nominal and filtered commands,
+        the box, the tick and the filter's status.
     """
     p = filter_params(params, QPParams, "qp_plane")
     if "status" not in result.filter_memory:

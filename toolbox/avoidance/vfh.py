@@ -129,6 +129,8 @@ def find_gap(
     Returns
     -------
     Gaps
+        The chosen gap of each robot: start bin, width in bins, centre angle, and whether
+        any bin was free.
 
     Examples
     --------
@@ -256,7 +258,18 @@ class VFH:
         return self._tables[1], self._tables[2], self._tables[3]
 
     def init(self, n: int) -> VFHMemory:
-        """Memory of ``n`` robots before their first tick: an empty histogram, inactive."""
+        """Memory of ``n`` robots before their first tick: an empty histogram, inactive.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        VFHMemory
+            One row per robot.
+        """
         return VFHMemory(
             histogram=np.zeros((n, self.params.n_bins)),
             active=np.zeros(n, dtype=bool),

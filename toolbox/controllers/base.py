@@ -39,13 +39,41 @@ class Controller(Protocol[M]):
     batch_size: int | None
 
     def init(self, n: int) -> M:
-        """Memory for a batch of ``n`` robots before their first tick."""
+        """Memory for a batch of ``n`` robots before their first tick.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        M
+            The controller's memory, one row per robot.
+        """
         ...
 
     def step(
         self, state: NDArray[np.float64], target: NDArray[np.float64], memory: M
     ) -> tuple[NDArray[np.float64], M]:
-        """Commands ``(n, 2)``, ``[v_cmd, ω_cmd]``, for states ``(n, 5)``, targets ``(n, 2)``."""
+        """Commands ``(n, 2)``, ``[v_cmd, ω_cmd]``, for states ``(n, 5)``, targets ``(n, 2)``.
+
+        Parameters
+        ----------
+        state : ndarray, shape (n, 5)
+            Robot states ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : ndarray, shape (n, 2)
+            Targets (goal or look-ahead point) [m].
+        memory : M
+            The controller's memory from :meth:`init` or the previous tick.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            Commands ``[v_cmd, ω_cmd]`` [m/s, rad/s], before the clamp.
+        memory : M
+            The memory after this tick.
+        """
         ...
 
 

@@ -95,7 +95,13 @@ class MPCMemory(NamedTuple):
     workspace: _Workspace
 
     def unlogged(self) -> tuple[str, ...]:
-        """The fields that are not per-tick data."""
+        """The fields that are not per-tick data.
+
+        Returns
+        -------
+        tuple of str
+            Field names the simulator does not log per tick.
+        """
         return ("workspace",)
 
 
@@ -240,7 +246,18 @@ class MPCController:
         self._mapped: dict[int, MappedFunction] = {}
 
     def init(self, n: int) -> MPCMemory:
-        """An empty plan (the stop) for ``n`` robots, progress at the path's start."""
+        """An empty plan (the stop) for ``n`` robots, progress at the path's start.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        MPCMemory
+            One row per robot.
+        """
         h = self.horizon
         zeros = np.zeros((n, h))
         return MPCMemory(
@@ -311,7 +328,24 @@ class MPCController:
         return ref, heading, weight, 0.0
 
     def step(self, state: Array, target: Array, memory: MPCMemory) -> tuple[Array, MPCMemory]:
-        """Commands ``(n, 2)`` for states ``(n, 5)`` and targets ``(n, 2)``."""
+        """Commands ``(n, 2)`` for states ``(n, 5)`` and targets ``(n, 2)``.
+
+        Parameters
+        ----------
+        state : ndarray, shape (n, 5)
+            Robot states ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : ndarray, shape (n, 2)
+            Targets (goal or look-ahead point) [m].
+        memory : MPCMemory
+            The controller's memory from :meth:`init` or the previous tick.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            Commands ``[v_cmd, ω_cmd]`` [m/s, rad/s], before the clamp.
+        memory : MPCMemory
+            The memory after this tick.
+        """
         state = np.asarray(state, dtype=float)
         target = np.broadcast_to(np.asarray(target, dtype=float), (state.shape[0], 2))
         n, h = state.shape[0], self.horizon

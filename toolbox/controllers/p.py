@@ -45,10 +45,44 @@ class PController(SymbolicController):
         dt: float,
         variant: tuple[str, ...],
     ) -> tuple[ca.SX, ca.SX]:
-        """``v = Kp_lin d``, ``ω = Kp_ang α``; no memory."""
+        """``v = Kp_lin d``, ``ω = Kp_ang α``; no memory.
+
+        Parameters
+        ----------
+        x : casadi.SX, shape (5,)
+            State ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : casadi.SX, shape (2,)
+            Target point [m].
+        memory : casadi.SX, shape (m,)
+            The packed memory vector (``m = memory_size``).
+        gains : dict of str to casadi.SX
+            The gains by name (``gain_names``), symbols of the batched Function.
+        dt : float
+            Sample time the law is discretised for [s].
+        variant : tuple of str
+            Static choices of the parameter set (``steering``, say) that shape the law.
+
+        Returns
+        -------
+        raw : casadi.SX, shape (2,)
+            The command ``[v_cmd, ω_cmd]`` before the clamp [m/s, rad/s].
+        memory : casadi.SX, shape (m,)
+            The next memory.
+        """
         d, alpha = error_expressions(x, target)
         return ca.vertcat(gains["kp_lin"] * d, gains["kp_ang"] * alpha), memory
 
     def init(self, n: int) -> NoMemory:
-        """Empty memory: the law is static."""
+        """Empty memory: the law is static.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        NoMemory
+            Empty.
+        """
         return NoMemory()

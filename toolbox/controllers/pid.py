@@ -79,7 +79,30 @@ class PIDController(SymbolicController):
         dt: float,
         variant: tuple[str, ...],
     ) -> tuple[ca.SX, ca.SX]:
-        """SPEC (9) with the forward-Euler integral, its anti-windup clamp and ``D = 0`` first."""
+        """SPEC (9) with the forward-Euler integral, its anti-windup clamp and ``D = 0`` first.
+
+        Parameters
+        ----------
+        x : casadi.SX, shape (5,)
+            State ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : casadi.SX, shape (2,)
+            Target point [m].
+        memory : casadi.SX, shape (m,)
+            The packed memory vector (``m = memory_size``: integrals, previous errors, started).
+        gains : dict of str to casadi.SX
+            The gains by name (``gain_names``), symbols of the batched Function.
+        dt : float
+            Sample time the law is discretised for [s].
+        variant : tuple of str
+            Static choices of the parameter set (``steering``, say) that shape the law.
+
+        Returns
+        -------
+        raw : casadi.SX, shape (2,)
+            The command ``[v_cmd, ω_cmd]`` before the clamp [m/s, rad/s].
+        memory : casadi.SX, shape (m,)
+            The next memory.
+        """
         d, alpha = error_expressions(x, target)
         integral, previous, started = memory[0:2], memory[2:4], memory[4]
         limit = gains["integral_limit"]
@@ -95,5 +118,16 @@ class PIDController(SymbolicController):
         return ca.vertcat(*out), memory_next
 
     def init(self, n: int) -> PIDMemory:
-        """Zero integrals, no previous error."""
+        """Zero integrals, no previous error.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        PIDMemory
+            One row per robot.
+        """
         return PIDMemory(np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n, dtype=bool))

@@ -54,7 +54,30 @@ class PurePursuit(SymbolicController):
         dt: float,
         variant: tuple[str, ...],
     ) -> tuple[ca.SX, ca.SX]:
-        """(11) ``v = Kp d`` (halved inside ``L_d``) and (10) or ``ω = v κ`` by ``steering``."""
+        """(11) ``v = Kp d`` (halved inside ``L_d``) and (10) or ``ω = v κ`` by ``steering``.
+
+        Parameters
+        ----------
+        x : casadi.SX, shape (5,)
+            State ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : casadi.SX, shape (2,)
+            Target point [m].
+        memory : casadi.SX, shape (m,)
+            The packed memory vector (``m = memory_size``).
+        gains : dict of str to casadi.SX
+            The gains by name (``gain_names``), symbols of the batched Function.
+        dt : float
+            Sample time the law is discretised for [s].
+        variant : tuple of str
+            Static choices of the parameter set (``steering``, say) that shape the law.
+
+        Returns
+        -------
+        raw : casadi.SX, shape (2,)
+            The command ``[v_cmd, ω_cmd]`` before the clamp [m/s, rad/s].
+        memory : casadi.SX, shape (m,)
+            The next memory.
+        """
         d, alpha = error_expressions(x, target)
         lookahead = gains["lookahead"]
         v = gains["kp"] * d * ca.if_else(d < lookahead, 0.5, 1.0)  # (11)
@@ -69,5 +92,16 @@ class PurePursuit(SymbolicController):
         return self.gains["lookahead"]
 
     def init(self, n: int) -> NoMemory:
-        """Empty memory: the steering law is static (the path index is the target stage's)."""
+        """Empty memory: the steering law is static (the path index is the target stage's).
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        NoMemory
+            Empty.
+        """
         return NoMemory()

@@ -24,7 +24,13 @@ class Mode(IntEnum):
 
 
 class StateMachineMemory(NamedTuple):
-    """The mode of each robot, shape (n,), values of :class:`Mode`."""
+    """The mode of each robot, shape (n,), values of :class:`Mode`.
+
+    Attributes
+    ----------
+    mode : ndarray of int, shape (n,)
+        :class:`Mode` of each robot (UNSET before its first tick).
+    """
 
     mode: NDArray[np.int8]
 
@@ -67,7 +73,30 @@ class StateMachine(SymbolicController):
         dt: float,
         variant: tuple[str, ...],
     ) -> tuple[ca.SX, ca.SX]:
-        """TURN or DRIVE by ``|α|`` against ``tol ± hysteresis``; memory: the mode."""
+        """TURN or DRIVE by ``|α|`` against ``tol ± hysteresis``; memory: the mode.
+
+        Parameters
+        ----------
+        x : casadi.SX, shape (5,)
+            State ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : casadi.SX, shape (2,)
+            Target point [m].
+        memory : casadi.SX, shape (m,)
+            The packed memory vector (``m = memory_size``: the mode).
+        gains : dict of str to casadi.SX
+            The gains by name (``gain_names``), symbols of the batched Function.
+        dt : float
+            Sample time the law is discretised for [s].
+        variant : tuple of str
+            Static choices of the parameter set (``steering``, say) that shape the law.
+
+        Returns
+        -------
+        raw : casadi.SX, shape (2,)
+            The command ``[v_cmd, ω_cmd]`` before the clamp [m/s, rad/s].
+        memory : casadi.SX, shape (m,)
+            The next memory.
+        """
         d, alpha = error_expressions(x, target)
         err = ca.fabs(alpha)
         tol, h = gains["tol"], gains["hysteresis"]
@@ -85,5 +114,16 @@ class StateMachine(SymbolicController):
         return ca.vertcat(v, omega), new_mode
 
     def init(self, n: int) -> StateMachineMemory:
-        """Mode UNSET: the first tick decides by ``|α| > tol``."""
+        """Mode UNSET: the first tick decides by ``|α| > tol``.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        StateMachineMemory
+            Every robot's mode UNSET.
+        """
         return StateMachineMemory(np.full(n, Mode.UNSET, dtype=np.int8))

@@ -79,6 +79,7 @@ def approach_model(law: str) -> ApproachModel:
     Returns
     -------
     ApproachModel
+        The right-hand side ``ż = F(z)`` in ``z = (s, α, ω)``, its Jacobian, the gains' names.
 
     Examples
     --------
@@ -131,6 +132,18 @@ def approach_model(law: str) -> ApproachModel:
 
 def approach_gains(params: ControllerParams) -> tuple[str, tuple[float, ...]]:
     """The approach law and its gains for a controller parameter set.
+
+    Parameters
+    ----------
+    params : ControllerParams
+        P, pure-pursuit or state-machine gains.
+
+    Returns
+    -------
+    law : str
+        The key of :data:`APPROACH_LAWS` (``"p"``, ``"pp_seed"``, ...).
+    gains : tuple of float
+        The law's gains in the order of ``approach_model(law).gain_names``.
 
     Examples
     --------

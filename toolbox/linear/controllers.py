@@ -109,6 +109,16 @@ _ERROR_DIRECTION = {"linear": -np.eye(5)[State.X], "angular": -np.eye(5)[State.T
 def law_name(params: ControllerParams) -> str:
     """The key of :data:`LAWS` for a parameter set (pure pursuit by its steering).
 
+    Parameters
+    ----------
+    params : ControllerParams
+        A controller's gains.
+
+    Returns
+    -------
+    str
+        ``"p"``, ``"pid"``, ``"pp_seed"``, ``"pp_curvature"`` or ``"sm"``.
+
     Examples
     --------
     >>> law_name(PurePursuitParams(steering="curvature"))
@@ -261,6 +271,8 @@ def channel_realization(
     Returns
     -------
     Realization
+        The law's derivatives per point (``d``, ``c``, ``b``, ``a``) and the gains they give
+        (``held``, ``lagged``).
 
     Raises
     ------
@@ -323,12 +335,13 @@ def channel_gain_arrays(
 
     Parameters
     ----------
-    controller, points, channel, mode, distance, dt
+    controller, points, channel, mode, distance, dt : as for :func:`channel_realization`
         See :func:`channel_realization`.
 
     Returns
     -------
     kp, ki, kd : ndarray, shape (N,)
+        The gains at each of the ``N`` points broadcast from ``points``.
 
     Raises
     ------
@@ -473,7 +486,7 @@ def controller_tf(
         Which loop.
     dt : float, optional
         Sample time [s]; the continuous idealisation when omitted.
-    mode, distance
+    mode, distance : optional
         See :func:`channel_gains`.
 
     Returns
@@ -523,12 +536,13 @@ def loop_tf(
         Model parameters; SPEC defaults when omitted.
     dt : float, optional
         Sample time [s]; continuous when omitted.
-    mode, distance
+    mode, distance : optional
         See :func:`channel_gains`.
 
     Returns
     -------
     control.TransferFunction
+        ``L(s)``, or ``L(z)`` with sample time ``dt``.
 
     Examples
     --------

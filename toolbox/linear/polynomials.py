@@ -14,11 +14,14 @@ def polymul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float6
     Parameters
     ----------
     a : ndarray, shape (..., m)
+        Coefficients of the first stack.
     b : ndarray, shape (..., n)
+        Coefficients of the second, broadcast against the first.
 
     Returns
     -------
     ndarray, shape (..., m + n - 1)
+        Coefficients of the products.
 
     Examples
     --------
@@ -51,6 +54,18 @@ def closed_loop_polynomial(
     den_p: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """Characteristic polynomial ``den_c den_p + num_c num_p`` of the loop ``1 + C P = 0``.
+
+    Parameters
+    ----------
+    num_c, den_c : ndarray, shape (..., k)
+        Controller numerator and denominator, highest power first, stacked.
+    num_p, den_p : ndarray, shape (..., l)
+        Plant numerator and denominator, broadcast against the controller's.
+
+    Returns
+    -------
+    ndarray
+        Coefficients of the closed loop's characteristic polynomial, highest power first.
 
     Examples
     --------

@@ -83,6 +83,7 @@ def plot_comparison_grid(
     Returns
     -------
     matplotlib.figure.Figure
+        A new figure.
     """
     if not comparison.results:
         raise ValueError("plot_comparison_grid needs a comparison run with keep_results=True")
@@ -148,6 +149,7 @@ def plot_outcome_rates(
     Returns
     -------
     matplotlib.figure.Figure
+        A new figure.
     """
     ctrls = list(summary)
     fig = Figure(figsize=(2.2 + 2.0 * len(ctrls), 3.6), layout="constrained")
@@ -208,6 +210,7 @@ def plot_vfh_internals(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
     """
     params = params or VFHParams()
     one = _one(result, robot, ("histogram", "gap_angle", "active"), "plot_vfh_internals")
@@ -265,6 +268,7 @@ def plot_pf_internals(result: RunResult, robot: int = 0, ax: Axes | None = None)
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
     """
     one = _one(result, robot, ("force", "force_angle", "speed_factor"), "plot_pf_internals")
     fig, ax = figure_axes(ax, (7.0, 3.0))
@@ -333,6 +337,7 @@ def plot_dwa_internals(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
     """
     zones = zones or ZoneParams()
     one = _one(result, robot, ("r_front", "r_left", "r_right", "side"), "plot_dwa_internals")
@@ -373,6 +378,7 @@ def plot_filter_internals(runs: Mapping[str, tuple[RunResult, int]], title: str 
     Returns
     -------
     matplotlib.figure.Figure
+        A new figure.
     """
     drawers = {"vfh": plot_vfh_internals, "pf": plot_pf_internals, "dwa": plot_dwa_internals}
     unknown = [k for k in runs if k not in drawers]
@@ -402,6 +408,7 @@ def plot_qp_plane(data: Any, ax: Axes | None = None) -> Figure:
     Returns
     -------
     Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
     """
     fig, ax = figure_axes(ax, (5.5, 4.5))
     vm, wm = data.box
@@ -448,6 +455,7 @@ def plot_barrier_history(
     Returns
     -------
     Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
     """
     fig, ax = figure_axes(ax, (7.0, 3.5))
     for i, (label, res) in enumerate(results.items()):
@@ -484,6 +492,7 @@ def plot_dwa_fan(
     Returns
     -------
     Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
     """
     fig, ax = figure_axes(ax, (6.5, 5.0))
     if obstacles is not None:

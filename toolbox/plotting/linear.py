@@ -53,6 +53,7 @@ def plot_stability_map(data: StabilityMap, ax: Axes | None = None) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
 
     Examples
     --------
@@ -126,6 +127,7 @@ def plot_slice(data: Slice, ax: Axes | None = None) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
 
     Examples
     --------
@@ -160,6 +162,7 @@ def plot_bode(data: Sequence[FrequencyData], ax: tuple[Axes, Axes] | None = None
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
 
     Examples
     --------
@@ -223,6 +226,7 @@ def plot_nyquist(data: Sequence[FrequencyData], ax: Axes | None = None) -> Figur
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
 
     Examples
     --------
@@ -266,6 +270,7 @@ def plot_locus(data: Locus, ax: Axes | None = None) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
 
     Examples
     --------
@@ -327,6 +332,7 @@ def plot_validation(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
 
     Examples
     --------

@@ -16,7 +16,17 @@ __all__ = ["plot_obstacles", "plot_run", "plot_runs_grid"]
 
 
 def plot_obstacles(obstacles: np.ndarray, ax: Axes, **style: Any) -> None:
-    """Draw circles ``[x, y, radius]`` (radius 0 is padding) on ``ax``."""
+    """Draw circles ``[x, y, radius]`` (radius 0 is padding) on ``ax``.
+
+    Parameters
+    ----------
+    obstacles : ndarray, shape (m, 3)
+        Circles ``[x, y, radius]`` [m].
+    ax : matplotlib Axes
+        Where to draw.
+    **style
+        Keyword arguments of :class:`matplotlib.patches.Circle` (colour, alpha, ...).
+    """
     kw = {"facecolor": "0.55", "edgecolor": "0.25", "linewidth": 0.8} | style
     for x, y, r in np.asarray(obstacles).reshape(-1, 3):
         if r > 0:
@@ -49,6 +59,7 @@ def plot_run(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on: that of ``ax`` when given, else a new one.
     """
     fig, ax = figure_axes(ax, (6.0, 5.0))
     one = result.robot(robot)
@@ -94,6 +105,7 @@ def plot_runs_grid(
     Returns
     -------
     matplotlib.figure.Figure
+        A new figure.
     """
     fig = Figure(figsize=(3.4 * len(cols), 2.4 * len(rows) + 0.6), layout="constrained")
     axes = fig.subplots(len(rows), len(cols), squeeze=False, sharex=True, sharey=True)

@@ -107,6 +107,8 @@ def approach_equilibrium(
     Returns
     -------
     ApproachResult
+        Per point: whether an equilibrium ``s*`` exists, its value, the eigenvalues of
+        the Jacobian there and the verdict (stable when every real part is negative).
 
     Examples
     --------

@@ -122,6 +122,7 @@ def pid_stable(
     Returns
     -------
     ndarray of bool
+        True where the closed loop is stable, shape of the broadcast gains.
 
     Examples
     --------

@@ -55,7 +55,13 @@ class FractionEstimate:
     history: tuple[tuple[int, float], ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
-        """Numbers for a report."""
+        """Numbers for a report.
+
+        Returns
+        -------
+        dict
+            The estimate, its error estimate, the finest grid and whether it converged.
+        """
         return {
             "value": self.value,
             "error_estimate": self.error,
@@ -188,6 +194,7 @@ def box_fraction(
     Returns
     -------
     FractionEstimate
+        The share, its error estimate, whether it converged, and every refinement's value.
 
     Examples
     --------

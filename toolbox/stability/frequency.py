@@ -53,6 +53,24 @@ def frequency_data(
 ) -> FrequencyData:
     """Evaluate ``L``, ``S`` and ``T`` of a loop on a logarithmic frequency grid.
 
+    Parameters
+    ----------
+    loop : control.TransferFunction
+        SISO loop ``L``, continuous or discrete.
+    name : str
+        Label of the loop (the plots' legend).
+    omega_min, omega_max : float
+        Frequency range [rad/s]; capped at the Nyquist frequency ``π/dt`` for a discrete
+        loop.
+    points : int
+        Number of frequencies.
+
+    Returns
+    -------
+    FrequencyData
+        ``L``, ``S = 1/(1 + L)`` and ``T = L/(1 + L)`` on the grid, and the loop's margins
+        (:func:`margins_sweep`).
+
     Examples
     --------
     >>> fd = frequency_data(control.tf([1.0], [1.0, 1.0, 0.0]), "L", points=50)

@@ -135,6 +135,7 @@ def approach_limit(
     Returns
     -------
     float
+        The gain's limit, bisected to rounding.
 
     Examples
     --------
@@ -168,6 +169,7 @@ def critical_distance(
     Returns
     -------
     float
+        The critical distance [m].
 
     Raises
     ------

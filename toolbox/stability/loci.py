@@ -68,9 +68,15 @@ def parameter_loci(n: int = 241) -> list[Locus]:
     * ``L_d`` in [0.1, 2]: the pure-pursuit (seed) approach phase.
     * ``k_act`` in [1, 20]: the linear and angular PID loops at default gains.
 
+    Parameters
+    ----------
+    n : int
+        Values of each parameter.
+
     Returns
     -------
     list of Locus
+        One per (parameter, loop): the parameter's values and the closed-loop roots.
 
     Examples
     --------

@@ -115,6 +115,26 @@ def pid_map(
 ) -> StabilityMap:
     """Stability of a PID channel over two of its gains, the third at its SPEC default.
 
+    Parameters
+    ----------
+    channel : {"linear", "angular"}
+        Which loop.
+    x_name, y_name : str
+        Two of the channel's gains (``kp_lin``, ``ki_lin``, ``kd_lin`` or the ``_ang``
+        ones), spanning their SPEC ranges.
+    dt : float, optional
+        Sample time [s]: the loop as implemented (Schur-Cohn-Jury); continuous
+        (Routh-Hurwitz) when omitted.
+    n : int
+        Grid points per axis.
+    robot : RobotParams, optional
+        Model parameters; SPEC defaults when omitted.
+
+    Returns
+    -------
+    StabilityMap
+        The spectral abscissa [1/s] over the grid, ``(n, n)``, and the classifier's verdict.
+
     Examples
     --------
     >>> m = pid_map("linear", "kp_lin", "ki_lin", n=11)
@@ -161,6 +181,24 @@ def approach_map(
     distance: float | None = None,
 ) -> StabilityMap:
     """Approach equilibrium and its stability over a controller's 2-D SPEC gain box.
+
+    Parameters
+    ----------
+    law : {"p", "pp_seed", "pp_curvature", "sm_drive"}
+        The approach law; its two gains span the map (:data:`APPROACH_LAWS`).
+    n : int
+        Grid points per axis.
+    robot : RobotParams, optional
+        Model parameters; SPEC defaults when omitted.
+    distance : float, optional
+        Distance to the goal [m] for laws whose scaled model depends on it (pure pursuit
+        with curvature steering); the limit at the goal when omitted.
+
+    Returns
+    -------
+    StabilityMap
+        The largest real part of the approach eigenvalues, the verdict, and where an
+        equilibrium exists (``exists``).
 
     Examples
     --------
@@ -231,6 +269,7 @@ def robustness_map(
     Returns
     -------
     StabilityMap
+        The measure over ``(k_act, drag)`` and the verdict.
 
     Examples
     --------

@@ -64,7 +64,13 @@ class MarginCheck:
         return tuple(n for n in self.python_control.notes if n.startswith("phase crossover"))
 
     def as_dict(self) -> dict[str, Any]:
-        """The sweep's margins, python-control's beside them, and what python-control excluded."""
+        """The sweep's margins, python-control's beside them, and what python-control excluded.
+
+        Returns
+        -------
+        dict
+            The numbers, by their report names.
+        """
         return {
             **self.sweep.as_dict(),
             "python_control": self.python_control.as_dict(),
@@ -87,6 +93,7 @@ def check_margins(loop: control.TransferFunction) -> MarginCheck:
     Returns
     -------
     MarginCheck
+        Both computations and their relative difference per margin.
 
     Examples
     --------
@@ -110,6 +117,7 @@ def worst_difference(checks: Iterable[MarginCheck]) -> float:
     Returns
     -------
     float
+        The largest ``relative_difference`` of any margin [-].
 
     Examples
     --------
@@ -133,6 +141,7 @@ def sensitivity_peak(margins: Mapping[str, Margins]) -> tuple[str, float]:
     Returns
     -------
     label : str
+        The loop's label.
     peak_db : float
         :attr:`Margins.sensitivity_peak_db` of that loop.
 
@@ -161,7 +170,9 @@ def weakest_delay_margin(margins: Mapping[str, Margins]) -> tuple[str, float]:
     Returns
     -------
     label : str
+        The loop's label.
     delay_margin_s : float
+        Its delay margin [s].
 
     Examples
     --------
@@ -276,6 +287,7 @@ def python_control_drift(convergence: Mapping[str, Mapping[str, Any]]) -> tuple[
     gap : float
         ``|PM_python-control - PM_sweep|`` [deg], the largest (the first of equal ones).
     channel : str
+        The channel of that row.
     dt : key
         The ``discrete`` key of that row.
 

@@ -75,7 +75,14 @@ class Margins:
         return -20.0 * math.log10(self.stability_margin)
 
     def as_dict(self) -> dict[str, float]:
-        """The numbers, by their report names."""
+        """The numbers, by their report names.
+
+        Returns
+        -------
+        dict of str to float
+            Gain [dB] and phase [deg] margins, the crossovers [rad/s], the delay margin [s]
+            and the stability margin.
+        """
         return {
             "gain_margin_db": self.gain_margin_db,
             "phase_margin_deg": self.phase_margin_deg,
@@ -141,6 +148,7 @@ def margins_control(loop: control.TransferFunction) -> Margins:
     Returns
     -------
     Margins
+        Gain, phase and delay margins with their crossovers, and what was excluded.
 
     Examples
     --------
@@ -205,6 +213,7 @@ def margins_sweep(
     Returns
     -------
     Margins
+        Gain, phase and delay margins with their crossovers, and what was excluded.
 
     Examples
     --------
@@ -255,6 +264,17 @@ def margins_sweep(
 
 def compare_margins(a: Margins, b: Margins) -> dict[str, float]:
     """Relative differences ``|a - b| / max(|a|, |b|)`` of each margin (0 when both infinite).
+
+    Parameters
+    ----------
+    a, b : Margins
+        The two computations of one loop's margins.
+
+    Returns
+    -------
+    dict of str to float
+        By margin name (gain, phase, crossover, delay); ``inf`` when one is infinite and the
+        other not.
 
     Examples
     --------

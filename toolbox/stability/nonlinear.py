@@ -78,6 +78,11 @@ class NonlinearMap:
 
         The measure is the share of headings that did *not* reach the goal (0 where all
         did); the verdict is the boundary.
+
+        Returns
+        -------
+        StabilityMap
+            The same grid, ``stable`` where every heading reached the goal.
         """
         label = self.controller.replace("_", " ")
         return StabilityMap(
@@ -131,12 +136,13 @@ def nonlinear_map(
         Distance to the goal [m].
     t_max : float
         Time limit of each run [s].
-    workers, dask, progress
+    workers, dask, progress : as for :func:`toolbox.sweep.sweep`
         As :func:`toolbox.sweep.sweep`.
 
     Returns
     -------
     NonlinearMap
+        Whether, and how fast, each grid point reached the goal from each heading.
 
     Examples
     --------

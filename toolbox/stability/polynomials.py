@@ -92,6 +92,7 @@ def schur_stable(coeffs: ArrayLike) -> NDArray[np.bool_]:
     Returns
     -------
     ndarray of bool, shape (...)
+        True where every root lies strictly inside the unit circle.
 
     Examples
     --------
@@ -121,6 +122,7 @@ def polynomial_roots(coeffs: ArrayLike) -> NDArray[np.complex128]:
     Returns
     -------
     ndarray of complex, shape (..., n)
+        The roots of each polynomial.
 
     Examples
     --------
@@ -143,6 +145,18 @@ def stability_measure(coeffs: ArrayLike, dt: float | None = None) -> Array:
 
     Continuous: ``max Re(root)``. Discrete: ``ln(max |root|) / dt``, the same quantity for
     the sampled loop (a root ``z = e^{λ dt}`` has ``Re λ = ln|z| / dt``).
+
+    Parameters
+    ----------
+    coeffs : array_like, shape (..., n + 1)
+        Characteristic polynomials, highest power first.
+    dt : float, optional
+        Sample time [s] of a discrete loop; continuous when omitted.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        The slowest mode's ``Re λ`` [1/s].
 
     Examples
     --------

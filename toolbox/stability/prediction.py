@@ -47,6 +47,16 @@ def validation_box(controller: str) -> dict[str, tuple[float, float]]:
     The state machine has no SPEC gain range (its gains are fixed); it is validated over its
     one ranged parameter, the switching threshold ``tol``, from 0.05 rad (0 is excluded).
 
+    Parameters
+    ----------
+    controller : {"p", "pid", "pp_seed", "pp_curvature", "sm"}
+        Which controller (:data:`VALIDATED`).
+
+    Returns
+    -------
+    dict of str to (float, float)
+        Each gain's range ``(low, high)``.
+
     Examples
     --------
     >>> validation_box("pp_seed")
@@ -190,6 +200,7 @@ def predict(
     Returns
     -------
     Prediction
+        The predicted class of each point and the quantities behind it.
 
     Examples
     --------
@@ -269,6 +280,7 @@ def sample_gain_points(
     Returns
     -------
     points : dict of str to ndarray, shape (n_spread + n_boundary,)
+        Gain values by name.
     near_boundary : ndarray of bool
         Which points were chosen near a boundary.
 

@@ -38,6 +38,7 @@ def standard_scenario(distance: float = 3.0, bearing_deg: float = 60.0, t_max: f
     Returns
     -------
     toolbox.world.Scenario
+        The point-to-point scenario, without obstacles.
 
     Examples
     --------
@@ -59,6 +60,18 @@ def standard_scenario(distance: float = 3.0, bearing_deg: float = 60.0, t_max: f
 
 def validation_params(controller: str, points: Mapping[str, ArrayLike]) -> list[Any]:
     """One parameter set per point (defaults for every field not in ``points``).
+
+    Parameters
+    ----------
+    controller : {"p", "pid", "pp_seed", "pp_curvature", "sm"}
+        Which controller (pure pursuit's steering from the name).
+    points : mapping of str to array_like
+        Gains by name, one entry per point, broadcast together.
+
+    Returns
+    -------
+    list of ControllerParams
+        One parameter set per point.
 
     Examples
     --------
@@ -161,6 +174,7 @@ def classify_runs(
     Returns
     -------
     RunClasses
+        The class of each run and the diagnostics behind it.
 
     Examples
     --------

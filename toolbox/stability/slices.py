@@ -44,7 +44,13 @@ class Slice:
     channel: str
 
     def at_default(self) -> tuple[float, float]:
-        """The continuous and the discrete measure at the default gain [1/s], interpolated."""
+        """The continuous and the discrete measure at the default gain [1/s], interpolated.
+
+        Returns
+        -------
+        continuous, discrete : float
+            The slowest mode's ``Re λ`` at the default [1/s].
+        """
         return (
             float(np.interp(self.default, self.values, self.continuous)),
             float(np.interp(self.default, self.values, self.discrete)),
@@ -55,6 +61,22 @@ def pid_slices(
     channel: Channel, *, dt: float = DT, n: int = 401, robot: RobotParams | None = None
 ) -> list[Slice]:
     """Slices of a PID channel's stability measure along each gain, through the defaults.
+
+    Parameters
+    ----------
+    channel : {"linear", "angular"}
+        Which loop.
+    dt : float
+        Sample time of the discrete measure [s].
+    n : int
+        Values along each gain's SPEC range.
+    robot : RobotParams, optional
+        Model parameters; SPEC defaults when omitted.
+
+    Returns
+    -------
+    list of Slice
+        One per gain (``Kp``, ``Ki``, ``Kd``), continuous and discrete.
 
     Examples
     --------

@@ -179,6 +179,8 @@ def validate(
     Returns
     -------
     Validation
+        The points, the prediction, the nonlinear classes, and the explanation of every
+        disagreement.
 
     Examples
     --------
