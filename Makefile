@@ -48,9 +48,11 @@ $(VENV)/.docs: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[dev,docs]'
 	touch $(VENV)/.docs
 
-# Warnings are errors, and every example of examples/ runs during the build.
+# Warnings are errors; every example of examples/ runs during the build (sphinx-gallery
+# reruns only the examples that changed); -E rereads every source, so that a new page's
+# autosummary stubs are generated in an incremental build too.
 docs: $(VENV)/.docs  ## the HTML documentation (installs the optional docs group); open docs/_build/html/index.html
-	$(BIN)/sphinx-build -b html -W --keep-going -q docs docs/_build/html
+	$(BIN)/sphinx-build -b html -E -W --keep-going -q docs docs/_build/html
 
 bench: $(VENV)/.bench  ## benchmarks beside IR-SIM (installs the optional bench group); bench/results.json
 	$(BIN)/python -m bench

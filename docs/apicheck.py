@@ -142,6 +142,19 @@ def public_names() -> Iterator[tuple[str, str]]:
             yield modname, name
 
 
+def _identity(obj: Any, name: str) -> tuple[str, ...]:
+    """What makes two references the same public object, robust to a module imported twice.
+
+    A class or function is its defining module and qualified name; a constant is its name and
+    type (pytest's importlib mode may import a module a second time for its doctests, which
+    makes new objects of the same constants).
+    """
+    module, qualname = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
+    if isinstance(module, str) and isinstance(qualname, str):
+        return (module, qualname)
+    return (name, type(obj).__name__)
+
+
 def coverage_problems(rows: list[Entry] | None = None) -> list[str]:
     """What the reference lacks or lists wrongly.
 
@@ -161,28 +174,29 @@ def coverage_problems(rows: list[Entry] | None = None) -> list[str]:
     """
     rows = entries() if rows is None else rows
     problems: list[str] = []
-    objects: dict[str, list[Any]] = {}
-    pages: list[Any] = []
+    listed: set[tuple[str, ...]] = set()
+    pages: set[tuple[str, ...]] = set()
+    links: list[tuple[Entry, tuple[str, ...]]] = []
     for row in rows:
+        name = row.name.rpartition(".")[2]
         try:
-            obj = resolve(row.qualname)
+            key = _identity(resolve(row.qualname), name)
         except (ImportError, AttributeError):
             problems.append(f"{row.source}: {row.qualname} does not exist")
             continue
-        objects.setdefault(row.name.rpartition(".")[2], []).append(obj)
+        listed.add(key)
         if row.page:
-            pages.append(obj)
-    for row in rows:
-        if not row.page:
-            try:
-                obj = resolve(row.qualname)
-            except (ImportError, AttributeError):
-                continue
-            if not any(obj is p for p in pages):
-                problems.append(f"{row.source}: {row.qualname} is linked but has no page")
+            pages.add(key)
+        else:
+            links.append((row, key))
+    problems += [
+        f"{row.source}: {row.qualname} is linked but has no page"
+        for row, key in links
+        if key not in pages
+    ]
     for modname, name in public_names():
-        obj = getattr(importlib.import_module(modname), name)
-        if not any(obj is o for o in objects.get(name, [])):
+        key = _identity(getattr(importlib.import_module(modname), name), name)
+        if key not in listed:
             problems.append(f"{modname}.{name} is public but not in the API reference")
     return problems
 

@@ -9,11 +9,14 @@ build, so a broken reference or a broken example fails ``make docs`` and so ``ma
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
 
 import matplotlib
+from docutils import nodes
+from docutils.parsers.rst import Directive
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -180,5 +183,60 @@ def _data_docstring(
         )
 
 
+# -- The reports of the repository ----------------------------------------------------------
+REPORTS = ROOT / "reports"
+
+
+def _report_pages() -> list[tuple[str, str, str]]:
+    """``(folder, page, title)`` of each report: its ``index.html`` where it has one.
+
+    Returns
+    -------
+    list of tuple of str
+        In folder order; ``page`` is ``index.html`` when the folder holds one (the report's
+        web page), else ``report.md``; ``title`` is the first line of ``report.md``.
+    """
+    pages = []
+    for folder in sorted(p for p in REPORTS.iterdir() if (p / "report.md").is_file()):
+        title = (folder / "report.md").read_text(encoding="utf-8").splitlines()[0]
+        page = "index.html" if (folder / "index.html").is_file() else "report.md"
+        pages.append((folder.name, page, title.lstrip("# ").strip()))
+    return pages
+
+
+class ReportList(Directive):
+    """``.. report-list::``: a list of the repository's reports, linked where the site has them.
+
+    The build copies ``reports/`` into the site (:func:`_copy_reports`), so the links are
+    relative and work offline, from ``docs/_build/html`` as from a web server.
+    """
+
+    def run(self) -> list[nodes.Node]:  # noqa: D102  (docutils' hook)
+        items = nodes.bullet_list()
+        for folder, page, title in _report_pages():
+            para = nodes.paragraph()
+            para += nodes.reference("", f"reports/{folder}/", refuri=f"reports/{folder}/{page}")
+            para += nodes.Text(f": {title} (")
+            para += nodes.reference("", "numbers", refuri=f"reports/{folder}/numbers.json")
+            para += nodes.Text(", ")
+            para += nodes.reference("", "manifest", refuri=f"reports/{folder}/manifest.json")
+            para += nodes.Text(")")
+            items += nodes.list_item("", para)
+        return [items]
+
+
+def _copy_reports(app: Any, exception: Exception | None) -> None:
+    """Copy ``reports/`` into the built site, so that the reports page's links resolve."""
+    if exception is None and app.builder.format == "html":
+        shutil.copytree(
+            REPORTS,
+            Path(app.outdir) / "reports",
+            dirs_exist_ok=True,
+            ignore=shutil.ignore_patterns(".tmp-*", ".old-*"),
+        )
+
+
 def setup(app: Any) -> None:  # noqa: D103  (Sphinx's hook)
     app.connect("autodoc-process-docstring", _data_docstring)
+    app.add_directive("report-list", ReportList)
+    app.connect("build-finished", _copy_reports)

@@ -92,7 +92,18 @@ class Tolerance:
     atol: float = 0.0
 
     def allowed(self, old: float) -> float:
-        """The largest difference allowed from the committed value ``old``."""
+        """The largest difference allowed from the committed value ``old``.
+
+        Parameters
+        ----------
+        old : float
+            The committed value.
+
+        Returns
+        -------
+        float
+            ``atol + rtol |old|``.
+        """
         return self.atol + self.rtol * abs(old)
 
     def __str__(self) -> str:
@@ -1032,6 +1043,7 @@ def check_report(
     Returns
     -------
     CheckResult
+        Whether the report matches, and every number and line that moved.
 
     Raises
     ------

@@ -171,7 +171,30 @@ class SymbolicController(ABC):
         dt: float,
         variant: tuple[str, ...],
     ) -> tuple[ca.SX, ca.SX]:
-        """The law: ``(raw command[2], next memory[m])`` as CasADi expressions."""
+        """The law: ``(raw command[2], next memory[m])`` as CasADi expressions.
+
+        Parameters
+        ----------
+        x : casadi.SX, shape (5,)
+            State ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : casadi.SX, shape (2,)
+            Target point [m].
+        memory : casadi.SX, shape (m,)
+            The packed memory vector (``m = memory_size``).
+        gains : dict of str to casadi.SX
+            The gains by name (``gain_names``), symbols of the batched Function.
+        dt : float
+            Sample time the law is discretised for [s].
+        variant : tuple of str
+            Static choices of the parameter set (``steering``, say) that shape the law.
+
+        Returns
+        -------
+        raw : casadi.SX, shape (2,)
+            The command ``[v_cmd, ω_cmd]`` before the clamp [m/s, rad/s].
+        memory : casadi.SX, shape (m,)
+            The next memory.
+        """
 
     # ---------------------------------------------------------------- derived
     @property
@@ -210,9 +233,15 @@ class SymbolicController(ABC):
     def compiled_law(self, backend: str = "auto") -> tuple[ca.Function, str]:
         """The law as C where a compiler is found (``backend="auto"``), else the VM.
 
+        Parameters
+        ----------
+        backend : {"auto", "c", "vm"}
+            As ``SimParams.backend``: C when a compiler is found, C or fail, the VM.
+
         Returns
         -------
         function : casadi.Function
+            The law, compiled or as CasADi's virtual machine runs it.
         path : {"c", "vm"}
             Which one ran.
         """
@@ -232,17 +261,52 @@ class SymbolicController(ABC):
 
     @abstractmethod
     def init(self, n: int) -> Any:
-        """Memory for a batch of ``n`` robots before their first tick."""
+        """Memory for a batch of ``n`` robots before their first tick.
+
+        Parameters
+        ----------
+        n : int
+            Number of robots in the batch.
+
+        Returns
+        -------
+        memory_type
+            The controller's memory, one row per robot.
+        """
 
     def pack(self, memory: Any, n: int) -> NDArray[np.float64]:
-        """The NamedTuple memory of ``n`` robots as the law's memory matrix ``(n, m)``."""
+        """The NamedTuple memory of ``n`` robots as the law's memory matrix ``(n, m)``.
+
+        Parameters
+        ----------
+        memory : memory_type
+            The memory, each field with the batch on its first axis.
+        n : int
+            Number of robots.
+
+        Returns
+        -------
+        ndarray, shape (n, m)
+            The fields side by side, as floats, ``m = memory_size``.
+        """
         if self.memory_size == 0:
             return np.zeros((n, 0))
         cols = [np.asarray(v, dtype=float).reshape(n, -1) for v in memory]
         return np.ascontiguousarray(np.concatenate(cols, axis=1))
 
     def unpack(self, packed: NDArray[np.float64]) -> Any:
-        """The law's memory matrix ``(..., m)`` as the NamedTuple (original dtypes)."""
+        """The law's memory matrix ``(..., m)`` as the NamedTuple (original dtypes).
+
+        Parameters
+        ----------
+        packed : ndarray, shape (..., m)
+            Memory matrices as :meth:`pack` makes them (or as the simulator logs them).
+
+        Returns
+        -------
+        memory_type
+            The memory, each field in its own dtype.
+        """
         out = []
         start = 0
         defaults = self.init(1)
