@@ -31,6 +31,8 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # the toolbox of this tree, whatever is installed
 API = ROOT / "docs" / "api"
 #: The modules whose ``__all__`` is the public API the reference must cover.
 PUBLIC_MODULES = (
