@@ -118,6 +118,7 @@ class Scan:
         Returns
         -------
         Scan
+            A new scan of those robots.
         """
         return replace(
             self,
