@@ -288,19 +288,37 @@ def test_compiled_rows_equal_the_virtual_machine_s():
     from toolbox.avoidance.safety_filter import _row_functions, _rows_for
 
     vm, fast = _row_functions(P.dt), _rows_for(P.dt)
-    assert fast.rows is not vm.rows
+    assert fast.pair_rows is not vm.pair_rows
     rng = np.random.default_rng(11)
+
+    def close(a, b):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=0, atol=1e-12)
+
     for _ in range(20):
         x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 1), rng.uniform(-2, 2, 1)])
         u, q = rng.uniform(-1, 1, 2), rng.normal(size=2)
-        for a, b in zip(vm.stop_step(x, PM), fast.stop_step(x, PM), strict=True):
-            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12)
-        x1, bf = (np.asarray(v).ravel() for v in vm.stop_step(x, PM))
-        for a, b in zip(vm.rows(x, x1, bf, PM, q, C), fast.rows(x, x1, bf, PM, q, C), strict=True):
-            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12)
-        np.testing.assert_allclose(
-            np.asarray(vm.after(x, u, PM, q, C)), np.asarray(fast.after(x, u, PM, q, C)), atol=1e-12
-        )
+        close([vm.robot_caps(x, PM, C)], [fast.robot_caps(x, PM, C)])
+        caps = np.asarray(vm.robot_caps(x, PM, C)).ravel()
+        close(vm.pair_rows(q, caps, C), fast.pair_rows(q, caps, C))
+        close([vm.caps_after(x, u, PM, C)], [fast.caps_after(x, u, PM, C)])
+        cap = np.asarray(vm.caps_after(x, u, PM, C)).ravel()
+        close([vm.clearance(q, cap, C)], [fast.clearance(q, cap, C)])
+
+
+def test_the_per_robot_and_per_pair_pieces_compose_to_the_barrier():
+    # The rows split h(x⁺(u)) into the capsule of the robot's step and the clearance of each
+    # return to it; composed, they must be the barrier of the stepped state itself.
+    from toolbox.avoidance.safety_filter import _row_functions
+
+    fns = _row_functions(P.dt)
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 1), rng.uniform(-2, 2, 1)])
+        u, q = rng.uniform(-1, 1, 2), rng.normal(size=2)
+        cap = np.asarray(fns.caps_after(x, u, PM, C)).ravel()
+        after = float(fns.clearance(q, cap, C))
+        assert after == pytest.approx(_h(np.array(STEP(x, u, PM)).ravel(), q), abs=1e-12)
 
 
 def test_a_held_scan_s_returns_are_reused_without_changing_a_command():

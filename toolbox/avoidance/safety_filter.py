@@ -39,8 +39,12 @@ against 1)::
 
     g_i · u >= b_i,   g_i = ∇_x h_i(x⁺(0)) · ∂x⁺/∂u,   b_i = (1 - γ) h_i(x) - h_i(x⁺(0))
 
-``∂x⁺/∂u`` is CasADi's Jacobian of the RK4 step and ``∇_x h_i`` CasADi's gradient of the
-barrier; nothing is derived by hand. ``h`` is convex in the capsule's end points, so the
+``h_i`` is the clearance of ``q_i`` to the capsule ``(P, ψ̂, L)`` of the state
+(:func:`capsule_function`, :func:`clearance_function`), so the chain rule splits ``g_i`` into
+``∂clearance_i/∂capsule``, per return, and ``∂capsule(x⁺(u))/∂u``, per robot: CasADi's
+Jacobian through the RK4 step, computed once per robot and tick (its trigonometry is most
+of the barrier's cost; per return only the segment distance remains). Nothing is derived
+by hand. ``h`` is convex in the capsule's end points, so the
 linearisation under-estimates it. Each bound is capped at what the stop achieves (``b_i <= 0``)
 and relieved by ``relief`` (0.1 mm): the stop is then always feasible with room around it (rows
 of opposite gradient capped at exactly 0 leave ``u = 0`` the only feasible point, and ADMM runs
@@ -137,6 +141,8 @@ __all__ = [
     "SafetyFilterMemory",
     "barrier_function",
     "barrier_rows",
+    "capsule_function",
+    "clearance_function",
     "qp_plane",
 ]
 
@@ -154,12 +160,81 @@ _NONLINEAR_TOL = 1e-9
 _ACTIVE_TOL = 1e-6
 
 
+def capsule_function() -> ca.Function:
+    """The capsule of the module docstring for a state, a CasADi function.
+
+    Inputs: the state ``x`` (5), the model parameters ``p = [k_act, β_lin, β_ang]`` (3) and
+    ``c = [d_safe, capsule_min, capsule_max, capsule_time]`` (4). Output: ``[P_x, P_y, ψ̂_x,
+    ψ̂_y, L]``, the rest point [m], the unit heading at rest and the length [m].
+
+    Returns
+    -------
+    casadi.Function
+        ``capsule(x, p, c) -> cap``.
+
+    Examples
+    --------
+    >>> cap = capsule_function()
+    >>> out = cap([0, 0, 0, 0.51, 0], [5, 0.1, 0.1], [0.22, 0.1, 0.5, 0.4])  # rolls 0.1 m
+    >>> np.round(np.asarray(out).ravel(), 6)
+    array([0.1  , 0.   , 1.   , 0.   , 0.304])
+    """
+    x = ca.SX.sym("x", 5)
+    p = ca.SX.sym("p", 3)
+    c = ca.SX.sym("c", 4)
+    l_min, l_max, l_time = c[1], c[2], c[3]
+    theta, v, omega = x[State.THETA], x[State.V], x[State.OMEGA]
+    roll = v / (p[0] + p[1])  # s = v / (k_act + β_lin)
+    turn = omega / (p[0] + p[2])  # φ = ω / (k_act + β_ang)
+    half = turn / 2
+    # sinc(φ/2), with its Taylor series where sin(x)/x is 0/0 (if_else keeps NaN out of both
+    # the value and the derivative).
+    sinc = ca.if_else(ca.fabs(half) < 1e-4, 1 - half**2 / 6, ca.sin(half) / half)
+    rest_x = x[State.X] + roll * sinc * ca.cos(theta + half)
+    rest_y = x[State.Y] + roll * sinc * ca.sin(theta + half)
+    heading = theta + turn
+    length = ca.fmin(l_max, l_min + l_time * ca.fmax(v, 0))
+    cap = ca.vertcat(rest_x, rest_y, ca.cos(heading), ca.sin(heading), length)
+    return ca.Function("capsule", [x, p, c], [cap], ["x", "p", "c"], ["cap"])
+
+
+def clearance_function() -> ca.Function:
+    """The clearance of a return to a capsule, ``dist(q, [P, P + L ψ̂]) - d_safe``.
+
+    Inputs: the return ``q = [x, y]`` in the world frame (2), the capsule ``[P_x, P_y, ψ̂_x,
+    ψ̂_y, L]`` (5) of :func:`capsule_function` and ``c`` (4, as there). Output: ``h`` [m].
+
+    Returns
+    -------
+    casadi.Function
+        ``clearance(q, cap, c) -> h``.
+
+    Examples
+    --------
+    >>> h = clearance_function()
+    >>> round(float(h([1.0, 0.5], [0, 0, 1, 0, 0.4], [0.22, 0.1, 0.5, 0.4])), 6)  # to (0.4, 0)
+    0.561025
+    """
+    q = ca.SX.sym("q", 2)
+    cap = ca.SX.sym("cap", 5)
+    c = ca.SX.sym("c", 4)
+    rest_x, rest_y, ex, ey, length = cap[0], cap[1], cap[2], cap[3], cap[4]
+    along = ca.fmin(ca.fmax((q[0] - rest_x) * ex + (q[1] - rest_y) * ey, 0), length)
+    dx = q[0] - rest_x - along * ex
+    dy = q[1] - rest_y - along * ey
+    # 1e-12 m² keeps the gradient finite for a return exactly on the segment (h < 0 there).
+    h = ca.sqrt(dx**2 + dy**2 + 1e-12) - c[0]
+    return ca.Function("clearance", [q, cap, c], [h], ["q", "cap", "c"], ["h"])
+
+
 def barrier_function() -> ca.Function:
     """The capsule barrier ``h(x, p, q, c)`` of the module docstring, a CasADi function.
 
-    Inputs: the state ``x`` (5), the model parameters ``p = [k_act, β_lin, β_ang]`` (3), the
-    return ``q = [x, y]`` in the world frame (2) and ``c = [d_safe, capsule_min, capsule_max,
-    capsule_time]`` (4), with ``d_safe = robot_radius + margin``. Output: ``h`` [m].
+    The clearance (:func:`clearance_function`) of the return ``q`` to the capsule of ``x``
+    (:func:`capsule_function`). Inputs: the state ``x`` (5), the model parameters ``p =
+    [k_act, β_lin, β_ang]`` (3), the return ``q = [x, y]`` in the world frame (2) and ``c =
+    [d_safe, capsule_min, capsule_max, capsule_time]`` (4), with ``d_safe = robot_radius +
+    margin``. Output: ``h`` [m].
 
     Returns
     -------
@@ -179,24 +254,7 @@ def barrier_function() -> ca.Function:
     p = ca.SX.sym("p", 3)
     q = ca.SX.sym("q", 2)
     c = ca.SX.sym("c", 4)
-    d_safe, l_min, l_max, l_time = c[0], c[1], c[2], c[3]
-    theta, v, omega = x[State.THETA], x[State.V], x[State.OMEGA]
-    roll = v / (p[0] + p[1])  # s = v / (k_act + β_lin)
-    turn = omega / (p[0] + p[2])  # φ = ω / (k_act + β_ang)
-    half = turn / 2
-    # sinc(φ/2), with its Taylor series where sin(x)/x is 0/0 (if_else keeps NaN out of both
-    # the value and the derivative).
-    sinc = ca.if_else(ca.fabs(half) < 1e-4, 1 - half**2 / 6, ca.sin(half) / half)
-    rest_x = x[State.X] + roll * sinc * ca.cos(theta + half)
-    rest_y = x[State.Y] + roll * sinc * ca.sin(theta + half)
-    heading = theta + turn
-    ex, ey = ca.cos(heading), ca.sin(heading)
-    length = ca.fmin(l_max, l_min + l_time * ca.fmax(v, 0))
-    along = ca.fmin(ca.fmax((q[0] - rest_x) * ex + (q[1] - rest_y) * ey, 0), length)
-    dx = q[0] - rest_x - along * ex
-    dy = q[1] - rest_y - along * ey
-    # 1e-12 m² keeps the gradient finite for a return exactly on the segment (h < 0 there).
-    h = ca.sqrt(dx**2 + dy**2 + 1e-12) - d_safe
+    h = clearance_function()(q, capsule_function()(x, p, c), c)
     return ca.Function("barrier", [x, p, q, c], [h], ["x", "p", "q", "c"], ["h"])
 
 
@@ -204,37 +262,41 @@ def barrier_function() -> ca.Function:
 class _RowFunctions:
     """The CasADi pieces of the rows.
 
-    The stopped step with its input Jacobian, per robot; the barrier at both ends of the tick
-    with its gradient, per (robot, return); and the barrier after the tick under a given
-    command, for the nonlinear check of a solution.
+    What depends on the robot alone is computed once per robot: the capsule now and after a
+    tick of the stop, with that capsule's Jacobian in ``u`` through the RK4 step (its
+    trigonometry is most of the barrier's cost). Per (robot, return) pair only the clearance
+    to the capsule and its gradient are, and the chain rule joins the two.
     """
 
-    stop_step: ca.Function  # (x, p) -> (x⁺(0), vec ∂x⁺/∂u)
-    rows: ca.Function  # (x, x⁺, vec B, p, q, c) -> (h(x), h(x⁺), g)
-    after: ca.Function  # (x, u, p, q, c) -> h(x⁺(u))
+    robot_caps: ca.Function  # (x, p, c) -> [cap(x), cap(x⁺(0)), vec ∂cap(x⁺(u))/∂u] (20)
+    pair_rows: ca.Function  # (q, caps, c) -> (h(x), h(x⁺(0)), g)
+    caps_after: ca.Function  # (x, u, p, c) -> cap(x⁺(u)), for the nonlinear check
+    clearance: ca.Function  # (q, cap, c) -> h
 
 
 def _row_functions(dt: float) -> _RowFunctions:
     model = build_model()
     step = rk4(model, dt)
+    capsule, clearance = capsule_function(), clearance_function()
     x, u, p = model.x, model.u, model.p
-    x_next = step(x, u, p)
-    jac_u = ca.substitute(ca.jacobian(x_next, u), u, ca.DM.zeros(2))
+    c = ca.SX.sym("c", 4)
+    cap_next = capsule(step(x, u, p), p, c)
+    zero = ca.DM.zeros(2)
+    cap1 = ca.substitute(cap_next, u, zero)
+    jac = ca.substitute(ca.jacobian(cap_next, u), u, zero)  # (5, 2), CasADi's chain rule
     # Dense outputs: the buffer interface writes only structural nonzeros.
-    stop_step = ca.Function(
-        "stop_step",
-        [x, p],
-        [ca.densify(ca.substitute(x_next, u, ca.DM.zeros(2))), ca.densify(ca.vec(jac_u))],
+    robot_caps = ca.Function(
+        "robot_caps", [x, p, c], [ca.densify(ca.vertcat(capsule(x, p, c), cap1, ca.vec(jac)))]
     )
-    h = barrier_function()
-    xs, x1 = ca.SX.sym("x", 5), ca.SX.sym("x1", 5)
-    bf, ps, q, c = ca.SX.sym("B", 10), ca.SX.sym("p", 3), ca.SX.sym("q", 2), ca.SX.sym("c", 4)
-    h0, h1 = h(xs, ps, q, c), h(x1, ps, q, c)
-    g = ca.mtimes(ca.jacobian(h1, x1), ca.reshape(bf, 5, 2)).T  # chain rule through the step
-    rows = ca.Function("rows", [xs, x1, bf, ps, q, c], [h0, h1, ca.densify(g)])
-    us = ca.SX.sym("u", 2)
-    after = ca.Function("after", [xs, us, ps, q, c], [h(step(xs, us, ps), ps, q, c)])
-    return _RowFunctions(stop_step, rows, after)
+    q, caps = ca.SX.sym("q", 2), ca.SX.sym("caps", 20)
+    cap0, cap_stop, jac_u = caps[:5], caps[5:10], ca.reshape(caps[10:], 5, 2)
+    h1 = clearance(q, cap_stop, c)
+    g = ca.mtimes(ca.jacobian(h1, cap_stop), jac_u).T  # ∂h/∂cap · ∂cap(x⁺(u))/∂u
+    pair_rows = ca.Function("pair_rows", [q, caps, c], [clearance(q, cap0, c), h1, ca.densify(g)])
+    caps_after = ca.Function("caps_after", [x, u, p, c], [ca.densify(cap_next)])
+    cap = ca.SX.sym("cap", 5)
+    clear = ca.Function("clear", [q, cap, c], [clearance(q, cap, c)])
+    return _RowFunctions(robot_caps, pair_rows, caps_after, clear)
 
 
 _ROW_CACHE: dict[float, _RowFunctions] = {}
@@ -280,20 +342,28 @@ def _pairs(
     """``h(x)``, ``h(x⁺(0))`` and ``g`` of the (robot, return) pairs, flat, shapes (m,), (m, 2).
 
     The returns are the scan's world points (SPEC §5's transform, from the pose the scan was
-    taken at), or given as an array ``(n, k, 2)``. One mapped call evaluates every pair; its
-    size is rounded up to a power of two, so that a handful of sizes serve a whole run.
+    taken at), or given as an array ``(n, k, 2)``. One mapped call per robot gives its
+    capsules and their Jacobian, one mapped call per pair the clearances and gradients.
     """
     m = robot.size
     if m == 0:
         return np.zeros(0), np.zeros(0), np.zeros((0, 2))
-    x1, bf = _mapped("stop_step", dt, state.shape[0])(state, p)
-    cap = max(8, 1 << int(m - 1).bit_length())
+    (caps,) = _mapped("robot_caps", dt, state.shape[0])(state, p, c)
+    cap = _padded(m)
     take = np.zeros(cap, dtype=robot.dtype)
     take[:m] = robot
     q = np.zeros((cap, 2))
     q[:m] = scan.points_of(robot, ray) if isinstance(scan, Scan) else scan[robot, ray]
-    r0, r1, rg = _mapped("rows", dt, cap)(state[take], x1[take], bf[take], p, q, c)
+    r0, r1, rg = _mapped("pair_rows", dt, cap)(q, caps[take], c)
     return r0[:m, 0], r1[:m, 0], rg[:m]
+
+
+def _padded(m: int) -> int:
+    """A mapped call's size for ``m`` rows: ``m`` rounded up to a power of two (at least 8).
+
+    So that a handful of sizes serve a whole run.
+    """
+    return max(8, 1 << int(m - 1).bit_length())
 
 
 def barrier_rows(
@@ -800,17 +870,23 @@ class SafetyFilter:
         local = np.searchsorted(solved, pr)  # robot -> row of `command`
         # Every candidate scale of every pair in one mapped call; the largest scale whose
         # command keeps every return of its robot is taken (the last, 0, is the stop).
+        # The capsule after the tick per (scale, solved robot), then each pair's clearance.
         scales = _SCALES
+        ns = solved.size * scales.size
+        cap_r = _padded(ns)
+        x = np.zeros((cap_r, 5))
+        x[:ns] = np.tile(state[solved], (scales.size, 1))
+        u = np.zeros((cap_r, 2))
+        u[:ns] = (scales[:, None, None] * command[None]).reshape(-1, 2)
+        (caps,) = _mapped("caps_after", p.dt, cap_r)(x, u, self._model_p, c)
         m = pr.size * scales.size
-        cap = max(8, 1 << int(m - 1).bit_length())
-        take = np.zeros(cap, dtype=pr.dtype)
-        take[:m] = np.tile(pr, scales.size)
+        cap = _padded(m)
+        take = np.zeros(cap, dtype=int)
+        take[:m] = (np.arange(scales.size)[:, None] * solved.size + local[None]).ravel()
         q = np.zeros((cap, 2))
         pts = scan.points_of(pr, pq) if isinstance(scan, Scan) else scan[pr, pq]
         q[:m] = np.tile(pts, (scales.size, 1))
-        u = np.zeros((cap, 2))
-        u[:m] = (scales[:, None, None] * command[local][None]).reshape(-1, 2)
-        (h_after,) = _mapped("after", p.dt, cap)(state[take], u, self._model_p, q, c)
+        (h_after,) = _mapped("clearance", p.dt, cap)(q, caps[take], c)
         fails = (h_after[:m, 0] < np.tile(bound, scales.size)).reshape(scales.size, -1)
         broken = np.zeros((scales.size, solved.size), dtype=bool)
         for j in range(scales.size):
