@@ -346,3 +346,26 @@ def test_a_held_scan_s_returns_are_reused_without_changing_a_command():
         np.testing.assert_array_equal(cached.min_h, fresh.min_h)
         np.testing.assert_array_equal(cached.n_rows, fresh.n_rows)
         state = np.asarray(STEP.map(2)(state.T, a.T, np.tile(PM, (2, 1)).T)).T
+
+
+def test_qp_plane_rebuilds_the_rows_the_filter_solved():
+    # With one held scan (the rows come from the latest scan alone, as qp_plane rebuilds
+    # them) the plane has exactly the binding rows the filter logged, and the command it
+    # applied lies in every half-plane.
+    from toolbox.avoidance.safety_filter import qp_plane
+
+    params = QPParams(held_scans=1)
+    r = simulate(
+        load_scenario("slalom"),
+        make_controller("pid"),
+        SafetyFilter(params),
+        sim=SimParams(record_scans=True),
+    )
+    mem = r.filter_memory
+    solved = np.flatnonzero(mem["status"][:, 0] == STATUSES.index("solved"))
+    assert solved.size > 10
+    for tick in solved[:: max(1, solved.size // 10)]:
+        plane = qp_plane(r, int(tick), params=params)
+        assert plane.b.size == mem["n_rows"][tick, 0]
+        assert np.all(plane.g @ plane.solution >= plane.b - params.check_tol)
+        np.testing.assert_allclose(np.hypot(*plane.g.T), 1.0, rtol=1e-12)

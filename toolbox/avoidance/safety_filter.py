@@ -413,6 +413,25 @@ def barrier_rows(
     return h0.reshape(n, k), h1.reshape(n, k), g.reshape(n, k, 2)
 
 
+def _binding_rows(
+    h0: NDArray[np.float64],
+    h1: NDArray[np.float64],
+    g: NDArray[np.float64],
+    p: QPParams,
+    box: NDArray[np.float64],
+) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """The rows ``g · u >= b`` of (robot, return) pairs: which can bind, and those normalised.
+
+    Each bound is capped at what the stop achieves (``g · 0 = 0``) and relieved by
+    ``relief``; a row that holds everywhere in the box (``-|g| · box >= b``) cannot bind and
+    is dropped; the others are scaled to a unit gradient, so a violation reads in m/s.
+    """
+    b = np.minimum((1.0 - p.gamma) * h0 - h1, -p.relief)
+    bind = -(np.abs(g) @ box) < b
+    norm = np.hypot(g[bind, 0], g[bind, 1])
+    return bind, g[bind] / norm[:, None], b[bind] / norm
+
+
 def _barrier_constants(p: QPParams) -> NDArray[np.float64]:
     return np.array([p.robot.robot_radius + p.margin, p.capsule_min, p.capsule_max, p.capsule_time])
 
@@ -979,13 +998,8 @@ class SafetyFilter:
             c = c.copy()
             c[0] += p.noise_margin * scan.noise_std
         h0, h1, g = _pairs(st, self._model_p, source, robot, ray, c, p.dt)
-        # Cap each bound at what the stop achieves (g · 0 = 0), relieved by `relief`.
-        b = np.minimum((1.0 - p.gamma) * h0 - h1, -p.relief)
-        reach = np.abs(g) @ self._box
-        bind = -reach < b  # the other rows hold everywhere in the box
+        bind, g_n, b_n = _binding_rows(h0, h1, g, p, self._box)
         rb = robot[bind]  # sorted by robot, as np.nonzero returns them
-        norm = np.hypot(g[bind, 0], g[bind, 1])
-        g_n, b_n = g[bind] / norm[:, None], b[bind] / norm
         # How far the nominal command breaks each row; > 0 breaks it.
         violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
         broken = np.zeros(n, dtype=bool)
@@ -1176,13 +1190,10 @@ def qp_plane(
     no_return, ranges = scan.no_return[0], scan.ranges[0]
     state = result.states[tick, robot][None]
     h0, h1, g = barrier_rows(state, scan.points, p)
-    b = np.minimum((1 - p.gamma) * h0 - h1, -p.relief)[0]
     box = np.array([p.robot.v_max, p.robot.omega_max])
     use = ~no_return & (ranges < p.zones.r_det)
-    reach = np.abs(g[0]) @ box
-    binding = use & (-reach < b)
-    norm = np.hypot(g[0, :, 0], g[0, :, 1])
-    gn, bn = g[0, binding] / norm[binding, None], b[binding] / norm[binding]
+    bind, gn, bn = _binding_rows(h0[0], h1[0], g[0], p, box)
+    gn, bn = gn[use[bind]], bn[use[bind]]
     solution = result.commands_filtered[tick, robot]
     return QPPlane(
         g=gn,
