@@ -1,7 +1,8 @@
 """Sphinx configuration of the arbiter-toolbox documentation (``make docs``).
 
 The build is offline: no intersphinx, no downloads. Mathematics is rendered in the browser by
-MathJax (an external script, loaded by the reader's browser, never by the build). Warnings are
+MathJax, whose files sphinx-mathjax-offline copies into the site, so the pages need no network
+either. Warnings are
 errors (``sphinx-build -W --keep-going``), and every example of the gallery runs during the
 build, so a broken reference or a broken example fails ``make docs`` and so ``make test``.
 """
@@ -36,6 +37,7 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax from the site itself: the docs work offline
     "sphinx.ext.viewcode",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
