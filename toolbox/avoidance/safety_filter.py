@@ -887,9 +887,10 @@ class SafetyFilter:
         # Never below zero from a state where h >= 0: the relief is for the solver only.
         bound = np.where(h0[pick] >= 0, np.maximum(bound, 0.0), bound) - _NONLINEAR_TOL
         local = np.searchsorted(solved, pr)  # robot -> row of `command`
-        # Every candidate scale of every pair in one mapped call; the largest scale whose
-        # command keeps every return of its robot is taken (the last, 0, is the stop).
-        # The capsule after the tick per (scale, solved robot), then each pair's clearance.
+        # Every candidate scale at once: the capsule after the tick per (scale, solved robot)
+        # in one mapped call, then each (scale, pair)'s clearance to it in another; the
+        # largest scale whose command keeps every return of its robot is taken (the last, 0,
+        # is the stop).
         scales = _SCALES
         ns = solved.size * scales.size
         cap_r = _padded(ns)
