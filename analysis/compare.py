@@ -329,8 +329,8 @@ def _qp_numbers(p: QPParams, inv: Any) -> dict[str, Any]:
     return {
         "gamma": p.gamma,
         "w_omega": p.w_omega,
-        "margin_m": p.margin,
-        "d_safe_m": p.robot.robot_radius + p.margin,
+        "margin_m": p.margin_m,
+        "d_safe_m": p.robot.robot_radius + p.margin_m,
         "capsule_m": [p.capsule_min, p.capsule_max],
         "capsule_time_s": p.capsule_time,
         "relief_m": p.relief,

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "DT",
+    "MARGIN_FIXED",
     "ControllerParams",
     "DWAClassicParams",
     "DWAParams",
@@ -80,6 +81,11 @@ def _interval_text(meta: dict[str, Any]) -> str:
         return f"finite and {'>' if meta.get('lo_open') else '>='} {lo:g}"
     return f"in {left}{lo!r}, {hi!r}]"
 
+
+#: The fixed part of the ``qp`` filter's derived margin [m] (:attr:`QPParams.margin_m`): 1 mm
+#: for a circle's bulge between two returns, 0.5 mm for RK4's deviation from the exact
+#: stopping path, 0.5 mm for the solver's tolerances and the relief.
+MARGIN_FIXED = 0.002
 
 #: The control period and RK4 step of SPEC §7 [s] (50 Hz): the one place it is written; every
 #: other default sample time in the toolbox reads it from here.
@@ -656,9 +662,12 @@ class QPParams(_FilterParams):
         Decay rate of the discrete barrier condition ``h(x⁺) >= (1 - γ) h(x)`` [-] (SPEC: 0.2).
     w_omega : float
         Weight of ``(ω - ω_nom)²`` against ``(v - v_nom)²`` [s²/rad²·m²/s²] (SPEC: 0.1).
-    margin : float
-        Clearance kept beyond ``robot.robot_radius`` from every return [m]; the reasons are
-        in :mod:`toolbox.avoidance.safety_filter` (default 0.02 m).
+    margin : float or None
+        Clearance kept beyond ``robot.robot_radius`` from every return [m]. None (default):
+        derived for the robot and the LiDAR (:attr:`margin_m`): the sum of the terms stated in
+        :mod:`toolbox.avoidance.safety_filter`, about 0.024 m for SPEC's robot and 72 rays.
+        A number is used as given; the guarantee holds only where it is at least the derived
+        value.
     capsule_min, capsule_max : float
         Length of the capsule ahead of the rest point at rest and at most [m] (0.1, 0.5).
     capsule_time : float
@@ -712,6 +721,13 @@ class QPParams(_FilterParams):
         too far is an underestimate it acts on; the nearest of the held readings lies below
         the surface on average, and 0.5 σ covers the rest: measured on the same worlds at
         σ = 0.05, 0.2 and 0.5 m, no collision (without it 1, 7 of 12 at 0.2, 0.5 m).
+    sight_time : float
+        The age of the newest scan the guarantee allows for [s] (0.1: one period at SPEC's
+        10 Hz); it sets :attr:`sight_range`, and so the range of the returns used and the
+        smallest obstacle covered.
+    n_rays : int
+        Rays of the LiDAR the derived margin is for (SPEC: 72); a scan with another count is
+        refused while ``margin`` is None.
     """
 
     zones: ZoneParams = field(default_factory=ZoneParams)
@@ -719,7 +735,7 @@ class QPParams(_FilterParams):
     dt: float = positive(DT, "s")
     gamma: float = ranged(0.2, 0.0, 1.0, "-", lo_open=True)
     w_omega: float = positive(0.1, "-")
-    margin: float = nonnegative(0.02, "m")
+    margin: float | None = None
     capsule_min: float = nonnegative(0.1, "m")
     capsule_max: float = nonnegative(0.5, "m")
     capsule_time: float = nonnegative(0.4, "s")
@@ -740,9 +756,64 @@ class QPParams(_FilterParams):
     emergency_stop: bool = field(default=False, metadata={"bool": True})
     held_scans: int = field(default=6, metadata={"int": 1})
     noise_margin: float = nonnegative(0.5, "m/m")
+    sight_time: float = positive(0.1, "s")
+    n_rays: int = field(default=72, metadata={"int": 3})
+
+    @property
+    def margin_m(self) -> float:
+        """The margin in use [m]: ``margin``, or where it is None the sum of the stated terms.
+
+        With ``σ = sin(π / n_rays)``, the returns of one scan leave the surface beyond an
+        obstacle's outermost return unseen up to half a ray spacing sideways, ``σ r`` at range
+        ``r``; at :attr:`sight_range` ``= R + m + reach + v_max sight_time`` that is the
+        first term. The second, :data:`MARGIN_FIXED`, covers a circle's bulge between two
+        returns, RK4's deviation from the exact stopping path and the solver's tolerances.
+        ``m = σ (R + m + reach + v_max sight_time) + MARGIN_FIXED`` solved for ``m``.
+        """
+        if self.margin is not None:
+            return float(self.margin)
+        r = self.robot
+        sigma = math.sin(math.pi / self.n_rays)
+        rest = r.robot_radius + self.stop_reach + r.v_max * self.sight_time
+        return (sigma * rest + MARGIN_FIXED) / (1.0 - sigma)
+
+    @property
+    def stop_reach(self) -> float:
+        """The longest roll under the stop, ``v_max / (k_act + β_lin)`` [m]."""
+        r = self.robot
+        return r.v_max / (r.k_act + r.beta_lin)
+
+    @property
+    def sight_range(self) -> float:
+        """Where the robot must first see an obstacle, from the pose of the newest scan [m].
+
+        ``robot_radius + margin + stop_reach + v_max sight_time``: the stopping path's tube
+        reaches ``robot_radius + margin + stop_reach`` from the robot, which has moved at
+        most ``v_max sight_time`` since the scan. The smallest obstacle the guarantee covers
+        follows from the ray spacing at this range
+        (:func:`toolbox.avoidance.envelope.min_obstacle_radius`).
+        """
+        r = self.robot
+        return r.robot_radius + self.margin_m + self.stop_reach + r.v_max * self.sight_time
+
+    @property
+    def return_range(self) -> float:
+        """The range of the returns that give barrier rows [m].
+
+        ``r_det``, or farther for a robot whose stopping path and capsule reach beyond it
+        (``sight_range + capsule_max``).
+        """
+        return max(self.zones.r_det, self.sight_range + self.capsule_max)
 
     def _check_relations(self) -> None:
         _FilterParams._check_relations(self)
+        m = self.margin
+        if m is not None and (
+            isinstance(m, bool)
+            or not isinstance(m, (int, float, np.floating))
+            or not (math.isfinite(m) and m >= 0)
+        ):
+            raise ValueError(f"QPParams.margin must be None or finite and >= 0 [m], got {m!r}")
         if self.capsule_max < self.capsule_min:
             raise ValueError(
                 f"QPParams.capsule_max must be >= capsule_min = {self.capsule_min!r}, "

@@ -12,7 +12,7 @@ from toolbox.avoidance.invariance import invariance_check
 from toolbox.avoidance.safety_filter import STATUSES, RobotQP, barrier_function, barrier_rows
 from toolbox.codegen import find_compiler
 from toolbox.controllers import CONTROLLERS, make_controller
-from toolbox.model import build_model, rk4
+from toolbox.model import BatchStep, build_model, rk4
 from toolbox.params import QPParams, SimParams
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.simulate import simulate
@@ -21,7 +21,7 @@ from toolbox.world import load_scenario, scenario_names
 P = QPParams()
 PM = P.robot.model_parameters
 STEP = rk4(build_model(), P.dt)
-C = [P.robot.robot_radius + P.margin, P.capsule_min, P.capsule_max, P.capsule_time]
+C = [P.robot.robot_radius + P.margin_m, P.capsule_min, P.capsule_max, P.capsule_time]
 H = barrier_function()
 
 
@@ -298,11 +298,11 @@ def test_compiled_rows_equal_the_virtual_machine_s():
     for _ in range(20):
         x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 1), rng.uniform(-2, 2, 1)])
         u, q = rng.uniform(-1, 1, 2), rng.normal(size=2)
-        close([vm.robot_caps(x, PM, C)], [fast.robot_caps(x, PM, C)])
-        caps = np.asarray(vm.robot_caps(x, PM, C)).ravel()
+        close([vm.robot_sweeps(x, PM, C)], [fast.robot_sweeps(x, PM, C)])
+        caps = np.asarray(vm.robot_sweeps(x, PM, C)).ravel()
         close(vm.pair_rows(q, caps, C), fast.pair_rows(q, caps, C))
-        close([vm.caps_after(x, u, PM, C)], [fast.caps_after(x, u, PM, C)])
-        cap = np.asarray(vm.caps_after(x, u, PM, C)).ravel()
+        close([vm.sweeps_after(x, u, PM, C)], [fast.sweeps_after(x, u, PM, C)])
+        cap = np.asarray(vm.sweeps_after(x, u, PM, C)).ravel()
         close([vm.clearance(q, cap, C)], [fast.clearance(q, cap, C)])
 
 
@@ -316,8 +316,8 @@ def test_the_per_robot_and_per_pair_pieces_compose_to_the_barrier():
     for _ in range(20):
         x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 1), rng.uniform(-2, 2, 1)])
         u, q = rng.uniform(-1, 1, 2), rng.normal(size=2)
-        cap = np.asarray(fns.caps_after(x, u, PM, C)).ravel()
-        after = float(fns.clearance(q, cap, C))
+        cap = np.asarray(fns.sweeps_after(x, u, PM, C)).ravel()
+        after = float(np.min(np.asarray(fns.clearance(q, cap, C))))
         assert after == pytest.approx(_h(np.array(STEP(x, u, PM)).ravel(), q), abs=1e-12)
 
 
@@ -369,3 +369,66 @@ def test_qp_plane_rebuilds_the_rows_the_filter_solved():
         assert plane.b.size == mem["n_rows"][tick, 0]
         assert np.all(plane.g @ plane.solution >= plane.b - params.check_tol)
         np.testing.assert_allclose(np.hypot(*plane.g.T), 1.0, rtol=1e-12)
+
+
+def _true_clearance(xy, obstacles, radius):
+    d = np.hypot(xy[:, None, 0] - obstacles[None, :, 0], xy[:, None, 1] - obstacles[None, :, 1])
+    return np.min(d - obstacles[None, :, 2], axis=1) - radius
+
+
+@pytest.mark.parametrize("bearing_deg", [0, 30, 60, 90, 135, 180])
+def test_a_robot_inside_its_margin_moves_out_never_in(bearing_deg):
+    # Robots at rest 2-20 mm from a circle (inside the ~25 mm margin, every h < 0 toward it),
+    # the circle at `bearing_deg` off the heading, either side, under adversarial nominal
+    # commands for 4 s: ramming it at v_max and ω_max, a constant forward push and ±ω_max
+    # redrawn every tick. The truth is the disc's clearance to the true circle (no barrier
+    # evaluated), ticked with the model's RK4 step and scanned at 10 Hz as the simulator does.
+    rng = np.random.default_rng(bearing_deg)
+    n, radius, rho = 12, P.robot.robot_radius, 0.3
+    gap = rng.uniform(0.002, 0.02, n)
+    side = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    phi = heading + side * np.radians(bearing_deg)
+    obstacles = np.zeros((n, 1, 3))
+    obstacles[:, 0, 0] = (rho + radius + gap) * np.cos(phi)
+    obstacles[:, 0, 1] = (rho + radius + gap) * np.sin(phi)
+    obstacles[:, 0, 2] = rho
+    state = np.zeros((n, 5))
+    state[:, 2] = heading
+    f = SafetyFilter()
+    mem = f.init(n)
+    step = BatchStep(STEP, n)
+    start = np.array(
+        [_true_clearance(state[i : i + 1, :2], obstacles[i], radius)[0] for i in range(n)]
+    )
+    worst = start.copy()
+    box = np.array([P.robot.v_max, P.robot.omega_max])
+    scan = None
+    for k in range(200):
+        if k % 5 == 0:
+            scan = lidar_scan(state[:, :3], obstacles, time=k * P.dt)
+        family = np.arange(n) % 3
+        toward = np.arctan2(obstacles[:, 0, 1] - state[:, 1], obstacles[:, 0, 0] - state[:, 0])
+        err = np.arctan2(np.sin(toward - state[:, 2]), np.cos(toward - state[:, 2]))
+        cmd = np.zeros((n, 2))
+        cmd[:, 0] = box[0]
+        cmd[:, 1] = np.where(
+            family == 0,
+            np.clip(4.0 * err, -box[1], box[1]),
+            np.where(family == 1, 0.0, rng.choice([-1.0, 1.0], n) * box[1]),
+        )
+        out, mem = f.step(cmd, scan, state, np.zeros((n, 2)), mem)
+        assert np.all(np.isfinite(out))
+        state = step(state, np.clip(out, -box, box), PM)
+        now = np.array(
+            [_true_clearance(state[i : i + 1, :2], obstacles[i], radius)[0] for i in range(n)]
+        )
+        worst = np.minimum(worst, now)
+    # Tolerance: the returns sample the circle 5° apart, so a return is up to
+    # ρ - sqrt(ρ² - (σ r)²) farther than the surface's nearest point (σ = sin 2.5°, r the
+    # range, here at most ρ_robot + 0.02 m): 0.14 mm; the clearance may move by that, no more.
+    sigma_r = np.sin(np.pi / 72) * (radius + 0.02)
+    tol = rho - np.sqrt(rho**2 - sigma_r**2)
+    assert np.all(worst >= start - tol), (start - worst).max()
+    # And the robots do move out: not all of them sit where they started.
+    assert np.any(now > start + 0.01)

@@ -11,26 +11,40 @@ takes) and ``h_i`` a clearance to return ``i``.
 
 **The barrier.** A barrier on the distance alone cannot be held: the command reaches ``v``
 only through (4), so within one tick ``v_cmd`` moves the position by about
-``k_act dt² / 2 ≈ 0.001`` m per m/s, and the distance has relative degree two. What a zero
-command leaves unchanged is the point where the robot comes to rest. Under ``u = 0``, (4)-(5)
-give ``v(t) = v e^{-a t}`` and ``ω(t) = ω e^{-b t}`` with ``a = k_act + β_lin`` and
-``b = k_act + β_ang``; the robot still rolls ``s = v / a`` while it turns ``φ = ω / b``. For
-``a = b`` (SPEC's defaults) its path is the arc of length ``s`` and turn ``φ``, which ends at::
+``k_act dt² / 2 ≈ 0.001`` m per m/s, and the distance has relative degree two. What the
+barrier keeps clear instead is everything the disc sweeps if the robot is stopped now: the
+*stopping path*. Under ``u = 0``, (4)-(5) give ``v(t) = v e^{-a t}`` and ``ω(t) = ω e^{-b t}``
+with ``a = k_act + β_lin`` and ``b = k_act + β_ang``, any ``a`` and ``b``. With the share of
+roll still to come ``w = e^{-a t}`` (1 now, 0 at rest), ``s = v / a``, ``φ = ω / b`` and
+``r = b / a``, the heading is ``θ(w) = θ + φ (1 - w^r)`` and the path is::
 
-    P = p + s sinc(φ/2) [cos(θ + φ/2), sin(θ + φ/2)],    ψ = θ + φ   (heading at rest)
+    p(w) = p + s ∫_w^1 e^{i θ(w')} dw'
+         = p + s e^{i(θ + φ)} Σ_n (-iφ)^n / n! (1 - w^{rn+1}) / (rn + 1)
 
-``P`` and ``ψ`` are constants of the stopped motion (``d/dt (θ + ω/b) = ω - ω = 0``), and
-``v_cmd`` moves ``s`` by ``k_act dt / a ≈ 0.019`` m per m/s within one tick: the barrier has
-relative degree one, and the stop ``u = 0`` always keeps ``h`` where it is. A barrier on
-``P`` alone only brakes (it cannot steer: ``ω_cmd`` moves ``P`` by about 0.001 m per tick),
-so ``h_i`` is the clearance of a *capsule*: the segment from ``P`` along ``ψ`` of length
-``L(v) = min(capsule_max, capsule_min + capsule_time max(v, 0))``, which ``ω_cmd`` swings by
-about 0.02 rad per tick and rad/s::
+(complex notation for the plane), a series whose tail after ``K = 16`` terms is at most
+``|s| |φ|^K / K! / (1 - |φ| / (K + 1))`` (0.5 mm at ``|φ| = 4``, nothing at SPEC's 0.4).
+:func:`sweep_function` takes the points ``V_j = p(1 - j/N)``, ``j = 0..N`` (``N`` =
+:data:`STOP_SEGMENTS`): ``V_0`` is the robot, ``V_N = P`` its rest point, ``ψ = θ + φ`` its
+heading at rest. Between two of them the path has length ``l = |s| / N`` and turns
+``δ_j = |φ| (w_j^r - w_{j+1}^r)``; its heading stays within ``δ_j`` of its chord's direction,
+so its distance to the chord is at most ``l δ_j / 4`` (the offset ``y(σ) = ∫ sin(θ - θ_c)``
+vanishes at both ends and grows by at most ``δ`` per unit length on either side of its
+extremum), and ``l / 2`` whatever ``δ_j``. The tube around the polyline inflated by
+``e = max_j l δ_j / 4`` plus the series' tail holds the whole path. ``P`` and ``ψ`` are
+constants of the stopped motion, so a barrier on the path alone only brakes (``ω_cmd`` moves
+``P`` by about 0.001 m per tick); ahead of ``P`` along ``ψ`` lies the steering *capsule* of
+length ``L(v) = min(capsule_max, capsule_min + capsule_time max(v, 0))``, which ``ω_cmd``
+swings by about 0.02 rad per tick and rad/s::
 
-    h_i(x) = dist(q_i, [P, P + L ψ̂]) - (robot_radius + margin)
+    h_i(x) = min(min_j dist(q_i, [V_j, V_j+1]) - e, dist(q_i, [P, P + L ψ̂])) - (R + margin)
 
-The capsule shrinks as the robot slows, so under the stop ``h_i`` never decreases. For
-``a != b`` the arc is an approximation whose error the margin absorbs.
+**The claim.** ``h_i(x) >= 0`` for every return means the stopping path's disc keeps
+``margin`` from every return, whatever the robot: from such a state the stop keeps the disc
+clear of the surfaces the returns show, to the margin's terms below. A state's stopping path
+from one tick later under the stop is the tail of its own, so the true clearance of the
+stopping path never decreases under the stop; ``h`` itself may move by the polyline's
+re-sampling, less than ``2 e`` (zero at rest). ``v_cmd`` moves ``s`` by ``k_act dt / a ≈
+0.019`` m per m/s within one tick: the barrier has relative degree one.
 
 **The rows.** The condition is linearised in ``u`` at the stop ``u = 0`` (not at the nominal
 command as SPEC words it: the prototype's linearisation at a nominal 1 m/s aimed at an
@@ -39,29 +53,53 @@ against 1)::
 
     g_i · u >= b_i,   g_i = ∇_x h_i(x⁺(0)) · ∂x⁺/∂u,   b_i = (1 - γ) h_i(x) - h_i(x⁺(0))
 
-``h_i`` is the clearance of ``q_i`` to the capsule ``(P, ψ̂, L)`` of the state
-(:func:`capsule_function`, :func:`clearance_function`), so the chain rule splits ``g_i`` into
-``∂clearance_i/∂capsule``, per return, and ``∂capsule(x⁺(u))/∂u``, per robot: CasADi's
-Jacobian through the RK4 step, computed once per robot and tick (its trigonometry is most
-of the barrier's cost; per return only the segment distance remains). Nothing is derived
-by hand. ``h`` is convex in the capsule's end points, so the
-linearisation under-estimates it. Each bound is capped at what the stop achieves (``b_i <= 0``)
-and relieved by ``relief`` (0.1 mm): the stop is then always feasible with room around it (rows
-of opposite gradient capped at exactly 0 leave ``u = 0`` the only feasible point, and ADMM runs
-to its iteration limit there). The relief lets ``h`` sink at most to ``-relief / γ = -0.5 mm``.
-Rows that cannot bind anywhere in the box (``-|g_v| v_max - |g_ω| ω_max >= b_i``) are dropped
-exactly; the others are scaled to unit gradient, so a row's violation reads in m/s.
+``h_i`` is the clearance of ``q_i`` to the sweep of the state (:func:`sweep_function`,
+:func:`clearance_function`), so the chain rule splits ``g_i`` into
+``∂clearance_i/∂sweep``, per return, and ``∂sweep(x⁺(u))/∂u``, per robot: CasADi's
+Jacobian through the RK4 step, computed once per robot and tick (its trigonometry and series
+are most of the barrier's cost; per return only the segment distances remain). Nothing is
+derived by hand. Each bound is capped at what the stop achieves (``b_i <= 0``) and, for a row
+that starts at ``h >= 0``, relieved by ``relief`` (0.1 mm): the stop is then always feasible
+with room around it (rows of opposite gradient capped at exactly 0 leave ``u = 0`` the only
+feasible point, and ADMM runs to its iteration limit there). The relief lets such a row sink
+at most to ``-relief / γ = -0.5 mm`` to first order, and the nonlinear check below keeps it
+at 0. **A row below zero** (a robot inside its margin, or a return a new scan shows inside
+it) gets no relief, and a command other than the stop is applied only if
+``h_i(x⁺(u)) >= h_i(x)``: such a row recovers and never sinks, so a robot inside its margin
+moves out, never in. Rows that cannot bind anywhere in the box (``-|g_v| v_max - |g_ω| ω_max
+>= b_i``) are dropped exactly; the others are scaled to unit gradient, so a row's violation
+reads in m/s.
 
-**The margin** (default 0.02 m beyond the robot radius) covers what the returns do not show:
-between two rays 5° apart at range ``r`` the chord is ``0.087 r``; a disc whose centre is
-``R + m`` from both ends comes ``R + m - sqrt((R + m)² - (0.044 r)²)`` closer to the chord's
-middle, and a circle of radius ``ρ`` bulges ``ρ - sqrt(ρ² - (0.044 r)²)`` beyond the chord: at
-``r = 0.8`` m, ``ρ = 0.15`` m, 2.8 + 4.3 = 7.1 mm. The rest of the margin absorbs the
-sampled-data error between the returns and the surface: returns a new scan reveals nearer than
-the held one showed (the held scan's returns are kept as world points from the pose it was
-taken at, so they stay exact for static obstacles while the robot moves), and the arc's
-approximation when ``a != b``. (The linearisation's own error is not left to the margin: every
-solution is checked on the nonlinear barrier, below.)
+**The margin** (:attr:`toolbox.params.QPParams.margin_m`, derived unless given) is the sum of
+what the returns do not show, with ``σ = sin(π / n_rays)``:
+
+- *The silhouette*: beyond an obstacle's outermost return its surface may reach half a ray
+  spacing sideways, ``σ r`` at range ``r``. The robot must see an obstacle by the time its
+  stopping tube reaches it, at :attr:`~toolbox.params.QPParams.sight_range` ``ρ_s = R + m +
+  v_max / a + v_max sight_time`` from the newest scan's pose: the term is ``σ ρ_s``
+  (22 mm for SPEC's robot, 36 mm at v_max 2 m/s).
+- :data:`toolbox.params.MARGIN_FIXED` (2 mm): a circle's bulge between two returns
+  (``ρ - sqrt(ρ² - (σ r)²)``, under 1 mm at SPEC's robot for ``ρ >= 0.15`` m), the
+  deviation of RK4's discrete roll from the exact stopping path (measured below 0.1 mm
+  across the envelope), and the solver's tolerances and relief.
+
+``m = σ ρ_s + MARGIN_FIXED`` is solved for ``m`` (24.7 mm for SPEC's robot and 72 rays).
+Returns are used out to :attr:`~toolbox.params.QPParams.return_range`, ``r_det`` or farther
+for a robot whose stopping path reaches beyond it. The held scan's returns are kept as world
+points from the pose they were taken at, so they stay exact for static obstacles while the
+robot moves. (The linearisation's own error is not left to the margin: every solution is
+checked on the nonlinear barrier, below.)
+
+**The envelope.** The claim holds for every robot of :class:`toolbox.avoidance.envelope.
+Envelope` (v_max 0.2-2 m/s, ω_max 0.5-4 rad/s, k_act 1-20 1/s, β_lin and β_ang 0-1 1/s),
+for static circles and surfaces no smaller than
+:func:`toolbox.avoidance.envelope.min_obstacle_radius` (the ray spacing at the sight range:
+0.023 m for SPEC's robot), from starts with the disc clear, and under SPEC §8's faults at
+the fault table's severities (held scans and the stop on untrusted rays). Outside it what
+still holds: the stop is always feasible, every applied command keeps ``h`` of the returns
+the filter has, and a row below zero never sinks; what is lost is that the returns show
+every surface in time (a thinner pole can fall between two rays; a moving obstacle is not
+modelled).
 
 **Solver.** One OSQP problem per robot, set up on its first solve and kept for the run, with a
 fixed sparsity (two command variables and the slack, the box rows and ``max_rows`` barrier
@@ -87,10 +125,11 @@ gives the stop with status ``invalid_input``; a non-finite or out-of-limits rang
 at ``range_min`` (SPEC §8, :attr:`toolbox.sensors.Scan.conservative`). An unsolved ``x`` is
 never applied. A solution is then checked on the nonlinear barrier,
 ``h_i(x⁺(u)) >= min((1 - γ) h_i(x), h_i(x⁺(0))) - relief`` and never below 0 where
-``h_i(x) >= 0`` (one mapped CasADi call for every return); one that breaks it (the
-linearisation's second-order term, at most a few mm) is scaled toward the stop, which keeps
-it, to the largest of a few scales that passes (status ``backtracked``). So ``h >= 0`` is
-forward invariant tick by tick, not only to first order.
+``h_i(x) >= 0``, never below ``h_i(x)`` where ``h_i(x) < 0`` (one mapped CasADi call for
+every return); one that breaks it (the linearisation's second-order term, at most a few mm)
+is scaled toward the stop to the largest of a few scales that passes (status
+``backtracked``), the stop itself where none does. So ``h >= 0`` is forward invariant tick by
+tick, not only to first order, to the polyline's re-sampling under the stop.
 
 **Deadlock.** Barriers that only brake never collide but stop the robot at the first obstacle
 in its way, and a head-on approach is symmetric. With ``break_symmetry`` (default on) a small
@@ -115,6 +154,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar, NamedTuple
@@ -141,9 +181,9 @@ __all__ = [
     "SafetyFilterMemory",
     "barrier_function",
     "barrier_rows",
-    "capsule_function",
     "clearance_function",
     "qp_plane",
+    "sweep_function",
 ]
 
 #: What the filter did on a tick, in the order of the codes logged as ``status``:
@@ -160,81 +200,154 @@ _NONLINEAR_TOL = 1e-9
 _ACTIVE_TOL = 1e-6
 
 
-def capsule_function() -> ca.Function:
-    """The capsule of the module docstring for a state, a CasADi function.
+#: Segments of the polyline through the stopping path (its vertices at equal shares of the
+#: remaining roll). The tube around it is inflated by the chord bound of the module
+#: docstring, ``|s| max_j δ_j / (4 N)``: with 6 segments 0.5 mm for SPEC's robot at full speed
+#: and turn, 3 cm at the envelope's fastest corner (v 2 m/s, ω 4 rad/s, k_act 5 1/s).
+STOP_SEGMENTS = 6
+#: Terms of the series of the stopping path's vertices (the tail bound is in the tube).
+_SERIES_TERMS = 16
+#: Length of the sweep vector: the N + 1 vertices, the tube's inflation, the unit heading at
+#: rest and the capsule's length.
+SWEEP_SIZE = 2 * (STOP_SEGMENTS + 1) + 4
 
-    Inputs: the state ``x`` (5), the model parameters ``p = [k_act, β_lin, β_ang]`` (3) and
-    ``c = [d_safe, capsule_min, capsule_max, capsule_time]`` (4). Output: ``[P_x, P_y, ψ̂_x,
-    ψ̂_y, L]``, the rest point [m], the unit heading at rest and the length [m].
+
+def sweep_function() -> ca.Function:
+    """The region the barrier keeps clear for a state, a CasADi function.
+
+    The stopping path of the module docstring as a polyline of :data:`STOP_SEGMENTS`
+    segments through exact points of the path (to the series' tail, bounded), the tube's
+    inflation ``e`` that covers the path between them, and the steering capsule ahead of
+    the rest point. Inputs: the state ``x`` (5), the model parameters ``p = [k_act, β_lin,
+    β_ang]`` (3) and ``c = [d_safe, capsule_min, capsule_max, capsule_time]`` (4). Output
+    (:data:`SWEEP_SIZE`): the vertices ``V_0 = p, ..., V_N = P`` [m], ``e`` [m], the unit
+    heading at rest ``ψ̂`` and the capsule's length ``L`` [m].
 
     Returns
     -------
     casadi.Function
-        ``capsule(x, p, c) -> cap``.
+        ``sweep(x, p, c) -> sweep``.
 
     Examples
     --------
-    >>> cap = capsule_function()
-    >>> out = cap([0, 0, 0, 0.51, 0], [5, 0.1, 0.1], [0.22, 0.1, 0.5, 0.4])  # rolls 0.1 m
-    >>> np.round(np.asarray(out).ravel(), 6)
-    array([0.1  , 0.   , 1.   , 0.   , 0.304])
+    >>> sw = np.asarray(sweep_function()([0, 0, 0, 0.51, 0], [5, 0.1, 0.1], [0.22, 0.1, 0.5, 0.4]))
+    >>> np.round(sw[-6:-4].ravel(), 6), round(float(sw[-1, 0]), 6)  # rest point, capsule
+    (array([0.1, 0. ]), 0.304)
     """
     x = ca.SX.sym("x", 5)
     p = ca.SX.sym("p", 3)
     c = ca.SX.sym("c", 4)
     l_min, l_max, l_time = c[1], c[2], c[3]
     theta, v, omega = x[State.THETA], x[State.V], x[State.OMEGA]
-    roll = v / (p[0] + p[1])  # s = v / (k_act + β_lin)
-    turn = omega / (p[0] + p[2])  # φ = ω / (k_act + β_ang)
-    half = turn / 2
-    # sinc(φ/2), with its Taylor series where sin(x)/x is 0/0 (if_else keeps NaN out of both
-    # the value and the derivative).
-    sinc = ca.if_else(ca.fabs(half) < 1e-4, 1 - half**2 / 6, ca.sin(half) / half)
-    rest_x = x[State.X] + roll * sinc * ca.cos(theta + half)
-    rest_y = x[State.Y] + roll * sinc * ca.sin(theta + half)
-    heading = theta + turn
+    a, b = p[0] + p[1], p[0] + p[2]
+    s = v / a  # signed roll [m]
+    phi = omega / b  # turn [rad]
+    r = b / a
+    end = theta + phi  # heading at rest
+    ce, se = ca.cos(end), ca.sin(end)
+    n_seg, terms = STOP_SEGMENTS, _SERIES_TERMS
+    coef = [phi**n / math.factorial(n) for n in range(terms)]
+    verts = [x[State.X], x[State.Y]]
+    z_prev = ca.SX(1.0)
+    dev = ca.SX(0.0)
+    for j in range(1, n_seg + 1):
+        w = 1.0 - j / n_seg
+        z = ca.exp(r * math.log(w)) if w > 0 else ca.SX(0.0)  # w^r
+        # I_n = ∫_w^1 t^(r n) dt = (1 - w z^n) / (r n + 1), A the real, B the imaginary part
+        # of Σ (-iφ)^n / n! I_n.
+        big_a, big_b, zn = ca.SX(0.0), ca.SX(0.0), ca.SX(1.0)
+        for n in range(terms):
+            term = coef[n] * (1 - w * zn) / (r * n + 1)
+            if n % 2 == 0:
+                big_a += term if n % 4 == 0 else -term
+            else:
+                big_b += term if n % 4 == 1 else -term
+            zn = zn * z
+        verts += [
+            x[State.X] + s * (ce * big_a + se * big_b),
+            x[State.Y] + s * (se * big_a - ce * big_b),
+        ]
+        # The path between two vertices: length |s| / N, turning δ = |φ| (z_prev - z); it
+        # stays within l δ / 4 of its chord while δ <= π/2, within l / 2 always.
+        length = ca.fabs(s) / n_seg
+        delta = ca.fabs(phi) * (z_prev - z)
+        dev = ca.fmax(dev, ca.if_else(delta <= np.pi / 2, length * delta / 4, length / 2))
+        z_prev = z
+    aphi = ca.fabs(phi)
+    # Tail of the series from n = terms on: |s| |φ|^K / K! / (1 - |φ| / (K + 1)), valid for
+    # |φ| < K + 1; beyond that the crude bound of twice the path's length.
+    tail = ca.if_else(
+        aphi < terms / 2,
+        ca.fabs(s) * aphi**terms / math.factorial(terms) / (1 - aphi / (terms + 1)),
+        2 * ca.fabs(s),
+    )
     length = ca.fmin(l_max, l_min + l_time * ca.fmax(v, 0))
-    cap = ca.vertcat(rest_x, rest_y, ca.cos(heading), ca.sin(heading), length)
-    return ca.Function("capsule", [x, p, c], [cap], ["x", "p", "c"], ["cap"])
+    sweep = ca.vertcat(*verts, dev + tail, ce, se, length)
+    return ca.Function("sweep", [x, p, c], [sweep], ["x", "p", "c"], ["sweep"])
 
 
-def clearance_function() -> ca.Function:
-    """The clearance of a return to a capsule, ``dist(q, [P, P + L ψ̂]) - d_safe``.
+def clearance_function(split: bool = False) -> ca.Function:
+    """The clearance of a return to the swept region, the barrier ``h`` of the module docstring.
 
-    Inputs: the return ``q = [x, y]`` in the world frame (2), the capsule ``[P_x, P_y, ψ̂_x,
-    ψ̂_y, L]`` (5) of :func:`capsule_function` and ``c`` (4, as there). Output: ``h`` [m].
+    ``h = min(min_j dist(q, [V_j, V_j+1]) - e, dist(q, [P, P + L ψ̂])) - d_safe``. Inputs:
+    the return ``q = [x, y]`` in the world frame (2), the sweep of :func:`sweep_function`
+    (:data:`SWEEP_SIZE`) and ``c`` (4, as there). Output: ``h`` [m].
+
+    Parameters
+    ----------
+    split : bool
+        Return the two parts ``[h_path, h_capsule]`` (the stopping path's and the capsule's
+        clearance, each less ``d_safe``) instead of their minimum: the filter holds a row for
+        each, so that a return below zero on one part cannot let the other sink.
 
     Returns
     -------
     casadi.Function
-        ``clearance(q, cap, c) -> h``.
+        ``clearance(q, sweep, c) -> h``.
 
     Examples
     --------
     >>> h = clearance_function()
-    >>> round(float(h([1.0, 0.5], [0, 0, 1, 0, 0.4], [0.22, 0.1, 0.5, 0.4])), 6)  # to (0.4, 0)
-    0.561025
+    >>> sweep = sweep_function()([0, 0, 0, 0, 0], [5, 0.1, 0.1], [0.22, 0.1, 0.5, 0.4])
+    >>> round(float(h([1.0, 0.5], sweep, [0.22, 0.1, 0.5, 0.4])), 6)  # at rest: to (0.1, 0)
+    0.809563
     """
     q = ca.SX.sym("q", 2)
-    cap = ca.SX.sym("cap", 5)
+    sweep = ca.SX.sym("sweep", SWEEP_SIZE)
     c = ca.SX.sym("c", 4)
-    rest_x, rest_y, ex, ey, length = cap[0], cap[1], cap[2], cap[3], cap[4]
-    along = ca.fmin(ca.fmax((q[0] - rest_x) * ex + (q[1] - rest_y) * ey, 0), length)
-    dx = q[0] - rest_x - along * ex
-    dy = q[1] - rest_y - along * ey
-    # 1e-12 m² keeps the gradient finite for a return exactly on the segment (h < 0 there).
-    h = ca.sqrt(dx**2 + dy**2 + 1e-12) - c[0]
-    return ca.Function("clearance", [q, cap, c], [h], ["q", "cap", "c"], ["h"])
+    n_seg = STOP_SEGMENTS
+    vert = [(sweep[2 * j], sweep[2 * j + 1]) for j in range(n_seg + 1)]
+    inflate = sweep[2 * n_seg + 2]
+    ex, ey, length = sweep[2 * n_seg + 3], sweep[2 * n_seg + 4], sweep[2 * n_seg + 5]
+
+    def sq_dist(ax: Any, ay: Any, bx: Any, by: Any) -> Any:
+        # The squared distance of q to the segment [a, b]; 1e-18 m² keeps a segment of zero
+        # length (the robot at rest) a point.
+        dx, dy = bx - ax, by - ay
+        t = ca.fmin(ca.fmax(((q[0] - ax) * dx + (q[1] - ay) * dy) / (dx**2 + dy**2 + 1e-18), 0), 1)
+        return (q[0] - ax - t * dx) ** 2 + (q[1] - ay - t * dy) ** 2
+
+    # 1e-12 m² keeps the gradient finite for a return exactly on a segment (h < 0 there).
+    path = ca.sqrt(sq_dist(*vert[0], *vert[1]) + 1e-12)
+    for j in range(1, n_seg):
+        path = ca.fmin(path, ca.sqrt(sq_dist(*vert[j], *vert[j + 1]) + 1e-12))
+    px, py = vert[-1]
+    ahead = ca.sqrt(sq_dist(px, py, px + length * ex, py + length * ey) + 1e-12)
+    parts = ca.vertcat(path - inflate, ahead) - c[0]
+    if split:
+        return ca.Function("clearances", [q, sweep, c], [parts], ["q", "sweep", "c"], ["h"])
+    h = ca.fmin(parts[0], parts[1])
+    return ca.Function("clearance", [q, sweep, c], [h], ["q", "sweep", "c"], ["h"])
 
 
 def barrier_function() -> ca.Function:
-    """The capsule barrier ``h(x, p, q, c)`` of the module docstring, a CasADi function.
+    """The barrier ``h(x, p, q, c)`` of the module docstring, a CasADi function.
 
-    The clearance (:func:`clearance_function`) of the return ``q`` to the capsule of ``x``
-    (:func:`capsule_function`). Inputs: the state ``x`` (5), the model parameters ``p =
-    [k_act, β_lin, β_ang]`` (3), the return ``q = [x, y]`` in the world frame (2) and ``c =
-    [d_safe, capsule_min, capsule_max, capsule_time]`` (4), with ``d_safe = robot_radius +
-    margin``. Output: ``h`` [m].
+    The clearance (:func:`clearance_function`) of the return ``q`` to the sweep of ``x``
+    (:func:`sweep_function`): its stopping path and the capsule ahead of its rest point.
+    Inputs: the state ``x`` (5), the model parameters ``p = [k_act, β_lin, β_ang]`` (3), the
+    return ``q = [x, y]`` in the world frame (2) and ``c = [d_safe, capsule_min,
+    capsule_max, capsule_time]`` (4), with ``d_safe = robot_radius + margin``. Output: ``h`` [m].
 
     Returns
     -------
@@ -254,7 +367,7 @@ def barrier_function() -> ca.Function:
     p = ca.SX.sym("p", 3)
     q = ca.SX.sym("q", 2)
     c = ca.SX.sym("c", 4)
-    h = clearance_function()(q, capsule_function()(x, p, c), c)
+    h = clearance_function()(q, sweep_function()(x, p, c), c)
     return ca.Function("barrier", [x, p, q, c], [h], ["x", "p", "q", "c"], ["h"])
 
 
@@ -262,41 +375,46 @@ def barrier_function() -> ca.Function:
 class _RowFunctions:
     """The CasADi pieces of the rows.
 
-    What depends on the robot alone is computed once per robot: the capsule now and after a
-    tick of the stop, with that capsule's Jacobian in ``u`` through the RK4 step (its
-    trigonometry is most of the barrier's cost). Per (robot, return) pair only the clearance
-    to the capsule and its gradient are, and the chain rule joins the two.
+    What depends on the robot alone is computed once per robot: the sweep now and after a
+    tick of the stop, with that sweep's Jacobian in ``u`` through the RK4 step (its
+    trigonometry and series are most of the barrier's cost). Per (robot, return) pair only
+    the clearance to the sweep and its gradient are, and the chain rule joins the two.
     """
 
-    robot_caps: ca.Function  # (x, p, c) -> [cap(x), cap(x⁺(0)), vec ∂cap(x⁺(u))/∂u] (20)
-    pair_rows: ca.Function  # (q, caps, c) -> (h(x), h(x⁺(0)), g)
-    caps_after: ca.Function  # (x, u, p, c) -> cap(x⁺(u)), for the nonlinear check
-    clearance: ca.Function  # (q, cap, c) -> h
+    robot_sweeps: ca.Function  # (x, p, c) -> [sweep(x), sweep(x⁺(0)), vec ∂sweep(x⁺(u))/∂u]
+    pair_rows: ca.Function  # (q, sweeps, c) -> (h(x), h(x⁺(0)), g), each for both parts
+    sweeps_after: ca.Function  # (x, u, p, c) -> sweep(x⁺(u)), for the nonlinear check
+    clearance: ca.Function  # (q, sweep, c) -> [h_path, h_capsule]
 
 
 def _row_functions(dt: float) -> _RowFunctions:
     model = build_model()
     step = rk4(model, dt)
-    capsule, clearance = capsule_function(), clearance_function()
+    sweep, clearance = sweep_function(), clearance_function(split=True)
     x, u, p = model.x, model.u, model.p
     c = ca.SX.sym("c", 4)
-    cap_next = capsule(step(x, u, p), p, c)
+    sweep_next = sweep(step(x, u, p), p, c)
     zero = ca.DM.zeros(2)
-    cap1 = ca.substitute(cap_next, u, zero)
-    jac = ca.substitute(ca.jacobian(cap_next, u), u, zero)  # (5, 2), CasADi's chain rule
+    sweep1 = ca.substitute(sweep_next, u, zero)
+    jac = ca.substitute(ca.jacobian(sweep_next, u), u, zero)  # CasADi's chain rule
     # Dense outputs: the buffer interface writes only structural nonzeros.
-    robot_caps = ca.Function(
-        "robot_caps", [x, p, c], [ca.densify(ca.vertcat(capsule(x, p, c), cap1, ca.vec(jac)))]
+    robot_sweeps = ca.Function(
+        "robot_sweeps",
+        [x, p, c],
+        [ca.densify(ca.vertcat(sweep(x, p, c), sweep1, ca.vec(jac)))],
     )
-    q, caps = ca.SX.sym("q", 2), ca.SX.sym("caps", 20)
-    cap0, cap_stop, jac_u = caps[:5], caps[5:10], ca.reshape(caps[10:], 5, 2)
-    h1 = clearance(q, cap_stop, c)
-    g = ca.mtimes(ca.jacobian(h1, cap_stop), jac_u).T  # ∂h/∂cap · ∂cap(x⁺(u))/∂u
-    pair_rows = ca.Function("pair_rows", [q, caps, c], [clearance(q, cap0, c), h1, ca.densify(g)])
-    caps_after = ca.Function("caps_after", [x, u, p, c], [ca.densify(cap_next)])
-    cap = ca.SX.sym("cap", 5)
-    clear = ca.Function("clear", [q, cap, c], [clearance(q, cap, c)])
-    return _RowFunctions(robot_caps, pair_rows, caps_after, clear)
+    size = SWEEP_SIZE
+    q, sweeps = ca.SX.sym("q", 2), ca.SX.sym("sweeps", 4 * size)
+    sw0, sw_stop = sweeps[:size], sweeps[size : 2 * size]
+    jac_u = ca.reshape(sweeps[2 * size :], size, 2)
+    h1 = clearance(q, sw_stop, c)
+    # ∂h/∂sweep · ∂sweep(x⁺(u))/∂u, one row per part, written part by part.
+    g = ca.vec(ca.mtimes(ca.jacobian(h1, sw_stop), jac_u).T)
+    pair_rows = ca.Function("pair_rows", [q, sweeps, c], [clearance(q, sw0, c), h1, ca.densify(g)])
+    sweeps_after = ca.Function("sweeps_after", [x, u, p, c], [ca.densify(sweep_next)])
+    sw = ca.SX.sym("sweep", size)
+    clear = ca.Function("clear", [q, sw, c], [clearance(q, sw, c)])
+    return _RowFunctions(robot_sweeps, pair_rows, sweeps_after, clear)
 
 
 _ROW_CACHE: dict[float, _RowFunctions] = {}
@@ -339,23 +457,24 @@ def _pairs(
     c: NDArray[np.float64],
     dt: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """``h(x)``, ``h(x⁺(0))`` and ``g`` of the (robot, return) pairs, flat, shapes (m,), (m, 2).
+    """``h(x)``, ``h(x⁺(0))`` and ``g`` of the (robot, return) pairs, shapes (m, 2), (m, 2, 2).
 
-    The returns are the scan's world points (SPEC §5's transform, from the pose the scan was
-    taken at), or given as an array ``(n, k, 2)``. One mapped call per robot gives its
-    capsules and their Jacobian, one mapped call per pair the clearances and gradients.
+    Per pair both parts of the barrier (the stopping path's, the capsule's). The returns are
+    the scan's world points (SPEC §5's transform, from the pose the scan was taken at), or
+    given as an array ``(n, k, 2)``. One mapped call per robot gives its sweeps and their
+    Jacobian, one mapped call per pair the clearances and gradients.
     """
     m = robot.size
     if m == 0:
-        return np.zeros(0), np.zeros(0), np.zeros((0, 2))
-    (caps,) = _mapped("robot_caps", dt, state.shape[0])(state, p, c)
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2))
+    (caps,) = _mapped("robot_sweeps", dt, state.shape[0])(state, p, c)
     cap = _padded(m)
     take = np.zeros(cap, dtype=robot.dtype)
     take[:m] = robot
     q = np.zeros((cap, 2))
     q[:m] = scan.points_of(robot, ray) if isinstance(scan, Scan) else scan[robot, ray]
     r0, r1, rg = _mapped("pair_rows", dt, cap)(q, caps[take], c)
-    return r0[:m, 0], r1[:m, 0], rg[:m]
+    return r0[:m], r1[:m], rg[:m].reshape(m, 2, 2)
 
 
 def _padded(m: int) -> int:
@@ -370,6 +489,8 @@ def barrier_rows(
     state: NDArray[np.float64],
     points: NDArray[np.float64],
     params: QPParams | None = None,
+    *,
+    parts: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The barrier and its linearised one-tick rows for a batch of robots and returns.
 
@@ -381,14 +502,19 @@ def barrier_rows(
         Returns in the world frame [m].
     params : QPParams, optional
         Robot, tick, margin and capsule; SPEC defaults when omitted.
+    parts : bool
+        Give both parts of the barrier, the stopping path's and the capsule's (the two rows
+        the filter holds per return), on a last axis of length 2; otherwise ``h`` and
+        ``h_stop`` are their minimum and ``g`` the gradient of the part that is lower after
+        the stop.
 
     Returns
     -------
-    h : ndarray, shape (n, k)
+    h : ndarray, shape (n, k) or (n, k, 2)
         ``h_i(x)`` [m].
-    h_stop : ndarray, shape (n, k)
+    h_stop : ndarray, shape (n, k) or (n, k, 2)
         ``h_i(x⁺(0))``, the barrier after one tick of the stop [m].
-    g : ndarray, shape (n, k, 2)
+    g : ndarray, shape (n, k, 2) or (n, k, 2, 2)
         ``∂h_i(x⁺(u))/∂u`` at ``u = 0`` [m per (m/s), m per (rad/s)].
 
     Examples
@@ -410,7 +536,15 @@ def barrier_rows(
     h0, h1, g = _pairs(
         st[:, :5], p.robot.model_parameters, pts, robot, ray, _barrier_constants(p), p.dt
     )
-    return h0.reshape(n, k), h1.reshape(n, k), g.reshape(n, k, 2)
+    if parts:
+        return h0.reshape(n, k, 2), h1.reshape(n, k, 2), g.reshape(n, k, 2, 2)
+    low = np.argmin(h1, axis=1)
+    rows = np.arange(h1.shape[0])
+    return (
+        h0.min(axis=1).reshape(n, k),
+        h1[rows, low].reshape(n, k),
+        g[rows, low].reshape(n, k, 2),
+    )
 
 
 def _binding_rows(
@@ -422,18 +556,23 @@ def _binding_rows(
 ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
     """The rows ``g · u >= b`` of (robot, return) pairs: which can bind, and those normalised.
 
-    Each bound is capped at what the stop achieves (``g · 0 = 0``) and relieved by
-    ``relief``; a row that holds everywhere in the box (``-|g| · box >= b``) cannot bind and
+    Each bound is capped at what the stop achieves (``g · 0 = 0``) and, for a row that
+    starts at ``h >= 0``, relieved by ``relief`` (a row below zero is not: it must not sink);
+    a row that holds everywhere in the box (``-|g| · box >= b``) cannot bind and
     is dropped; the others are scaled to a unit gradient, so a violation reads in m/s.
     """
-    b = np.minimum((1.0 - p.gamma) * h0 - h1, -p.relief)
+    # A row below zero gets no relief: h(x⁺) >= min((1 - γ) h(x), h(x⁺(0))) to first order,
+    # so it recovers and never sinks (the stop is still feasible: its bound is <= 0).
+    b = np.minimum((1.0 - p.gamma) * h0 - h1, np.where(h0 < 0, 0.0, -p.relief))
     bind = -(np.abs(g) @ box) < b
     norm = np.hypot(g[bind, 0], g[bind, 1])
     return bind, g[bind] / norm[:, None], b[bind] / norm
 
 
 def _barrier_constants(p: QPParams) -> NDArray[np.float64]:
-    return np.array([p.robot.robot_radius + p.margin, p.capsule_min, p.capsule_max, p.capsule_time])
+    return np.array(
+        [p.robot.robot_radius + p.margin_m, p.capsule_min, p.capsule_max, p.capsule_time]
+    )
 
 
 class QPSolution(NamedTuple):
@@ -873,19 +1012,22 @@ class SafetyFilter:
 
         The rows are the barrier linearised in ``u``; the condition that matters is the
         nonlinear one, ``h_i(x⁺(u)) >= min((1 - γ) h_i(x), h_i(x⁺(0))) - relief`` (the capped,
-        relieved bound), and never below 0 where ``h_i(x) >= 0``: so ``h >= 0`` is kept from
-        any state with ``h >= 0``, whatever the linearisation's error. A command that
-        breaks it for some return is scaled toward the stop, which keeps it: the largest of
-        ``_SCALES`` that keeps every return.
+        relieved bound), never below 0 where ``h_i(x) >= 0`` and never below ``h_i(x)`` where
+        ``h_i(x) < 0`` (the recovery rule): so ``h >= 0`` is kept from any state with
+        ``h >= 0``, whatever the linearisation's error, and a row below zero does not sink. A
+        command that breaks it for some return is scaled toward the stop: the largest of
+        ``_SCALES`` that keeps every return (the stop where none does).
         """
         p = self.params
         pick = np.isin(robot, solved)
         pr, pq = robot[pick], ray[pick]
         if pr.size == 0:
             return command, np.zeros(solved.size, dtype=bool)
-        bound = np.minimum((1.0 - p.gamma) * h0[pick], h1[pick]) - p.relief
-        # Never below zero from a state where h >= 0: the relief is for the solver only.
-        bound = np.where(h0[pick] >= 0, np.maximum(bound, 0.0), bound) - _NONLINEAR_TOL
+        h_now = h0[pick]  # (pairs, 2): both parts
+        bound = np.minimum((1.0 - p.gamma) * h_now, h1[pick]) - p.relief
+        # Never below zero from a state where h >= 0 (the relief is for the solver only), and
+        # never below where it is for a row below zero (the recovery rule).
+        bound = np.where(h_now >= 0, np.maximum(bound, 0.0), h_now) - _NONLINEAR_TOL
         local = np.searchsorted(solved, pr)  # robot -> row of `command`
         # Every candidate scale at once: the capsule after the tick per (scale, solved robot)
         # in one mapped call, then each (scale, pair)'s clearance to it in another; the
@@ -898,7 +1040,7 @@ class SafetyFilter:
         x[:ns] = np.tile(state[solved], (scales.size, 1))
         u = np.zeros((cap_r, 2))
         u[:ns] = (scales[:, None, None] * command[None]).reshape(-1, 2)
-        (caps,) = _mapped("caps_after", p.dt, cap_r)(x, u, self._model_p, c)
+        (caps,) = _mapped("sweeps_after", p.dt, cap_r)(x, u, self._model_p, c)
         m = pr.size * scales.size
         cap = _padded(m)
         take = np.zeros(cap, dtype=int)
@@ -907,7 +1049,8 @@ class SafetyFilter:
         pts = scan.points_of(pr, pq) if isinstance(scan, Scan) else scan[pr, pq]
         q[:m] = np.tile(pts, (scales.size, 1))
         (h_after,) = _mapped("clearance", p.dt, cap)(q, caps[take], c)
-        fails = (h_after[:m, 0] < np.tile(bound, scales.size)).reshape(scales.size, -1)
+        below = h_after[:m] < np.tile(bound, (scales.size, 1))
+        fails = below.any(axis=1).reshape(scales.size, -1)
         broken = np.zeros((scales.size, solved.size), dtype=bool)
         for j in range(scales.size):
             broken[j, local[fails[j]]] = True
@@ -955,6 +1098,11 @@ class SafetyFilter:
         scan = scan.conservative
         p = self.params
         n, k = cmd.shape[0], scan.angles.size
+        if p.margin is None and k != p.n_rays:
+            raise ValueError(
+                f"QP safety filter: its margin is derived for QPParams.n_rays = {p.n_rays} "
+                f"rays, the scan has {k}; pass QPParams(n_rays={k}) (or a margin)"
+            )
         ws = memory.workspace or _Workspace(n, k, p)
         if ws.k != k or memory.status.shape != (n,) or memory.robot.shape != (n,):
             raise ValueError(
@@ -987,7 +1135,7 @@ class SafetyFilter:
             if who.size:
                 pts = np.asarray(source)[who, k + which]
                 d = np.hypot(pts[:, 0] - st[who, 0], pts[:, 1] - st[who, 1])
-                keep[who, which] = d < p.zones.r_det
+                keep[who, which] = d < p.return_range
             use = np.concatenate([use, keep], axis=1)
         if not everything_valid:
             use = use & valid[:, None]
@@ -998,9 +1146,10 @@ class SafetyFilter:
         if scan.noise_std > 0:
             c = c.copy()
             c[0] += p.noise_margin * scan.noise_std
+        # Two rows per return: the stopping path's and the capsule's (flat, pair by pair).
         h0, h1, g = _pairs(st, self._model_p, source, robot, ray, c, p.dt)
-        bind, g_n, b_n = _binding_rows(h0, h1, g, p, self._box)
-        rb = robot[bind]  # sorted by robot, as np.nonzero returns them
+        bind, g_n, b_n = _binding_rows(h0.ravel(), h1.ravel(), g.reshape(-1, 2), p, self._box)
+        rb = np.repeat(robot, 2)[bind]  # sorted by robot, as np.nonzero returns them
         # How far the nominal command breaks each row; > 0 breaks it.
         violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
         broken = np.zeros(n, dtype=bool)
@@ -1045,7 +1194,7 @@ class SafetyFilter:
         held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
         min_h = np.full(n, np.inf)
         if robot.size:
-            np.minimum.at(min_h, robot, h0)
+            np.minimum.at(min_h, robot, h0.min(axis=1))
         return out, SafetyFilterMemory(
             status=status,
             n_active=n_active,
@@ -1072,7 +1221,7 @@ class SafetyFilter:
         """The returns of the latest scan (``scan.conservative``) and of the held scans."""
         p = self.params
         n = scan.ranges.shape[0]
-        latest = ~scan.no_return & (scan.ranges < p.zones.r_det)
+        latest = ~scan.no_return & (scan.ranges < p.return_range)
         blind = None
         if untrusted.any():
             # Decision (SPEC §8): an untrusted ray carries no position, so no barrier holds
@@ -1190,11 +1339,12 @@ def qp_plane(
     scan = result.scan_at(tick, robot)
     no_return, ranges = scan.no_return[0], scan.ranges[0]
     state = result.states[tick, robot][None]
-    h0, h1, g = barrier_rows(state, scan.points, p)
+    h0, h1, g = barrier_rows(state, scan.points, p, parts=True)
     box = np.array([p.robot.v_max, p.robot.omega_max])
-    use = ~no_return & (ranges < p.zones.r_det)
-    bind, gn, bn = _binding_rows(h0[0], h1[0], g[0], p, box)
-    gn, bn = gn[use[bind]], bn[use[bind]]
+    use = ~no_return & (ranges < p.return_range)
+    bind, gn, bn = _binding_rows(h0[0].ravel(), h1[0].ravel(), g[0].reshape(-1, 2), p, box)
+    use2 = np.repeat(use, 2)
+    gn, bn = gn[use2[bind]], bn[use2[bind]]
     solution = result.commands_filtered[tick, robot]
     return QPPlane(
         g=gn,
