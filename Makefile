@@ -60,3 +60,4 @@ bench: $(VENV)/.bench  ## benchmarks beside IR-SIM (installs the optional bench 
 clean:  ## remove the virtual environment and caches
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
 	rm -rf docs/_build docs/api/generated docs/auto_examples docs/gen_modules docs/sg_execution_times.rst
+	rm -rf "$${XDG_CACHE_HOME:-$$HOME/.cache}/arbiter-toolbox"

@@ -83,10 +83,42 @@ def test_sweep_prints_outcome_counts_and_writes_one_csv_row_per_run(tmp_path, ca
     argv += ["--gain", "kp_lin=0.3,0.6", "--gain", "kp_ang=1,2", "--out", str(out)]
     assert main(argv) == 0
     text = capsys.readouterr().out
-    assert "pid        none" in text and "pid        vfh" in text and "16 runs in" in text
-    rows = out.read_text().splitlines()
-    assert len(rows) == 17 and rows[0].startswith("run,outcome,time_to_goal_s")
-    assert rows[1].startswith('"clutter#0 pid(kp_lin=0.3, kp_ang=1.0) none",')
+    assert "16 runs in" in text
+    # One summary line per controller, filter and grid point (4 points x 2 filters), each
+    # counting its 2 seeds: the counts are not summed over the gains.
+    lines = [ln.split() for ln in text.splitlines() if ln.startswith("pid ")]
+    assert len(lines) == 8
+    assert {(ln[1], ln[2], ln[3]) for ln in lines} == {
+        (f, f"kp_lin={a}", f"kp_ang={b}")
+        for f in ("none", "vfh")
+        for a in (0.3, 0.6)
+        for b in (1, 2)
+    }
+    assert all(sum(int(v) for v in ln[4:]) == 2 for ln in lines)
+    # Tidy data: one column per swept gain, seed, controller and filter.
+    import csv
+
+    rows = list(csv.DictReader(out.read_text().splitlines()))
+    assert len(rows) == 16
+    assert list(rows[0])[:7] == [
+        "run",
+        "scenario",
+        "controller",
+        "filter",
+        "seed",
+        "kp_lin",
+        "kp_ang",
+    ]
+    assert "outcome" in rows[0] and "time_to_goal_s" in rows[0]
+    first = rows[0]
+    assert first["run"] == "clutter#0 pid(kp_lin=0.3, kp_ang=1.0) none"
+    assert (first["scenario"], first["controller"], first["filter"], first["seed"]) == (
+        "clutter",
+        "pid",
+        "none",
+        "0",
+    )
+    assert float(first["kp_lin"]) == 0.3 and float(first["kp_ang"]) == 1.0
     assert not list(out.parent.glob(".*.tmp"))  # written atomically, nothing left beside it
 
 
@@ -234,3 +266,14 @@ def test_imports_run_one_way():
         assert not bad, (path, bad)
     for path in (root / "analysis").rglob("*.py"):
         assert "toolbox.cli" not in set(imported(path)), path
+
+
+@pytest.mark.parametrize("name", ["figure-eight", "figure_eight"])
+def test_a_report_is_named_as_listed_or_as_its_folder(name, capsys):
+    # reports/figure_eight/ is the folder of the report `arbiter report all` lists as
+    # figure-eight: both names reach its driver (its --help names it).
+    with pytest.raises(SystemExit) as exc:
+        main(["report", name, "--help"])
+    assert exc.value.code == 0
+    assert "figure-eight" in capsys.readouterr().out
+    assert main(["report", "figure_eights"]) == 2

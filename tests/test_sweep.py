@@ -106,9 +106,12 @@ def test_rows_and_csv_name_each_run(inline):
         assert row["outcome"] == inline.metrics["outcome"][i]
         assert row["path_length_m"] == inline.metrics["path_length_m"][i]
     table = list(csv.reader(io.StringIO(inline.to_csv())))
-    assert table[0][:2] == ["run", "outcome"] and len(table) == inline.n + 1
-    assert [line[1] for line in table[1:]] == inline.metrics["outcome"].tolist()
+    head = ["run", "scenario", "controller", "filter", "seed", *inline.gain_names(), "outcome"]
+    assert table[0][: len(head)] == head and len(table) == inline.n + 1
+    at = table[0].index("outcome")
+    assert [line[at] for line in table[1:]] == inline.metrics["outcome"].tolist()
     assert table[1][0] == rows[0]["run"]
+    assert table[1][1:5] == ["clutter", "pid", "none", str(inline.specs[0].seed)]
 
 
 @pytest.mark.parametrize(

@@ -165,6 +165,10 @@ def _report_modules() -> dict[str, str]:
 
 def _cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
     modules = _report_modules()
+    # A report is named as `arbiter report all` lists it or as its folder in reports/ (a
+    # driver module's name): figure-eight and figure_eight are one report.
+    folders = {m.rsplit(".", 1)[-1]: name for name, m in modules.items()}
+    args.name = folders.get(args.name, args.name)
     names = list(modules) if args.name == "all" else [args.name]
     if args.name != "all" and args.name not in modules:
         print(
@@ -522,14 +526,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         progress=bar,
     )
-    outcomes: dict[tuple[str, str], dict[str, int]] = {}
+    # The outcome counts per controller, filter and gain value (one line per grid point).
+    outcomes: dict[tuple[str, str, str], dict[str, int]] = {}
     for spec, outcome in zip(result.specs, result.metrics["outcome"], strict=True):
-        counts = outcomes.setdefault((spec.controller, spec.filter), {})
+        point = " ".join(f"{k}={v:g}" for k, v in spec.gains.items())
+        counts = outcomes.setdefault((spec.controller, spec.filter, point), {})
         counts[str(outcome)] = counts.get(str(outcome), 0) + 1
     names = ("goal", "collision", "stalled", "timeout")
-    print(f"{'controller':10s} {'filter':12s} " + " ".join(f"{n:>9s}" for n in names))
-    for (ctrl, filt), counts in outcomes.items():
-        print(f"{ctrl:10s} {filt:12s} " + " ".join(f"{counts.get(n, 0):9d}" for n in names))
+    width = max([5, *(len(k[2]) for k in outcomes)])
+    print(
+        f"{'controller':10s} {'filter':12s} {'gains':{width}s} "
+        + " ".join(f"{n:>9s}" for n in names)
+    )
+    for (ctrl, filt, point), counts in outcomes.items():
+        print(
+            f"{ctrl:10s} {filt:12s} {point or '-':{width}s} "
+            + " ".join(f"{counts.get(n, 0):9d}" for n in names)
+        )
     print(f"{result.n} runs in {result.seconds:.1f} s ({result.executor})")
     if args.out is not None:
         out: Path = args.out

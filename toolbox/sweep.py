@@ -218,7 +218,11 @@ class SweepResult:
         return len(self.specs)
 
     def rows(self) -> list[dict[str, Any]]:
-        """One dict per run: its label and every metric, as plain Python values.
+        """One dict per run: its label, what it ran and every metric, as plain Python values.
+
+        The keys are ``run`` (the label), ``scenario``, ``controller``, ``filter``, ``seed``
+        (empty for a scenario's own), one per swept gain (:meth:`gain_names`; empty where a
+        run's controller has no such gain) and then the metrics: tidy data, one column each.
 
         Returns
         -------
@@ -226,13 +230,36 @@ class SweepResult:
             In spec order.
         """
         out = []
+        gains = self.gain_names()
         for i, spec in enumerate(self.specs):
-            row: dict[str, Any] = {"run": spec.label}
+            scenario = spec.scenario if isinstance(spec.scenario, str) else spec.scenario.name
+            row: dict[str, Any] = {
+                "run": spec.label,
+                "scenario": scenario,
+                "controller": spec.controller,
+                "filter": spec.filter,
+                "seed": "" if spec.seed is None else spec.seed,
+            }
+            for g in gains:
+                row[g] = spec.gains.get(g, "")
             for name, values in self.metrics.items():
                 value = values[i]
                 row[name] = value.item() if hasattr(value, "item") else value
             out.append(row)
         return out
+
+    def gain_names(self) -> list[str]:
+        """The gains any run sets, in first-appearance order.
+
+        Returns
+        -------
+        list of str
+            Field names of the controllers' parameter sets.
+        """
+        names: dict[str, None] = {}
+        for spec in self.specs:
+            names.update(dict.fromkeys(spec.gains))
+        return list(names)
 
     def to_csv(self) -> str:
         """The rows as CSV text, a header line first.
@@ -243,7 +270,7 @@ class SweepResult:
             The CSV text (``arbiter sweep --out``).
         """
         rows = self.rows()
-        header = ["run", *self.metrics]
+        header = list(rows[0]) if rows else ["run", *self.metrics]
         lines = [",".join(header)]
         for row in rows:
             cells = []
