@@ -438,6 +438,18 @@ LIBRARY: list[Case] = [
         ValueError,
         "seed must be an integer >= 0, got -1",
     ),
+    _lib(
+        'a scenario `name = "../../x"` (it becomes a file name)',
+        lambda: Scenario(name="../../x", start=[0, 0, 0], goal=[1, 0]),
+        ValueError,
+        "scenario name must be a string of letters, digits and _ - . + #",
+    ),
+    _lib(
+        "a scenario `name = 7` (not a string)",
+        lambda: Scenario(name=7, start=[0, 0, 0], goal=[1, 0]),  # type: ignore[arg-type]
+        ValueError,
+        "not starting with . or -), got int 7",
+    ),
 ]
 
 CLI: list[Case] = [

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -195,6 +196,10 @@ def _array(value: Any, shape_text: str, who: str, ndim: int, width: int) -> NDAr
     return arr
 
 
+#: What a scenario's name may be: it is used in file names, so no separator, no leading dot.
+_NAME = re.compile(r"[A-Za-z0-9_+#][A-Za-z0-9_.+#-]{0,63}")
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A world and a task for the robot.
@@ -233,6 +238,13 @@ class Scenario:
     description: str = ""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
+            # The name becomes part of file names (--out, replays): nothing that can leave
+            # the folder it is written to.
+            raise ValueError(
+                "scenario name must be a string of letters, digits and _ - . + # (at most "
+                f"64, not starting with . or -), got {type(self.name).__name__} {self.name!r}"
+            )
         who = f"scenario {self.name!r}"
         set_ = object.__setattr__
         set_(self, "start", _array(self.start, "[x, y, theta]", f"{who}: start", 1, 3))
