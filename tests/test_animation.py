@@ -39,6 +39,7 @@ def test_a_gif_of_a_short_run_has_the_expected_frames(short_run, tmp_path):
     assert frames == expected and len(steps) == expected
     with Image.open(out) as gif:
         assert gif.n_frames == expected
+        assert gif.size[0] >= 640  # readable by default (it was 259 px wide)
     assert not list(tmp_path.glob(".*partial*"))  # written beside and renamed into place
 
 
@@ -87,6 +88,23 @@ def test_the_command_line_writes_an_animation(tmp_path, capsys):
         main(["simulate", "--scenario", "open_field", "--controller", "p", "--animate", "x.avi"])
         == 2
     )
+
+
+def test_an_mp4_without_ffmpeg_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
+    from matplotlib.animation import writers
+
+    import importlib
+
+    sim_module = importlib.import_module("toolbox.simulate")
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("the run started before the refusal")
+
+    monkeypatch.setattr(writers, "is_available", lambda name: False)
+    monkeypatch.setattr(sim_module, "simulate", no_run)
+    argv = ["simulate", "--scenario", "open_field", "--controller", "p"]
+    assert main([*argv, "--animate", str(tmp_path / "run.mp4")]) == 2
+    assert "needs ffmpeg" in capsys.readouterr().err
 
 
 def test_the_mpcs_plan_is_drawn():

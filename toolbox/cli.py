@@ -240,6 +240,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     if args.animate is not None and args.animate.suffix.lower() not in (".gif", ".mp4"):
         raise ValueError(f"--animate must end in .gif or .mp4, got {str(args.animate)!r}")
+    if args.animate is not None and args.animate.suffix.lower() == ".mp4":
+        from matplotlib.animation import writers
+
+        # Before the run, not after it: an .mp4 needs ffmpeg.
+        if not writers.is_available("ffmpeg"):
+            raise ValueError(
+                f"--animate {str(args.animate)!r}: an .mp4 needs ffmpeg on the PATH; "
+                "write a .gif instead"
+            )
     if args.html is not None and args.html.suffix.lower() not in (".html", ".htm"):
         raise ValueError(f"--html must end in .html or .htm, got {str(args.html)!r}")
     scenario = load_scenario(args.scenario, seed=args.seed)

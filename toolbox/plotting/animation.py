@@ -32,7 +32,10 @@ from toolbox.params import ZoneParams
 from toolbox.plotting.runs import plot_obstacles
 from toolbox.simulate import RunResult
 
-__all__ = ["MAX_PANELS", "animate_run", "frame_ticks", "save_animation"]
+__all__ = ["MAX_PANELS", "MIN_WIDTH_PX", "animate_run", "frame_ticks", "save_animation"]
+
+#: The narrowest animation :func:`save_animation` writes by default [px]: readable on a page.
+MIN_WIDTH_PX = 640
 
 #: At most this many robots are drawn (a 3 × 3 grid).
 MAX_PANELS = 9
@@ -230,7 +233,7 @@ def save_animation(
     *,
     stride: int = 5,
     fps: float | None = None,
-    dpi: float = 72.0,
+    dpi: float | None = None,
     robots: list[int] | None = None,
     panel_size: float = 3.6,
     progress: Callable[[int], None] | None = None,
@@ -247,8 +250,9 @@ def save_animation(
         The reference path of a path run [m].
     stride, fps, robots, panel_size
         See :func:`animate_run`.
-    dpi : float
-        Resolution of the frames.
+    dpi : float, optional
+        Resolution of the frames; by default enough for a frame :data:`MIN_WIDTH_PX` wide
+        (and at least 72).
     progress : callable, optional
         Called with ``1`` after each frame (a :class:`toolbox.harness.Progress` fits).
 
@@ -269,6 +273,8 @@ def save_animation(
     if suffix == ".mp4" and not writers.is_available("ffmpeg"):
         raise ValueError("an .mp4 needs ffmpeg on the PATH; write a .gif instead")
     anim = animate_run(result, path, robots=robots, stride=stride, fps=fps, panel_size=panel_size)
+    if dpi is None:
+        dpi = max(72.0, MIN_WIDTH_PX / anim.figure.get_figwidth())  # type: ignore[attr-defined]
     rate = anim.fps  # type: ignore[attr-defined]
     writer = PillowWriter(fps=rate) if suffix == ".gif" else FFMpegWriter(fps=rate)
     target.parent.mkdir(parents=True, exist_ok=True)
