@@ -439,6 +439,22 @@ LIBRARY: list[Case] = [
         "seed must be an integer >= 0, got -1",
     ),
     _lib(
+        "`qp` discretised for dt 0.04 s, run at 0.02 s",
+        lambda: simulate(_open(), PIDController(), make_filter("qp", QPParams(dt=0.04))),
+        ValueError,
+        "filter 'qp' is discretised for dt=0.04, the simulation runs at dt=0.02",
+    ),
+    _lib(
+        "`qp` written for a robot of radius 0.3 m, the simulated one 0.2 m",
+        lambda: simulate(
+            _open(),
+            PIDController(),
+            make_filter("qp", QPParams(robot=RobotParams(robot_radius=0.3))),
+        ),
+        ValueError,
+        "pass the same RobotParams to both",
+    ),
+    _lib(
         'a scenario `name = "../../x"` (it becomes a file name)',
         lambda: Scenario(name="../../x", start=[0, 0, 0], goal=[1, 0]),
         ValueError,

@@ -542,6 +542,7 @@ def simulate(
     size = _batch_size(scenario, controller, robot, n)
     scenarios = _broadcast(scenario, size, "scenario")
     robots = _broadcast(robot, size, "robot")
+    _check_filter_matches(avoidance, robots, sim.dt)
     _check_step_size(sim.dt, robots)
     scan_every_f = 1.0 / (lidar.rate * sim.dt)
     scan_every = round(scan_every_f)
@@ -718,6 +719,24 @@ def _check_types(
     robots = [robot] if isinstance(robot, RobotParams) else robot
     if not isinstance(robots, Sequence) or not all(isinstance(r, RobotParams) for r in robots):
         raise TypeError("simulate: robot must be a RobotParams or a sequence of them")
+
+
+def _check_filter_matches(avoidance: Any, robots: list[RobotParams], dt: float) -> None:
+    """A filter written for a tick or a robot must be run at that tick, on that robot."""
+    f_dt = getattr(avoidance, "dt", None)
+    if isinstance(f_dt, float) and abs(f_dt - dt) > 1e-12:
+        raise ValueError(
+            f"filter {avoidance.name!r} is discretised for dt={f_dt!r}, the simulation runs "
+            f"at dt={dt!r}"
+        )
+    own = getattr(getattr(avoidance, "params", None), "robot", None)
+    if isinstance(own, RobotParams):
+        other = next((r for r in robots if r != own), None)
+        if other is not None:
+            raise ValueError(
+                f"filter {avoidance.name!r} is written for {own!r}, the simulated robot is "
+                f"{other!r}; pass the same RobotParams to both"
+            )
 
 
 def _check_step_size(dt: float, robots: list[RobotParams]) -> None:
