@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from toolbox.avoidance import make_filter
+from toolbox.compare import clutter_worlds
 from toolbox.controllers import PIDController, make_controller
 from toolbox.faults import corrupt, fault_streams
 from toolbox.model import BatchStep, build_model, linearize_discrete, rk4
@@ -455,6 +456,12 @@ LIBRARY: list[Case] = [
         "pass the same RobotParams to both",
     ),
     _lib(
+        "`clutter_worlds([1.5])` (a float seed)",
+        lambda: clutter_worlds([1.5]),
+        ValueError,
+        "clutter_worlds: seeds must be integers >= 0, got float 1.5",
+    ),
+    _lib(
         'a scenario `name = "../../x"` (it becomes a file name)',
         lambda: Scenario(name="../../x", start=[0, 0, 0], goal=[1, 0]),
         ValueError,
@@ -469,6 +476,11 @@ LIBRARY: list[Case] = [
 ]
 
 CLI: list[Case] = [
+    _cli(
+        "`arbiter sweep --gain kp_lin=0.3 --gain kp_lin=0.5` (a gain twice)",
+        ["sweep", "--gain", "kp_lin=0.3", "--gain", "kp_lin=0.5"],
+        "--gain kp_lin is given twice",
+    ),
     _cli(
         "`arbiter simulate --scenario nope --controller pid`",
         ["simulate", "--scenario", "nope", "--controller", "pid"],

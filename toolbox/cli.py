@@ -454,6 +454,11 @@ def _gain_grid(texts: Sequence[str]) -> list[dict[str, float]]:
             numbers = []
         if not sep or not name.strip() or not numbers:
             raise ValueError(f"--gain must look like NAME=V1,V2,..., got {text!r}")
+        if any(name.strip() == seen for seen, _ in axes):
+            raise ValueError(
+                f"--gain {name.strip()} is given twice; give its values once, "
+                f"{name.strip()}=V1,V2,..."
+            )
         axes.append((name.strip(), numbers))
     grid: list[dict[str, float]] = [{}]
     for name, numbers in axes:

@@ -420,6 +420,14 @@ def clutter_worlds(
     seeds = list(seeds)
     if not seeds:
         raise ValueError("clutter_worlds: seeds must not be empty")
+    bad = next(
+        (s for s in seeds if isinstance(s, bool) or not isinstance(s, (int, np.integer))), None
+    )
+    if bad is not None:
+        # int() would make 1.5 world 1 without a word.
+        raise ValueError(
+            f"clutter_worlds: seeds must be integers >= 0, got {type(bad).__name__} {bad!r}"
+        )
     worlds: list[Scenario] = []
     for first in range(0, len(seeds), _WORLDS_PER_READ):
         chunk = [int(s) for s in seeds[first : first + _WORLDS_PER_READ]]
