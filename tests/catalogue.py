@@ -456,6 +456,18 @@ LIBRARY: list[Case] = [
         "pass the same RobotParams to both",
     ),
     _lib(
+        "an obstacle of radius 2e200 m",
+        lambda: lidar_scan([[0.0, 0.0, 0.0]], [[1.0, 0.0, 2e200]]),
+        ValueError,
+        "obstacles coordinates and radii must be within ±1e+06 m",
+    ),
+    _lib(
+        "a LiDAR pose heading of 1e18 rad",
+        lambda: lidar_scan([[0.0, 0.0, 1e18]], [[1.0, 0.0, 0.1]]),
+        ValueError,
+        "poses' headings must be within ±10000 rad",
+    ),
+    _lib(
         "`clutter_worlds([1.5])` (a float seed)",
         lambda: clutter_worlds([1.5]),
         ValueError,

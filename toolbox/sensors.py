@@ -13,7 +13,15 @@ from toolbox.geometry import State
 from toolbox.kernels import kernels, nearest_hits
 from toolbox.params import LidarParams
 
-__all__ = ["Scan", "check_obstacles", "lidar_scan", "ray_index", "scan_from_returns"]
+__all__ = [
+    "MAX_EXTENT",
+    "MAX_HEADING",
+    "Scan",
+    "check_obstacles",
+    "lidar_scan",
+    "ray_index",
+    "scan_from_returns",
+]
 
 
 _SENSOR = LidarParams()
@@ -167,6 +175,15 @@ class Scan:
         return int(self.ranges.shape[0])
 
 
+#: Largest obstacle coordinate or radius accepted [m]: the ray-circle intersection squares
+#: them, and beyond this float64 no longer resolves a millimetre of range (at 2e200 m the
+#: squares overflow and every ray read the nearest range).
+MAX_EXTENT = 1e6
+#: Largest sensor heading accepted [rad]: beyond it float64 cannot resolve the 5° between
+#: rays (at 1e18 rad its spacing is 128 rad and every ray pointed the same way).
+MAX_HEADING = 1e4
+
+
 def check_obstacles(obstacles: ArrayLike, name: str = "obstacles") -> NDArray[np.float64]:
     """Validate circular obstacles ``[x, y, radius]``.
 
@@ -201,6 +218,12 @@ def check_obstacles(obstacles: ArrayLike, name: str = "obstacles") -> NDArray[np
     if np.any(obs[..., 2] < 0):
         raise ValueError(
             f"{name} radii must be >= 0 (0 marks padding), got {float(obs[..., 2].min())!r}"
+        )
+    big = float(np.abs(obs).max())
+    if big > MAX_EXTENT:
+        raise ValueError(
+            f"{name} coordinates and radii must be within ±{MAX_EXTENT:g} m (float64 cannot "
+            f"resolve a range beyond it), got {big:g}"
         )
     return obs
 
@@ -306,6 +329,11 @@ def lidar_scan(
     if not np.all(np.isfinite(pose[:, :3])):
         raise ValueError("poses must be finite")
     pose = pose[:, : State.THETA + 1]
+    if pose.size and float(np.abs(pose[:, State.THETA]).max()) > MAX_HEADING:
+        raise ValueError(
+            f"poses' headings must be within ±{MAX_HEADING:g} rad (wrap them to [-π, π)), got "
+            f"{float(np.abs(pose[:, State.THETA]).max()):g}"
+        )
     obs = check_obstacles(obstacles)
     n = pose.shape[0]
     angles = params.angles
