@@ -671,8 +671,6 @@ def simulate(
     )
 
 
-
-
 def _check_types(
     scenario: Any,
     controller: Any,
