@@ -44,6 +44,14 @@ PUBLIC_MODULES = (
     "toolbox.plotting",
     "toolbox.sweep",
     "toolbox.compare",
+    "toolbox.replay",
+    "toolbox.budget",
+    "toolbox.runfile",
+    "toolbox.diagnostics",
+    "toolbox.integration",
+    "toolbox.codegen",
+    "toolbox.kernels",
+    "toolbox.avoidance.envelope",
 )
 
 

@@ -78,6 +78,9 @@ sphinx_gallery_conf = {
     "within_subsection_order": "FileNameSortKey",
     "image_scrapers": ("conf._library_figures", "matplotlib"),
     "show_memory": False,
+    # No sg_execution_times pages: sphinx-gallery's table of run times loads jQuery and
+    # DataTables from CDNs, which an offline site cannot. Each example still gives its time.
+    "write_computation_times": False,
 }
 
 

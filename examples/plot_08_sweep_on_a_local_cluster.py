@@ -13,6 +13,9 @@ Here a 3 x 2 gain grid of PID on three clutter worlds, on a two-process ``LocalC
 sweep run in this process.
 """
 
+import tempfile
+
+import dask
 import matplotlib.pyplot as plt
 import numpy as np
 from distributed import LocalCluster
@@ -28,11 +31,21 @@ specs = [
 
 # %%
 # The cluster's worker processes are started afresh and import this script again, so the work
-# sits under the ``__main__`` guard (as in any script that starts processes).
+# sits under the ``__main__`` guard (as in any script that starts processes). The scheduler
+# and the workers keep their scratch space (``dask-scratch-space``) in a temporary folder
+# that is removed with the cluster, not in the system's temporary directory.
 if __name__ == "__main__":
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
+    with (
+        tempfile.TemporaryDirectory(prefix="arbiter-dask-") as scratch,
+        dask.config.set({"temporary-directory": scratch}),
+        LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            local_directory=scratch,
+        ) as cluster,
+    ):
         on_cluster = sweep(specs, dask=cluster.scheduler_address, batch_size=6)
     print(f"{len(specs)} runs on {on_cluster.executor}, {on_cluster.seconds:.1f} s")
 

@@ -141,6 +141,17 @@ class BudgetError(ValueError):
 def format_bytes(n: float) -> str:
     """A size in binary units.
 
+    Parameters
+    ----------
+    n : float
+        Size [bytes], >= 0.
+
+    Returns
+    -------
+    str
+        Whole bytes below 1 KiB (``'512 B'``), else one decimal of the largest binary unit
+        up to EiB that keeps the number at 1 or more (``'3.0 GiB'``).
+
     Examples
     --------
     >>> format_bytes(512), format_bytes(3 * 2**30), format_bytes(2e15)
@@ -155,6 +166,18 @@ def format_bytes(n: float) -> str:
 
 def format_seconds(s: float) -> str:
     """A duration in the unit that reads best.
+
+    Parameters
+    ----------
+    s : float
+        Duration [s].
+
+    Returns
+    -------
+    str
+        ``'under 1 s'`` below a second, else ``'about'`` and the duration in the largest of
+        years, days, hours, minutes or seconds it reaches (one decimal below 100 of the
+        unit, three significant digits from 100 up).
 
     Examples
     --------
@@ -232,6 +255,8 @@ def estimate_batch(
     Returns
     -------
     Budget
+        Peak memory of the batch's logs and of what each robot needs besides [bytes], its
+        wall time as if every robot ran to ``t_max`` [s], and its robot-ticks.
 
     Raises
     ------
@@ -295,6 +320,9 @@ def total(budgets: Iterable[Budget], workers: int = 1) -> Budget:
     Returns
     -------
     Budget
+        The peak memory of the ``workers`` largest batches together [bytes], the summed wall
+        time shared among the workers (no more of them than batches) [s], and the summed
+        robot-ticks; all zero for no batches.
 
     Examples
     --------
@@ -339,6 +367,9 @@ def estimate_simulate(
     Returns
     -------
     Budget
+        As :func:`estimate_batch` gives it for a batch of the largest of the number of
+        scenarios, the controller's ``batch_size`` and ``n``, run to the longest of the
+        scenarios' ``t_max``.
 
     Examples
     --------
@@ -366,6 +397,12 @@ def memory_limit() -> int:
     The available memory is the kernel's estimate (``MemAvailable``), within the
     control group's limit when there is one (a container's); 4 GiB when neither is known.
 
+    Returns
+    -------
+    int
+        The limit [bytes]: ``min(DEFAULT_MAX_BYTES, available_memory() // 2)``, or
+        :data:`DEFAULT_MAX_BYTES` when the available memory is not known.
+
     Examples
     --------
     >>> 0 < memory_limit() <= 4 * 2**30
@@ -380,6 +417,12 @@ def available_memory() -> int | None:
 
     The kernel's ``MemAvailable`` (or the free pages), within the control group's limit
     less its use when there is one (a container's).
+
+    Returns
+    -------
+    int or None
+        The smaller of the two that are known [bytes], >= 0; None when neither
+        ``/proc/meminfo`` nor ``sysconf`` nor the control group tells it.
 
     Examples
     --------

@@ -34,6 +34,12 @@ _LOADED: dict[Path, ca.Function] = {}
 def find_compiler() -> str | None:
     """Path of a C compiler: ``$CC`` if set, else ``gcc`` or ``cc`` on the PATH, else None.
 
+    Returns
+    -------
+    str or None
+        The absolute path :func:`shutil.which` finds for the first of ``$CC``, ``gcc`` and
+        ``cc`` that resolves; None when none does.
+
     Examples
     --------
     >>> find_compiler() is None or Path(find_compiler()).name != ""
@@ -47,6 +53,11 @@ def find_compiler() -> str | None:
 
 def cache_dir() -> Path:
     """Folder of the compiled libraries: ``$XDG_CACHE_HOME/arbiter-toolbox`` or ``~/.cache/...``.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder; not created here (:func:`compile_function` creates it).
 
     Examples
     --------

@@ -55,6 +55,12 @@ def gap_turn_away_share(result: RunResult, threshold: float = math.pi / 2) -> ND
     Returns
     -------
     ndarray, shape (n,)
+        Per run, the away ticks over the active ticks before its end, in ``[0, 1]`` [-].
+
+    Raises
+    ------
+    ValueError
+        When the run's filter memory lacks ``gap_angle`` or ``active`` (not a VFH run).
     """
     mem = result.filter_memory
     if "gap_angle" not in mem or "active" not in mem:
@@ -123,6 +129,13 @@ def side_reversals(result: RunResult) -> NDArray[np.int_]:
     Returns
     -------
     ndarray of int, shape (n,)
+        Per run, the ticks before its end whose side reversed the last nonzero one; 0 for a
+        run that never turned, or always to one side.
+
+    Raises
+    ------
+    ValueError
+        When the run's filter memory lacks ``side`` (not a DWA run).
     """
     if "side" not in result.filter_memory:
         raise ValueError(f"side_reversals needs a DWA run, got filter {result.filter!r}")
@@ -155,6 +168,8 @@ def braking_distance(robot: RobotParams | None = None, dt: float = DT) -> float:
     Returns
     -------
     float
+        Distance covered along the heading until the robot is at rest [m], ``v_max /
+        (k_act + β_lin)`` up to the RK4 step's error.
 
     Examples
     --------
@@ -203,6 +218,12 @@ def failure_diagnostics(result: RunResult, zones: ZoneParams | None = None) -> d
     Returns
     -------
     dict
+        ``collisions`` and ``stalled`` (counts), ``impact_speed_median_m_s`` (median ``|v|``
+        at impact [m/s]), ``impact_outside_stop_cone`` (count) and
+        ``impact_outside_stop_cone_share`` (of the collisions); with a potential-field run
+        also ``stalled_speed_factor_zero_share`` and ``stalled_final_abs_omega_median_rad_s``
+        [rad/s], with DWA ``stalled_side_reversals_median``, with VFH
+        ``gap_away_share_median``. Medians and shares of no run are None.
     """
     zones = zones or ZoneParams()
     outcome = np.asarray(result.outcome)
@@ -469,6 +490,9 @@ def filter_statistics(result: RunResult) -> dict[str, Any]:
     Returns
     -------
     dict
+        ``ticks`` (live ticks pooled) and ``intervention_share``; for the ``qp`` filter also
+        ``status_counts`` (status name to count), ``min_h_m`` (smallest finite barrier value
+        [m], None when there is none) and ``rule_share``.
     """
     from toolbox.avoidance.safety_filter import STATUSES
 
@@ -505,6 +529,9 @@ def tick_time_stats(result: RunResult) -> dict[str, Any]:
     Returns
     -------
     dict
+        ``tick_median_s`` and ``tick_p99_s`` [s]; for the ``qp`` filter (memory
+        ``solve_time``) also ``solve_median_s`` and ``solve_p99_s`` [s], over the ticks that
+        solved. None where there is no tick to take them of.
     """
     live = _live(result).sum(axis=1)
     per_robot = result.tick_seconds[live > 0] / live[live > 0]

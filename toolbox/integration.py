@@ -63,7 +63,24 @@ def arc_solution(
 ) -> NDArray[np.float64]:
     """Exact pose on a circular arc at constant speeds, shape ``t.shape + (3,)``.
 
-    ``θ = θ0 + ω t``, ``x = x0 + v/ω (sin θ - sin θ0)``, ``y = y0 - v/ω (cos θ - cos θ0)``.
+    ``θ = θ0 + ω t``, ``x = x0 + v/ω (sin θ - sin θ0)``, ``y = y0 - v/ω (cos θ - cos θ0)``
+    (a straight line for ``ω = 0``).
+
+    Parameters
+    ----------
+    v : float
+        Speed [m/s].
+    omega : float
+        Turn rate [rad/s]; 0 for a straight line.
+    t : array_like
+        Times since the start of the arc [s], any shape.
+    pose0 : array_like, shape (3,)
+        Initial pose ``[x0, y0, θ0]`` [m, m, rad].
+
+    Returns
+    -------
+    ndarray, shape t.shape + (3,)
+        Poses ``[x, y, θ]`` at each time [m, m, rad]; ``θ`` is not wrapped.
 
     Examples
     --------
@@ -104,6 +121,22 @@ def steady_input(model: Model, v: float, omega: float, robot: RobotParams) -> ND
     The speed rows of ``f`` are affine in ``u``, so one Newton step from ``u = 0`` on
     ``f_v(x, u, p) = 0`` is exact; for SPEC (4)-(5) it gives ``v_cmd = v (k_act + β) / k_act``.
 
+    Parameters
+    ----------
+    model : Model
+        From :func:`~toolbox.model.build_model`.
+    v : float
+        Speed to hold [m/s].
+    omega : float
+        Turn rate to hold [rad/s].
+    robot : RobotParams
+        Supplies the model parameters.
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        ``[v_cmd, omega_cmd]`` [m/s, rad/s], unclamped.
+
     Examples
     --------
     >>> steady_input(build_model(), 0.5, 0.0, RobotParams()).tolist()
@@ -123,6 +156,18 @@ def steady_input(model: Model, v: float, omega: float, robot: RobotParams) -> ND
 
 def measured_order(dts: ArrayLike, errors: ArrayLike) -> float:
     """Slope of ``log(error)`` against ``log(dt)``: the global order of a method.
+
+    Parameters
+    ----------
+    dts : array_like, shape (k,)
+        Steps [s], k >= 2, all > 0.
+    errors : array_like, shape (k,)
+        Global error at each step (any unit, the same for all), all > 0.
+
+    Returns
+    -------
+    float
+        The least-squares slope [-]: about 4 for RK4, 1 for Euler.
 
     Examples
     --------

@@ -43,6 +43,12 @@ _active = os.environ.get("ARBITER_KERNELS", "numba")
 def kernels() -> str:
     """The kernel set in use: ``"numba"`` (default) or ``"numpy"``.
 
+    Returns
+    -------
+    str
+        One of :data:`KERNELS`: ``ARBITER_KERNELS`` of the environment at import, or what
+        :func:`set_kernels` chose since.
+
     Raises
     ------
     ValueError
@@ -359,8 +365,20 @@ def vfh_step(
         Bins that overlap the front sector.
     ahead, behind : ndarray of bool, shape (n_rays,)
         Rays in the emergency stop's cones.
-    n_bins, h_free, r_det, widest, speed_factor, k_gap, r_crit
-        The filter's parameters (``widest``: the ``"widest"`` gap rule).
+    n_bins : int
+        Histogram bins over the full circle.
+    h_free : float
+        A bin is free when its density is below it [1/m].
+    r_det : float
+        Only returns nearer than it enter the histogram [m].
+    widest : bool
+        The ``"widest"`` gap rule; ``"nearest_to_target"`` when False.
+    speed_factor : float
+        ``v = speed_factor v_cmd`` while avoiding [-].
+    k_gap : float
+        Gain of ``ω = k_gap θ_gap`` [1/s].
+    r_crit : float
+        Radius of the emergency stop [m].
 
     Returns
     -------
@@ -479,6 +497,8 @@ def nearest_hits(
     Returns
     -------
     ndarray, shape (n, n_rays)
+        Distance from the sensor to the nearest circle along each ray [m]; ``inf`` where the
+        ray meets none, 0 on every ray of a sensor inside a circle.
     """
     nearest = np.empty((pose.shape[0], angles.size))
     _nearest_hits(

@@ -851,7 +851,7 @@ def diff_numbers(
         a, b = fn[key], fo[key]
         xa, xb = _as_float(a), _as_float(b)
         if xa is None or xb is None or math.isinf(xa) or math.isinf(xb):
-            # type: True == 1 in Python, but a flag that became a count did change.
+            # Types too: True == 1 in Python, but a flag that became a count did change.
             if type(a) is not type(b) or a != b:
                 diff.moved.append(Moved(key, b, a, None))
             continue

@@ -62,6 +62,11 @@ WALL_TIME_FIELDS = ("solve_time",)
 def toolbox_version() -> str:
     """The installed version of ``arbiter-toolbox``, or ``"unknown"`` when not installed.
 
+    Returns
+    -------
+    str
+        The version the package metadata gives (``"0.1.0"``), or ``"unknown"``.
+
     Examples
     --------
     >>> toolbox_version().count(".") >= 1 or toolbox_version() == "unknown"
@@ -233,7 +238,14 @@ class Rebuilt:
     faults: FaultParams = dataclasses.field(default_factory=FaultParams)
 
     def run(self) -> RunResult:
-        """Simulate the run again."""
+        """Simulate the run again.
+
+        Returns
+        -------
+        RunResult
+            The run of :func:`toolbox.simulate.simulate` with the recorded scenario,
+            controller, filter and parameter sets.
+        """
         return simulate(
             self.scenario,
             self.controller,
@@ -256,6 +268,8 @@ def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
     Returns
     -------
     Rebuilt
+        The scenario, controller, filter, parameter sets and recording version of the run;
+        :meth:`Rebuilt.run` runs it again.
 
     Raises
     ------

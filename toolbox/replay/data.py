@@ -211,7 +211,9 @@ def decode_ranges(encoded: dict[str, Any]) -> NDArray[np.float64]:
 
     Returns
     -------
-    ndarray
+    ndarray, shape (S, n_rays)
+        Ranges [m], to within the unit ``scale``; NaN where the reading was not a finite
+        range in ``[0, range_max]``.
     """
     units = np.frombuffer(base64.b64decode(encoded["data"]), dtype="<u2")
     out = np.where(units == _NO_RANGE, np.nan, units * float(encoded["scale"]))

@@ -82,6 +82,8 @@ def embedded_data(page: str) -> dict[str, Any]:
     Returns
     -------
     dict
+        The replay's data, as :func:`render_page` was handed it (JSON types: lists for the
+        arrays).
 
     Raises
     ------
