@@ -143,3 +143,70 @@ def test_rerun_in_a_fresh_process_reproduces_too(tmp_path, capsys):
     )
     assert done.returncode == 0, done.stderr
     assert "reproduced bit for bit" in done.stdout
+
+
+def _corrupt(path):
+    data = bytearray(path.read_bytes())
+    mid = len(data) // 2
+    data[mid : mid + 64] = b"\x00" * 64  # inside a compressed member
+    path.write_bytes(bytes(data))
+
+
+def _edited_meta(value):
+    def edit(arrays):
+        meta = json.loads(str(arrays[META_KEY][()]))
+        meta["controller"] = value
+        arrays[META_KEY] = np.array(json.dumps(meta))
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    "spoil",
+    [
+        "corrupt",
+        "empty",
+        "npy",
+        "controller is a number",
+        "controller is a list",
+        "deeply nested record",
+    ],
+)
+def test_a_file_that_is_not_a_run_exits_2_with_one_line(tmp_path, capsys, spoil):
+    # Each of these once gave a traceback (zlib.error, EOFError, TypeError, AttributeError,
+    # RecursionError), which exits 1 like a real difference: a script could not tell them
+    # apart. A file that cannot be read as a run is the user's input: exit 2, one line.
+    npz = simulate_out(tmp_path)
+    if spoil == "corrupt":
+        _corrupt(npz)
+    elif spoil == "empty":
+        npz.write_bytes(b"")
+    elif spoil == "npy":
+        npz = tmp_path / "plain.npy"
+        np.save(npz, np.zeros(3))
+    elif spoil == "controller is a number":
+        resave(npz, _edited_meta(7))
+    elif spoil == "controller is a list":
+        resave(npz, _edited_meta([1, 2]))
+    else:
+
+        def deep(arrays):
+            arrays[META_KEY] = np.array("[" * 100_000 + "]" * 100_000)
+
+        resave(npz, deep)
+    capsys.readouterr()
+    assert main(["rerun", str(npz)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("arbiter rerun: error: "), err
+
+
+def test_an_internal_error_exits_3_with_one_line(monkeypatch, capsys):
+    import toolbox.cli as cli
+
+    def broken():
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(cli, "_cmd_scenarios", broken)
+    assert main(["scenarios"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "internal error: ZeroDivisionError: a bug" in err[0]

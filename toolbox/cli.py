@@ -329,18 +329,23 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_rerun(args: argparse.Namespace) -> int:
     import zipfile
+    import zlib
 
     from toolbox.budget import estimate_simulate
     from toolbox.runfile import META_KEY, differing, rebuild, run_arrays, toolbox_version
 
     path: Path = args.file
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise ValueError("it holds one array, not the arrays of a run")
+        with loaded as npz:
             recorded = {key: npz[key] for key in npz.files}
     except FileNotFoundError:
         raise ValueError(f"{str(path)!r} does not exist") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{str(path)!r} is not a run file (.npz): {exc}") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        # A file that cannot be read as a run is the user's input (exit 2), not a difference.
+        raise ValueError(f"{str(path)!r} is not a run file (.npz): {_one_line(exc)}") from None
     if META_KEY not in recorded:
         raise ValueError(
             f"{str(path)!r} holds no {META_KEY} record of its run (files of `arbiter simulate "
@@ -348,9 +353,16 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
         )
     try:
         meta = json.loads(str(recorded[META_KEY][()]))
-    except (ValueError, IndexError) as exc:
+    except (ValueError, IndexError, RecursionError) as exc:
         raise ValueError(f"{str(path)!r}: the {META_KEY} record is not JSON: {exc}") from None
-    run = rebuild(meta)
+    try:
+        run = rebuild(meta)
+    except (KeyError, TypeError, AttributeError, IndexError, RecursionError) as exc:
+        # A hand-edited record: say what is wrong with it, in one line.
+        raise ValueError(
+            f"{str(path)!r}: the {META_KEY} record does not describe a run "
+            f"({type(exc).__name__}: {_one_line(exc)})"
+        ) from None
     if run.version != toolbox_version():
         print(
             f"arbiter rerun: warning: {path} was written by arbiter-toolbox {run.version}, "
@@ -851,6 +863,10 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Where an internal error (exit code 3) is to be reported.
+INTERNAL_ERROR_HINT = "the project's issue tracker; ARBITER_DEBUG=1 shows the traceback"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``arbiter`` command.
 
@@ -862,8 +878,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit code: 0 success, 1 failed check or rerun, 2 bad input (one line on stderr),
-        130 interrupted.
+        Exit code, one meaning each: 0 done; 1 a check or a rerun that found a difference;
+        2 a user error (a bad argument, a file that cannot be read, one line on stderr);
+        3 an internal error (a bug: one line, to report); 130 interrupted; 141 the reader of
+        stdout left.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     prog = "arbiter"
@@ -903,6 +921,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    except Exception as exc:
+        # Not the user's error: a bug. One line and its own exit code (1 means a difference).
+        if os.environ.get("ARBITER_DEBUG"):
+            raise
+        print(
+            f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)}; please report "
+            f"it with the command line ({INTERNAL_ERROR_HINT})",
+            file=sys.stderr,
+        )
+        return 3
 
 
 def _one_line(exc: BaseException) -> str:
