@@ -16,6 +16,7 @@ import importlib
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -885,6 +886,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     prog = "arbiter"
+    previous = _on_sigterm()
     try:
         parser = _parser()
         # `arbiter report NAME ...`: everything after NAME belongs to the driver.
@@ -907,6 +909,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("arbiter: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        # SIGTERM: the same unwinding as Ctrl-C (a pool's workers are ended on the way out).
+        print("arbiter: terminated", file=sys.stderr)
+        return 143
     except BrokenPipeError:
         # The reader of stdout left (`arbiter scenarios | head -1`): nothing to tell it.
         # stdout is pointed at /dev/null so that the flush at exit does not fail again.
@@ -931,6 +937,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 3
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class _Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so that the command unwinds as on Ctrl-C."""
+
+
+def _on_sigterm() -> Any:
+    """Turn SIGTERM into :class:`_Terminated` for the command's duration; the old handler.
+
+    None where signals cannot be set (not the main thread).
+    """
+
+    def terminated(signum: int, frame: Any) -> None:
+        raise _Terminated
+
+    try:
+        return signal.signal(signal.SIGTERM, terminated)
+    except ValueError:  # not the main thread
+        return None
 
 
 def _one_line(exc: BaseException) -> str:

@@ -40,12 +40,14 @@ import dataclasses
 import functools
 import json
 import logging
+import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -62,6 +64,7 @@ __all__ = [
     "DEFAULT_SIM",
     "RunSpec",
     "SweepResult",
+    "WorkerDiedError",
     "estimate_sweep",
     "execute",
     "sweep",
@@ -404,8 +407,14 @@ def execute(
     dask: str | None = None,
     progress: Callable[[int], object] | None = None,
     weights: Sequence[int] | None = None,
+    labels: Sequence[str] | None = None,
 ) -> list[_R]:
     """``[function(job) for job in jobs]`` in this process, a process pool or on Dask.
+
+    A pool's workers end with the call: on an interrupt or an exception here they are
+    terminated, and each ends itself within a second of this process's death (SIGKILL
+    included). A worker that dies (the out-of-memory killer, say) is a
+    :class:`WorkerDiedError` naming the job it was running.
 
     Parameters
     ----------
@@ -422,6 +431,8 @@ def execute(
         Called after each job with its weight (:class:`toolbox.harness.Progress` fits).
     weights : sequence of int, optional
         Each job's share of the progress (its runs, say); 1 each when omitted.
+    labels : sequence of str, optional
+        Each job's name for the message of a dead worker; ``job i`` when omitted.
 
     Returns
     -------
@@ -454,11 +465,22 @@ def execute(
             finished(i)
         return out
     results: dict[int, _R] = {}
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), initializer=_ignore_interrupt)
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)), initializer=_worker_init, initargs=(os.getpid(),)
+    )
     try:
         futures = {pool.submit(function, job): i for i, job in enumerate(jobs)}
         for future in as_completed(futures):
-            results[futures[future]] = future.result()
+            try:
+                results[futures[future]] = future.result()
+            except BrokenProcessPool:
+                i = min(j for f, j in futures.items() if not f.done() or f is future)
+                name = labels[i] if labels is not None else f"job {i}"
+                raise WorkerDiedError(
+                    f"a worker process died while running {name} (killed, perhaps by the "
+                    f"out-of-memory killer); {len(jobs) - len(results)} of {len(jobs)} jobs "
+                    "did not finish"
+                ) from None
             finished(futures[future])
     except BaseException:
         # An interrupt, or a job that failed: end the workers now. A plain shutdown would
@@ -473,12 +495,41 @@ def execute(
     return [results[i] for i in range(len(jobs))]
 
 
-def _ignore_interrupt() -> None:
-    """Make a pool worker ignore SIGINT, which is the parent's to handle.
+class WorkerDiedError(ChildProcessError):
+    """A worker process of :func:`execute`'s pool died while running a job."""
 
-    Ctrl-C reaches the whole process group; the parent then ends the workers.
+
+#: How often a pool worker checks that the process that started it is alive [s].
+_PARENT_POLL = 0.5
+
+
+def _worker_init(parent: int) -> None:
+    """Set a pool worker up to end with its parent.
+
+    SIGINT is ignored (Ctrl-C reaches the whole process group; the parent then ends the
+    workers, which would otherwise each print a traceback); SIGTERM ends the worker at once.
+    Where the parent dies without ending it (SIGKILL, a crash), the worker ends itself: on
+    Linux the kernel sends it SIGTERM (``PR_SET_PDEATHSIG``), and everywhere a daemon thread
+    sees the parent gone within :data:`_PARENT_POLL` seconds.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the thread suffices
+            pass
+
+    def watch() -> None:
+        while True:
+            time.sleep(_PARENT_POLL)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="arbiter-parent-watch", daemon=True).start()
 
 
 def _execute_dask(
@@ -628,6 +679,10 @@ def sweep(
         dask=dask,
         progress=progress,
         weights=[len(b) for b in batches],
+        labels=[
+            specs[b[0]].label + (f" and {len(b) - 1} more runs" if len(b) > 1 else "")
+            for b in batches
+        ],
     )
     seconds = time.perf_counter() - t0
     metrics: dict[str, NDArray[Any]] = {}
