@@ -17,6 +17,14 @@ from typing import Any
 import numpy as np
 
 from toolbox.avoidance import FILTERS, VFH, DWAClassic, SafetyFilter
+from toolbox.avoidance.envelope import (
+    FAMILIES,
+    Envelope,
+    closed_loop_check,
+    envelope_families,
+    falsify,
+    stop_claim_check,
+)
 from toolbox.avoidance.invariance import invariance_check
 from toolbox.avoidance.safety_filter import qp_plane
 from toolbox.compare import (
@@ -85,6 +93,12 @@ REPORT_CONTROLLERS = SEED_CONTROLLERS
 SEED_FILTERS = ("pf", "dwa", "vfh")
 #: States of the invariance check of the ``qp`` filter.
 INVARIANCE_STATES = 100_000
+#: States of each check of the ``qp`` filter's envelope (the stop's claim, the closed loop).
+ENVELOPE_STATES = 100_000
+#: Worlds per family of the envelope's table (seeds 10,000 on, none of the Monte-Carlo's).
+ENVELOPE_WORLDS = 50
+#: Controllers of the envelope's table.
+ENVELOPE_CONTROLLERS = ("p", "pid", "pp")
 #: Processes for the sweeps (each combination is one batch in one process; the numbers do not
 #: depend on it).
 WORKERS = min(2, os.cpu_count() or 1)
@@ -484,18 +498,22 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         "Each tick the filter solves min (v − v_nom)² + w_ω (ω − ω_nom)² over the clamp's box "
         f"(w_ω = {q['w_omega']:g}) subject to one row per return within r_det: "
         f"h_i(x⁺(u)) ≥ (1 − γ) h_i(x), γ = {q['gamma']:g}, with x⁺ the model's RK4 step. "
-        "The barrier is the clearance of the point where the robot comes to rest under u = 0 "
-        "(it still rolls v / (k_act + β_lin) and turns ω / (k_act + β_ang)), extended by a "
+        "The barrier is the clearance of everything the disc sweeps if the robot is stopped "
+        "now (its stopping path under u = 0, from its pose to where it comes to rest, a tube "
+        "around a polyline through exact points of the path), and of a steering "
         f"capsule of {q['capsule_m'][0]:g}–{q['capsule_m'][1]:g} m along the heading at rest "
-        f"(length growing {q['capsule_time_s']:g} s × v), less d_safe = "
-        f"{q['d_safe_m']:g} m (robot radius plus a {q['margin_m']:g} m margin for the arc "
-        "between two 5° rays and the sampled-data error). A distance-only barrier has relative "
-        "degree two (the command reaches v only through (4)); the rest point moves about "
-        "0.019 m per tick and m/s of v_cmd, and the stop leaves it where it is, so the stop "
-        "is always feasible. The rows are linearised at u = 0 from CasADi's Jacobian of the "
+        f"(length growing {q['capsule_time_s']:g} s × v), one row each per return, less "
+        f"d_safe = {_fmt(q['d_safe_m'], 4)} m (robot radius plus a "
+        f"{_fmt(q['margin_m'], 4)} m margin derived from the ray spacing at the range where "
+        "the robot must first see an obstacle). A distance-only barrier has relative "
+        "degree two (the command reaches v only through (4)); the stopping path's length "
+        "moves about 0.019 m per tick and m/s of v_cmd, and the stop leaves it where it is, "
+        "so the stop is always feasible. The rows are linearised at u = 0 from CasADi's "
+        "Jacobian of the "
         "RK4 step and gradient of the barrier, each bound capped at what the stop achieves "
-        f"and relieved by {_fmt(q['relief_m'])} m (so h can sink at most to "
-        f"{_fmt(q['relief_floor_m'])} m). One OSQP problem per robot, updated and "
+        f"and, for a row at h ≥ 0, relieved by {_fmt(q['relief_m'])} m (which the nonlinear "
+        "check holds at 0); a row below zero gets no relief and may not sink. One OSQP "
+        "problem per robot, updated and "
         f"warm-started, eps {q['eps']:g} with polishing, every solution post-checked "
         f"({q['check_tol']:g}); fallbacks: the slack QP (penalty {q['slack_penalty']:g}), "
         "then the stop. The derivation in full is the docstring of "
@@ -578,8 +596,8 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         "Its wall time per tick and per solve is in [timing.md](timing.md).",
         "",
         "A negative min h is a return a new scan revealed inside the capsule (the held scan "
-        "saw the obstacle's flank from farther away); its row is capped like the others, so h "
-        "does not fall further while the robot turns away.",
+        "saw the obstacle's flank from farther away); a row below zero gets no relief and no "
+        "applied command lowers it, so h does not fall further while the robot turns away.",
         "",
         f"**Invariance check.** {inv['states']:,} states drawn next to one circle (disc "
         f"clearance up to {inv['max_clearance_m']:g} m, any heading, v and ω and nominal "
@@ -611,10 +629,194 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         + ", ".join(f"{k} {v}" for k, v in inv["status_counts"].items())
         + ".",
         "",
+        *_envelope_text(q["envelope"]),
+        "",
         "![the QP's (v, ω) plane](fig_qp_plane.png)",
         "",
         "![min h over runs](fig_qp_barrier.png)",
         "",
+    ]
+    return lines
+
+
+def _claim_numbers(claim: Any) -> dict[str, Any]:
+    return {
+        "states": claim.kept,
+        "drawn": claim.drawn,
+        "robot_draws": claim.draws,
+        "collisions": claim.collisions,
+        "within_1mm": claim.within_mm,
+        "worst_clearance_m": claim.worst,
+    }
+
+
+def _falsify_numbers(worst: Any) -> dict[str, Any]:
+    r = worst.worst_robot
+    return {
+        "evaluations": worst.evaluations,
+        "feasible": worst.feasible,
+        "restarts": worst.restarts,
+        "worst_clearance_m": worst.worst,
+        "worst_robot": {
+            "k_act": r.k_act,
+            "beta_lin": r.beta_lin,
+            "beta_ang": r.beta_ang,
+            "v_max": r.v_max,
+            "omega_max": r.omega_max,
+        },
+        "worst_state": [float(v) for v in worst.worst_state],
+    }
+
+
+def _envelope_numbers(
+    env: Envelope,
+    checks: tuple[Any, Any, Any],
+    families: Any,
+    beyond: Envelope,
+    beyond_checks: tuple[Any, Any],
+) -> dict[str, Any]:
+    """The checks of the ``qp`` filter's envelope against the true geometry, and beyond it."""
+    claim, loop, worst = checks
+    return {
+        "ranges": {
+            name: list(getattr(env, name))
+            for name in ("v_max", "omega_max", "k_act", "beta_lin", "beta_ang")
+        },
+        "claim": _claim_numbers(claim),
+        "closed_loop": {
+            "states": loop.states,
+            "robots": loop.robots,
+            "robot_draws": loop.draws,
+            "collisions": loop.collisions,
+            "worst_clearance_m": loop.worst,
+            "start_h_negative": loop.start_h_negative,
+            "by_command": loop.by_command,
+        },
+        "falsification": _falsify_numbers(worst),
+        "beyond": {
+            "k_act": list(beyond.k_act),
+            "claim": _claim_numbers(beyond_checks[0]),
+            "falsification": _falsify_numbers(beyond_checks[1]),
+        },
+        "families": families["families"],
+        "families_seeds": families["seeds"],
+        "families_worlds": families["n_worlds"],
+    }
+
+
+def _envelope_text(e: dict[str, Any]) -> list[str]:
+    """The envelope checks, from the numbers alone."""
+    c, loop, f = e["claim"], e["closed_loop"], e["falsification"]
+    total = c["collisions"] + loop["collisions"] + int(f["worst_clearance_m"] < 0)
+    fams = ", ".join(
+        f"{name} {v['collisions']} of {v['robots']}" for name, v in loop["by_command"].items()
+    )
+    r = f["worst_robot"]
+    g = e["ranges"]
+    span = (
+        f"v_max {g['v_max'][0]:g}–{g['v_max'][1]:g} m/s, ω_max {g['omega_max'][0]:g}–"
+        f"{g['omega_max'][1]:g} rad/s, k_act {g['k_act'][0]:g}–{g['k_act'][1]:g} 1/s, β_lin "
+        f"{g['beta_lin'][0]:g}–{g['beta_lin'][1]:g} and β_ang {g['beta_ang'][0]:g}–"
+        f"{g['beta_ang'][1]:g} 1/s"
+    )
+    b = e["beyond"]
+    bc, bf = b["claim"], b["falsification"]
+    b_total = bc["collisions"] + int(bf["worst_clearance_m"] < 0)
+    return [
+        "**The envelope, checked against the true geometry.** Robots are drawn across the "
+        f"envelope ({span}; `toolbox/avoidance/envelope.py`), with 1–5 circles no smaller "
+        "than the envelope's smallest obstacle for that robot; no barrier is evaluated to "
+        "judge.",
+        "",
+        f"- *The claim*: {c['states']:,} states with every h_i ≥ 0 ({c['drawn']:,} drawn, "
+        f"{c['robot_draws']} robot draws), each rolled under the stop with the RK4 step until "
+        f"at rest: **{c['collisions']}** collisions of the disc with a true circle; smallest "
+        f"true clearance {_fmt(c['worst_clearance_m'] * 1000, 2)} mm "
+        f"({c['within_1mm']} states within 1 mm).",
+        f"- *The closed loop*: {loop['robots']:,} robots for 1.5 s ({loop['states']:,} "
+        "robot-ticks), scans at 10 Hz and held between, adversarial nominal commands, "
+        f"{loop['start_h_negative']} started with some h_i < 0: **{loop['collisions']}** "
+        f"collisions ({fams}); smallest true clearance "
+        f"{_fmt(loop['worst_clearance_m'] * 1000, 2)} mm.",
+        f"- *A falsification search* ({f['restarts']} restarts of an evolution strategy, "
+        f"{f['evaluations']:,} cases, {f['feasible']:,} with every h_i ≥ 0) maximising the "
+        "penetration under the stop over the robot, the state and the circles: the worst "
+        f"true clearance it found is {_fmt(f['worst_clearance_m'] * 1000, 2)} mm (k_act "
+        f"{_fmt(r['k_act'], 2)} 1/s, β {_fmt(r['beta_lin'], 2)} / {_fmt(r['beta_ang'], 2)} "
+        f"1/s, v_max {_fmt(r['v_max'], 2)} m/s, ω_max {_fmt(r['omega_max'], 2)} rad/s).",
+        "",
+        (
+            "No check found a collision."
+            if total == 0
+            else f"The checks found {total} collisions: the envelope as stated does not hold."
+        ),
+        "",
+        f"*Beyond the envelope*, with k_act {b['k_act'][0]:g}–{b['k_act'][1]:g} 1/s (the rest "
+        f"as above), the claim's check over {bc['states']:,} states finds "
+        f"**{bc['collisions']}** collisions (smallest true clearance "
+        f"{_fmt(bc['worst_clearance_m'] * 1000, 2)} mm) and the falsification search's worst "
+        f"case is {_fmt(bf['worst_clearance_m'] * 1000, 2)} mm (k_act "
+        f"{_fmt(bf['worst_robot']['k_act'], 2)} 1/s, v_max "
+        f"{_fmt(bf['worst_robot']['v_max'], 2)} m/s)"
+        + (
+            ": so slow an actuator stops over more than a metre at speed, and such a stop "
+            "can curl around a circle into its shadow or pass the side only one ray hit, where "
+            "no return shows the surface; the barrier does not model what the sensor cannot "
+            "see, which is why the envelope starts at "
+            f"k_act {g['k_act'][0]:g} 1/s."
+            if b_total
+            else ": none there either."
+        ),
+        "",
+        *_families_text(e),
+    ]
+
+
+#: What each row of the envelope's table is.
+_FAMILY_TEXT = {
+    "fast": "v_max 2 m/s, ω_max 4 rad/s",
+    "slow_actuator": "k_act 2 1/s",
+    "thin_poles": "circles of radius 0.03–0.08 m",
+    "dense": "36 circles (3× SPEC's clutter), gaps 0.42 m",
+    "close_start": "an extra circle 5–20 mm from the start disc, 15–60° off the heading",
+}
+
+
+def _families_text(e: dict[str, Any]) -> list[str]:
+    """The envelope's table: closed-loop runs at its edges, from the numbers alone."""
+    fam = e["families"]
+    seeds = e["families_seeds"]
+    lines = [
+        f"**At the envelope's edges.** {e['families_worlds']} clutter worlds per row (seeds "
+        f"{seeds[0]:,}–{seeds[1]:,}, none of the Monte-Carlo's), the `qp` filter written for "
+        "the row's robot; each fault at the fault table's severest level, the filter told "
+        "the scan's age where it is delayed (`QPParams.sight_time`).",
+        "",
+        "| family | what | controller | collisions | goal | stalled | timeout "
+        "| smallest clearance [m] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, per in fam.items():
+        what = _FAMILY_TEXT.get(name, name.removeprefix("fault_") + " at its severest")
+        for c, r in per.items():
+            lines.append(
+                f"| {name} | {what} | {c} | {r['collisions']} of {r['worlds']} | "
+                f"{_pct(r['goal_rate'])} | {r['stalled']} | {r['timeout']} | "
+                f"{_fmt(r['min_clearance_m'], 3)} |"
+            )
+    hits = sum(r["collisions"] for per in fam.values() for r in per.values())
+    blind = [n for n, per in fam.items() if all(r["goal_rate"] == 0 for r in per.values())]
+    lines += [
+        "",
+        f"Collisions over the table: **{hits}**."
+        + (
+            " Rows where no run reached the goal ("
+            + ", ".join(blind)
+            + "): the filter stops where its sensor cannot be trusted, which is safe and "
+            "goes nowhere."
+            if blind
+            else ""
+        ),
     ]
     return lines
 
@@ -1193,7 +1395,8 @@ def build(args: argparse.Namespace) -> Report:
         + 4 * len(controllers)
         + len(controllers) * len(seed_filters)
         + 2 * len(pairs)
-        + (1 + sum(len(v) for v in FAULTS.values())) * len(avoiding),
+        + (1 + sum(len(v) for v in FAULTS.values())) * len(avoiding)
+        + (len(FAMILIES) + len(FAULTS)) * len(ENVELOPE_CONTROLLERS),
         label="compare report",
     )
 
@@ -1216,6 +1419,16 @@ def build(args: argparse.Namespace) -> Report:
         workers=WORKERS,
     )
     invariance = invariance_check(INVARIANCE_STATES, max_clearance=0.5)
+    env, beyond = Envelope(), Envelope(k_act=(1.0, Envelope().k_act[0]))
+    envelope = _envelope_numbers(
+        env,
+        (stop_claim_check(ENVELOPE_STATES), closed_loop_check(ENVELOPE_STATES), falsify()),
+        envelope_families(
+            ENVELOPE_WORLDS, ENVELOPE_CONTROLLERS, workers=WORKERS, progress=progress
+        ),
+        beyond,
+        (stop_claim_check(ENVELOPE_STATES, envelope=beyond), falsify(envelope=beyond)),
+    )
     faults = fault_table(
         clutter_worlds(FAULT_SEEDS), "pid", avoiding, progress=progress, workers=WORKERS
     )
@@ -1290,6 +1503,7 @@ def build(args: argparse.Namespace) -> Report:
         },
         "qp": {
             **_qp_numbers(QPParams(), invariance),
+            "envelope": envelope,
             **_qp_stalls(mc, [c for c in controllers if c != "sm"]),
             "stalled_seeds": {
                 c: [SEEDS[i] for i in np.flatnonzero(mc.metrics[(c, "qp")]["outcome"] == "stalled")]

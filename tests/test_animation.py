@@ -91,9 +91,9 @@ def test_the_command_line_writes_an_animation(tmp_path, capsys):
 
 
 def test_an_mp4_without_ffmpeg_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
-    from matplotlib.animation import writers
-
     import importlib
+
+    from matplotlib.animation import writers
 
     sim_module = importlib.import_module("toolbox.simulate")
 

@@ -432,3 +432,21 @@ def test_a_robot_inside_its_margin_moves_out_never_in(bearing_deg):
     assert np.all(worst >= start - tol), (start - worst).max()
     # And the robots do move out: not all of them sit where they started.
     assert np.any(now > start + 0.01)
+
+
+def test_every_ray_at_range_min_commands_no_forward_speed():
+    # Noise clipped to range_min reads as trusted returns inside the disc, all around: an
+    # obstacle touching the robot. Every row is below zero, so no command may lower any h:
+    # no forward (nor backward) speed, at rest or moving.
+    f = SafetyFilter()
+    state = np.array([[0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.3, 0.8, 0.5]])
+    scan = lidar_scan(state[:, :3], np.zeros((0, 3)))
+    scan = Scan(
+        np.full_like(scan.ranges, scan.range_min),
+        np.zeros_like(scan.no_return),
+        scan.angles,
+        scan.poses,
+    )
+    out, mem = f.step(np.array([[1.0, 0.0], [1.0, 1.0]]), scan, state, np.zeros((2, 2)), f.init(2))
+    assert np.all(np.abs(out[:, 0]) <= 1e-9)
+    assert np.all(mem.min_h < 0)

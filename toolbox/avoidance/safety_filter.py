@@ -90,16 +90,20 @@ points from the pose they were taken at, so they stay exact for static obstacles
 robot moves. (The linearisation's own error is not left to the margin: every solution is
 checked on the nonlinear barrier, below.)
 
-**The envelope.** The claim holds for every robot of :class:`toolbox.avoidance.envelope.
-Envelope` (v_max 0.2-2 m/s, ω_max 0.5-4 rad/s, k_act 1-20 1/s, β_lin and β_ang 0-1 1/s),
+**The envelope.** The claim is made for every robot of :class:`toolbox.avoidance.envelope.
+Envelope` (v_max 0.2-2 m/s, ω_max 0.5-4 rad/s, k_act 2-20 1/s, β_lin and β_ang 0-1 1/s),
 for static circles and surfaces no smaller than
 :func:`toolbox.avoidance.envelope.min_obstacle_radius` (the ray spacing at the sight range:
 0.023 m for SPEC's robot), from starts with the disc clear, and under SPEC §8's faults at
-the fault table's severities (held scans and the stop on untrusted rays). Outside it what
-still holds: the stop is always feasible, every applied command keeps ``h`` of the returns
-the filter has, and a row below zero never sinks; what is lost is that the returns show
-every surface in time (a thinner pole can fall between two rays; a moving obstacle is not
-modelled).
+the fault table's severities (held scans and the stop on untrusted rays), and checked
+against the true geometry in the comparison report. Outside it what still holds: the stop is
+always feasible, every applied command keeps ``h`` of the returns the filter has, and a row
+below zero never sinks; what is lost is that the returns show every surface in time. A
+thinner pole can fall between two rays; a moving obstacle is not modelled; and below k_act
+2 1/s a stop at speed runs over a metre and can curl around a circle into its shadow, or pass
+a side that only one ray hit, where no return shows the surface (the report's checks beyond
+the envelope find such collisions: the barrier models what the scan shows, not what it
+hides).
 
 **Solver.** One OSQP problem per robot, set up on its first solve and kept for the run, with a
 fixed sparsity (two command variables and the slack, the box rows and ``max_rows`` barrier
