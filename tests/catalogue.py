@@ -465,7 +465,7 @@ LIBRARY: list[Case] = [
         "a LiDAR pose heading of 1e18 rad",
         lambda: lidar_scan([[0.0, 0.0, 1e18]], [[1.0, 0.0, 0.1]]),
         ValueError,
-        "poses' headings must be within ±10000 rad",
+        "poses' headings must be within ±1e+06 rad",
     ),
     _lib(
         "`clutter_worlds([1.5])` (a float seed)",

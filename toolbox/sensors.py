@@ -15,7 +15,7 @@ from toolbox.params import LidarParams
 
 __all__ = [
     "MAX_EXTENT",
-    "MAX_HEADING",
+    "MAX_SENSOR_HEADING",
     "Scan",
     "check_obstacles",
     "lidar_scan",
@@ -179,9 +179,10 @@ class Scan:
 #: them, and beyond this float64 no longer resolves a millimetre of range (at 2e200 m the
 #: squares overflow and every ray read the nearest range).
 MAX_EXTENT = 1e6
-#: Largest sensor heading accepted [rad]: beyond it float64 cannot resolve the 5° between
-#: rays (at 1e18 rad its spacing is 128 rad and every ray pointed the same way).
-MAX_HEADING = 1e4
+#: Largest sensor heading accepted [rad]: float64 resolves it to 1e-10 rad, far below the 5°
+#: between rays (tested against a brute-force reference up to here); at 1e18 rad its
+#: spacing is 128 rad and every ray pointed the same way.
+MAX_SENSOR_HEADING = 1e6
 
 
 def check_obstacles(obstacles: ArrayLike, name: str = "obstacles") -> NDArray[np.float64]:
@@ -329,9 +330,10 @@ def lidar_scan(
     if not np.all(np.isfinite(pose[:, :3])):
         raise ValueError("poses must be finite")
     pose = pose[:, : State.THETA + 1]
-    if pose.size and float(np.abs(pose[:, State.THETA]).max()) > MAX_HEADING:
+    if pose.size and float(np.abs(pose[:, State.THETA]).max()) > MAX_SENSOR_HEADING:
         raise ValueError(
-            f"poses' headings must be within ±{MAX_HEADING:g} rad (wrap them to [-π, π)), got "
+            f"poses' headings must be within ±{MAX_SENSOR_HEADING:g} rad (wrap them to "
+            "[-π, π)), got "
             f"{float(np.abs(pose[:, State.THETA]).max()):g}"
         )
     obs = check_obstacles(obstacles)

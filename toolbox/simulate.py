@@ -39,7 +39,7 @@ from toolbox.controllers.law import clamp_expression
 from toolbox.faults import corrupt, fault_streams, unknown_scan
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams, ZoneParams
-from toolbox.sensors import MAX_HEADING, Scan, lidar_scan
+from toolbox.sensors import Scan, lidar_scan
 from toolbox.trajectories import lookahead_index, remaining_length
 from toolbox.world import Scenario, validate_scenario
 
@@ -669,6 +669,11 @@ def simulate(
         else logs.accumulator.result(np.array(OUTCOMES)[logs.outcome], logs.end_tick),
         diverged_in=np.array(STAGES)[logs.stage],
     )
+
+
+#: Largest start heading accepted [rad]: beyond it float64 cannot resolve one tick's turn
+#: (at 1e4 rad its spacing is 2e-12 rad); a heading is an angle, so wrap it first.
+MAX_HEADING = 1e4
 
 
 def _check_types(
