@@ -40,7 +40,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -96,6 +96,9 @@ _ROLL_SLACK = 1e-3
 _EXACT_BELOW = 0.05
 #: Points per tick where the roll's clearance to an obstacle has its minimum inside the tick.
 _REFINE = 32
+
+
+_P = TypeVar("_P")
 
 
 def _range_field(lo: float, hi: float) -> Any:
@@ -244,30 +247,27 @@ def _robot(robot: object, name: str, who: str) -> RobotParams:
     return robot
 
 
+def _given(value: object, kind: type[_P], name: str, who: str) -> _P:
+    """``value``, or ``kind()`` where it is None; a ValueError naming ``name`` otherwise."""
+    if value is None:
+        return kind()
+    if not isinstance(value, kind):
+        raise ValueError(
+            f"{who} {name} must be a {kind.__name__} or None, got {type(value).__name__}"
+        )
+    return value
+
+
 def _qp(qp: object, who: str) -> QPParams:
-    if qp is None:
-        return QPParams()
-    if not isinstance(qp, QPParams):
-        raise ValueError(f"{who} qp must be a QPParams or None, got {type(qp).__name__}")
-    return qp
+    return _given(qp, QPParams, "qp", who)
 
 
 def _lidar(lidar: object, who: str) -> LidarParams:
-    if lidar is None:
-        return LidarParams()
-    if not isinstance(lidar, LidarParams):
-        raise ValueError(f"{who} lidar must be a LidarParams or None, got {type(lidar).__name__}")
-    return lidar
+    return _given(lidar, LidarParams, "lidar", who)
 
 
 def _envelope(envelope: object, who: str) -> Envelope:
-    if envelope is None:
-        return Envelope()
-    if not isinstance(envelope, Envelope):
-        raise ValueError(
-            f"{who} envelope must be an Envelope or None, got {type(envelope).__name__}"
-        )
-    return envelope
+    return _given(envelope, Envelope, "envelope", who)
 
 
 def reachable_box(robot: RobotParams) -> tuple[float, float]:
