@@ -1614,7 +1614,6 @@ def _family_job(job: tuple[Any, ...]) -> dict[str, float]:
     from toolbox.simulate import simulate
 
     worlds, controller, params, robot, lidar, faults = job
-    t0 = time.perf_counter()
     res = simulate(
         worlds,
         make_controller(controller),
@@ -1635,7 +1634,6 @@ def _family_job(job: tuple[Any, ...]) -> dict[str, float]:
         "timeout": int(np.sum(outcome == "timeout")),
         "min_clearance_m": float(low.min()),
         "obstacles_mean": float(np.mean([w.obstacles.shape[0] for w in worlds])),
-        "seconds": time.perf_counter() - t0,
     }
 
 
