@@ -690,6 +690,8 @@ def _envelope_numbers(
             "collisions": loop.collisions,
             "worst_clearance_m": loop.worst,
             "start_h_negative": loop.start_h_negative,
+            "inside_margin": loop.inside,
+            "inside_sink_m": loop.sink,
             "by_command": loop.by_command,
         },
         "falsification": _falsify_numbers(worst),
@@ -702,6 +704,11 @@ def _envelope_numbers(
         "families_seeds": families["seeds"],
         "families_worlds": families["n_worlds"],
     }
+
+
+#: A robot inside its margin "came no nearer" its surface to this [m]: the recovery rule's
+#: round-off (_NONLINEAR_TOL per tick, 75 ticks) with room to spare.
+_SINK_TOL = 1e-6
 
 
 def _envelope_text(e: dict[str, Any]) -> list[str]:
@@ -737,7 +744,17 @@ def _envelope_text(e: dict[str, Any]) -> list[str]:
         "robot-ticks), scans at 10 Hz and held between, adversarial nominal commands, "
         f"{loop['start_h_negative']} started with some h_i < 0: **{loop['collisions']}** "
         f"collisions ({fams}); smallest true clearance "
-        f"{_fmt(loop['worst_clearance_m'] * 1000, 2)} mm.",
+        f"{_fmt(loop['worst_clearance_m'] * 1000, 2)} mm. Of the "
+        f"{loop['inside_margin']} started at rest inside their margin (a return nearer "
+        "than R + margin), "
+        + (
+            f"none came nearer the surface it started at (to {_SINK_TOL * 1e6:g} µm)."
+            if loop["inside_sink_m"] <= _SINK_TOL
+            else "the most one came nearer the surface it started at is "
+            f"{_fmt(loop['inside_sink_m'] * 1000, 3)} mm: rows below zero never sink, but "
+            "a later scan, its rays turned with the robot, can show the nearest return "
+            "outside the margin, where its row may fall to 0."
+        ),
         f"- *A falsification search* ({f['restarts']} restarts of an evolution strategy, "
         f"{f['evaluations']:,} cases, {f['feasible']:,} with every h_i ≥ 0) maximising the "
         "penetration under the stop over the robot, the state and the circles: the worst "

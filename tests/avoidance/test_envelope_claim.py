@@ -12,7 +12,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -79,13 +78,6 @@ def test_the_report_s_envelope_checks_found_no_collision():
     assert e["beyond"]["claim"]["states"] >= 100_000
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 20, open: in the report's closed-loop check one robot started at rest 0.029 "
-    "mm from a 0.0175 m pole (inside its margin) and, under the dither command, ended 0.027 mm "
-    "into it: a row below zero keeps h of the returns from sinking, but the pole's surface "
-    "between two rays lies up to 2.3 mm nearer than its returns there",
-)
 def test_the_report_s_closed_loop_check_found_no_collision():
     loop = json.loads(NUMBERS.read_text())["qp"]["envelope"]["closed_loop"]
     assert loop["collisions"] == 0 and loop["worst_clearance_m"] >= 0

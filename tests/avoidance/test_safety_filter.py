@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from toolbox.avoidance import SafetyFilter, make_filter
+from toolbox.avoidance.envelope import min_obstacle_radius
 from toolbox.avoidance.invariance import invariance_check
 from toolbox.avoidance.safety_filter import STATUSES, RobotQP, barrier_function, barrier_rows
 from toolbox.codegen import find_compiler
 from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.model import BatchStep, build_model, rk4
-from toolbox.params import QPParams, SimParams
+from toolbox.params import QPParams, RobotParams, SimParams
 from toolbox.sensors import Scan, lidar_scan
 from toolbox.simulate import simulate
 from toolbox.world import load_scenario, scenario_names
@@ -376,15 +379,18 @@ def _true_clearance(xy, obstacles, radius):
     return np.min(d - obstacles[None, :, 2], axis=1) - radius
 
 
+@pytest.mark.parametrize("rho", [0.3, 0.025])
 @pytest.mark.parametrize("bearing_deg", [0, 30, 60, 90, 135, 180])
-def test_a_robot_inside_its_margin_moves_out_never_in(bearing_deg):
-    # Robots at rest 2-20 mm from a circle (inside the ~25 mm margin, every h < 0 toward it),
-    # the circle at `bearing_deg` off the heading, either side, under adversarial nominal
+def test_a_robot_inside_its_margin_moves_out_never_in(bearing_deg, rho):
+    # Robots at rest 2-20 mm from a circle (inside the ~25 mm margin, every h < 0 toward it):
+    # a wide one, and a pole near the envelope's smallest (0.023 m for SPEC's robot), whose
+    # surface between two rays lies up to mm nearer than its returns (the flanks' case). The
+    # circle at `bearing_deg` off the heading, either side, under adversarial nominal
     # commands for 4 s: ramming it at v_max and ω_max, a constant forward push and ±ω_max
     # redrawn every tick. The truth is the disc's clearance to the true circle (no barrier
     # evaluated), ticked with the model's RK4 step and scanned at 10 Hz as the simulator does.
     rng = np.random.default_rng(bearing_deg)
-    n, radius, rho = 12, P.robot.robot_radius, 0.3
+    n, radius = 12, P.robot.robot_radius
     gap = rng.uniform(0.002, 0.02, n)
     side = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
     heading = rng.uniform(-np.pi, np.pi, n)
@@ -450,3 +456,32 @@ def test_every_ray_at_range_min_commands_no_forward_speed():
     out, mem = f.step(np.array([[1.0, 0.0], [1.0, 1.0]]), scan, state, np.zeros((2, 2)), f.init(2))
     assert np.all(np.abs(out[:, 0]) <= 1e-9)
     assert np.all(mem.min_h < 0)
+
+
+def test_a_robot_inside_its_margin_moves_off_a_pole_between_two_rays():
+    # The closed-loop check's worst start before the flanks: at rest 0.029 mm from a 17.5 mm
+    # pole (above the envelope's smallest for this robot), 48° off the heading, driven at
+    # v_max with ±ω_max redrawn every tick. Its returns lie up to 2.3 mm farther than the
+    # pole's nearest point, so moving away from the returns alone could close in on the pole
+    # (it did: 0.027 mm into it). The truth is the disc's clearance to the true pole.
+    robot = RobotParams(k_act=4.654, beta_lin=0.982, beta_ang=0.649, v_max=0.312, omega_max=2.119)
+    params = replace(QPParams(), robot=robot, zones=replace(P.zones, r_det=2.0))
+    assert min_obstacle_radius(robot, params) <= 0.01746
+    pole = np.array([[-0.09126873, -0.19740812, 0.01745634]])
+    state = np.array([[0.0, 0.0, -2.84198874, 0.0, 0.0]])
+    f, rng = SafetyFilter(params), np.random.default_rng(1)
+    mem = f.init(1)
+    step = BatchStep(rk4(build_model(), params.dt), 1)
+    start = _true_clearance(state[:, :2], pole, robot.robot_radius)[0]
+    assert 0 < start < 1e-4
+    worst = start
+    box = np.array([robot.v_max, robot.omega_max])
+    for k in range(150):
+        if k % 5 == 0:
+            scan = lidar_scan(state[:, :3], pole, time=k * params.dt)
+        cmd = np.array([[robot.v_max, robot.omega_max * (1 if rng.random() < 0.5 else -1)]])
+        out, mem = f.step(cmd, scan, state, np.zeros((1, 2)), mem)
+        state = step(state, np.clip(out, -box, box), robot.model_parameters[None])
+        worst = min(worst, _true_clearance(state[:, :2], pole, robot.robot_radius)[0])
+    assert worst >= start - 1e-9
+    assert state[0, 3] > 0.1  # and it drove off: not held at the stop throughout

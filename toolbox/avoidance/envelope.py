@@ -1012,9 +1012,12 @@ class ClosedLoopResult:
     start_h_negative : int
         Robots started with some ``h_i < 0``.
     sink : float
-        Of the robots started inside their margin (disc clearance below the filter's margin,
-        at rest), the most the clearance fell below its start value at any tick [m] (0 when
-        it never fell; the filter lets a robot inside its margin move out only).
+        Of the robots started at rest inside their margin (their nearest return closer than
+        ``R + margin``: a row of the stopping path below zero), the most the clearance to the
+        circle nearest at the start fell below its start value at any tick [m] (0 when it
+        never fell: the recovery rule lets such a robot move off that surface only).
+    inside : int
+        Robots started at rest inside their margin.
     status_counts : dict of str to int
         The filter's status over every robot-tick.
     worst_robot : RobotParams
@@ -1039,6 +1042,7 @@ class ClosedLoopResult:
     by_start: dict[str, dict[str, float]]
     start_h_negative: int
     sink: float
+    inside: int
     status_counts: dict[str, int]
     worst_robot: RobotParams
     worst_start: NDArray[np.float64]
@@ -1154,7 +1158,7 @@ def closed_loop_check(
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     robots_total = -(-want // ticks)
-    done_robots = draws = uncovered = collisions = h_negative = 0
+    done_robots = draws = uncovered = collisions = h_negative = inside_robots = 0
     sink = 0.0
     worst = math.inf
     worst_case: tuple[Any, ...] = (RobotParams(), np.full(5, np.nan), np.zeros((0, 3)), "")
@@ -1191,7 +1195,14 @@ def closed_loop_check(
         p = robot.model_parameters
         x = start.copy()
         lowest = clearance(x, circles, robot.robot_radius)
-        start_clear = lowest.copy()
+        # Robots at rest whose nearest return lies inside the margin (a path row below
+        # zero): their clearance to the circle nearest at the start must never fall.
+        rows = np.arange(n)
+        near = np.argmin(_gaps(x, circles, robot.robot_radius), axis=1)
+        nearest_return = np.where(scan.no_return, np.inf, scan.ranges).min(axis=1)
+        inside = ~moving & (nearest_return < robot.robot_radius + _margin(params))
+        start_near = _gaps(x, circles, robot.robot_radius)[rows, near]
+        lowest_near = start_near.copy()
         for k in range(ticks):
             if k > 0 and k % every == 0:
                 scan = lidar_scan(x, circles, lid, _noise_rng(lid, rng), time=k * dt)
@@ -1202,11 +1213,13 @@ def closed_loop_check(
             cmd, memory = filt.step(nominal, scan, x, target, memory)
             status += np.bincount(memory.status.astype(np.int64), minlength=len(STATUSES))
             x = _step(x, np.clip(cmd, -box, box), np.tile(p, (n, 1)), dt)
-            lowest = np.minimum(lowest, clearance(x, circles, robot.robot_radius))
+            gaps = _gaps(x, circles, robot.robot_radius)
+            lowest = np.minimum(lowest, gaps.min(axis=1))
+            lowest_near = np.minimum(lowest_near, gaps[rows, near])
         hit = lowest < 0
-        inside = start_clear < _margin(params)
+        inside_robots += int(inside.sum())
         if inside.any():
-            sink = max(sink, float(np.max(start_clear[inside] - lowest[inside])))
+            sink = max(sink, float(np.max(start_near[inside] - lowest_near[inside])))
         collisions += int(hit.sum())
         for f, name in enumerate(COMMAND_FAMILIES):
             sel = family == f
@@ -1230,6 +1243,7 @@ def closed_loop_check(
         by_start=by_start,
         start_h_negative=h_negative,
         sink=sink,
+        inside=inside_robots,
         status_counts={s: int(c) for s, c in zip(STATUSES, status, strict=True)},
         worst_robot=worst_case[0],
         worst_start=worst_case[1],
@@ -1237,6 +1251,14 @@ def closed_loop_check(
         worst_command=worst_case[3],
         seconds=time.perf_counter() - t0,
     )
+
+
+def _gaps(
+    x: NDArray[np.float64], circles: NDArray[np.float64], radius: float
+) -> NDArray[np.float64]:
+    """Gap between each robot's disc and each of its circles, ``(n, m)`` (padding: ``inf``)."""
+    d = np.hypot(circles[..., 0] - x[:, None, 0], circles[..., 1] - x[:, None, 1])
+    return np.where(circles[..., 2] > 0, d - circles[..., 2] - radius, np.inf)
 
 
 def _tally(

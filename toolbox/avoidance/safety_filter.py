@@ -65,8 +65,13 @@ feasible point, and ADMM runs to its iteration limit there). The relief lets suc
 at most to ``-relief / γ = -0.5 mm`` to first order, and the nonlinear check below keeps it
 at 0. **A row below zero** (a robot inside its margin, or a return a new scan shows inside
 it) gets no relief, and a command other than the stop is applied only if
-``h_i(x⁺(u)) >= h_i(x)``: such a row recovers and never sinks, so a robot inside its margin
-moves out, never in. Rows that cannot bind anywhere in the box (``-|g_v| v_max - |g_ω| ω_max
+``h_i(x⁺(u)) >= h_i(x)``: such a row recovers and never sinks. The surface between two rays
+may lie nearer than the returns, so the rule also holds on each such return's two *flanks*
+(:func:`_flanks`: the return turned about the robot's centre by half a ray spacing and the
+scan's offset), with rows of the stopping path; moving off both flanks is moving off the
+surface's nearest point wherever between the rays it lies. So a robot inside its margin moves
+out, never in (checked on every nominal command of such a robot, not only on solved ones).
+Rows that cannot bind anywhere in the box (``-|g_v| v_max - |g_ω| ω_max
 >= b_i``) are dropped exactly; the others are scaled to unit gradient, so a row's violation
 reads in m/s.
 
@@ -455,18 +460,16 @@ def _mapped(kind: str, dt: float, n: int) -> MappedFunction:
 def _pairs(
     state: NDArray[np.float64],
     p: NDArray[np.float64],
-    scan: Scan | NDArray[np.float64],
+    points: NDArray[np.float64],
     robot: NDArray[np.int_],
-    ray: NDArray[np.int_],
     c: NDArray[np.float64],
     dt: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """``h(x)``, ``h(x⁺(0))`` and ``g`` of the (robot, return) pairs, shapes (m, 2), (m, 2, 2).
 
-    Per pair both parts of the barrier (the stopping path's, the capsule's). The returns are
-    the scan's world points (SPEC §5's transform, from the pose the scan was taken at), or
-    given as an array ``(n, k, 2)``. One mapped call per robot gives its sweeps and their
-    Jacobian, one mapped call per pair the clearances and gradients.
+    Per pair both parts of the barrier (the stopping path's, the capsule's), for the return
+    ``points[j]`` (world frame) of robot ``robot[j]``. One mapped call per robot gives its
+    sweeps and their Jacobian, one mapped call per pair the clearances and gradients.
     """
     m = robot.size
     if m == 0:
@@ -476,9 +479,41 @@ def _pairs(
     take = np.zeros(cap, dtype=robot.dtype)
     take[:m] = robot
     q = np.zeros((cap, 2))
-    q[:m] = scan.points_of(robot, ray) if isinstance(scan, Scan) else scan[robot, ray]
+    q[:m] = points
     r0, r1, rg = _mapped("pair_rows", dt, cap)(q, caps[take], c)
     return r0[:m], r1[:m], rg[:m].reshape(m, 2, 2)
+
+
+def _flanks(
+    state: NDArray[np.float64],
+    poses: NDArray[np.float64],
+    points: NDArray[np.float64],
+    robot: NDArray[np.int_],
+    n_rays: int,
+    radius: float,
+) -> NDArray[np.float64]:
+    """The two flank points of each return of a row below zero, shape (m, 2, 2).
+
+    Return ``q`` turned about the robot's centre ``c`` by ``±α``, ``α = π / n_rays +
+    2 asin(min(1, d / R))`` with ``d`` the distance from ``c`` to the latest scan's pose (at
+    most ``π / 2``). Of a surface's returns, the one nearest its nearest point lies within
+    half a ray spacing of it as seen from the scan's pose, and within ``α`` as seen from
+    ``c`` (each of the two directions turns by at most ``asin(d / R)`` between the two
+    viewpoints, both points lying at least ``R`` from ``c``). A displacement ``δ`` of the
+    centre that moves away from both flanks, ``δ · (c - f_±) >= 0``, lies within
+    ``π / 2 - α`` of ``c - q`` and so within ``π / 2`` of the surface's outward normal: it does
+    not close in on the surface, whichever point between the rays is nearest.
+    """
+    centre = state[robot, :2]
+    d = np.hypot(*(centre - poses[robot, :2]).T)
+    alpha = np.minimum(math.pi / n_rays + 2.0 * np.arcsin(np.minimum(1.0, d / radius)), math.pi / 2)
+    rel = points - centre
+    out = np.empty((robot.size, 2, 2))
+    for j, sign in enumerate((1.0, -1.0)):
+        ca_, sa = np.cos(sign * alpha), np.sin(sign * alpha)
+        out[:, j, 0] = centre[:, 0] + ca_ * rel[:, 0] - sa * rel[:, 1]
+        out[:, j, 1] = centre[:, 1] + sa * rel[:, 0] + ca_ * rel[:, 1]
+    return out
 
 
 def _padded(m: int) -> int:
@@ -538,7 +573,12 @@ def barrier_rows(
     n, k = pts.shape[:2]
     robot, ray = np.divmod(np.arange(n * k), k)
     h0, h1, g = _pairs(
-        st[:, :5], p.robot.model_parameters, pts, robot, ray, _barrier_constants(p), p.dt
+        st[:, :5],
+        p.robot.model_parameters,
+        pts[robot, ray],
+        robot,
+        _barrier_constants(p),
+        p.dt,
     )
     if parts:
         return h0.reshape(n, k, 2), h1.reshape(n, k, 2), g.reshape(n, k, 2, 2)
@@ -1003,9 +1043,8 @@ class SafetyFilter:
     def _backtrack(
         self,
         state: NDArray[np.float64],
-        scan: Scan | NDArray[np.float64],
+        points: NDArray[np.float64],
         robot: NDArray[np.int_],
-        ray: NDArray[np.int_],
         h0: NDArray[np.float64],
         h1: NDArray[np.float64],
         solved: NDArray[np.int_],
@@ -1024,7 +1063,7 @@ class SafetyFilter:
         """
         p = self.params
         pick = np.isin(robot, solved)
-        pr, pq = robot[pick], ray[pick]
+        pr = robot[pick]
         if pr.size == 0:
             return command, np.zeros(solved.size, dtype=bool)
         h_now = h0[pick]  # (pairs, 2): both parts
@@ -1050,8 +1089,7 @@ class SafetyFilter:
         take = np.zeros(cap, dtype=int)
         take[:m] = (np.arange(scales.size)[:, None] * solved.size + local[None]).ravel()
         q = np.zeros((cap, 2))
-        pts = scan.points_of(pr, pq) if isinstance(scan, Scan) else scan[pr, pq]
-        q[:m] = np.tile(pts, (scales.size, 1))
+        q[:m] = np.tile(points[pick], (scales.size, 1))
         (h_after,) = _mapped("clearance", p.dt, cap)(q, caps[take], c)
         below = h_after[:m] < np.tile(bound, (scales.size, 1))
         fails = below.any(axis=1).reshape(scales.size, -1)
@@ -1151,7 +1189,31 @@ class SafetyFilter:
             c = c.copy()
             c[0] += p.noise_margin * scan.noise_std
         # Two rows per return: the stopping path's and the capsule's (flat, pair by pair).
-        h0, h1, g = _pairs(st, self._model_p, source, robot, ray, c, p.dt)
+        points = source.points_of(robot, ray) if isinstance(source, Scan) else source[robot, ray]
+        h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt)
+        min_h = np.full(n, np.inf)
+        if robot.size:
+            np.minimum.at(min_h, robot, h0.min(axis=1))
+        # Rows below zero of returns outside the disc (one inside it, as a range read at
+        # range_min, is no surface the disc could move off: its capsule's h is flat there).
+        inside = np.flatnonzero(
+            (h0.min(axis=1) < 0) & (np.hypot(*(points - st[robot, :2]).T) >= p.robot.robot_radius)
+        )
+        if inside.size:
+            # The recovery rule on a return's flanks too (:func:`_flanks`): a robot inside its
+            # margin moves out of the surface's nearest point, wherever between two rays it
+            # lies, not only away from the returns.
+            who = robot[inside]
+            flanks = _flanks(st, scan.poses, points[inside], who, k, p.robot.robot_radius)
+            extra = np.repeat(who, 2)
+            f0, f1, fg = _pairs(st, self._model_p, flanks.reshape(-1, 2), extra, c, p.dt)
+            # A flank keeps the centre's motion off the surface: its stopping path's row only
+            # (the capsule's, at -inf with no gradient, never binds and is never checked).
+            f0[:, 1], f1[:, 1], fg[:, 1] = -np.inf, 0.0, 0.0
+            order = np.argsort(np.concatenate([robot, extra]), kind="stable")
+            robot = np.concatenate([robot, extra])[order]
+            points = np.concatenate([points, flanks.reshape(-1, 2)])[order]
+            h0, h1, g = (np.concatenate(a)[order] for a in ((h0, f0), (h1, f1), (g, fg)))
         bind, g_n, b_n = _binding_rows(h0.ravel(), h1.ravel(), g.reshape(-1, 2), p, self._box)
         rb = np.repeat(robot, 2)[bind]  # sorted by robot, as np.nonzero returns them
         # How far the nominal command breaks each row; > 0 breaks it.
@@ -1178,10 +1240,16 @@ class SafetyFilter:
             solve_time[i] = sol.seconds
             out[i], status[i] = sol.command, sol.status
             n_active[i], iterations[i] = sol.n_active, sol.iterations
-        solved = np.flatnonzero((status == _SOLVED) | (status == _SLACK))
+        # Solved commands are checked on the nonlinear barrier, and so are nominal ones of
+        # robots inside their margin (where the recovery rule must hold exactly).
+        check = (status == _SOLVED) | (status == _SLACK)
+        if inside.size:
+            check[robot[h0.min(axis=1) < 0]] = True
+            check &= status != _INVALID
+        solved = np.flatnonzero(check)
         if solved.size:
             out[solved], backtracked = self._backtrack(
-                st, source, robot, ray, h0, h1, solved, out[solved], c
+                st, points, robot, h0, h1, solved, out[solved], c
             )
             status[solved[backtracked]] = _BACKTRACKED
         if not everything_valid:
@@ -1196,9 +1264,6 @@ class SafetyFilter:
         # Backing off is not being held: the hold count restarts after it.
         backing = back_ticks > 0
         held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
-        min_h = np.full(n, np.inf)
-        if robot.size:
-            np.minimum.at(min_h, robot, h0.min(axis=1))
         return out, SafetyFilterMemory(
             status=status,
             n_active=n_active,
