@@ -95,6 +95,8 @@ SEED_FILTERS = ("pf", "dwa", "vfh")
 INVARIANCE_STATES = 100_000
 #: States of each check of the ``qp`` filter's envelope (the stop's claim, the closed loop).
 ENVELOPE_STATES = 100_000
+#: The actuator gains beyond the envelope the checks also run at [1/s].
+BEYOND_K_ACT = (0.5, 1.0)
 #: Worlds per family of the envelope's table (seeds 10,000 on, none of the Monte-Carlo's).
 ENVELOPE_WORLDS = 50
 #: Controllers of the envelope's table.
@@ -769,20 +771,20 @@ def _envelope_text(e: dict[str, Any]) -> list[str]:
         ),
         "",
         f"*Beyond the envelope*, with k_act {b['k_act'][0]:g}–{b['k_act'][1]:g} 1/s (the rest "
-        f"as above), the claim's check over {bc['states']:,} states finds "
+        f"as above; checked, not claimed), the claim's check over {bc['states']:,} states finds "
         f"**{bc['collisions']}** collisions (smallest true clearance "
         f"{_fmt(bc['worst_clearance_m'] * 1000, 2)} mm) and the falsification search's worst "
         f"case is {_fmt(bf['worst_clearance_m'] * 1000, 2)} mm (k_act "
         f"{_fmt(bf['worst_robot']['k_act'], 2)} 1/s, v_max "
         f"{_fmt(bf['worst_robot']['v_max'], 2)} m/s)"
         + (
-            ": so slow an actuator stops over more than a metre at speed, and such a stop "
-            "can curl around a circle into its shadow or pass the side only one ray hit, where "
-            "no return shows the surface; the barrier does not model what the sensor cannot "
-            "see, which is why the envelope starts at "
+            ": so slow an actuator stops over metres at speed, farther than the envelope's "
+            "checks reach, which is why the envelope starts at "
             f"k_act {g['k_act'][0]:g} 1/s."
             if b_total
-            else ": none there either."
+            else ": none there either. The shadows' rows keep a long curled stop out of what "
+            "the scan does not show; the guarantee is still claimed only where the checks run "
+            "on every draw."
         ),
         "",
         *_families_text(e),
@@ -793,6 +795,7 @@ def _envelope_text(e: dict[str, Any]) -> list[str]:
 _FAMILY_TEXT = {
     "fast": "v_max 2 m/s, ω_max 4 rad/s",
     "slow_actuator": "k_act 2 1/s",
+    "slowest_actuator": "k_act 1 1/s (the envelope's edge)",
     "thin_poles": "circles of radius 0.03–0.08 m",
     "dense": "36 circles (3× SPEC's clutter), gaps 0.42 m",
     "close_start": "an extra circle 5–20 mm from the start disc, 15–60° off the heading",
@@ -1436,7 +1439,7 @@ def build(args: argparse.Namespace) -> Report:
         workers=WORKERS,
     )
     invariance = invariance_check(INVARIANCE_STATES, max_clearance=0.5)
-    env, beyond = Envelope(), Envelope(k_act=(1.0, Envelope().k_act[0]))
+    env, beyond = Envelope(), Envelope(k_act=BEYOND_K_ACT)
     envelope = _envelope_numbers(
         env,
         (stop_claim_check(ENVELOPE_STATES), closed_loop_check(ENVELOPE_STATES), falsify()),

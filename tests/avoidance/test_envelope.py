@@ -25,6 +25,7 @@ from toolbox.avoidance.envelope import (
     stop_clearance,
     stop_reach,
 )
+from toolbox.avoidance.safety_filter import barrier_rows, shadow_points
 from toolbox.params import LidarParams, QPParams, RobotParams
 from toolbox.sensors import lidar_scan
 
@@ -265,9 +266,10 @@ def test_stop_claim_check_finds_no_collision():
 
 
 def test_stop_claim_check_detects_a_barrier_that_ignores_the_obstacles(monkeypatch):
-    def blind(state, points, params=None, **_):
+    def blind(state, points, params=None, parts=False):
         n, k = np.asarray(points).shape[:2]
-        return np.full((n, k), 1.0), np.full((n, k), 1.0), np.zeros((n, k, 2))
+        shape = (n, k, 2) if parts else (n, k)
+        return np.full(shape, 1.0), np.full(shape, 1.0), np.zeros((*shape, 2))
 
     monkeypatch.setattr(env_mod, "barrier_rows", blind)
     r = stop_claim_check(500, seed=1, robots_per_draw=250, chunk=500)
@@ -323,9 +325,10 @@ def test_falsify_finds_no_case_with_h_nonnegative_that_collides():
 
 
 def test_falsify_detects_a_barrier_that_ignores_the_obstacles(monkeypatch):
-    def blind(state, points, params=None, **_):
+    def blind(state, points, params=None, parts=False):
         n, k = np.asarray(points).shape[:2]
-        return np.full((n, k), 1.0), np.full((n, k), 1.0), np.zeros((n, k, 2))
+        shape = (n, k, 2) if parts else (n, k)
+        return np.full(shape, 1.0), np.full(shape, 1.0), np.zeros((*shape, 2))
 
     monkeypatch.setattr(env_mod, "barrier_rows", blind)
     r = falsify(300, seed=0, population=60, restarts=1)
@@ -392,17 +395,41 @@ def test_bad_arguments_raise_naming_the_parameter(call, name):
         call()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a long stop that curls around a circle ends in its shadow, which no return shows: "
-    "found by stop_claim_check at n = 100,000 on the barrier of this tree",
-)
 def test_the_stop_from_h_nonnegative_clears_a_circle_it_curls_around():
+    # Found by stop_claim_check at k_act 1-2 (n = 100,000): a long stop curls 2.2 rad around
+    # a circle into its shadow, 73 mm into it, from a state with h >= 0 on every return. The
+    # shadow's points (safety_filter.shadow_points) are what rule that state out.
     robot = RobotParams(k_act=1.0411, beta_lin=0.0, beta_ang=0.2747, v_max=1.6026, omega_max=3.7248)
     state = np.array([[0.0, 0.0, -0.6776, 1.3101, -2.9254]])
     circle = np.array([[-0.4926, -0.5763, 0.2607]])
     params = env_mod._filter_params(QPParams(), robot, LIDAR)
     scan = lidar_scan(state, circle, LIDAR)
-    min_h = env_mod._min_h(state, scan, params, params.zones.r_det)[0]
     clear = stop_clearance(state, robot, circle)[0]
-    assert min_h < 0 or clear >= 0  # the claim: h >= 0 on every return => the stop is clear
+    assert clear < -0.05  # the stop does run into it
+    returns = scan.points[:, ~scan.no_return[0]]
+    assert barrier_rows(state, returns, params)[0].min() >= 0  # the returns alone miss it
+    min_h = env_mod._min_h(state, scan, params, params.zones.r_det)[0]
+    assert min_h < 0  # the claim: h >= 0 on every barrier point => the stop is clear
+
+
+def test_shadow_points_lie_on_free_rays_behind_a_silhouette():
+    # Against the geometry: every shadow point lies outside the circle, on a ray that the
+    # scan read as free up to there, at least as far as some return of the circle; and the
+    # sensor's view of the circle has shadows on both of its sides.
+    pose = np.zeros((1, 3))
+    circle = np.array([[0.42, 0.05, 0.12]])
+    qp = QPParams()
+    scan = lidar_scan(pose, circle, LIDAR)
+    pts, ok = shadow_points(scan, qp)
+    p = pts[ok]
+    assert p.shape[0] >= 2
+    assert np.all(np.hypot(p[:, 0] - 0.42, p[:, 1] - 0.05) > 0.12)
+    bearing = np.arctan2(p[:, 1], p[:, 0])
+    ray = np.rint((bearing - scan.angles[0]) / (2 * np.pi / LIDAR.n_rays)).astype(int) % 72
+    ranges = np.where(scan.no_return[0], np.inf, scan.ranges[0])
+    dist = np.hypot(p[:, 0], p[:, 1])
+    assert np.all(dist < ranges[ray])
+    assert np.all(dist >= scan.ranges[0][~scan.no_return[0]].min() - 1e-12)
+    side = np.sign(bearing - np.arctan2(0.05, 0.42))
+    assert {-1.0, 1.0} <= set(side)
+    assert np.all(dist < qp.sight_range)

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from toolbox.avoidance.envelope import Envelope, min_obstacle_radius, stop_clearance
-from toolbox.avoidance.safety_filter import barrier_rows
+from toolbox.avoidance.safety_filter import barrier_rows, shadow_points
 from toolbox.params import QPParams, RobotParams
 from toolbox.robustness import FAULTS
 from toolbox.sensors import lidar_scan
@@ -59,7 +59,10 @@ def test_from_every_h_non_negative_the_stop_keeps_the_disc_clear(
     scan = lidar_scan(x[:, :3], circle)
     use = ~scan.no_return[0] & (scan.ranges[0] < qp.return_range)
     h, _, _ = barrier_rows(x, scan.points, qp)
-    assume(use.any() and np.all(h[0, use] >= 0))
+    # The shadows' points too, on the stopping path's row, as the filter holds them.
+    shadow, ok = shadow_points(scan, qp)
+    hs, _, _ = barrier_rows(x, shadow[:, ok[0]], qp, parts=True)
+    assume(use.any() and np.all(h[0, use] >= 0) and np.all(hs[0, :, 0] >= 0))
     assert stop_clearance(x, robot, circle)[0] >= 0.0
 
 
@@ -74,7 +77,7 @@ def test_the_report_s_envelope_checks_found_no_collision():
     assert e["ranges"]["k_act"] == list(ENV.k_act) and e["ranges"]["v_max"] == list(ENV.v_max)
     # Beyond it (slower actuators) the same checks ran at the same size; their outcome is
     # what the report says it is, not asserted here.
-    assert e["beyond"]["k_act"] == [1.0, ENV.k_act[0]]
+    assert e["beyond"]["k_act"][1] == ENV.k_act[0] and e["beyond"]["k_act"][0] < ENV.k_act[0]
     assert e["beyond"]["claim"]["states"] >= 100_000
 
 
@@ -86,7 +89,7 @@ def test_the_report_s_closed_loop_check_found_no_collision():
 def test_the_report_s_envelope_table_has_no_collision_at_any_edge():
     e = json.loads(NUMBERS.read_text())["qp"]["envelope"]
     fam = e["families"]
-    expected = {"fast", "slow_actuator", "thin_poles", "dense", "close_start"}
+    expected = {"fast", "slow_actuator", "slowest_actuator", "thin_poles", "dense", "close_start"}
     assert expected | {f"fault_{f}" for f in FAULTS} == set(fam)
     for name, per in fam.items():
         assert set(per) == {"p", "pid", "pp"}, name

@@ -45,7 +45,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, barrier_rows
+from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, barrier_rows, shadow_points
 from toolbox.codegen import compile_function
 from toolbox.geometry import State, wrap_angle
 from toolbox.model import BatchStep, build_model, rk4
@@ -84,7 +84,7 @@ MAX_RADIUS = 0.5
 #: ``dither``: ``v = v_max`` and ``ω = ±omega_max`` redrawn every tick.
 COMMAND_FAMILIES = ("ram", "random", "dither")
 #: The world and robot families of :func:`envelope_families` beside the sensor faults.
-FAMILIES = ("fast", "slow_actuator", "thin_poles", "dense", "close_start")
+FAMILIES = ("fast", "slow_actuator", "slowest_actuator", "thin_poles", "dense", "close_start")
 #: The roll under the stop ends when the path still to go, ``|v| / (k_act + β_lin)``, is
 #: below this [m].
 _AT_REST = 1e-12
@@ -116,11 +116,13 @@ class Envelope:
     omega_max : tuple of float
         Range of the angular clamp [rad/s] (0.5-4).
     k_act : tuple of float
-        Range of the actuator gain [1/s] (2-20), sampled log-uniformly. Not 1-20: below
-        about 2 1/s a robot at speed stops over more than a metre, and such a stop can curl
-        around a circle into its shadow, or pass the side that only one ray hits, where no
-        return shows the surface (found by :func:`stop_claim_check` and :func:`falsify` at
-        k_act 1.03-1.04; the comparison report runs both beyond the envelope too).
+        Range of the actuator gain [1/s] (1-20), sampled log-uniformly. Below about 2 1/s
+        a robot at speed stops over more than a metre, and such a stop can curl around a
+        circle into its shadow, where no return shows the surface (found by
+        :func:`stop_claim_check` and :func:`falsify` at k_act 1.03-1.04 on the returns
+        alone): the barrier's shadow points
+        (:func:`toolbox.avoidance.safety_filter.shadow_points`) keep the stopping path out of
+        every shadow. The comparison report runs the checks beyond the envelope too.
     beta_lin, beta_ang : tuple of float
         Ranges of the drags [1/s] (0-1 each, independently).
     robot_radius : float
@@ -139,7 +141,7 @@ class Envelope:
 
     v_max: tuple[float, float] = _range_field(0.2, 2.0)
     omega_max: tuple[float, float] = _range_field(0.5, 4.0)
-    k_act: tuple[float, float] = _range_field(2.0, 20.0)
+    k_act: tuple[float, float] = _range_field(1.0, 20.0)
     beta_lin: tuple[float, float] = _range_field(0.0, 1.0)
     beta_ang: tuple[float, float] = _range_field(0.0, 1.0)
     robot_radius: float = 0.2
@@ -847,9 +849,15 @@ def _min_h(
     order = np.argsort(~use, axis=1, kind="stable")[:, :k]
     pts = np.take_along_axis(scan.points, order[..., None], axis=1)
     valid = np.arange(k)[None] < counts[:, None]
-    pts = np.where(valid[..., None], pts, state[:, None, :2] + 1e3)
-    h, _, _ = barrier_rows(state, pts, params)
-    return np.asarray(np.where(valid, h, np.inf).min(axis=1))
+    # The scan's shadows too, on the stopping path's row alone, as the filter holds them.
+    shadow, shadow_ok = shadow_points(scan.conservative, params, scan.untrusted)
+    pts = np.concatenate([pts, shadow], axis=1)
+    pts = np.where(
+        np.concatenate([valid, shadow_ok], axis=1)[..., None], pts, state[:, None, :2] + 1e3
+    )
+    h, _, _ = barrier_rows(state, pts, params, parts=True)
+    low = np.concatenate([h[:, :k].min(axis=2), h[:, k:, 0]], axis=1)
+    return np.asarray(np.where(np.concatenate([valid, shadow_ok], axis=1), low, np.inf).min(axis=1))
 
 
 def _noise_rng(lidar: LidarParams, rng: np.random.Generator) -> np.random.Generator | None:
@@ -1676,6 +1684,7 @@ def envelope_families(
 
     - ``fast``: ``RobotParams(v_max=2, omega_max=4)``;
     - ``slow_actuator``: ``RobotParams(k_act=2)``;
+    - ``slowest_actuator``: ``RobotParams(k_act=1)``, the envelope's edge;
     - ``thin_poles``: clutter with radii 0.03-0.08 m;
     - ``dense``: clutter of 36 circles (three times SPEC's 12; radii 0.15-0.25 m and gaps of
       0.42 m, above the robot's 0.4 m diameter, so that about 35 fit);
@@ -1734,6 +1743,7 @@ def envelope_families(
     cells: dict[str, tuple[list[Scenario], RobotParams, LidarParams, FaultParams, float]] = {
         "fast": (base, RobotParams(v_max=2.0, omega_max=4.0), lidar0, FaultParams(), 0.1),
         "slow_actuator": (base, RobotParams(k_act=2.0), lidar0, FaultParams(), 0.1),
+        "slowest_actuator": (base, RobotParams(k_act=1.0), lidar0, FaultParams(), 0.1),
         "thin_poles": (
             [clutter(s, radius_min=0.03, radius_max=0.08, name="thin_poles") for s in seeds],
             spec,

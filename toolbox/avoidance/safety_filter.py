@@ -96,7 +96,7 @@ robot moves. (The linearisation's own error is not left to the margin: every sol
 checked on the nonlinear barrier, below.)
 
 **The envelope.** The claim is made for every robot of :class:`toolbox.avoidance.envelope.
-Envelope` (v_max 0.2-2 m/s, ω_max 0.5-4 rad/s, k_act 2-20 1/s, β_lin and β_ang 0-1 1/s),
+Envelope` (v_max 0.2-2 m/s, ω_max 0.5-4 rad/s, k_act 1-20 1/s, β_lin and β_ang 0-1 1/s),
 for static circles and surfaces no smaller than
 :func:`toolbox.avoidance.envelope.min_obstacle_radius` (the ray spacing at the sight range:
 0.023 m for SPEC's robot), from starts with the disc clear, and under SPEC §8's faults at
@@ -104,11 +104,18 @@ the fault table's severities (held scans and the stop on untrusted rays), and ch
 against the true geometry in the comparison report. Outside it what still holds: the stop is
 always feasible, every applied command keeps ``h`` of the returns the filter has, and a row
 below zero never sinks; what is lost is that the returns show every surface in time. A
-thinner pole can fall between two rays; a moving obstacle is not modelled; and below k_act
-2 1/s a stop at speed runs over a metre and can curl around a circle into its shadow, or pass
-a side that only one ray hit, where no return shows the surface (the report's checks beyond
-the envelope find such collisions: the barrier models what the scan shows, not what it
-hides).
+thinner pole can fall between two rays; a moving obstacle is not modelled; and a slower
+actuator stops over metres, farther than its margin was derived for (the report runs the
+checks beyond the envelope too: the barrier models what the scan shows, not what it hides).
+
+**The shadows.** A slow actuator's stop at speed runs over a metre and turns by up to
+``ω / b`` (2 rad and more at k_act 1 1/s): it can curl around a circle into the region
+behind it, which no return shows (the claim's check found a stop 73 mm into a circle from a
+state with every ``h >= 0`` on the returns). Behind each silhouette the scan draws the edge
+of its shadow, the next free ray from the silhouette's range on, and the stopping path's row
+holds on points along it (:func:`shadow_points`): a path cannot cross into a shadow. A
+straight stop runs along a ray and never crosses one, so the shadows bind on curled stops
+only.
 
 **Solver.** One OSQP problem per robot, set up on its first solve and kept for the run, with a
 fixed sparsity (two command variables and the slack, the box rows and ``max_rows`` barrier
@@ -192,6 +199,7 @@ __all__ = [
     "barrier_rows",
     "clearance_function",
     "qp_plane",
+    "shadow_points",
     "sweep_function",
 ]
 
@@ -516,6 +524,78 @@ def _flanks(
     return out
 
 
+def shadow_points(
+    scan: Scan, params: QPParams, untrusted: NDArray[np.bool_] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Points on the edges of the scan's shadows, shape (n, s, 2), and which are real, (n, s).
+
+    Behind an obstacle's outermost return ``i`` the region between its ray and the next ray
+    ``j`` that reads at least ``R`` farther (or nothing) is unseen from the range ``r_i`` on:
+    the obstacle (or another) may fill it up to ray ``j``. A stopping path that curls into
+    it crosses ray ``j`` between ``r_i`` and ``min(r_j, sight_range)``; points on that stretch
+    every ``R`` (the first at ``r_i``) are barrier points of the stopping path's row (the
+    capsule's row does not hold on them), so a path whose tube keeps ``R + margin`` from all
+    of them cannot cross it: two neighbouring points are ``R`` apart, so a crossing passes
+    within ``R / 2`` of one. Between two rays whose ranges differ by less than ``R`` the gap
+    is narrower than ``2 (R + margin)`` wherever the tube can reach, and the two returns
+    themselves keep the tube out. Straight stopping paths run along a ray and never cross
+    one: the shadows bind on the curled stops of slow actuators (:mod:`.envelope`).
+
+    Parameters
+    ----------
+    scan : Scan
+        The scan (its conservative reading), ranges ``(n, k)``.
+    params : QPParams
+        Robot radius ``R`` and ``sight_range``.
+    untrusted : ndarray of bool, shape (n, k), optional
+        Rays that carry no position (no shadow is drawn behind them).
+
+    Returns
+    -------
+    points : ndarray, shape (n, s, 2)
+        World points [m] (``s`` the most any robot has; padding is NaN).
+    valid : ndarray of bool, shape (n, s)
+        The real ones.
+
+    Examples
+    --------
+    >>> from toolbox.sensors import lidar_scan
+    >>> scan = lidar_scan(np.zeros((1, 3)), [[0.45, 0.0, 0.15]])   # a circle 0.3 m ahead
+    >>> pts, ok = shadow_points(scan, QPParams())
+    >>> int(ok.sum()) > 0, bool(np.all(np.hypot(*pts[ok].T) >= 0.3))
+    (True, True)
+    """
+    radius, reach = params.robot.robot_radius, params.sight_range
+    n = scan.ranges.shape[0]
+    r = np.where(scan.no_return, np.inf, scan.ranges)
+    seen = ~scan.no_return if untrusted is None else ~scan.no_return & ~untrusted
+    # (A return inside the disc, as one read at range_min, is no surface to go around.)
+    seen &= (r < reach) & (r >= radius)
+    offsets = radius * np.arange(math.ceil(reach / radius) + 1)
+    heading = scan.angles[None, :] + scan.poses[:, 2:3]
+    xs, ys, oks = [], [], []
+    for shift in (1, -1):
+        r_j = np.roll(r, -shift, axis=1)  # ray j = i + shift
+        with np.errstate(invalid="ignore"):  # inf - inf: neither ray has a return
+            edge = seen & (r_j - r >= radius)
+        t = np.where(seen, r, 0.0)[..., None] + offsets  # (n, k, q)
+        oks.append(edge[..., None] & (t < np.minimum(r_j, reach)[..., None]))
+        a = np.roll(heading, -shift, axis=1)[..., None]
+        xs.append(scan.poses[:, 0, None, None] + t * np.cos(a))
+        ys.append(scan.poses[:, 1, None, None] + t * np.sin(a))
+    ok = np.concatenate(oks, axis=1).reshape(n, -1)
+    counts = ok.sum(axis=1)
+    size = int(counts.max(initial=0))
+    order = np.argsort(~ok, axis=1, kind="stable")[:, :size]
+    pts = np.stack(
+        [np.concatenate(xs, axis=1).reshape(n, -1), np.concatenate(ys, axis=1).reshape(n, -1)],
+        axis=-1,
+    )
+    pts = np.take_along_axis(pts, order[..., None], axis=1)
+    valid = np.arange(size)[None] < counts[:, None]
+    return np.where(valid[..., None], pts, np.nan), valid
+
+
 def _padded(m: int) -> int:
     """A mapped call's size for ``m`` rows: ``m`` rounded up to a power of two (at least 8).
 
@@ -597,8 +677,12 @@ def _binding_rows(
     g: NDArray[np.float64],
     p: QPParams,
     box: NDArray[np.float64],
+    keep: NDArray[np.bool_] | None = None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
     """The rows ``g · u >= b`` of (robot, return) pairs: which can bind, and those normalised.
+
+    ``keep`` (optional, one per row) leaves out the rows that are not barrier rows at all
+    (the capsule's row of a shadow point or of a flank).
 
     Each bound is capped at what the stop achieves (``g · 0 = 0``) and, for a row that
     starts at ``h >= 0``, relieved by ``relief`` (a row below zero is not: it must not sink);
@@ -609,6 +693,8 @@ def _binding_rows(
     # so it recovers and never sinks (the stop is still feasible: its bound is <= 0).
     b = np.minimum((1.0 - p.gamma) * h0 - h1, np.where(h0 < 0, 0.0, -p.relief))
     bind = -(np.abs(g) @ box) < b
+    if keep is not None:
+        bind &= keep
     norm = np.hypot(g[bind, 0], g[bind, 1])
     return bind, g[bind] / norm[:, None], b[bind] / norm
 
@@ -810,10 +896,14 @@ class _ScanReturns:
 
     held_points: NDArray[np.float64] | None
     held_stamp: NDArray[np.float64] | None
-    source: Scan | NDArray[np.float64]  # the returns: the scan, or its points and the held
-    latest: NDArray[np.bool_]  # (n, k): the latest scan's returns within r_det
-    lost: NDArray[np.bool_] | None  # (n, m): held points the latest scan lacks
-    lost_at: tuple[NDArray[np.intp], NDArray[np.intp]] | None  # their (robot, point) indices
+    # The barrier points (n, c, 2): the latest scan's, the held ones, its shadows' (from
+    # column `shadow_from` on); and those in use whatever the robot's pose (n, c).
+    source: NDArray[np.float64]
+    use: NDArray[np.bool_]
+    shadow_from: int
+    lost_at: tuple[NDArray[np.intp], NDArray[np.intp]] | None  # (robot, point) of the held
+    # points the latest scan lacks (in use while within r_det of the robot), and those points
+    lost_xy: NDArray[np.float64] | None
     blind: Scan | None  # the untrusted rays as returns, for the stop in their direction
 
 
@@ -1047,6 +1137,7 @@ class SafetyFilter:
         robot: NDArray[np.int_],
         h0: NDArray[np.float64],
         h1: NDArray[np.float64],
+        part: NDArray[np.bool_],
         solved: NDArray[np.int_],
         command: NDArray[np.float64],
         c: NDArray[np.float64],
@@ -1091,7 +1182,9 @@ class SafetyFilter:
         q = np.zeros((cap, 2))
         q[:m] = np.tile(points[pick], (scales.size, 1))
         (h_after,) = _mapped("clearance", p.dt, cap)(q, caps[take], c)
-        below = h_after[:m] < np.tile(bound, (scales.size, 1))
+        below = (h_after[:m] < np.tile(bound, (scales.size, 1))) & np.tile(
+            part[pick], (scales.size, 1)
+        )
         fails = below.any(axis=1).reshape(scales.size, -1)
         broken = np.zeros((scales.size, solved.size), dtype=bool)
         for j in range(scales.size):
@@ -1168,17 +1261,15 @@ class SafetyFilter:
         if returns is None:
             returns = self._returns(scan, untrusted, memory)
             ws.keep(scan_in, returns)
-        source, use = returns.source, returns.latest
-        if returns.lost is not None and returns.lost_at is not None:
+        source, use = returns.source, returns.use
+        if returns.lost_at is not None and returns.lost_xy is not None and returns.lost_xy.size:
             # The latest scan's returns as they are, and the trusted returns of the scans
             # before it that it lacks and that are still within r_det of the robot.
-            keep = np.zeros_like(returns.lost)
             who, which = returns.lost_at
-            if who.size:
-                pts = np.asarray(source)[who, k + which]
-                d = np.hypot(pts[:, 0] - st[who, 0], pts[:, 1] - st[who, 1])
-                keep[who, which] = d < p.return_range
-            use = np.concatenate([use, keep], axis=1)
+            pts = returns.lost_xy
+            use = use.copy()
+            near = np.hypot(pts[:, 0] - st[who, 0], pts[:, 1] - st[who, 1]) < p.return_range
+            use[who, k + which] = near
         if not everything_valid:
             use = use & valid[:, None]
         # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays.
@@ -1189,16 +1280,24 @@ class SafetyFilter:
             c = c.copy()
             c[0] += p.noise_margin * scan.noise_std
         # Two rows per return: the stopping path's and the capsule's (flat, pair by pair).
-        points = source.points_of(robot, ray) if isinstance(source, Scan) else source[robot, ray]
+        points = source[robot, ray]
         h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt)
+        # Which rows are barrier rows: both for a return, the stopping path's alone for a
+        # shadow point (and below, for a flank).
+        part = np.ones((robot.size, 2), dtype=bool)
+        part[:, 1] = ray < returns.shadow_from
+        h_low = np.where(part, h0, np.inf).min(axis=1)
         min_h = np.full(n, np.inf)
-        if robot.size:
-            np.minimum.at(min_h, robot, h0.min(axis=1))
+        if n == 1:
+            min_h[:] = h_low.min(initial=np.inf)
+        else:
+            np.minimum.at(min_h, robot, h_low)
         # Rows below zero of returns outside the disc (one inside it, as a range read at
         # range_min, is no surface the disc could move off: its capsule's h is flat there).
-        inside = np.flatnonzero(
-            (h0.min(axis=1) < 0) & (np.hypot(*(points - st[robot, :2]).T) >= p.robot.robot_radius)
-        )
+        inside = np.flatnonzero((h_low < 0) & part[:, 1])
+        if inside.size:
+            off = points[inside] - st[robot[inside], :2]
+            inside = inside[np.hypot(off[:, 0], off[:, 1]) >= p.robot.robot_radius]
         if inside.size:
             # The recovery rule on a return's flanks too (:func:`_flanks`): a robot inside its
             # margin moves out of the surface's nearest point, wherever between two rays it
@@ -1207,14 +1306,18 @@ class SafetyFilter:
             flanks = _flanks(st, scan.poses, points[inside], who, k, p.robot.robot_radius)
             extra = np.repeat(who, 2)
             f0, f1, fg = _pairs(st, self._model_p, flanks.reshape(-1, 2), extra, c, p.dt)
-            # A flank keeps the centre's motion off the surface: its stopping path's row only
-            # (the capsule's, at -inf with no gradient, never binds and is never checked).
-            f0[:, 1], f1[:, 1], fg[:, 1] = -np.inf, 0.0, 0.0
+            # A flank keeps the centre's motion off the surface: its stopping path's row only.
+            f_part = np.zeros((extra.size, 2), dtype=bool)
+            f_part[:, 0] = True
             order = np.argsort(np.concatenate([robot, extra]), kind="stable")
             robot = np.concatenate([robot, extra])[order]
             points = np.concatenate([points, flanks.reshape(-1, 2)])[order]
-            h0, h1, g = (np.concatenate(a)[order] for a in ((h0, f0), (h1, f1), (g, fg)))
-        bind, g_n, b_n = _binding_rows(h0.ravel(), h1.ravel(), g.reshape(-1, 2), p, self._box)
+            h0, h1, g, part = (
+                np.concatenate(a)[order] for a in ((h0, f0), (h1, f1), (g, fg), (part, f_part))
+            )
+        bind, g_n, b_n = _binding_rows(
+            h0.ravel(), h1.ravel(), g.reshape(-1, 2), p, self._box, part.ravel()
+        )
         rb = np.repeat(robot, 2)[bind]  # sorted by robot, as np.nonzero returns them
         # How far the nominal command breaks each row; > 0 breaks it.
         violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
@@ -1244,12 +1347,12 @@ class SafetyFilter:
         # robots inside their margin (where the recovery rule must hold exactly).
         check = (status == _SOLVED) | (status == _SLACK)
         if inside.size:
-            check[robot[h0.min(axis=1) < 0]] = True
+            check[robot[np.where(part, h0, np.inf).min(axis=1) < 0]] = True
             check &= status != _INVALID
         solved = np.flatnonzero(check)
         if solved.size:
             out[solved], backtracked = self._backtrack(
-                st, points, robot, h0, h1, solved, out[solved], c
+                st, points, robot, h0, h1, part, solved, out[solved], c
             )
             status[solved[backtracked]] = _BACKTRACKED
         if not everything_valid:
@@ -1303,16 +1406,29 @@ class SafetyFilter:
                 no_return=~untrusted,
                 range_min=0.0,
             )
+        shadow, shadow_ok = shadow_points(scan, p, untrusted)
         if p.held_scans <= 1:
-            return _ScanReturns(
-                memory.held_points, memory.held_stamp, scan, latest, None, None, blind
-            )
-        held_points, held_stamp = self._hold(scan, untrusted, memory)
-        older = held_points[:, 1:].reshape(n, -1, 2)
-        lost = _lost(older, scan)  # NaN (nothing held) is never lost
-        source = np.concatenate([scan.points, older], axis=1)
-        who, which = np.nonzero(lost)
-        return _ScanReturns(held_points, held_stamp, source, latest, lost, (who, which), blind)
+            held_points, held_stamp = memory.held_points, memory.held_stamp
+            columns, masks = [scan.points], [latest]
+            lost_at, lost_xy = None, None
+        else:
+            held_points, held_stamp = self._hold(scan, untrusted, memory)
+            older = held_points[:, 1:].reshape(n, -1, 2)
+            lost = _lost(older, scan)  # NaN (nothing held) is never lost
+            who, which = np.nonzero(lost)
+            columns, masks = [scan.points, older], [latest, np.zeros(older.shape[:2], bool)]
+            lost_at, lost_xy = (who, which), older[who, which]
+        shadow_from = sum(c.shape[1] for c in columns)
+        return _ScanReturns(
+            held_points,
+            held_stamp,
+            np.concatenate([*columns, shadow], axis=1),
+            np.concatenate([*masks, shadow_ok], axis=1),
+            shadow_from,
+            lost_at,
+            lost_xy,
+            blind,
+        )
 
     def _hold(
         self, scan: Scan, untrusted: NDArray[np.bool_], memory: SafetyFilterMemory
@@ -1408,12 +1524,18 @@ def qp_plane(
     scan = result.scan_at(tick, robot)
     no_return, ranges = scan.no_return[0], scan.ranges[0]
     state = result.states[tick, robot][None]
-    h0, h1, g = barrier_rows(state, scan.points, p, parts=True)
+    # The latest scan's returns (both rows) and its shadows (the stopping path's row): the
+    # rows of that scan (a held scan's points and a flank are not rebuilt).
+    shadow, shadow_ok = shadow_points(scan.conservative, p, scan.untrusted)
+    points = np.concatenate([scan.points, shadow[:, shadow_ok[0]]], axis=1)
+    h0, h1, g = barrier_rows(state, points, p, parts=True)
     box = np.array([p.robot.v_max, p.robot.omega_max])
-    use = ~no_return & (ranges < p.return_range)
-    bind, gn, bn = _binding_rows(h0[0].ravel(), h1[0].ravel(), g[0].reshape(-1, 2), p, box)
-    use2 = np.repeat(use, 2)
-    gn, bn = gn[use2[bind]], bn[use2[bind]]
+    keep = np.ones((points.shape[1], 2), dtype=bool)
+    keep[: ranges.size] = (~no_return & (ranges < p.return_range))[:, None]
+    keep[ranges.size :, 1] = False
+    _, gn, bn = _binding_rows(
+        h0[0].ravel(), h1[0].ravel(), g[0].reshape(-1, 2), p, box, keep.ravel()
+    )
     solution = result.commands_filtered[tick, robot]
     return QPPlane(
         g=gn,
