@@ -103,3 +103,25 @@ def test_clamp_by_hand():
         clamp(cmd, [1.0, 3.0, 0.1], 2.0), [[1.0, -2.0], [-2.0, 0.5], [0.1, 2.0]]
     )
     assert math.isfinite(clamp([[1e300, -1e300]], 1.0, 2.0).sum())
+
+
+def test_a_class_redefined_under_the_same_name_runs_its_own_law():
+    # A subclass that keeps the built-in's name (as re-running a notebook cell gives) must not
+    # be handed the built-in's cached law: this one commands the stop whatever the state.
+    from toolbox.controllers import PController as BuiltIn
+    from toolbox.simulate import simulate
+    from toolbox.world import load_scenario
+
+    state, target = random_batch(4)
+    built, _ = BuiltIn().step(state, target, BuiltIn().init(4))
+    assert np.abs(built).max() > 0.1  # the built-in law is in the caches now
+
+    class PController(BuiltIn):
+        @classmethod
+        def expressions(cls, x, target, memory, gains, dt, variant):
+            return x[:2] * 0.0, memory
+
+    mine, _ = PController().step(state, target, PController().init(4))
+    np.testing.assert_array_equal(mine, 0.0)
+    run = simulate(load_scenario("open_field"), PController())
+    assert np.all(run.commands == 0.0)

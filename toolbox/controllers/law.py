@@ -205,7 +205,9 @@ class SymbolicController(ABC):
     @property
     def law_key(self) -> tuple[Any, ...]:
         """What identifies the law Function: class, sample time and variant."""
-        return (type(self).__name__, self.dt, self.variant)
+        # The class itself, not its name: a class redefined under the same name (a notebook
+        # cell run again, a subclass that keeps the name) has a law of its own.
+        return (type(self), self.dt, self.variant)
 
     @property
     def law(self) -> ca.Function:
