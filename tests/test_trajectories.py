@@ -11,6 +11,7 @@ from toolbox.trajectories import (
     curvature,
     figure_eight,
     lookahead_index,
+    nearest_on_curve,
     remaining_length,
     speed_profile,
 )
@@ -120,3 +121,26 @@ def test_cross_track_error_against_brute_force():
     # by at most h² / (8 d), below 1e-8 m for d > 1 mm (true of every point drawn here).
     assert brute.min() > 1e-3
     np.testing.assert_allclose(cross_track_error(p), brute, atol=1e-8)
+
+
+def _dense_nearest(points, a=2.0, b=1.0, samples=1 << 20):
+    """Reference near the crossover: brute force over both branches' stretch within 0.01 rad
+    of it (every nearest point of a point within 6 mm lies there), 2^20 samples each: an arc
+    spacing of 4e-8 m, so the distances are exact to ~1e-12 m. No Newton."""
+    w = np.linspace(-0.01, 0.01, samples)
+    t = np.concatenate([w, np.pi + w])
+    cx, cy = a * np.sin(t), b * np.sin(t) * np.cos(t)
+    return np.array([np.sqrt(np.min((cx - x) ** 2 + (cy - y) ** 2)) for x, y in points])
+
+
+def test_nearest_on_curve_takes_the_nearer_branch_at_the_crossover():
+    # Points within a few mm of the crossover, where the two branches meet at 53°: the
+    # reference is brute force on a dense sampling of both branches there.
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-0.004, 0.004, (200, 2))
+    d, _ = nearest_on_curve(pts)
+    ref = _dense_nearest(pts)
+    np.testing.assert_allclose(d, ref, atol=2e-9)
+    # And one found by the report: 0.488 mm from one branch, its nearest sample on the other.
+    far = np.array([[0.0009, -0.0013]])
+    assert nearest_on_curve(far)[0][0] == pytest.approx(_dense_nearest(far)[0], abs=2e-9)

@@ -116,11 +116,14 @@ def nearest_on_curve(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The nearest point of the continuous figure-eight to each point: distance and parameter.
 
-    The nearest of ``samples`` parameter values seeds Newton's method on
-    ``(c(t) - p) · c'(t) = 0``, the foot of the perpendicular; six steps take it to rounding.
-    The sampling is fine enough that the seed lies in the basin of the true nearest point
-    (its spacing is far below the curve's smallest radius of curvature, about 0.46 m for
-    SPEC's shape); at the crossover the nearer of the two branches wins.
+    Two seeds from ``samples`` parameter values, the nearest one and the nearest at least a
+    quarter of the curve away from it (at the crossover, the other branch), each start
+    Newton's method on ``(c(t) - p) · c'(t) = 0``, the foot of the perpendicular; six steps
+    take it to rounding, and the nearer foot wins. The sampling is fine enough that a seed
+    lies in the basin of its branch's nearest point (its spacing is far below the curve's
+    smallest radius of curvature, about 0.46 m for SPEC's shape). One seed alone is not
+    enough at the crossover: a point 0.5 mm from one branch can have its nearest *sample*
+    on the other, 1 mm away.
 
     Parameters
     ----------
@@ -152,11 +155,15 @@ def nearest_on_curve(
     flat = p.reshape(-1, 2)
     grid = 2.0 * np.pi * np.arange(samples) / samples
     curve = np.stack([a * np.sin(grid), b * np.sin(grid) * np.cos(grid)], axis=1)
-    t = np.empty(flat.shape[0])
+    seeds = np.empty((2, flat.shape[0]))
     for start in range(0, flat.shape[0], 256):  # (256, samples) distances at a time
         chunk = flat[start : start + 256]
         d2 = ((chunk[:, None, :] - curve[None, :, :]) ** 2).sum(axis=2)
-        t[start : start + 256] = grid[np.argmin(d2, axis=1)]
+        first = np.argmin(d2, axis=1)
+        apart = np.abs(np.mod(grid[None, :] - grid[first][:, None] + np.pi, 2 * np.pi) - np.pi)
+        second = np.argmin(np.where(apart >= np.pi / 2, d2, np.inf), axis=1)
+        seeds[:, start : start + 256] = grid[first], grid[second]
+    t = seeds
     step = 2.0 * np.pi / samples
     for _ in range(6):
         s, c = np.sin(t), np.cos(t)
@@ -168,9 +175,12 @@ def nearest_on_curve(
         # A Newton step where the squared distance is convex, else stay put; never farther
         # than one coarse spacing from the seed's basin.
         t = t - np.clip(np.where(h > 0, g / np.where(h > 0, h, 1.0), 0.0), -step, step)
-    foot = np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], axis=1)
-    distance = np.hypot(*(foot - flat).T).reshape(p.shape[:-1])
-    return distance, np.mod(t, 2.0 * np.pi).reshape(p.shape[:-1])
+    feet = np.stack([a * np.sin(t), b * np.sin(t) * np.cos(t)], axis=-1)  # (2, m, 2)
+    both = np.hypot(feet[..., 0] - flat[:, 0], feet[..., 1] - flat[:, 1])
+    pick = np.argmin(both, axis=0)
+    rows = np.arange(flat.shape[0])
+    distance = both[pick, rows].reshape(p.shape[:-1])
+    return distance, np.mod(t[pick, rows], 2.0 * np.pi).reshape(p.shape[:-1])
 
 
 def speed_profile(
