@@ -250,6 +250,7 @@ def build(args: argparse.Namespace) -> Report:
     }
     tr = numbers["tracking"]
     ranking = sorted(tr, key=lambda k: tr[k]["cross_track_rms_m"])
+    laps = [tr[n]["lap_time_s"] for n in ranking[1:] if math.isfinite(tr[n]["lap_time_s"])]
     numbers["ranking_by_rms"] = ranking
     f = format_number
     c = numbers["curve"]
@@ -302,7 +303,13 @@ def build(args: argparse.Namespace) -> Report:
         "",
         f"Ranked by RMS cross-track error: {', '.join(ranking)}. {best} tracks the curve "
         f"{f(tr[second]['cross_track_rms_m'] / tr[best]['cross_track_rms_m'])} times closer "
-        f"than {second}, the next best. "
+        f"than {second}, the next best"
+        + (
+            f", at a lap of {f(tr[best]['lap_time_s'])} s against {f(min(laps))}–"
+            f"{f(max(laps))} s for the others that finished. "
+            if laps and math.isfinite(tr[best]["lap_time_s"])
+            else ". "
+        )
         + (
             "The MPC's preview is why: it plans 0.4 s of the curve ahead, through the model, "
             "so it starts each bend on time and follows the speed profile (speed error RMS "
