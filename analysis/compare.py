@@ -601,7 +601,10 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         "saw the obstacle's flank from farther away); a row below zero gets no relief and no "
         "applied command lowers it, so h does not fall further while the robot turns away.",
         "",
-        f"**Invariance check.** {inv['states']:,} states drawn next to one circle (disc "
+        "**One tick of the filter's own post-condition** (a check of the implementation, not "
+        "of the geometry: it evaluates the filter's barrier again, so the envelope's checks "
+        "below judge by the true circles instead). "
+        f"{inv['states']:,} states drawn next to one circle (disc "
         f"clearance up to {inv['max_clearance_m']:g} m, any heading, v and ω and nominal "
         f"command anywhere in the box), kept where every h_i ≥ 0 ({inv['drawn']:,} drawn). "
         f"After one tick under the filter's command: **{inv['violated']}** with some h_i < 0; "

@@ -566,34 +566,34 @@ def shadow_points(
     (True, True)
     """
     radius, reach = params.robot.robot_radius, params.sight_range
-    n = scan.ranges.shape[0]
+    n, k = scan.ranges.shape
     r = np.where(scan.no_return, np.inf, scan.ranges)
     seen = ~scan.no_return if untrusted is None else ~scan.no_return & ~untrusted
     # (A return inside the disc, as one read at range_min, is no surface to go around.)
     seen &= (r < reach) & (r >= radius)
     offsets = radius * np.arange(math.ceil(reach / radius) + 1)
-    heading = scan.angles[None, :] + scan.poses[:, 2:3]
-    xs, ys, oks = [], [], []
+    whos, xs, ys = [], [], []
     for shift in (1, -1):
         r_j = np.roll(r, -shift, axis=1)  # ray j = i + shift
         with np.errstate(invalid="ignore"):  # inf - inf: neither ray has a return
-            edge = seen & (r_j - r >= radius)
-        t = np.where(seen, r, 0.0)[..., None] + offsets  # (n, k, q)
-        oks.append(edge[..., None] & (t < np.minimum(r_j, reach)[..., None]))
-        a = np.roll(heading, -shift, axis=1)[..., None]
-        xs.append(scan.poses[:, 0, None, None] + t * np.cos(a))
-        ys.append(scan.poses[:, 1, None, None] + t * np.sin(a))
-    ok = np.concatenate(oks, axis=1).reshape(n, -1)
-    counts = ok.sum(axis=1)
-    size = int(counts.max(initial=0))
-    order = np.argsort(~ok, axis=1, kind="stable")[:, :size]
-    pts = np.stack(
-        [np.concatenate(xs, axis=1).reshape(n, -1), np.concatenate(ys, axis=1).reshape(n, -1)],
-        axis=-1,
-    )
-    pts = np.take_along_axis(pts, order[..., None], axis=1)
-    valid = np.arange(size)[None] < counts[:, None]
-    return np.where(valid[..., None], pts, np.nan), valid
+            who, ray = np.nonzero(seen & (r_j - r >= radius))
+        t = r[who, ray][:, None] + offsets  # (edges, points)
+        ok = t < np.minimum(r_j[who, ray], reach)[:, None]
+        angle = (scan.angles[(ray + shift) % k] + scan.poses[who, 2])[:, None]
+        whos.append(np.broadcast_to(who[:, None], t.shape)[ok])
+        xs.append((scan.poses[who, 0, None] + t * np.cos(angle))[ok])
+        ys.append((scan.poses[who, 1, None] + t * np.sin(angle))[ok])
+    owner = np.concatenate(whos)
+    order = np.argsort(owner, kind="stable")
+    owner = owner[order]
+    counts = np.bincount(owner, minlength=n)
+    column = np.arange(owner.size) - (np.cumsum(counts) - counts)[owner]
+    pts = np.full((n, int(counts.max(initial=0)), 2), np.nan)
+    pts[owner, column, 0] = np.concatenate(xs)[order]
+    pts[owner, column, 1] = np.concatenate(ys)[order]
+    valid = np.zeros(pts.shape[:2], dtype=bool)
+    valid[owner, column] = True
+    return pts, valid
 
 
 def _padded(m: int) -> int:
