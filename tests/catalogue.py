@@ -485,6 +485,50 @@ LIBRARY: list[Case] = [
         ValueError,
         "not starting with . or -), got int 7",
     ),
+    # The controllers' and filters' public boundary: shapes and batch sizes checked before
+    # NumPy's inner lines see them.
+    _lib(
+        "`PIDController().step(np.zeros(5), ...)` (a 1-D state)",
+        lambda: PIDController().step(np.zeros(5), np.zeros(2), PIDController().init(1)),
+        ValueError,
+        "PIDController.step: state must have shape (n, 5), got (5,)",
+    ),
+    _lib(
+        "a controller's target of 3 values",
+        lambda: PIDController().step(np.zeros((1, 5)), np.zeros((1, 3)), PIDController().init(1)),
+        ValueError,
+        "PIDController.step: target must have shape (1, 2) or (2,), got (1, 3)",
+    ),
+    _lib(
+        "a controller's memory for another batch size",
+        lambda: PIDController().step(np.zeros((2, 5)), np.zeros(2), PIDController().init(3)),
+        ValueError,
+        "memory.integral is for 3 robots, the state for 2; call init(2) for this batch",
+    ),
+    _lib(
+        "`PIDController().init(-1)`",
+        lambda: PIDController().init(-1),
+        ValueError,
+        "PIDController.init n must be an integer >= 1 (robots in the batch), got -1",
+    ),
+    _lib(
+        "a filter's memory for another batch size (`vfh`)",
+        lambda: make_filter("vfh").step(
+            np.zeros((2, 2)),
+            lidar_scan(np.zeros((2, 3)), [[1.0, 0.0, 0.2]]),
+            np.zeros((2, 5)),
+            np.zeros((2, 2)),
+            make_filter("vfh").init(3),
+        ),
+        ValueError,
+        "VFH: memory.histogram is for 3 robots, the commands for 2; call init(2) for this batch",
+    ),
+    _lib(
+        '`make_filter("dwa_classic").init(0)`',
+        lambda: make_filter("dwa_classic").init(0),
+        ValueError,
+        "DWAClassic.init n must be an integer >= 1 (robots in the batch), got 0",
+    ),
 ]
 
 CLI: list[Case] = [

@@ -109,3 +109,33 @@ def wheel_speeds(
     omega = np.asarray(omega, dtype=float)
     half = 0.5 * wheel_base * omega
     return v - half, v + half
+
+
+def check_robots(n: object, who: str) -> int:
+    """The number of robots of a batch, checked: an integer >= 1.
+
+    Parameters
+    ----------
+    n : object
+        What the caller gave.
+    who : str
+        The method, for the message (``"PIDController.init"``).
+
+    Returns
+    -------
+    int
+        ``n``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``who``, the value and what is allowed.
+
+    Examples
+    --------
+    >>> check_robots(3, "init")
+    3
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"{who} n must be an integer >= 1 (robots in the batch), got {n!r}")
+    return int(n)

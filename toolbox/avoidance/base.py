@@ -6,12 +6,12 @@ zone, in the direction of travel, the linear command is zeroed while the angular
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol, TypeVar
+from typing import Any, NamedTuple, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.geometry import Input, State
+from toolbox.geometry import Input, State, check_robots
 from toolbox.params import ZoneParams
 from toolbox.sensors import Scan
 
@@ -130,6 +130,7 @@ class PassThrough:
         PassThroughMemory
             Empty.
         """
+        check_robots(n, f"{type(self).__name__}.init")
         return PassThroughMemory()
 
     def step(
@@ -188,6 +189,7 @@ def check_filter_inputs(
     scan: Scan,
     state: NDArray[np.float64],
     target: NDArray[np.float64],
+    memory: Any = None,
 ) -> NDArray[np.float64]:
     """Check the shapes a filter's ``step`` receives; return the command as floats.
 
@@ -203,6 +205,8 @@ def check_filter_inputs(
         States (at least ``[x, y, θ]``).
     target : ndarray, shape (n, 2)
         Targets [m].
+    memory : NamedTuple, optional
+        The filter's memory: each array field must have the batch on its first axis.
 
     Returns
     -------
@@ -229,6 +233,13 @@ def check_filter_inputs(
         raise ValueError(f"{who}: state must have shape ({n}, 5), got {np.shape(state)}")
     if np.shape(target) != (n, 2):
         raise ValueError(f"{who}: target must have shape ({n}, 2), got {np.shape(target)}")
+    for name in getattr(memory, "_fields", ()):
+        value = getattr(memory, name)
+        if isinstance(value, np.ndarray) and value.ndim and value.shape[0] != n:
+            raise ValueError(
+                f"{who}: memory.{name} is for {value.shape[0]} robots, the commands for {n}; "
+                f"call init({n}) for this batch"
+            )
     return cmd
 
 

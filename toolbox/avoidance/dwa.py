@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop, filter_params
-from toolbox.geometry import Input
+from toolbox.geometry import Input, check_robots
 from toolbox.params import DWAParams
 from toolbox.sensors import Scan
 
@@ -136,6 +136,7 @@ class DWA:
         DWAMemory
             One row per robot.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return DWAMemory(
             r_front=np.full(n, np.inf),
             r_left=np.full(n, np.inf),
@@ -176,7 +177,7 @@ class DWA:
         memory : DWAMemory
             This tick's sector ranges, chosen side and flags.
         """
-        cmd = check_filter_inputs("DWA", command, scan, state, target)
+        cmd = check_filter_inputs("DWA", command, scan, state, target, memory)
         scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         p, z = self.params, self.params.zones
         r_front, r_left, r_right = sector_ranges(scan, p.front_half_angle, p.side_angle)

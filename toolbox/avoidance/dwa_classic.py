@@ -110,7 +110,7 @@ from numpy.typing import NDArray
 
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
 from toolbox.codegen import compile_function
-from toolbox.geometry import Input, State, wrap_angle
+from toolbox.geometry import Input, State, check_robots, wrap_angle
 from toolbox.kernels import kernels, rollout_distances
 from toolbox.model import MappedFunction, build_model, linearize, rk4
 from toolbox.params import DWAClassicParams
@@ -468,6 +468,7 @@ class DWAClassic:
         DWAClassicMemory
             One row per robot.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return DWAClassicMemory(
             command=np.zeros((n, 2)),
             age=np.zeros(n, dtype=int),
@@ -859,7 +860,7 @@ class DWAClassic:
         memory : DWAClassicMemory
             This tick's plan and flags.
         """
-        cmd = check_filter_inputs("DWAClassic", command, scan, state, target)
+        cmd = check_filter_inputs("DWAClassic", command, scan, state, target, memory)
         scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         p, x = self.params, _states(state)
         tgt = np.asarray(target, dtype=float)

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
-from toolbox.geometry import Input, wrap_angle
+from toolbox.geometry import Input, check_robots, wrap_angle
 from toolbox.params import PotentialFieldParams
 from toolbox.sensors import Scan
 
@@ -96,6 +96,7 @@ class PotentialField:
         PotentialFieldMemory
             One row per robot.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return PotentialFieldMemory(
             force=np.zeros((n, 2)),
             force_angle=np.zeros(n),
@@ -135,7 +136,7 @@ class PotentialField:
         memory : PotentialFieldMemory
             This tick's force, speed factor and flags.
         """
-        cmd = check_filter_inputs("PotentialField", command, scan, state, target)
+        cmd = check_filter_inputs("PotentialField", command, scan, state, target, memory)
         scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         z = self.params.zones
         valid = ~scan.no_return

@@ -182,7 +182,7 @@ from numpy.typing import NDArray
 
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
 from toolbox.codegen import compile_function
-from toolbox.geometry import Input, State
+from toolbox.geometry import Input, State, check_robots
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import QPParams
 from toolbox.sensors import Scan
@@ -1086,6 +1086,7 @@ class SafetyFilter:
         SafetyFilterMemory
             One row per robot, no OSQP problem yet.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         zeros = np.zeros(n, dtype=int)
         return SafetyFilterMemory(
             status=np.zeros(n, dtype=np.int8),

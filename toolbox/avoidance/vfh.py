@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop, filter_params
-from toolbox.geometry import Input, tracking_errors, wrap_angle
+from toolbox.geometry import Input, check_robots, tracking_errors, wrap_angle
 from toolbox.kernels import kernels, vfh_step
 from toolbox.params import VFHParams
 from toolbox.sensors import Scan
@@ -274,6 +274,7 @@ class VFH:
         VFHMemory
             One row per robot.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return VFHMemory(
             histogram=np.zeros((n, self.params.n_bins)),
             active=np.zeros(n, dtype=bool),
@@ -314,7 +315,7 @@ class VFH:
         memory : VFHMemory
             This tick's histogram, chosen gap and flags.
         """
-        cmd = check_filter_inputs("VFH", command, scan, state, target)
+        cmd = check_filter_inputs("VFH", command, scan, state, target, memory)
         scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         p = self.params
         if kernels() == "numba":  # the same tick in one compiled pass

@@ -341,9 +341,24 @@ class SymbolicController(ABC):
         memory : NamedTuple
             The next memory.
         """
+        who = type(self).__name__
         state = np.asarray(state, dtype=float)
+        if state.ndim != 2 or state.shape[1] != 5:
+            raise ValueError(f"{who}.step: state must have shape (n, 5), got {state.shape}")
         n = state.shape[0]
-        check_batch(self.batch_size, n, type(self).__name__)
+        tgt = np.asarray(target, dtype=float)
+        if tgt.shape not in ((n, 2), (2,)):
+            raise ValueError(
+                f"{who}.step: target must have shape ({n}, 2) or (2,), got {tgt.shape}"
+            )
+        for name, value in zip(self.memory_type._fields, memory, strict=True):
+            rows = np.shape(value)[:1]
+            if rows != (n,):
+                raise ValueError(
+                    f"{who}.step: memory.{name} is for {rows[0] if rows else 'no'} robots, the "
+                    f"state for {n}; call init({n}) for this batch"
+                )
+        check_batch(self.batch_size, n, who)
         key = (*self.law_key, n)
         if key not in _MAPPED:
             if len(_MAPPED) > 64:
@@ -353,7 +368,7 @@ class SymbolicController(ABC):
         packed = self.pack(memory, n)
         raw, _, nxt = fn(
             state,
-            np.broadcast_to(np.asarray(target, dtype=float), (n, 2)),
+            np.broadcast_to(tgt, (n, 2)),
             packed,
             self.gain_matrix,
             np.array([np.inf, np.inf]),

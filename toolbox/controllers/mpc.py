@@ -44,6 +44,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from toolbox.controllers.base import batch_gains, check_batch
+from toolbox.geometry import check_robots
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import DT, MPCParams, RobotParams, check_dt
 from toolbox.warm_qp import WarmQP
@@ -259,6 +260,7 @@ class MPCController:
         MPCMemory
             One row per robot.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         h = self.horizon
         zeros = np.zeros((n, h))
         return MPCMemory(

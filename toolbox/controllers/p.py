@@ -6,6 +6,7 @@ import casadi as ca
 
 from toolbox.controllers.base import NoMemory
 from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.geometry import check_robots
 from toolbox.params import PParams
 
 __all__ = ["PController"]
@@ -85,4 +86,5 @@ class PController(SymbolicController):
         NoMemory
             Empty.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return NoMemory()

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.controllers.law import SymbolicController, error_expressions, wrap_expression
+from toolbox.geometry import check_robots
 from toolbox.params import PIDParams
 
 __all__ = ["PIDController", "PIDMemory"]
@@ -130,4 +131,5 @@ class PIDController(SymbolicController):
         PIDMemory
             One row per robot.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return PIDMemory(np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n, dtype=bool))

@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 
 from toolbox.controllers.base import NoMemory
 from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.geometry import check_robots
 from toolbox.params import PurePursuitParams
 
 __all__ = ["PurePursuit"]
@@ -104,4 +105,5 @@ class PurePursuit(SymbolicController):
         NoMemory
             Empty.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return NoMemory()

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.geometry import check_robots
 from toolbox.params import StateMachineParams
 
 __all__ = ["Mode", "StateMachine", "StateMachineMemory"]
@@ -126,4 +127,5 @@ class StateMachine(SymbolicController):
         StateMachineMemory
             Every robot's mode UNSET.
         """
+        n = check_robots(n, f"{type(self).__name__}.init")
         return StateMachineMemory(np.full(n, Mode.UNSET, dtype=np.int8))
