@@ -28,6 +28,10 @@ from numpy.typing import NDArray
 __all__ = [
     "DT",
     "MARGIN_FIXED",
+    "MAX_GRID_STEPS",
+    "MAX_RAYS",
+    "MAX_ROLLOUT_STEPS",
+    "MAX_STALL_WINDOW",
     "ControllerParams",
     "DWAClassicParams",
     "DWAParams",
@@ -87,6 +91,24 @@ def _interval_text(meta: dict[str, Any]) -> str:
 #: stopping path, 0.5 mm for the solver's tolerances and the relief.
 MARGIN_FIXED = 0.002
 
+#: Most LiDAR rays (:attr:`LidarParams.n_rays`, :attr:`QPParams.n_rays`): 0.1° apart, fifty
+#: times SPEC's 72. A size bound: scans, logs and the ``qp`` filter's held points are
+#: ``n_rays`` wide per robot, so a typo of ``10**9`` is refused before any array is made.
+MAX_RAYS = 3600
+
+#: Longest :attr:`SimParams.stall_window` [s]: a day, beyond any run the toolbox makes
+#: (SPEC's worlds run 30-60 s). A size bound: the simulator keeps the distance to go over
+#: the window, and 1e12 s asked for 364 TiB before this check.
+MAX_STALL_WINDOW = 86400.0
+
+#: Most rollout steps of :class:`DWAClassicParams` (``horizon / rollout_dt``): 20 s at
+#: 0.1 s, ten times SPEC's 2 s.
+MAX_ROLLOUT_STEPS = 200
+#: Most RK4 steps of one grid column's rollout expression of :class:`DWAClassicParams`
+#: (``n_v × horizon / rollout_dt``): ten times SPEC's 11 × 20; building it takes about 3 s
+#: at this bound (the VM, the development machine), and it grows with the product.
+MAX_GRID_STEPS = 2200
+
 #: The control period and RK4 step of SPEC §7 [s] (50 Hz): the one place it is written; every
 #: other default sample time in the toolbox reads it from here.
 DT = 0.02
@@ -113,7 +135,9 @@ class Validated:
     """Mixin of the frozen parameter dataclasses: check every field against its metadata.
 
     Declare fields with :func:`positive`, :func:`nonnegative`, :func:`ranged` or
-    :func:`choice`; override ``_check_relations`` for constraints between fields.
+    :func:`choice`, an integer with ``field(metadata={"int": lo})`` (and ``"int_max": hi``
+    where the count sizes an allocation or a loop: a size bound, refused on construction
+    before any array is made); override ``_check_relations`` for constraints between fields.
     """
 
     __slots__ = ()
@@ -139,6 +163,11 @@ class Validated:
                     raise ValueError(f"{name}.{f.name} must be an integer, got {value!r}")
                 if value < meta["int"]:
                     raise ValueError(f"{name}.{f.name} must be >= {meta['int']}, got {value!r}")
+                if "int_max" in meta and value > meta["int_max"]:
+                    raise ValueError(
+                        f"{name}.{f.name} must be in [{meta['int']}, {meta['int_max']}] "
+                        f"(a size bound), got {value!r}"
+                    )
                 continue
             if "lo" not in meta:
                 continue
@@ -203,7 +232,8 @@ class LidarParams(Validated):
     Parameters
     ----------
     n_rays : int
-        Number of rays over the full circle; ray ``k`` points at ``-π + 2π k / n_rays``.
+        Number of rays over the full circle; ray ``k`` points at ``-π + 2π k / n_rays``; at
+        most :data:`MAX_RAYS` (3600, 0.1°).
     range_min, range_max : float
         Range limits [m]; a hit nearer than ``range_min`` reads ``range_min``, no hit reads
         ``range_max`` and is flagged as no return.
@@ -213,7 +243,9 @@ class LidarParams(Validated):
         Standard deviation of additive Gaussian range noise [m]; 0 turns noise off.
     """
 
-    n_rays: int = field(default=72, metadata={"int": 1})
+    # Size bound: every scan, log and held point is n_rays wide; 3600 rays (0.1 deg) is fifty
+    # times SPEC's 72.
+    n_rays: int = field(default=72, metadata={"int": 1, "int_max": MAX_RAYS})
     range_min: float = positive(0.1, "m")
     range_max: float = positive(10.0, "m")
     rate: float = positive(10.0, "Hz")
@@ -270,7 +302,9 @@ class SimParams(Validated):
         Keep every scan in the result (``(scans, n, n_rays)``); turn off for large sweeps.
     stall_window : float
         A run that has come less than ``stall_progress`` closer to its goal over the last
-        ``stall_window`` seconds ends as ``stalled`` [s].
+        ``stall_window`` seconds ends as ``stalled`` [s]; from one tick to
+        :data:`MAX_STALL_WINDOW` (a day). A window longer than a run never fires, and the
+        simulator keeps at most a run's ticks of it.
     stall_progress : float
         Progress toward the goal that counts as moving over one ``stall_window`` [m].
     stall_fraction : float
@@ -304,7 +338,7 @@ class SimParams(Validated):
 
     dt: float = positive(DT, "s")
     record_scans: bool = field(default=True, metadata={"bool": True})
-    stall_window: float = positive(5.0, "s")
+    stall_window: float = positive(5.0, "s")  # <= MAX_STALL_WINDOW: _check_relations
     stall_progress: float = positive(0.05, "m")
     stall_fraction: float = ranged(0.1, 0.0, 1.0, "-", lo_open=True)
     clamp_before_filter: bool = field(default=True, metadata={"bool": True})
@@ -320,6 +354,11 @@ class SimParams(Validated):
             raise ValueError(
                 f"SimParams.stall_window must be at least one tick (dt = {self.dt!r} s), "
                 f"got {self.stall_window!r}"
+            )
+        if self.stall_window > MAX_STALL_WINDOW:
+            raise ValueError(
+                f"SimParams.stall_window must be at most {MAX_STALL_WINDOW:g} s (a day; a "
+                f"window longer than the run never fires), got {self.stall_window!r}"
             )
 
 
@@ -507,7 +546,8 @@ class MPCParams(ControllerParams):
     Parameters
     ----------
     horizon : int
-        Prediction horizon ``N`` [ticks] (SPEC: 20, 0.4 s at 50 Hz).
+        Prediction horizon ``N`` [ticks] (SPEC: 20, 0.4 s at 50 Hz), 2 to 1000 (a size
+        bound: the QP grows with ``N`` and is built per robot).
     v_nom : float
         Nominal speed of the reference [m/s] (SPEC: 0.3).
     c_kappa : float
@@ -529,7 +569,9 @@ class MPCParams(ControllerParams):
     """
 
     name: ClassVar[str] = "mpc"
-    horizon: int = field(default=20, metadata={"int": 2})
+    # Size bound: the QP has (5 + 2) N variables and is built and solved per robot per tick;
+    # 1000 steps (20 s at 50 Hz) is fifty times SPEC's 0.4 s, and 10**9 would hang the build.
+    horizon: int = field(default=20, metadata={"int": 2, "int_max": 1000})
     v_nom: float = positive(0.3, "m/s")
     c_kappa: float = nonnegative(1.0, "m")
     w_position: float = positive(10.0, "1/m^2")
@@ -714,7 +756,8 @@ class QPParams(_FilterParams):
         robot moves, so holding more only adds true surface points. 1 uses the latest only.
         Measured on 12 clutter worlds with PID: with 3 held scans half the rays dropping out
         still let 5 of 12 runs graze an obstacle, with 6 none did. A held point becomes a
-        barrier row only where the latest scan lacks it (see ``safety_filter._lost``).
+        barrier row only where the latest scan lacks it (see ``safety_filter._lost``). At
+        most 100 (a size bound: ``held_scans × n_rays`` points are kept per robot).
     noise_margin : float
         Added margin per metre of the scan's declared range noise σ (``Scan.noise_std``)
         [m/m] (0.5). The robot slides along the barrier's edge, so a surface point read
@@ -726,8 +769,8 @@ class QPParams(_FilterParams):
         10 Hz); it sets :attr:`sight_range`, and so the range of the returns used and the
         smallest obstacle covered.
     n_rays : int
-        Rays of the LiDAR the derived margin is for (SPEC: 72); a scan with another count is
-        refused while ``margin`` is None.
+        Rays of the LiDAR the derived margin is for (SPEC: 72), 3 to :data:`MAX_RAYS`; a scan
+        with another count is refused while ``margin`` is None.
     """
 
     zones: ZoneParams = field(default_factory=ZoneParams)
@@ -754,10 +797,12 @@ class QPParams(_FilterParams):
     max_rows: int = field(default=16, metadata={"int": 1})
     check_tol: float = positive(1e-5, "-")
     emergency_stop: bool = field(default=False, metadata={"bool": True})
-    held_scans: int = field(default=6, metadata={"int": 1})
+    # Size bound: each robot holds held_scans x n_rays world points, each a candidate row;
+    # 100 scans (10 s at 10 Hz) is far beyond the 0.6 s the guarantee needs.
+    held_scans: int = field(default=6, metadata={"int": 1, "int_max": 100})
     noise_margin: float = nonnegative(0.5, "m/m")
     sight_time: float = positive(0.1, "s")
-    n_rays: int = field(default=72, metadata={"int": 3})
+    n_rays: int = field(default=72, metadata={"int": 3, "int_max": MAX_RAYS})
 
     @property
     def margin_m(self) -> float:
@@ -832,7 +877,8 @@ class VFHParams(_FilterParams):
         emergency stop's.
     n_bins : int
         Histogram bins over the full circle; bin ``k`` covers
-        ``[-π + 2π k / n_bins, -π + 2π (k + 1) / n_bins)`` (SPEC: 36 bins of 10°).
+        ``[-π + 2π k / n_bins, -π + 2π (k + 1) / n_bins)`` (SPEC: 36 bins of 10°), 4 to
+        3600 (a size bound: 0.1° bins).
     h_free : float
         A bin is free when its density ``h[k] = Σ 1/r_i`` is below it [1/m] (SPEC: 1.0).
     k_gap : float
@@ -849,7 +895,9 @@ class VFHParams(_FilterParams):
     """
 
     zones: ZoneParams = field(default_factory=ZoneParams)
-    n_bins: int = field(default=36, metadata={"int": 4})
+    # Size bound: the histogram is n_bins per robot, swept for gaps every tick; 3600 bins
+    # (0.1 deg) is a hundred times SPEC's 36 and far finer than the 5 deg between rays.
+    n_bins: int = field(default=36, metadata={"int": 4, "int_max": 3600})
     h_free: float = positive(1.0, "1/m")
     k_gap: float = positive(0.8, "1/s")
     speed_factor: float = ranged(0.7, 0.0, 1.0, "-")
@@ -879,9 +927,14 @@ class DWAClassicParams(_FilterParams):
         Fox et al.'s planner runs at its own rate): ten times fewer plans than ticks is what
         makes it affordable in sweeps.
     n_v, n_omega : int
-        Grid of velocity pairs over the window (SPEC: 11 x 21).
+        Grid of velocity pairs over the window (SPEC: 11 x 21), at most 101 x 201 (size
+        bounds).
     horizon : float
-        Each sample is held this long [s] (SPEC: 2.0), a whole number of ``rollout_dt``.
+        Each sample is held this long [s] (SPEC: 2.0), a whole number of ``rollout_dt``: at
+        most :data:`MAX_ROLLOUT_STEPS` (200) steps, and ``n_v`` times the steps at most
+        :data:`MAX_GRID_STEPS` (2200). A size bound: the rollout of one grid column is one
+        CasADi expression of ``n_v × steps`` RK4 steps, built when the filter first plans
+        (about 3 s at 2200 on the development machine, SPEC's 11 × 20 in a third of one).
     rollout_dt : float
         Step of the RK4 rollouts [s]. Decision: 0.1 s, not the 0.02 s tick (100 steps per
         rollout); RK4 at 0.1 s with ``k_act = 5`` sits well inside its stability region
@@ -915,8 +968,10 @@ class DWAClassicParams(_FilterParams):
     robot: RobotParams = field(default_factory=RobotParams)
     dt: float = positive(DT, "s")
     window_time: float = positive(0.2, "s")
-    n_v: int = field(default=11, metadata={"int": 2})
-    n_omega: int = field(default=21, metadata={"int": 2})
+    # Size bounds (SPEC 11 x 21): the plan of each robot scores n_v n_omega rollouts every
+    # window; with _check_relations' bound on n_v x steps a robot's rollouts stay a few MB.
+    n_v: int = field(default=11, metadata={"int": 2, "int_max": 101})
+    n_omega: int = field(default=21, metadata={"int": 2, "int_max": 201})
     horizon: float = positive(2.0, "s")
     rollout_dt: float = positive(0.1, "s")
     margin: float = nonnegative(0.05, "m")
@@ -940,6 +995,19 @@ class DWAClassicParams(_FilterParams):
                     f"DWAClassicParams.{name} must be a whole number >= 1 of {step_name} = "
                     f"{step!r} s, got {getattr(self, name)!r}"
                 )
+        steps = round(self.horizon / self.rollout_dt)
+        if steps > MAX_ROLLOUT_STEPS:
+            raise ValueError(
+                f"DWAClassicParams.horizon must be at most {MAX_ROLLOUT_STEPS} rollout_dt = "
+                f"{MAX_ROLLOUT_STEPS * self.rollout_dt:g} s, got {self.horizon!r} "
+                f"({steps} steps)"
+            )
+        if self.n_v * steps > MAX_GRID_STEPS:
+            raise ValueError(
+                f"DWAClassicParams: n_v x horizon steps must be at most {MAX_GRID_STEPS} "
+                f"(the RK4 steps of one grid column's expression), got n_v = {self.n_v} x "
+                f"{steps} steps = {self.n_v * steps}"
+            )
         if self.alpha_heading + self.alpha_clearance + self.alpha_speed <= 0:
             raise ValueError(
                 "DWAClassicParams needs a positive weight among alpha_heading, "

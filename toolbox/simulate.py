@@ -588,7 +588,10 @@ def simulate(
         raise ValueError(f"simulate: noise_seeds must hold {size} seeds, got {len(noise_seeds)}")
     seeds = [s.seed for s in scenarios] if noise_seeds is None else list(noise_seeds)
     rngs = [np.random.default_rng(seed) for seed in seeds] if lidar.noise_std > 0 else None
-    window = round(sim.stall_window / sim.dt)
+    # The stall check compares tick k with tick k - window, and k never passes `ticks`: a
+    # longer window never fires, so ticks + 1 is the same rule and bounds its ring of
+    # distances to the run (stall_window 1e12 s once asked for 364 TiB here).
+    window = min(round(sim.stall_window / sim.dt), ticks + 1)
     _check_memory(ticks, size, sim, getattr(avoidance, "needs_scan", True), lidar.n_rays)
 
     symbolic = hasattr(controller, "law_key")  # a law written in CasADi (every built-in)
