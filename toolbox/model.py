@@ -70,6 +70,32 @@ class Model:
     param_names: tuple[str, ...] = PARAM_NAMES
 
 
+def _check_model(model: object, who: str) -> Model:
+    """``model`` itself, or a TypeError naming ``who``'s parameter, the value and what fits.
+
+    A name such as ``"unicycle"`` is the usual slip: there is one model, from
+    :func:`build_model`, and no registry of them.
+    """
+    if not isinstance(model, Model):
+        raise TypeError(
+            f"{who}: model must be a toolbox.model.Model from build_model(), got "
+            f"{type(model).__name__} {model!r:.60}"
+        )
+    return model
+
+
+def _check_function(
+    function: object, who: str, what: str, kind: str = "a step from rk4() or euler()"
+) -> ca.Function:
+    """``function`` itself, or a TypeError naming ``who``'s parameter ``what`` and the value."""
+    if not isinstance(function, ca.Function):
+        raise TypeError(
+            f"{who}: {what} must be a casadi.Function ({kind}), got "
+            f"{type(function).__name__} {function!r:.60}"
+        )
+    return function
+
+
 def build_model() -> Model:
     """Build the CasADi model of the differential-drive robot, SPEC (1)-(5).
 
@@ -121,12 +147,20 @@ def rk4(model: Model, dt: float) -> ca.Function:
     casadi.Function
         ``rk4(x, u, p) -> x_next``, ``u`` held constant over the step.
 
+    Raises
+    ------
+    TypeError
+        When ``model`` is not a :class:`Model` (a name such as ``"unicycle"`` is refused).
+    ValueError
+        When ``dt`` is not finite and > 0.
+
     Examples
     --------
     >>> step = rk4(build_model(), 0.02)
     >>> step.name(), step.name_in(), step.name_out()
     ('rk4', ['x', 'u', 'p'], ['x_next'])
     """
+    _check_model(model, "rk4")
     h = check_dt(dt)
     x, u, p, f = model.x, model.u, model.p, model.f
     k1 = f(x, u, p)
@@ -152,12 +186,20 @@ def euler(model: Model, dt: float) -> ca.Function:
     casadi.Function
         ``euler(x, u, p) -> x_next``.
 
+    Raises
+    ------
+    TypeError
+        When ``model`` is not a :class:`Model` (a name such as ``"unicycle"`` is refused).
+    ValueError
+        When ``dt`` is not finite and > 0.
+
     Examples
     --------
     >>> step = euler(build_model(), 0.5)
     >>> step([0, 0, 0, 1.0, 0], [1.0, 0], [5.0, 0.0, 0.0])
     DM([0.5, 0, 0, 1, 0])
     """
+    _check_model(model, "euler")
     h = check_dt(dt)
     x, u, p = model.x, model.u, model.p
     x_next = x + h * model.f(x, u, p)
@@ -191,6 +233,7 @@ class MappedFunction:
     """
 
     def __init__(self, function: ca.Function, n: int) -> None:
+        _check_function(function, type(self).__name__, "function", "of column vectors")
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"{type(self).__name__} n must be an integer >= 1, got {n!r}")
         for i in range(function.n_in()):
@@ -323,7 +366,7 @@ class BatchStep(MappedFunction):
     """
 
     def __init__(self, step: ca.Function, n: int) -> None:
-        super().__init__(step, n)
+        super().__init__(_check_function(step, "BatchStep", "step"), n)
 
     def __call__(  # type: ignore[override]
         self, x: NDArray[np.float64], u: NDArray[np.float64], p: NDArray[np.float64]
@@ -394,12 +437,20 @@ def linearize(
     control.StateSpace
         ``A = ∂f/∂x``, ``B = ∂f/∂u``, ``C = I``, ``D = 0``, with named states and inputs.
 
+    Raises
+    ------
+    TypeError
+        When ``model`` is not a :class:`Model`.
+    ValueError
+        When ``x0`` or ``u0`` is not finite numbers of the right count.
+
     Examples
     --------
     >>> sys = linearize(build_model(), [0, 0, 0, 0, 0], [0, 0])
     >>> float(sys.A[3, 3])  # -(k_act + beta_lin)
     -5.1
     """
+    _check_model(model, "linearize")
     x, u, p = _operating_point(x0, u0, robot or RobotParams())
     jac = ca.Function(
         "jac_f",
@@ -432,6 +483,7 @@ def step_size(step: ca.Function) -> float:
     >>> round(step_size(rk4(build_model(), 0.02)), 12)
     0.02
     """
+    _check_function(step, "step_size", "step")
     x = np.zeros(len(STATE_NAMES))
     x[3] = 1.0  # v
     out = step(x, np.zeros(len(INPUT_NAMES)), np.zeros(len(PARAM_NAMES)))
