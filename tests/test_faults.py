@@ -200,3 +200,44 @@ def test_no_fault_changes_nothing():
     a = simulate(SLALOM, PIDController(), make_filter("vfh"))
     b = simulate(SLALOM, PIDController(), make_filter("vfh"), faults=FaultParams())
     np.testing.assert_array_equal(a.states, b.states)
+
+
+# A scan whose own geometry cannot be read (limits or ray angles that are not numbers) or
+# whose stamp lies in the future is read conservatively: no forward motion, toward a wall
+# 0.15 m ahead of the disc. Before, dwa, vfh and dwa_classic drove on at 0.5 m/s.
+_WALL = [[0.55, 0.0, 0.2]]
+
+
+def _unreadable_scans():
+    replace = dataclasses.replace
+    scan = lidar_scan([[0.0, 0.0, 0.0]], _WALL)
+    return {
+        "nan range_min": replace(scan, range_min=float("nan")),
+        "negative range_min": replace(scan, range_min=-1.0),
+        "crossed limits": replace(scan, range_min=5.0, range_max=1.0),
+        "nan angles": replace(scan, angles=np.full_like(scan.angles, np.nan)),
+        "one nan angle": replace(scan, angles=np.where(np.arange(72) == 3, np.nan, scan.angles)),
+    }
+
+
+@pytest.mark.parametrize("name", ["pf", "dwa", "vfh", "dwa_classic", "qp"])
+@pytest.mark.parametrize("case", list(_unreadable_scans()))
+def test_a_scan_with_unreadable_geometry_stops_every_filter(name, case):
+    scan = _unreadable_scans()[case]
+    f = make_filter(name)
+    cmd, _ = f.step(
+        np.array([[0.5, 0.0]]),
+        scan,
+        np.array([[0.0, 0.0, 0.0, 0.5, 0.0]]),
+        np.array([[5.0, 0.0]]),
+        f.init(1),
+    )
+    assert np.isfinite(cmd).all()
+    assert cmd[0, 0] == 0.0
+
+
+def test_a_scan_stamped_in_the_future_is_not_fresh():
+    s = dataclasses.replace(scan_from_returns({}, {}, {}), stamp=np.array([1.0, 1.2, 5.0]))
+    cmd, stale = stale_stop(np.full((3, 2), 0.5), s, now=1.0, max_age=0.3)
+    assert stale.tolist() == [False, True, True]
+    assert cmd[1:].tolist() == [[0.0, 0.0], [0.0, 0.0]]

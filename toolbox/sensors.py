@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -94,9 +95,12 @@ class Scan:
             # A marker, not self: a scan that refers to itself lives until the cyclic GC.
             object.__setattr__(self, "_conservative", _HEALTHY)
             return self
+        # With limits that are not distances (NaN, negative, crossed) a bad ray reads 1 mm:
+        # nearer than anything outside the robot, and still a range a rule may divide by.
+        nearest = self.range_min if self.geometry_ok else 1e-3
         out = replace(
             self,
-            ranges=np.where(bad, self.range_min, self.ranges),
+            ranges=np.where(bad, nearest, self.ranges),
             no_return=self.no_return & ~bad,
         )
         object.__setattr__(self, "_conservative", out)  # computed once per scan
@@ -112,8 +116,35 @@ class Scan:
         np.int64(1)
         """
         r = self.ranges
+        if not self.geometry_ok:
+            return np.ones(r.shape, dtype=bool)
         # NaN fails both comparisons, so it is caught with the out-of-limits readings.
         return ~((r >= self.range_min) & (r <= self.range_max))
+
+    @cached_property
+    def geometry_ok(self) -> bool:
+        """Whether the scan's own geometry can be read: limits and every ray angle.
+
+        The limits must be finite with ``0 <= range_min < range_max`` and every ray angle
+        finite. SPEC §8, decision: a scan that fails this is read conservatively, as a lying
+        range is: every ray is untrusted (:attr:`untrusted`), and every filter's last step,
+        the emergency stop, stops the robot (a ray without a direction can be anywhere).
+
+        Examples
+        --------
+        >>> scan_from_returns({0.0: 2.0}).geometry_ok
+        True
+        >>> from dataclasses import replace
+        >>> replace(scan_from_returns({0.0: 2.0}), range_min=float("nan")).geometry_ok
+        False
+        """
+        lo, hi = float(self.range_min), float(self.range_max)
+        return bool(
+            math.isfinite(lo)
+            and math.isfinite(hi)
+            and 0.0 <= lo < hi
+            and np.isfinite(self.angles).all()
+        )
 
     def rows(self, rows: NDArray[np.int_] | slice) -> Scan:
         """The scans of some robots only, with their poses and stamps.

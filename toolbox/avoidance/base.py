@@ -296,6 +296,10 @@ def emergency_stop(
     v = cmd[:, Input.V_CMD]
     stopped = ((v > 0) & np.any(close & ahead, axis=1)) | ((v < 0) & np.any(close & behind, axis=1))
     stopped |= bad[:, Input.V_CMD]
+    if not scan.geometry_ok:
+        # Limits or ray angles that are not numbers (Scan.geometry_ok): no direction is
+        # known to be clear, so no motion is taken; the turn in place still passes.
+        stopped = v != 0
     cmd[:, Input.V_CMD] = np.where(stopped, 0.0, v)
     return cmd, stopped
 
@@ -307,7 +311,8 @@ def stale_stop(
 
     The simulator applies it after every filter that reads scans, as the pipeline's last
     step before the clamp. A scan without a stamp (one built by hand) is taken as current;
-    a NaN stamp is as stale as can be.
+    a NaN stamp is as stale as can be, and a stamp later than ``now`` (a wrong clock) is not
+    fresh either.
 
     Parameters
     ----------
@@ -325,7 +330,7 @@ def stale_stop(
     command : ndarray, shape (n, 2)
         ``(0, 0)`` where the scan is stale, else the command (a new array when any is).
     stale : ndarray of bool, shape (n,)
-        Where the scan was older than ``max_age``.
+        Where the scan was older than ``max_age`` or stamped in the future.
 
     Examples
     --------
@@ -340,8 +345,10 @@ def stale_stop(
     if scan.stamp is None:
         return command, np.zeros(n, dtype=bool)
     # Compared as "not fresh" so that a NaN stamp is stale; 1e-9 s absorbs the round-off of
-    # tick times k * dt against a limit that is a whole number of ticks.
-    stale = ~(now - scan.stamp <= max_age + 1e-9)
+    # tick times k * dt against a limit that is a whole number of ticks. A scan stamped after
+    # `now` is not fresh either: its clock is wrong, so its age is unknown.
+    age = now - scan.stamp
+    stale = ~((age <= max_age + 1e-9) & (age >= -1e-9))
     if not stale.any():
         return command, stale
     return np.where(stale[:, None], 0.0, command), stale

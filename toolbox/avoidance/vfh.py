@@ -253,7 +253,9 @@ class VFH:
         if kept is None or not np.array_equal(kept[4], angles):
             p, width = self.params, 2.0 * np.pi / self.params.n_bins
             # As polar_histogram and emergency_stop compute them.
-            bins = np.floor((angles + np.pi) / width + ANGLE_EPS).astype(np.int64) % p.n_bins
+            # A non-finite angle gets bin 0 (its scan stops the robot: Scan.geometry_ok).
+            finite = np.where(np.isfinite(angles), angles, 0.0)
+            bins = np.floor((finite + np.pi) / width + ANGLE_EPS).astype(np.int64) % p.n_bins
             phi = np.abs(angles)
             ahead = phi <= p.zones.stop_half_angle + ANGLE_EPS
             behind = phi >= np.pi - p.zones.stop_half_angle - ANGLE_EPS
@@ -345,6 +347,11 @@ class VFH:
             )
             if bad is not None:
                 fields[-1] = fields[-1] | bad[:, Input.V_CMD]
+            if not scan.geometry_ok:
+                # As emergency_stop does: rays without a direction, or limits that are not
+                # numbers, leave no direction known to be clear (Scan.geometry_ok).
+                fields[-1] = fields[-1] | (out[:, Input.V_CMD] != 0)
+                out[:, Input.V_CMD] = 0.0
             return out, VFHMemory(*fields)
         hist = polar_histogram(scan, p.n_bins, p.zones.r_det)
         free = hist < p.h_free
