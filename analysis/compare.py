@@ -106,6 +106,9 @@ ENVELOPE_CONTROLLERS = ("p", "pid", "pp")
 WORKERS = min(2, os.cpu_count() or 1)
 #: The worlds of the fault table (SPEC §8): every filter under every fault and severity.
 FAULT_SEEDS = range(10)
+#: The blind sensor beside the fault table: every ray drops out (beyond the table's
+#: severities and the envelope's faults).
+TOTAL_DROPOUT = 1.0
 #: The probe: the U-trap started at x = 1 m instead of 0, closer to the U's mouth (its arms
 #: begin at x = 2 m), where the robot meets
 #: the inside of the U instead of skirting its outside.
@@ -159,7 +162,52 @@ def _fmt(value: Any, digits: int = 3) -> str:
 
 
 def _pct(rate: float) -> str:
-    return f"{100.0 * rate:.0f} %"
+    """A share as a whole percentage: halves round up, and only none reads 0 % or all 100 %.
+
+    ``round`` rounds halves to even (2.5 % would read 2 %, 3.5 % 4 %); a share above zero that
+    rounds to 0 reads ``< 1 %``, and one below one that rounds to 100 reads ``> 99 %``.
+    """
+    value = 100.0 * float(rate)
+    whole = math.floor(value + 0.5 + 1e-9)  # 1e-9: 2.5 stored as 2.4999999999999996
+    if value > 0 and whole == 0:
+        return "< 1 %"
+    if value < 100 and whole == 100:
+        return "> 99 %"
+    return f"{whole} %"
+
+
+#: The outcome columns of a table row (a diverged run, never seen in these batches, is counted
+#: in the row's total).
+OUTCOME_COLUMNS = ("goal", "collision", "stalled", "timeout")
+
+
+def _row_pcts(counts: dict[str, int], keys: Sequence[str]) -> dict[str, str]:
+    """The outcome shares of one row as whole percentages that sum to 100.
+
+    Largest remainders: each share is floored, and the points left go to the largest
+    fractional parts (ties to the earlier outcome), so a row of goal / collision / stalled /
+    timeout sums to 100 % where rounding each would give 99 or 101. A count above zero never
+    reads 0 % (``< 1 %``), nor one short of all 100 % (``> 99 %``).
+    """
+    total = sum(int(v) for v in counts.values())
+    if total == 0:
+        return {k: "—" for k in keys}
+    exact = {k: 100.0 * int(v) / total for k, v in counts.items()}
+    whole = {k: math.floor(e + 1e-9) for k, e in exact.items()}
+    left = 100 - sum(whole.values())
+    order = sorted(exact, key=lambda k: -(exact[k] - whole[k]))
+    for k in order[:left]:
+        whole[k] += 1
+    out = {}
+    for k in keys:
+        c = int(counts.get(k, 0))
+        if c > 0 and whole[k] == 0:
+            out[k] = "< 1 %"
+        elif c < total and whole[k] == 100:
+            out[k] = "> 99 %"
+        else:
+            out[k] = f"{whole[k]} %"
+    return out
 
 
 def _and(items: Sequence[str]) -> str:
@@ -412,13 +460,20 @@ def _mc_table(mc: dict[str, Any]) -> list[str]:
     ]
     for c, fs in mc.items():
         for f, s in fs.items():
-            r, ci, med = s["rates"], s["success_ci95"], s["medians"]
+            ci, med = s["success_ci95"], s["medians"]
+            r = _row_pcts(s["counts"], OUTCOME_COLUMNS)
+            share = med["filter_share"]
+            filtered = (
+                "—"
+                if share["median"] is None
+                else f"{_pct(share['median'])} [{_pct(share['q25'])}, {_pct(share['q75'])}]"
+            )
             lines.append(
-                f"| {c} | {f} | {_pct(r['goal'])} ({_pct(ci[0])}–{_pct(ci[1])}) | "
-                f"{_pct(r['collision'])} | {_pct(r['stalled'])} | {_pct(r['timeout'])} | "
+                f"| {c} | {f} | {r['goal']} ({_pct(ci[0])}–{_pct(ci[1])}) | "
+                f"{r['collision']} | {r['stalled']} | {r['timeout']} | "
                 f"{_median_cell(med['time_to_goal_s'])} | {_median_cell(med['path_ratio'])} | "
                 f"{_median_cell(med['min_clearance_m'], 2)} | "
-                f"{_median_cell(med['jerk_mean_m_s3'])} | {_median_cell(med['filter_share'], 2)} |"
+                f"{_median_cell(med['jerk_mean_m_s3'])} | {filtered} |"
             )
     return lines
 
@@ -475,12 +530,47 @@ def _dwa_classic_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
             for c in controllers
         )
         + ". Its wall time per tick is in [timing.md](timing.md).",
+        *_textbook_lines(n),
         f"- The fan below: pid on single_obstacle at tick {fan['tick']}, the plan with the "
         f"fewest admissible samples of that run, but some ({fan['admissible']} of "
         f"{fan['samples']}).",
         "",
         "![a fan of dwa_classic rollouts](fig_dwa_fan.png)",
         "",
+    ]
+
+
+def _textbook_lines(n: dict[str, Any]) -> list[str]:
+    """What the textbook method does: dwa_classic with its two decisions undone, pid's batch."""
+    t = n["variants"]["dwa_classic_textbook"]
+    full = n["monte_carlo"]["pid"]["dwa_classic"]
+    names = {
+        "dwa_classic": "as shipped",
+        "dwa_classic-no-detour": "the detour aim off",
+        "dwa_classic-textbook": "the textbook core (the detour aim off and the controller's "
+        "command ignored)",
+    }
+    rows = {"dwa_classic": full, **t["monte_carlo"]}
+
+    def cell(e: dict[str, Any]) -> str:
+        r = _row_pcts(e["counts"], OUTCOME_COLUMNS)
+        return f"{r['goal']} / {r['collision']} / {r['stalled']} / {r['timeout']}"
+
+    at_goal = {
+        f: [w for w, per in t["scenarios"].items() if per[f] == "goal"] for f in t["monte_carlo"]
+    }
+    return [
+        "- What the textbook method does without the two decisions (`DWAClassicParams(detour="
+        "False)`, then also `follow_command=False`), behind pid (the textbook core ignores "
+        "the command, so any controller's batch shows it); goal / collision / stalled / "
+        "timeout in clutter: "
+        + "; ".join(f"{names[f]} {cell(e)}" for f, e in rows.items())
+        + ". On the scenarios the goal is reached "
+        + "; ".join(
+            f"{names[f].split(' (')[0]}: {_and(ws) if ws else 'nowhere'}"
+            for f, ws in at_goal.items()
+        )
+        + ".",
     ]
 
 
@@ -586,14 +676,23 @@ def _qp_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         e = mc[c]["qp"]
         d = e["diagnostics"]["filter"]
         st = d["status_counts"]
+        r = _row_pcts(e["counts"], OUTCOME_COLUMNS)
         lines.append(
-            f"| {c} | {_pct(e['rates']['goal'])} | {_pct(e['rates']['collision'])} | "
-            f"{_pct(e['rates']['stalled'])} | {st['nominal']} / {st['solved']} / "
+            f"| {c} | {r['goal']} | {r['collision']} | "
+            f"{r['stalled']} | {st['nominal']} / {st['solved']} / "
             f"{st['backtracked']} / {st['slack']} / {st['stop']} / {st['invalid_input']} | "
             f"{_pct(d['intervention_share'])} | "
             f"{_fmt(d['min_h_m'], 2)} |"
         )
     lines += [
+        "",
+        "The ticks by status: `nominal`, the controller's command kept every row and passed "
+        "unchanged; `solved`, the QP's solution replaced it; `backtracked`, the solution (or, "
+        "for a robot inside its margin, the nominal command) broke the nonlinear barrier, "
+        "which the rows only linearise, and was scaled toward the stop until it kept every "
+        "row; `slack`, the QP was infeasible and its slack version answered; `stop`, neither "
+        "solved and the robot was stopped; `invalid input`, a non-finite command or state, "
+        "answered by the stop.",
         "",
         "Its wall time per tick and per solve is in [timing.md](timing.md).",
         "",
@@ -897,8 +996,35 @@ def _fault_text(f: dict[str, Any], setup: dict[str, Any]) -> list[str]:
         "age limit) every filter stops the robot, and the runs end `stalled` or at the time "
         "limit instead of in a collision.",
         "",
+        *_blind_lines(f),
     ]
     return lines
+
+
+def _blind_lines(f: dict[str, Any]) -> list[str]:
+    """The blind sensor: every ray dropped out, which reads as free space."""
+    b, worlds = f["blind"], f["worlds"]
+    cells = b["cells"]
+    hit = {x: int(cells[x]["collision"]) for x in f["filters"]}
+    if not any(hit.values()):
+        verdict = "no filter collides."
+    elif all(hit.values()):
+        verdict = (
+            "every filter drives into an obstacle in some of them: a dropped ray reads as "
+            "nothing within `range_max`, as on a real LiDAR that gets no echo, and no filter "
+            "can tell a sensor that sees nothing from an open field. The guarantee of `qp` "
+            "holds only while the scans show the obstacles (the envelope's faults stop at "
+            "the table's severities)."
+        )
+    else:
+        verdict = "collisions in " + _and([x for x in f["filters"] if hit[x]]) + "."
+    return [
+        f"**A blind sensor** (dropout {b['dropout']:g}: every ray drops out, from the start), "
+        f"on the same {worlds} worlds, collisions per filter: "
+        + ", ".join(f"{x} {hit[x]} of {worlds}" for x in f["filters"])
+        + f"; {verdict}",
+        "",
+    ]
 
 
 def _fault_numbers(t: FaultTable, lidar: LidarParams, sim: SimParams) -> dict[str, Any]:
@@ -1019,12 +1145,28 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
     ]
 
     def best_controllers(f: str) -> str:
-        top = max(float(mc[c][f]["rates"]["goal"]) for c in controllers)
-        tied = [c for c in controllers if float(mc[c][f]["rates"]["goal"]) == top]
-        return f"{_and(tied)} ({_pct(top)})"
+        # The best by goal count, and every controller whose rate lies inside the best's
+        # 95 % (Wilson) interval: the batch cannot tell those apart, so they are named
+        # together, with their counts.
+        goals = {c: int(mc[c][f]["counts"]["goal"]) for c in controllers}
+        top = max(goals, key=lambda c: goals[c])
+        low = float(mc[top][f]["success_ci95"][0])
+        near = [c for c in controllers if float(mc[c][f]["rates"]["goal"]) >= low]
+        worlds = int(mc[top][f]["n"])
+        if len(near) == 1:
+            return f"{top} ({_pct(mc[top][f]['rates']['goal'])}, {goals[top]} of {worlds})"
+        if len({goals[c] for c in near}) == 1:
+            rate = _pct(mc[top][f]["rates"]["goal"])
+            return f"{_and(near)} tie ({rate}, {goals[top]} of {worlds} each)"
+        counts = _and([str(goals[c]) for c in near])
+        return (
+            f"{_and(near)} within each other's noise ({counts} of {worlds}, inside the best's "
+            "95 % interval)"
+        )
 
     lines.append(
-        "- Best controller per filter in clutter (goal rate): "
+        "- Best controller per filter in clutter (goal count; controllers inside the best's 95 % "
+        "interval are named together): "
         + "; ".join(f"{f}: {best_controllers(f)}" for f in avoiding)
         + "."
     )
@@ -1406,6 +1548,13 @@ def build(args: argparse.Namespace) -> Report:
     combos = len(controllers) * len(filters)
     nearest = {"vfh-nearest": VFH(VFHParams(gap_rule="nearest_to_target"))}
     strict = {"qp-strict": SafetyFilter(QPParams(break_symmetry=False))}
+    # dwa_classic's two decisions undone: the detour aim off, then also the controller's
+    # command ignored (the textbook planner of Fox et al.). It then steers by the target
+    # alone, so one controller's batch (pid's) shows it.
+    textbook = {
+        "dwa_classic-no-detour": DWAClassic(DWAClassicParams(detour=False)),
+        "dwa_classic-textbook": DWAClassic(DWAClassicParams(detour=False, follow_command=False)),
+    }
     # Every combination's stalled runs, again without stall detection; but the state
     # machine's with the new filters, which stall by design (its TURN mode, above) and would
     # cost most of the check's time.
@@ -1418,8 +1567,9 @@ def build(args: argparse.Namespace) -> Report:
         + 4 * len(controllers)
         + len(controllers) * len(seed_filters)
         + 2 * len(pairs)
-        + (1 + sum(len(v) for v in FAULTS.values())) * len(avoiding)
-        + (len(FAMILIES) + len(FAULTS)) * len(ENVELOPE_CONTROLLERS),
+        + (2 + sum(len(v) for v in FAULTS.values())) * len(avoiding)
+        + (len(FAMILIES) + len(FAULTS)) * len(ENVELOPE_CONTROLLERS)
+        + 2 * len(textbook),
         label="compare report",
     )
 
@@ -1433,6 +1583,8 @@ def build(args: argparse.Namespace) -> Report:
     strict_mc = monte_carlo(
         SEEDS, controllers, strict, extra=_extra, progress=progress, workers=WORKERS
     )
+    textbook_table = compare(worlds, ["pid"], textbook, keep_results=False, progress=progress)
+    textbook_mc = monte_carlo(SEEDS, ["pid"], textbook, progress=progress, workers=WORKERS)
     raw_mc = monte_carlo(
         SEEDS,
         controllers,
@@ -1454,6 +1606,15 @@ def build(args: argparse.Namespace) -> Report:
     )
     faults = fault_table(
         clutter_worlds(FAULT_SEEDS), "pid", avoiding, progress=progress, workers=WORKERS
+    )
+    blind = fault_table(
+        clutter_worlds(FAULT_SEEDS),
+        "pid",
+        avoiding,
+        faults={"dropout": [TOTAL_DROPOUT]},
+        healthy=False,
+        progress=progress,
+        workers=WORKERS,
     )
     qp_runs = {
         c: simulate(load_scenario("single_obstacle"), make_controller(c), SafetyFilter())
@@ -1519,6 +1680,13 @@ def build(args: argparse.Namespace) -> Report:
                 "monte_carlo": _mc_numbers(nearest_mc),
             },
             "raw_command": {"monte_carlo": _mc_numbers(raw_mc)},
+            "dwa_classic_textbook": {
+                "scenarios": {
+                    w: {f: textbook_table.run("pid", f, w)["outcome"] for f in textbook}
+                    for w in textbook_table.scenarios
+                },
+                "monte_carlo": _mc_numbers(textbook_mc)["pid"],
+            },
             "qp_strict": {
                 "scenarios": _run_numbers(strict_table),
                 "monte_carlo": _mc_numbers(strict_mc),
@@ -1534,7 +1702,13 @@ def build(args: argparse.Namespace) -> Report:
             },
         },
         "collision_totals": collision_totals(mc, avoiding),
-        "faults": _fault_numbers(faults, lidar, sim),
+        "faults": {
+            **_fault_numbers(faults, lidar, sim),
+            "blind": {
+                "dropout": TOTAL_DROPOUT,
+                "cells": blind.numbers()["dropout"][f"{TOTAL_DROPOUT:g}"],
+            },
+        },
         "stall_check": stall,
         # What the stalled runs became without stall detection (they can no longer stall).
         "stall_totals": stall_totals(stall.values()),

@@ -67,3 +67,25 @@ def test_fault_setting_refuses_what_it_does_not_know():
         fault_setting("fog", 0.1)
     with pytest.raises(ValueError, match="whole number of periods"):
         fault_setting("delay", 1.5)
+
+
+def test_the_committed_report_shows_a_blind_sensor_for_every_filter(committed):
+    blind = committed["blind"]
+    assert blind["dropout"] == 1.0
+    readers = {f for f in FILTERS if f != "none"}
+    assert set(blind["cells"]) == readers
+    text = (NUMBERS.parent / "report.md").read_text(encoding="utf-8")
+    for f in readers:
+        cell = blind["cells"][f]
+        assert (
+            sum(cell[o] for o in ("goal", "collision", "stalled", "timeout", "diverged"))
+            == (committed["worlds"])
+        )
+        assert f"{f} {cell['collision']} of {committed['worlds']}" in text
+
+
+def test_healthy_can_be_left_out_of_an_extra_table():
+    t = fault_table(clutter_worlds([103]), "pid", ["vfh"], faults={"dropout": [1.0]}, healthy=False)
+    assert [(r.fault, r.severity) for r in t.rows] == [("dropout", 1.0)]
+    # Every ray dropped reads as free space: VFH sees nothing and passes the command.
+    assert t.rows[0].counts["goal"] + t.rows[0].counts["collision"] == 1

@@ -179,6 +179,7 @@ def fault_table(
     sim: SimParams | None = None,
     progress: Callable[[int], object] | None = None,
     workers: int = 1,
+    healthy: bool = True,
 ) -> FaultTable:
     """Run the fault table: every filter that reads scans under every fault and severity.
 
@@ -200,6 +201,9 @@ def fault_table(
         Called with ``1`` after each (fault, severity, filter) cell.
     workers : int
         Processes, as for :func:`toolbox.compare.compare`.
+    healthy : bool
+        Run the healthy row first (default); off for a table of extra faults beside one
+        that has it.
 
     Returns
     -------
@@ -214,7 +218,7 @@ def fault_table(
     [('healthy', 0.0, 0), ('nan', 0.2, 0)]
     """
     names = [f for f in FILTERS if f != "none"] if filters is None else list(filters)
-    settings = [("healthy", 0.0)] + [
+    settings = [("healthy", 0.0)] * healthy + [
         (kind, float(sev))
         for kind, sevs in (FAULTS if faults is None else faults).items()
         for sev in sevs
