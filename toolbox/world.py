@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import numbers
 import re
+import stat
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -31,6 +32,8 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 __all__ = [
     "MAX_CLUTTER_OBSTACLES",
+    "MAX_OBSTACLES",
+    "MAX_SCENARIO_BYTES",
     "Scenario",
     "clearance",
     "closed_gap_share",
@@ -196,6 +199,27 @@ def _array(value: Any, shape_text: str, who: str, ndim: int, width: int) -> NDAr
     return arr
 
 
+#: Most obstacles of a :class:`Scenario`, as :data:`MAX_CLUTTER_OBSTACLES`. The simulator's
+#: tick Function holds every circle as an expression, compiled to C once per machine and
+#: obstacle count: about 15 s at 1000 circles and 50 s at 2000 on the development machine,
+#: after which each circle costs a few microseconds per robot and tick (the run's estimate,
+#: :func:`toolbox.budget.estimate_batch`, counts both). The shipped worlds hold at most 36.
+MAX_OBSTACLES = 1000
+#: Largest scenario file read [bytes]: 1 MiB, thirty times a file of :data:`MAX_OBSTACLES`
+#: obstacles written one per line with comments. A larger file is refused before it is read.
+MAX_SCENARIO_BYTES = 2**20
+
+
+def _count(value: Any) -> int:
+    """Rows of an obstacle list without converting it (0 for what has no length)."""
+    if isinstance(value, np.ndarray):
+        return int(value.shape[0]) if value.ndim else 0
+    try:
+        return len(value)
+    except TypeError:
+        return 0
+
+
 #: What a scenario's name may be: it is used in file names, so no separator, no leading dot.
 _NAME = re.compile(r"[A-Za-z0-9_+#][A-Za-z0-9_.+#-]{0,63}")
 
@@ -211,7 +235,7 @@ class Scenario:
     start : array_like, shape (3,)
         Start pose ``[x, y, θ]`` [m, m, rad]; the robot starts at rest.
     obstacles : array_like, shape (m, 3)
-        Circles ``[x, y, radius]`` [m], radius > 0.
+        Circles ``[x, y, radius]`` [m], radius > 0; at most :data:`MAX_OBSTACLES` (1000).
     goal : array_like, shape (2,), optional
         Goal point [m] of a point-to-point run.
     path : array_like, shape (k, 2), optional
@@ -248,6 +272,11 @@ class Scenario:
         who = f"scenario {self.name!r}"
         set_ = object.__setattr__
         set_(self, "start", _array(self.start, "[x, y, theta]", f"{who}: start", 1, 3))
+        n_obs = _count(self.obstacles)
+        if n_obs > MAX_OBSTACLES:  # before the array is made, and long before a tick
+            raise ValueError(
+                f"{who}: obstacles must hold at most {MAX_OBSTACLES} circles, got {n_obs}"
+            )
         obstacles = _array(self.obstacles, "a list of [x, y, radius]", f"{who}: obstacles", 2, 3)
         if np.any(obstacles[:, 2] <= 0):
             raise ValueError(f"{who}: obstacle radii must be > 0, got {obstacles[:, 2].min()!r}")
@@ -580,13 +609,35 @@ def _read(name_or_file: str | Path) -> tuple[dict[str, Any], Path]:
             )
         path = _scenario_dir() / f"{text}.toml"
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8")), path
+        # stat, not open: opening a FIFO (or a terminal) waits for a writer forever.
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise ValueError(f"scenario file {text!r} cannot be read: it is {kind}")
+        if info.st_size > MAX_SCENARIO_BYTES:
+            raise ValueError(_too_large(text, info.st_size))
+        content = path.read_text(encoding="utf-8")
+        if len(content) > MAX_SCENARIO_BYTES:  # it grew since the stat
+            raise ValueError(_too_large(text, len(content)))
+        return tomllib.loads(content), path
     except FileNotFoundError:
         raise ValueError(f"scenario file {text!r} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"scenario file {text!r} cannot be read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"scenario file {text!r} is not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per level of nested arrays or tables
+        raise ValueError(
+            f"scenario file {text!r} is not valid TOML for a scenario: its arrays or tables "
+            "are nested too deeply"
+        ) from None
+
+
+def _too_large(text: str, size: int) -> str:
+    return (
+        f"scenario file {text!r} is {size:,} bytes, more than the {MAX_SCENARIO_BYTES:,} a "
+        "scenario file may hold (MAX_SCENARIO_BYTES)"
+    )
 
 
 def load_scenario(name_or_file: str | Path, *, seed: int | None = None) -> Scenario:
@@ -595,7 +646,10 @@ def load_scenario(name_or_file: str | Path, *, seed: int | None = None) -> Scena
     Parameters
     ----------
     name_or_file : str or Path
-        A shipped name (see :func:`scenario_names`) or the path of a TOML file.
+        A shipped name (see :func:`scenario_names`) or the path of a TOML file: a regular
+        file (not a folder, FIFO or device, which are refused without being opened) of at
+        most :data:`MAX_SCENARIO_BYTES` (1 MiB), holding at most :data:`MAX_OBSTACLES`
+        obstacles.
     seed : int, optional
         Overrides the file's seed (for ``clutter``, it picks the world).
 
@@ -607,8 +661,10 @@ def load_scenario(name_or_file: str | Path, *, seed: int | None = None) -> Scena
     Raises
     ------
     ValueError
-        On an unknown name, an unreadable or malformed file, an unknown key, or a start or
-        goal inside an obstacle.
+        On an unknown name; a file that is missing, unreadable, not a regular file, larger
+        than the cap, malformed or nested too deeply for the TOML reader; an unknown key;
+        more obstacles than the cap; or a start or goal inside an obstacle. Each is refused
+        in well under a second.
 
     Examples
     --------
