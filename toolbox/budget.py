@@ -46,6 +46,8 @@ from toolbox.params import LidarParams, SimParams
 __all__ = [
     "DEFAULT_MAX_BYTES",
     "DEFAULT_MAX_SECONDS",
+    "OBSTACLE_BUILD_SECONDS",
+    "OBSTACLE_TICK_SECONDS",
     "ROBOT_BYTES",
     "ROBOT_TICK_SECONDS",
     "TICK_SECONDS",
@@ -82,6 +84,15 @@ ROBOT_TICK_SECONDS: dict[str, dict[str, float]] = {
         "dwa_classic": 200e-6,
     },
 }
+#: Wall time per robot, tick and obstacle circle [s]: the clearance and collision test of
+#: each circle in the tick Function, and the LiDAR's ray casts. Measured 2.5-3 µs with 1000
+#: and 2000 circles on the development machine, rounded up.
+OBSTACLE_TICK_SECONDS = 5e-6
+#: Wall time per obstacle circle of building and compiling the tick Functions, once per
+#: machine and obstacle count with the C backend [s]: measured 15 s at 1000 circles and 50 s
+#: at 2000 (``toolbox.world.MAX_OBSTACLES`` is 1000), rounded up; counted whenever the
+#: backend may be C (``SimParams.backend`` other than ``"vm"``), as if nothing were cached.
+OBSTACLE_BUILD_SECONDS = 0.025
 #: Memory per robot that is not the logs [bytes]: working arrays and the solvers' problems
 #: (the MPC's OSQP problem per robot is the big one). Measured with tracemalloc as the
 #: peak of runs of 4 and 16 robots less their logs (``mpc`` 150-230 KiB, ``qp`` 6 KiB,
@@ -234,6 +245,7 @@ def estimate_batch(
     *,
     lidar: LidarParams | None = None,
     sim: SimParams | None = None,
+    n_obstacles: int = 0,
 ) -> Budget:
     """The cost of one batch of ``n`` robots run to the time limit ``t_max``.
 
@@ -251,17 +263,22 @@ def estimate_batch(
         Rays and rate of the recorded scans; SPEC defaults when omitted.
     sim : SimParams, optional
         Tick, light logs, recorded scans; SPEC defaults when omitted.
+    n_obstacles : int
+        Obstacle circles of the batch's largest world: each costs
+        :data:`OBSTACLE_TICK_SECONDS` per robot and tick, and :data:`OBSTACLE_BUILD_SECONDS`
+        once where the tick Functions may be compiled to C.
 
     Returns
     -------
     Budget
         Peak memory of the batch's logs and of what each robot needs besides [bytes], its
-        wall time as if every robot ran to ``t_max`` [s], and its robot-ticks.
+        wall time as if every robot ran to ``t_max`` (and the build of its tick Functions)
+        [s], and its robot-ticks.
 
     Raises
     ------
     ValueError
-        On ``n < 1`` or a ``t_max`` that is not finite and > 0.
+        On ``n < 1``, a ``t_max`` that is not finite and > 0, or ``n_obstacles < 0``.
 
     Examples
     --------
@@ -273,6 +290,14 @@ def estimate_batch(
         raise ValueError(f"estimate_batch: n must be an integer >= 1, got {n!r}")
     if not (isinstance(t_max, (int, float)) and math.isfinite(t_max) and t_max > 0):
         raise ValueError(f"estimate_batch: t_max must be finite and > 0 [s], got {t_max!r}")
+    if (
+        isinstance(n_obstacles, bool)
+        or not isinstance(n_obstacles, (int, np.integer))
+        or n_obstacles < 0
+    ):
+        raise ValueError(
+            f"estimate_batch: n_obstacles must be an integer >= 0, got {n_obstacles!r}"
+        )
     sim = sim or SimParams()
     lidar = lidar or LidarParams()
     n = int(n)
@@ -296,12 +321,15 @@ def estimate_batch(
         scan_every = max(round(1.0 / (lidar.rate * sim.dt)), 1)
         # Kept as a list of scans, then stacked into one array: twice.
         total_bytes += 2 * (ticks // scan_every + 1) * n * lidar.n_rays * _FLOAT
-    per_robot = _lookup(ROBOT_TICK_SECONDS, controller, "controller") + _lookup(
-        ROBOT_TICK_SECONDS, avoidance, "filter"
+    per_robot = (
+        _lookup(ROBOT_TICK_SECONDS, controller, "controller")
+        + _lookup(ROBOT_TICK_SECONDS, avoidance, "filter")
+        + int(n_obstacles) * OBSTACLE_TICK_SECONDS
     )
+    build = int(n_obstacles) * OBSTACLE_BUILD_SECONDS if sim.backend != "vm" else 0.0
     return Budget(
         bytes=int(total_bytes),
-        seconds=ticks * (TICK_SECONDS + n * per_robot),
+        seconds=build + ticks * (TICK_SECONDS + n * per_robot),
         robot_ticks=ticks * n,
     )
 
@@ -369,7 +397,7 @@ def estimate_simulate(
     Budget
         As :func:`estimate_batch` gives it for a batch of the largest of the number of
         scenarios, the controller's ``batch_size`` and ``n``, run to the longest of the
-        scenarios' ``t_max``.
+        scenarios' ``t_max``, with the most obstacles of any scenario.
 
     Examples
     --------
@@ -388,6 +416,7 @@ def estimate_simulate(
         "none" if avoidance is None else avoidance,
         lidar=lidar,
         sim=sim,
+        n_obstacles=max(len(w.obstacles) for w in worlds),
     )
 
 
