@@ -243,7 +243,41 @@ def test_the_sweep_estimate_from_counts_equals_the_one_from_specs():
         for s in range(5)
     ]
     from_counts = _sweep_budget(args, ["pid", "p"], ["none", "vfh"], 10, {})
-    assert from_counts == estimate_sweep(specs, batch_size=4, workers=2)
+    from_specs = estimate_sweep(specs, batch_size=4, workers=2)
+    # The counts multiply a batch's time where the specs add it up: equal to round-off.
+    assert from_counts.bytes == from_specs.bytes
+    assert from_counts.robot_ticks == from_specs.robot_ticks
+    assert from_counts.seconds == pytest.approx(from_specs.seconds, rel=1e-12)
+
+
+def test_a_sweep_of_a_billion_runs_is_refused_from_its_counts(capsys):
+    # The grid and the seeds are not made before the estimate refuses them.
+    t0 = time.perf_counter()
+    code, _, err = run(["sweep", "--seeds", "1000000000", "--gain", "kp_lin=0.3,0.5"], capsys)
+    assert_one_error_line(code, err, "a sweep of 2,000,000,000 runs needs")
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_a_compare_of_a_billion_worlds_is_refused_from_its_count(capsys):
+    t0 = time.perf_counter()
+    code, _, err = run(["compare", "--seeds", "1000000000"], capsys)
+    assert_one_error_line(code, err, "on 1000000000 world(s) needs")
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_a_fifo_as_the_scenario_is_refused_without_waiting(tmp_path, capsys):
+    fifo = tmp_path / "world.toml"
+    os.mkfifo(fifo)
+    code, _, err = run(["simulate", "--scenario", str(fifo), "--controller", "p"], capsys)
+    assert_one_error_line(code, err, "cannot be read: it is not a regular file")
+
+
+def test_a_scenario_file_beyond_the_size_cap_is_refused_unread(tmp_path, capsys):
+    big = tmp_path / "big.toml"
+    with big.open("wb") as f:  # sparse: 50 MB on paper, nothing on the disk
+        f.truncate(50 * 10**6)
+    code, _, err = run(["simulate", "--scenario", str(big), "--controller", "p"], capsys)
+    assert_one_error_line(code, err, "is 50,000,000 bytes, more than the 1,048,576")
 
 
 def test_long_paths_show_progress_off_a_terminal(capsys):

@@ -405,7 +405,7 @@ def _csv(text: str, allowed: Sequence[str], option: str) -> list[str]:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from toolbox.avoidance import FILTERS
-    from toolbox.compare import clutter_worlds, compare, estimate_compare, format_table
+    from toolbox.compare import clutter_worlds, compare, format_table
     from toolbox.controllers import CONTROLLERS
     from toolbox.params import LidarParams, SimParams
     from toolbox.world import load_scenario
@@ -423,9 +423,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     n = 1 if args.seeds is None else args.seeds
     # Estimated before the worlds are made: a seed picks a world, never its time limit, so
     # n copies of the first cost what the n worlds will (making 100 000 takes a minute).
+    # From the count, as estimate_compare counts them: `--seeds 1000000000` must not make
+    # a list of a billion copies first.
+    from toolbox.budget import estimate_batch, total
+
     _within_budget(
         args,
-        estimate_compare([first] * n, controllers, filters, lidar=lidar, sim=sim),
+        total(
+            estimate_batch(
+                n, first.t_max, c, f, lidar=lidar, sim=sim, n_obstacles=len(first.obstacles)
+            )
+            for c in controllers
+            for f in filters
+        ),
         f"comparing {len(controllers) * len(filters)} combinations on {n} world(s)",
     )
     if args.seeds is None:
@@ -456,8 +466,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _gain_grid(texts: Sequence[str]) -> list[dict[str, float]]:
-    """``NAME=V1,V2 ...`` options to the list of gain sets of their Cartesian product."""
+def _gain_axes(texts: Sequence[str]) -> list[tuple[str, list[float]]]:
+    """``NAME=V1,V2 ...`` options to their axes ``(name, values)``, not yet multiplied out."""
     axes: list[tuple[str, list[float]]] = []
     for text in texts:
         name, sep, values = text.partition("=")
@@ -473,6 +483,11 @@ def _gain_grid(texts: Sequence[str]) -> list[dict[str, float]]:
                 f"{name.strip()}=V1,V2,..."
             )
         axes.append((name.strip(), numbers))
+    return axes
+
+
+def _gain_grid(axes: Sequence[tuple[str, Sequence[float]]]) -> list[dict[str, float]]:
+    """The gain sets of the axes' Cartesian product (``math.prod`` of their lengths)."""
     grid: list[dict[str, float]] = [{}]
     for name, numbers in axes:
         grid = [{**g, name: v} for g in grid for v in numbers]
@@ -491,7 +506,7 @@ def _sweep_budget(
     The CLI's specs group by (controller, filter), ``per_pair`` runs each (gain sets ×
     seeds), cut into batches of ``--batch-size``; a seed never changes a time limit.
     """
-    from toolbox.budget import estimate_batch, total
+    from toolbox.budget import Budget, estimate_batch, total
     from toolbox.params import LidarParams
     from toolbox.sweep import DEFAULT_SIM
     from toolbox.world import load_scenario
@@ -499,16 +514,22 @@ def _sweep_budget(
     t_max = load_scenario(args.scenario).t_max
     sensor = LidarParams(**lidar)
     full, rest = divmod(per_pair, args.batch_size)
-    budgets = []
+    # The batches' sums from their counts: a sweep of a billion runs is millions of batches,
+    # and only the `workers` largest of them count for the peak memory.
+    peak: list[Any] = []
+    seconds, robot_ticks, n_batches = 0.0, 0, 0
     for ctrl in controllers:
         for filt in filters:
-            sizes = [args.batch_size] * full + ([rest] if rest else [])
-            one = {
-                n: estimate_batch(n, t_max, ctrl, filt, lidar=sensor, sim=DEFAULT_SIM)
-                for n in set(sizes)
-            }
-            budgets += [one[n] for n in sizes]
-    return total(budgets, workers=args.workers)
+            for size, count in ((args.batch_size, full), (rest, 1 if rest else 0)):
+                if not count:
+                    continue
+                one = estimate_batch(size, t_max, ctrl, filt, lidar=sensor, sim=DEFAULT_SIM)
+                peak += [one] * min(count, args.workers)
+                seconds += one.seconds * count
+                robot_ticks += one.robot_ticks * count
+                n_batches += count
+    bytes_ = total(peak, workers=args.workers).bytes
+    return Budget(bytes_, seconds / max(min(args.workers, n_batches), 1), robot_ticks)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -526,18 +547,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         )
     if args.out is not None:
         _writable_file(args.out, "--out")
+    lidar = {"noise_std": args.noise} if args.noise else {}
+    axes = _gain_axes(args.gain or [])
+    # From the counts, before the seeds, the grid or the specs are made: checking a spec
+    # takes tens of microseconds, and a refusal should not wait for a million of them (nor
+    # `--seeds 1000000000` build a list of a billion seeds first).
+    per_pair = math.prod(len(values) for _, values in axes) * (args.seeds or 1)
+    _within_budget(
+        args,
+        _sweep_budget(args, controllers, filters, per_pair, lidar),
+        f"a sweep of {len(controllers) * len(filters) * per_pair:,} runs",
+    )
     seeds: list[int | None] = (
         [None] if args.seeds is None else list(range(args.first_seed, args.first_seed + args.seeds))
     )
-    lidar = {"noise_std": args.noise} if args.noise else {}
-    grid = _gain_grid(args.gain or [])
-    # From the counts, before the specs are made: checking a spec takes tens of
-    # microseconds, and a refusal should not wait for a million of them.
-    _within_budget(
-        args,
-        _sweep_budget(args, controllers, filters, len(grid) * len(seeds), lidar),
-        f"a sweep of {len(controllers) * len(filters) * len(grid) * len(seeds)} runs",
-    )
+    grid = _gain_grid(axes)
     specs = [
         RunSpec(args.scenario, ctrl, gains=gains, filter=filt, seed=seed, lidar=lidar)
         for ctrl, filt in itertools.product(controllers, filters)
