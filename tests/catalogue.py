@@ -9,6 +9,8 @@ a fragment of the one line on stderr.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -17,12 +19,14 @@ import numpy as np
 
 from toolbox.avoidance import make_filter
 from toolbox.compare import clutter_worlds
-from toolbox.controllers import PIDController, make_controller
+from toolbox.controllers import MPCController, PIDController, make_controller
 from toolbox.faults import corrupt, fault_streams
-from toolbox.model import BatchStep, build_model, linearize_discrete, rk4
+from toolbox.model import BatchStep, build_model, linearize, linearize_discrete, rk4
 from toolbox.params import (
+    DWAClassicParams,
     FaultParams,
     LidarParams,
+    MPCParams,
     PIDParams,
     QPParams,
     RobotParams,
@@ -77,6 +81,28 @@ def _step(command: Any, scan: Any = None, name: str = "vfh") -> Any:
     return f.step(
         np.asarray(command, dtype=float), scan, np.zeros((1, 5)), np.ones((1, 2)), f.init(1)
     )
+
+
+def _file(name: str, make: Callable[[str], object]) -> str:
+    """A scenario file made by ``make(path)`` in a fresh temporary folder; its path."""
+    path = os.path.join(tempfile.mkdtemp(prefix="catalogue-"), name)
+    make(path)
+    return path
+
+
+def _sparse(path: str, size: int) -> None:
+    with open(path, "wb") as f:  # a sparse file: its size on paper, nothing on the disk
+        f.truncate(size)
+
+
+def _deep(path: str) -> None:
+    with open(path, "w", encoding="utf-8") as f:
+        f.write('name = "deep"\nstart = [0, 0, 0]\ngoal = [1, 0]\nx = ' + "[" * 10**5 + "]" * 10**5)
+
+
+def _obstacles(n: int) -> Any:
+    """``n`` small circles in a row well away from the start and the goal."""
+    return np.column_stack([20.0 + 0.5 * np.arange(n), np.full(n, 5.0), np.full(n, 0.1)])
 
 
 def _lib(given: str, run: Callable[[], Any], error: type[Exception], message: str) -> Case:
@@ -529,6 +555,107 @@ LIBRARY: list[Case] = [
         ValueError,
         "DWAClassic.init n must be an integer >= 1 (robots in the batch), got 0",
     ),
+    # Sizes: a count that sizes an allocation or a loop is bounded where it is given, before
+    # any array is made or any loop starts (issue 21).
+    _lib(
+        "`MPCController(MPCParams(horizon=10**9))` (once a hang)",
+        lambda: MPCController(MPCParams(horizon=10**9)),
+        ValueError,
+        "MPCParams.horizon must be in [2, 1000] (a size bound), got 1000000000",
+    ),
+    _lib(
+        "`SimParams(stall_window=1e12)` (once 364 TiB asked for)",
+        lambda: simulate(_open(), PIDController(), sim=SimParams(stall_window=1e12)),
+        ValueError,
+        "SimParams.stall_window must be at most 86400 s (a day; a window longer than the run "
+        "never fires), got 1000000000000.0",
+    ),
+    _lib(
+        "`QPParams(held_scans=10**9)`",
+        lambda: QPParams(held_scans=10**9),
+        ValueError,
+        "QPParams.held_scans must be in [1, 100] (a size bound), got 1000000000",
+    ),
+    _lib(
+        "`VFHParams(n_bins=10**10)`",
+        lambda: make_filter("vfh", VFHParams(n_bins=10**10)),
+        ValueError,
+        "VFHParams.n_bins must be in [4, 3600] (a size bound), got 10000000000",
+    ),
+    _lib(
+        "`LidarParams(n_rays=10**9)`",
+        lambda: LidarParams(n_rays=10**9),
+        ValueError,
+        "LidarParams.n_rays must be in [1, 3600] (a size bound), got 1000000000",
+    ),
+    _lib(
+        "`DWAClassicParams(n_v=10**5, n_omega=10**5)`",
+        lambda: make_filter("dwa_classic", DWAClassicParams(n_v=10**5, n_omega=10**5)),
+        ValueError,
+        "DWAClassicParams.n_v must be in [2, 101] (a size bound), got 100000",
+    ),
+    _lib(
+        "`DWAClassicParams(horizon=1e5)` (a million rollout steps)",
+        lambda: DWAClassicParams(horizon=1e5),
+        ValueError,
+        "DWAClassicParams.horizon must be at most 200 rollout_dt = 20 s, got 100000.0",
+    ),
+    _lib(
+        "`DWAClassicParams(n_v=101, horizon=10.0)` (one expression of 10,100 RK4 steps)",
+        lambda: DWAClassicParams(n_v=101, horizon=10.0),
+        ValueError,
+        "DWAClassicParams: n_v x horizon steps must be at most 2200",
+    ),
+    # A model given as a name.
+    _lib(
+        '`rk4("unicycle", 0.02)`',
+        lambda: rk4("unicycle", 0.02),  # type: ignore[arg-type]
+        TypeError,
+        "rk4: model must be a toolbox.model.Model from build_model(), got str 'unicycle'",
+    ),
+    _lib(
+        '`linearize("unicycle", ...)`',
+        lambda: linearize("unicycle", [0] * 5, [0, 0]),  # type: ignore[arg-type]
+        TypeError,
+        "linearize: model must be a toolbox.model.Model from build_model(), got str",
+    ),
+    _lib(
+        '`BatchStep("rk4", 2)`',
+        lambda: BatchStep("rk4", 2),  # type: ignore[arg-type]
+        TypeError,
+        "BatchStep: step must be a casadi.Function (a step from rk4() or euler()), got str",
+    ),
+    # Worlds too big to run, and files that are no scenario.
+    _lib(
+        "a scenario of 2,000 obstacles (once 50 s of silent compiling)",
+        lambda: Scenario(name="many", start=[0, 0, 0], goal=[5, 0], obstacles=_obstacles(2000)),
+        ValueError,
+        "scenario 'many': obstacles must hold at most 1000 circles, got 2000",
+    ),
+    _lib(
+        "a scenario of 200,000 obstacles",
+        lambda: Scenario(name="more", start=[0, 0, 0], goal=[5, 0], obstacles=_obstacles(200_000)),
+        ValueError,
+        "scenario 'more': obstacles must hold at most 1000 circles, got 200000",
+    ),
+    _lib(
+        "a FIFO as the scenario file (once a wait for a writer, forever)",
+        lambda: load_scenario(_file("world.toml", os.mkfifo)),
+        ValueError,
+        "cannot be read: it is not a regular file",
+    ),
+    _lib(
+        "a 50 MB scenario file",
+        lambda: load_scenario(_file("big.toml", lambda p: _sparse(p, 50 * 10**6))),
+        ValueError,
+        "is 50,000,000 bytes, more than the 1,048,576 a scenario file may hold",
+    ),
+    _lib(
+        "a scenario file of arrays nested 100,000 deep (once a RecursionError)",
+        lambda: load_scenario(_file("deep.toml", _deep)),
+        ValueError,
+        "is not valid TOML for a scenario: its arrays or tables are nested too deeply",
+    ),
 ]
 
 CLI: list[Case] = [
@@ -658,6 +785,21 @@ CLI: list[Case] = [
         "`arbiter rerun /nonexistent.npz`",
         ["rerun", "/nonexistent.npz"],
         "'/nonexistent.npz' does not exist",
+    ),
+    _cli(
+        "`arbiter simulate --scenario /dev/zero` (once read forever)",
+        ["simulate", "--scenario", "/dev/zero", "--controller", "p"],
+        "scenario file '/dev/zero' cannot be read: it is not a regular file",
+    ),
+    _cli(
+        "`arbiter sweep --seeds 1000000000` (once a list of a billion seeds first)",
+        ["sweep", "--seeds", "1000000000"],
+        "a sweep of 1,000,000,000 runs needs",
+    ),
+    _cli(
+        "`arbiter compare --seeds 1000000000` (once a list of a billion worlds first)",
+        ["compare", "--seeds", "1000000000"],
+        "comparing 30 combinations on 1000000000 world(s) needs",
     ),
     _cli(
         "`arbiter report compare --bogus`",
