@@ -10,10 +10,12 @@ import pytest
 from toolbox.params import (
     DWAParams,
     LidarParams,
+    MPCParams,
     PIDParams,
     PotentialFieldParams,
     PParams,
     PurePursuitParams,
+    QPParams,
     RobotParams,
     SimParams,
     StateMachineParams,
@@ -192,3 +194,26 @@ def test_gain_box_reads_spec_ranges():
 def test_check_dt(bad):
     with pytest.raises(ValueError, match="dt must be finite and > 0"):
         check_dt(bad)
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: MPCParams(horizon=1001), r"MPCParams\.horizon must be in \[2, 1000\]"),
+        (lambda: QPParams(held_scans=101), r"QPParams\.held_scans must be in \[1, 100\]"),
+        (lambda: VFHParams(n_bins=3601), r"VFHParams\.n_bins must be in \[4, 3600\]"),
+        (lambda: LidarParams(n_rays=3601), r"LidarParams\.n_rays must be in \[1, 3600\]"),
+        (lambda: SimParams(stall_window=86400.5), r"stall_window must be at most 86400 s"),
+    ],
+)
+def test_size_bounds_refuse_on_construction(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_size_bounds_admit_their_limits():
+    MPCParams(horizon=1000)
+    QPParams(held_scans=100)
+    VFHParams(n_bins=3600)
+    LidarParams(n_rays=3600)
+    SimParams(stall_window=86400.0)

@@ -302,3 +302,30 @@ def test_to_dict_rebuilds_the_scenario_bit_for_bit_through_json(name):
             assert got.tobytes() == getattr(s, key).tobytes(), key
         else:
             assert got == value, key
+
+
+def test_scenario_files_are_regular_bounded_and_shallow(tmp_path):
+    import os
+
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match="cannot be read: it is not a regular file"):
+        load_scenario(fifo)  # refused from stat, never opened (opening would wait)
+    big = tmp_path / "big.toml"
+    with big.open("wb") as f:
+        f.truncate(2**20 + 1)
+    with pytest.raises(ValueError, match="more than the 1,048,576 a scenario file may hold"):
+        load_scenario(big)
+    deep = tmp_path / "deep.toml"
+    deep.write_text('name = "d"\nstart = [0, 0, 0]\ngoal = [1, 0]\nx = ' + "[" * 5000 + "]" * 5000)
+    with pytest.raises(ValueError, match="nested too deeply"):
+        load_scenario(deep)
+
+
+def test_a_scenario_holds_at_most_max_obstacles():
+    from toolbox.world import MAX_OBSTACLES
+
+    row = [[20.0 + 0.5 * i, 5.0, 0.1] for i in range(MAX_OBSTACLES + 1)]
+    assert len(Scenario(name="s", start=[0, 0, 0], goal=[1, 0], obstacles=row[:-1]).obstacles)
+    with pytest.raises(ValueError, match="obstacles must hold at most 1000 circles, got 1001"):
+        Scenario(name="s", start=[0, 0, 0], goal=[1, 0], obstacles=row)
