@@ -487,7 +487,8 @@ def simulate(
         mixed; path runs share one path).
     controller : Controller
         From :mod:`toolbox.controllers`; built from a sequence of gain sets it defines the
-        batch size.
+        batch size. On a path run, one with a ``with_path`` method (the MPC) is handed the
+        path and runs as the controller that returns; the others get the look-ahead point.
     avoidance : Filter, optional
         From :mod:`toolbox.avoidance`; the identity filter when omitted.
     robot : RobotParams or sequence of RobotParams, optional
@@ -571,6 +572,9 @@ def simulate(
     path = paths[0]
     if is_path and any(not np.array_equal(p, path) for p in paths):
         raise ValueError("scenario: path runs in one batch must share the same path")
+    if is_path and hasattr(controller, "with_path"):
+        # A controller that tracks the path itself (the MPC) is handed the scenario's.
+        controller = controller.with_path(path)
 
     obstacles = _stack_obstacles(scenarios)
     goals = np.array([s.final_point for s in scenarios])

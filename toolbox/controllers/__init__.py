@@ -70,7 +70,10 @@ def make_controller(
     Returns
     -------
     Controller
-        The controller.
+        The controller. ``"mpc"`` is built without a path: on a scenario with one,
+        :func:`toolbox.simulate.simulate` hands it the path
+        (:meth:`~toolbox.controllers.MPCController.with_path`), so it tracks the path with
+        its speed profile, not the look-ahead point.
 
     Examples
     --------

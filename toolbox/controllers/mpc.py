@@ -35,6 +35,7 @@ from __future__ import annotations
 import bisect
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -204,9 +205,11 @@ class MPCController:
     robot : RobotParams, optional
         The model's parameters and the clamp's box the plan respects; SPEC defaults.
     path : array_like, shape (k, 2), optional
-        The path to track [m]. Without one the MPC drives to the target it is handed: the
-        goal, or on a path run the simulator's look-ahead point (``make_controller("mpc")``
-        knows no path; pass it here to track one).
+        The path to track [m]. Without one the MPC drives to the target it is handed (the
+        goal), and :func:`toolbox.simulate.simulate` hands a path run's path to it through
+        :meth:`with_path`: ``make_controller("mpc")`` on a scenario with a path tracks that
+        path with its speed profile, as ``MPCController(path=scenario.path)`` does. A path
+        given here is the one tracked, whatever the scenario's.
 
     Examples
     --------
@@ -220,7 +223,7 @@ class MPCController:
 
     def __init__(
         self,
-        params: MPCParams | None = None,
+        params: MPCParams | Sequence[MPCParams] | None = None,
         dt: float = DT,
         *,
         robot: RobotParams | None = None,
@@ -246,6 +249,42 @@ class MPCController:
         order = np.lexsort((rows, cols))  # the CSC order of the upper triangle: by column
         self._csc = (rows[order], cols[order])
         self._mapped: dict[int, MappedFunction] = {}
+        self._on_path: tuple[tuple[Any, bytes], MPCController] | None = None
+
+    def with_path(self, path: Array) -> MPCController:
+        """The controller tracking ``path``, unless it tracks a path of its own already.
+
+        :func:`toolbox.simulate.simulate` calls it on a path run, so that the registry's MPC
+        (built without a path) tracks the scenario's path, not the look-ahead point.
+
+        Parameters
+        ----------
+        path : array_like, shape (k, 2)
+            The scenario's waypoints [m].
+
+        Returns
+        -------
+        MPCController
+            ``self`` when it was built with a path; otherwise a controller with the same
+            parameters, tick and robot that tracks ``path`` (one per path, kept: a sweep that
+            runs the same controller on the same path builds it once).
+
+        Examples
+        --------
+        >>> line = np.array([[0.0, 0.0], [1.0, 0.0]])
+        >>> MPCController().with_path(line).path.total
+        1.0
+        """
+        if self.path is not None:
+            return self
+        pts = np.asarray(path, dtype=float)
+        key = (pts.shape, pts.tobytes())
+        cached = self._on_path
+        if cached is None or cached[0] != key:
+            params = self.params if self.batch_size is not None else self.params[0]
+            made = MPCController(params, self.dt, robot=self.robot, path=pts)
+            self._on_path = cached = (key, made)
+        return cached[1]
 
     def init(self, n: int) -> MPCMemory:
         """An empty plan (the stop) for ``n`` robots, progress at the path's start.
