@@ -44,6 +44,10 @@ OBSTACLE_RADIUS = 0.15
 #: The filters of the obstacle runs.
 FILTERS = ("pf", "dwa", "vfh", "qp", "dwa_classic")
 T_MAX = 150.0
+#: The runs without obstacles: every ray reads "no return", which a replay need not carry.
+SIM = SimParams(record_scans=False)
+#: The scenario's look-ahead distance, for the controllers without one of their own [m].
+LOOKAHEAD = 0.4
 #: The MPC's solve times are wall time: Report.timing and timing.md, not numbers.json.
 TOLERANCES = {
     "*": Tolerance(rtol=1e-6, atol=1e-9),
@@ -81,11 +85,39 @@ def _world(obstacles: bool) -> Scenario:
         path=path,
         obstacles=obs,
         t_max=T_MAX,
-        lookahead=0.4,
+        lookahead=LOOKAHEAD,
     )
 
 
-def _metrics(r: RunResult) -> dict[str, Any]:
+def _arc_length(path: np.ndarray) -> np.ndarray:
+    """Arc length of the path at each waypoint [m]."""
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+
+
+def _progress(r: RunResult, path: np.ndarray) -> float:
+    """How far along the path a run got: the arc length of its end's foot on the path [m].
+
+    The foot is searched on the stretch of the path that ends at the run's last look-ahead
+    waypoint and starts a tenth of a lap before it, so that near the crossover it is the
+    branch the robot was on, not the other.
+    """
+    end = int(r.end_tick[0])
+    if end == 0:
+        return 0.0
+    xy = r.states[end, 0, :2]
+    index = int(r.target_index[end - 1, 0])
+    lo = max(index - WAYPOINTS // 10, 0)
+    a, b = path[lo:index], path[lo + 1 : index + 1]
+    if a.shape[0] == 0:
+        return 0.0
+    ab = b - a
+    u = np.clip(np.sum((xy - a) * ab, axis=1) / np.sum(ab * ab, axis=1), 0.0, 1.0)
+    j = int(np.argmin(np.hypot(*(a + u[:, None] * ab - xy).T)))
+    s = _arc_length(path)
+    return float(s[lo + j] + u[j] * (s[lo + j + 1] - s[lo + j]))
+
+
+def _metrics(r: RunResult, path: np.ndarray) -> dict[str, Any]:
     end = int(r.end_tick[0])
     xy = r.states[: end + 1, 0, :2]
     error, t = nearest_on_curve(xy, A, B)
@@ -93,8 +125,13 @@ def _metrics(r: RunResult) -> dict[str, Any]:
     kappa = curvature(t, A, B)
     v_ref = speed_profile(kappa)
     bend = kappa > KAPPA_HIGH
+    completed = bool(r.outcome[0] == "goal")
     out: dict[str, Any] = {
         "outcome": str(r.outcome[0]),
+        # Both laps driven to the end. Only then is the cross-track error a tracker's: a run
+        # that stops early has its error over the stretch it drove, however short.
+        "completed": completed,
+        "progress_m": float(_arc_length(path)[-1]) if completed else _progress(r, path),
         "time_s": float(r.end_time[0]),
         "lap_time_s": float(r.end_time[0]) / LAPS if r.outcome[0] == "goal" else math.inf,
         "cross_track_rms_m": float(np.sqrt(np.mean(error**2))),
@@ -116,6 +153,51 @@ def _metrics(r: RunResult) -> dict[str, Any]:
         status = r.controller_memory["status"][:end, 0]
         out["status"] = {s: int(np.sum(status == i)) for i, s in enumerate(MPC_STATUSES)}
     return out
+
+
+def rank_runs(tracking: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Rank runs by cross-track error, the completed laps first.
+
+    A run that stops early (stalled, a collision, the time limit) has its cross-track error
+    over the stretch it drove, which can be smaller than any completed lap's; it is no
+    tracker's result, so it ranks after every completed lap.
+
+    Parameters
+    ----------
+    tracking : dict
+        Per controller, its numbers (``completed``, ``cross_track_rms_m``, ``progress_m``),
+        as ``numbers.json`` holds them under ``tracking``.
+
+    Returns
+    -------
+    dict
+        ``completed_by_rms``: the completed runs, by RMS cross-track error;
+        ``unfinished_by_progress``: the others, farthest along the path first;
+        ``best_tracker``: the first completed run, or None when none completed.
+    """
+    done = sorted(
+        (k for k, m in tracking.items() if m["completed"]),
+        key=lambda k: tracking[k]["cross_track_rms_m"],
+    )
+    short = sorted(
+        (k for k, m in tracking.items() if not m["completed"]),
+        key=lambda k: -tracking[k]["progress_m"],
+    )
+    return {
+        "completed_by_rms": done,
+        "unfinished_by_progress": short,
+        "best_tracker": done[0] if done else None,
+    }
+
+
+def _lap_label(m: dict[str, Any], total: float) -> str:
+    """``completed``, or where the run ended: ``stalled at 3.1 m of 24.4 m``."""
+    f = format_number
+    return (
+        "completed"
+        if m["completed"]
+        else f"{m['outcome']} at {f(m['progress_m'])} m of {f(total)} m"
+    )
 
 
 def _solve_times(r: RunResult) -> dict[str, float]:
@@ -211,7 +293,7 @@ def build(args: argparse.Namespace) -> Report:
     makers = _controllers(path)
     # The obstacle runs log their scans for the replays (the runs are the same); without
     # obstacles every ray reads "no return", which a replay need not carry.
-    sim = SimParams(record_scans=False)
+    sim = SIM
     sim_scans = SimParams(record_scans=True)
     numbers: dict[str, Any] = {}
     # The curve itself: where it bends and where it crosses.
@@ -236,7 +318,7 @@ def build(args: argparse.Namespace) -> Report:
     for name, make in makers.items():
         free[name] = simulate(_world(False), make(), sim=sim)
         progress()
-    numbers["tracking"] = {name: _metrics(r) for name, r in free.items()}
+    numbers["tracking"] = {name: _metrics(r, path) for name, r in free.items()}
     blocked: dict[str, dict[str, RunResult]] = {}
     for filt in FILTERS:
         blocked[filt] = {}
@@ -246,15 +328,16 @@ def build(args: argparse.Namespace) -> Report:
             )
             progress()
     numbers["obstacles"] = {
-        filt: {name: _metrics(r) for name, r in runs.items()} for filt, runs in blocked.items()
+        filt: {name: _metrics(r, path) for name, r in runs.items()}
+        for filt, runs in blocked.items()
     }
+    numbers["path_length_m"] = float(_arc_length(path)[-1])
     tr = numbers["tracking"]
-    ranking = sorted(tr, key=lambda k: tr[k]["cross_track_rms_m"])
-    laps = [tr[n]["lap_time_s"] for n in ranking[1:] if math.isfinite(tr[n]["lap_time_s"])]
-    numbers["ranking_by_rms"] = ranking
+    numbers["ranking"] = rank_runs(tr)
     f = format_number
     c = numbers["curve"]
-    best, second = ranking[0], ranking[1]
+    rk = numbers["ranking"]
+    ranking = rk["completed_by_rms"] + rk["unfinished_by_progress"]
     lines = [
         "# Tracking the figure-eight",
         "",
@@ -264,6 +347,25 @@ def build(args: argparse.Namespace) -> Report:
         f"tangent, at dt = {DT:g} s. The cross-track error is the distance to the continuous "
         "curve (the foot of the perpendicular, by Newton's method), not to the nearest "
         "waypoint.",
+        "",
+        "Terms. *SPEC* is the toolbox's mathematical specification, `shared/spec/SPEC.md` "
+        "beside the repository; the documentation includes it on its SPEC page "
+        "([docs/spec.rst](../../docs/spec.rst), `spec.html` in the built site). *SPEC §6* is "
+        "its section 6, *(10)* its equation (10). *The seed* is the document SPEC restates "
+        "(`shared/spec/000_fa7d1a3582350016.txt`, keeping its equation numbers (1)–(19)); its "
+        "controllers are P, PID, pure pursuit and the state machine (SPEC §3); the MPC is not "
+        "the seed's. The "
+        "controllers: `p`, `pid` and `sm` (the state machine) are SPEC §3's with its default "
+        "gains; `pp_seed` is pure pursuit with the seed's steering (10) as written, "
+        "ω = 2 sin α / L_d, and `pp_curvature` pure pursuit steering on the arc (10) is "
+        "derived from, ω = v κ with κ = 2 sin α / L_d (L_d = 0.5 m, the look-ahead distance; "
+        "α the heading error to the look-ahead point); `mpc` is SPEC §6's model-predictive "
+        "tracker with the path and its speed profile v_ref = v_nom / (1 + κ). The others aim "
+        f"at the look-ahead point, the first waypoint at least {f(LOOKAHEAD)} m ahead "
+        "(pure pursuit's own L_d for `pp_seed` and `pp_curvature`). A run *completes* when it "
+        "reaches the end of both laps; it *stalls* when it gets less than "
+        f"{f(SIM.stall_progress)} m closer to the end over {f(SIM.stall_window)} s "
+        "(`SimParams.stall_progress`, `stall_window`).",
         "",
         "## Where the curve bends",
         "",
@@ -283,33 +385,60 @@ def build(args: argparse.Namespace) -> Report:
         "",
         "## Without obstacles",
         "",
-        "| controller | outcome | lap [s] | cross-track RMS / p95 / max [m] | speed error RMS "
-        f"[m/s] | share of the bends (κ > {f(KAPPA_HIGH)} 1/m) above v_ref |",
-        "|---|---|---|---|---|---|",
+        "Completed laps first, by RMS cross-track error; a run that ends early comes after "
+        "every completed one, and its error, over the stretch it drove only, is not shown.",
+        "",
+        "| rank | controller | laps | lap [s] | cross-track RMS / p95 / max [m] | speed error "
+        f"RMS [m/s] | share of the bends (κ > {f(KAPPA_HIGH)} 1/m) above v_ref |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for name in ranking:
+    total = numbers["path_length_m"]
+    for i, name in enumerate(ranking, start=1):
         m = tr[name]
+        error = (
+            f"{f(m['cross_track_rms_m'])} / {f(m['cross_track_p95_m'])} / "
+            f"{f(m['cross_track_max_m'])}"
+            if m["completed"]
+            else f"— ({m['outcome']})"
+        )
+        lap = f(m["lap_time_s"]) if m["completed"] else "—"
         lines.append(
-            f"| {name} | {m['outcome']} | {f(m['lap_time_s'])} | {f(m['cross_track_rms_m'])} / "
-            f"{f(m['cross_track_p95_m'])} / {f(m['cross_track_max_m'])} | "
+            f"| {i} | {name} | {_lap_label(m, total)} | {lap} | {error} | "
             f"{f(m['speed_rms_error_m_s'])} | {f(100 * m['bend_share_above_reference'])} % |"
         )
     mpc = tr["mpc"]
+    done = rk["completed_by_rms"]
+    best = rk["best_tracker"]
+    second = done[1] if len(done) > 1 else None
+    laps = [tr[n]["lap_time_s"] for n in done[1:]]
+    if best is None:
+        headline = "No controller completes both laps, so none is ranked as a tracker. "
+    else:
+        headline = (
+            f"Ranked by RMS cross-track error over the completed laps: {', '.join(done)}"
+            + (
+                f"; {', '.join(rk['unfinished_by_progress'])} did not complete both laps and "
+                "rank after them, farthest first"
+                if rk["unfinished_by_progress"]
+                else ""
+            )
+            + f". {best} tracks the curve closest"
+            + (
+                f", {f(tr[second]['cross_track_rms_m'] / tr[best]['cross_track_rms_m'])} times "
+                f"closer than {second}, the next best, at a lap of "
+                f"{f(tr[best]['lap_time_s'])} s against {f(min(laps))}–{f(max(laps))} s for the "
+                "others that completed. "
+                if second is not None
+                else f", at a lap of {f(tr[best]['lap_time_s'])} s. "
+            )
+        )
     lines += [
         "",
         "![paths](fig_paths.png)",
         "",
         "![speed and error along the laps](fig_along.png)",
         "",
-        f"Ranked by RMS cross-track error: {', '.join(ranking)}. {best} tracks the curve "
-        f"{f(tr[second]['cross_track_rms_m'] / tr[best]['cross_track_rms_m'])} times closer "
-        f"than {second}, the next best"
-        + (
-            f", at a lap of {f(tr[best]['lap_time_s'])} s against {f(min(laps))}–"
-            f"{f(max(laps))} s for the others that finished. "
-            if laps and math.isfinite(tr[best]["lap_time_s"])
-            else ". "
-        )
+        headline
         + (
             "The MPC's preview is why: it plans 0.4 s of the curve ahead, through the model, "
             "so it starts each bend on time and follows the speed profile (speed error RMS "
@@ -353,8 +482,11 @@ def build(args: argparse.Namespace) -> Report:
         "",
         f"Three circles of radius {f(OBSTACLE_RADIUS)} m sit on the curve (at t = "
         + ", ".join(f(x) for x in OBSTACLE_T)
-        + " rad); each controller runs both laps under each filter. Outcome and cross-track RMS "
-        "[m]:",
+        + " rad); each controller runs both laps under each filter. A completed run shows its "
+        "cross-track RMS [m]; a run that ends early shows where it ended along the "
+        f"{f(numbers['path_length_m'])} m of the two laps, and no error: its error covers only "
+        "the stretch it drove (it stays in `numbers.json`), and a stall just past the start "
+        "would otherwise read as the closest tracking of the table.",
         "",
         "| filter | " + " | ".join(makers) + " |",
         "|---|" + "---|" * len(makers),
@@ -364,7 +496,12 @@ def build(args: argparse.Namespace) -> Report:
         lines.append(
             f"| {filt} | "
             + " | ".join(
-                f"{ob[filt][n]['outcome']}, {f(ob[filt][n]['cross_track_rms_m'])}" for n in makers
+                (
+                    f"completed, {f(ob[filt][n]['cross_track_rms_m'])}"
+                    if ob[filt][n]["completed"]
+                    else f"{ob[filt][n]['outcome']} at {f(ob[filt][n]['progress_m'])} m"
+                )
+                for n in makers
             )
             + " |"
         )

@@ -10,6 +10,7 @@ build, so a broken reference or a broken example fails ``make docs`` and so ``ma
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -230,6 +231,52 @@ class ReportList(Directive):
         return [items]
 
 
+# -- The specification ----------------------------------------------------------------------
+#: SPEC, the toolbox's mathematical specification: beside the repository, not in it.
+SPEC_FILE = ROOT.parent / "shared" / "spec" / "SPEC.md"
+
+
+class SpecText(Directive):
+    """``.. spec-text::``: the text of SPEC, read when the site is built.
+
+    One section per ``## N. Title`` of ``SPEC.md`` (anchor ``spec-N``, so that the page's
+    table of contents lists SPEC's § numbers), each holding that section's Markdown as a
+    literal block. Without the file (a checkout without ``shared/`` beside it) the page says
+    where SPEC lives instead.
+    """
+
+    def run(self) -> list[nodes.Node]:  # noqa: D102  (docutils' hook)
+        if not SPEC_FILE.is_file():
+            return [
+                nodes.paragraph(
+                    "",
+                    "SPEC.md was not found beside the repository (shared/spec/SPEC.md) when "
+                    "this site was built; read it there.",
+                )
+            ]
+        text = SPEC_FILE.read_text(encoding="utf-8")
+        chunks = re.split(r"^## ", text, flags=re.MULTILINE)
+        out: list[nodes.Node] = []
+        if chunks[0].strip():
+            block = nodes.literal_block(chunks[0].strip(), chunks[0].strip())
+            block["language"] = "markdown"
+            out.append(block)
+        document = self.state.document
+        for chunk in chunks[1:]:
+            heading, _, body = chunk.partition("\n")
+            number = heading.split(".", 1)[0].strip()
+            section = nodes.section()
+            section["ids"].append(nodes.make_id(f"spec-{number}"))
+            section["names"].append(nodes.fully_normalize_name(f"spec §{number}"))
+            section += nodes.title("", f"§{heading.strip()}")
+            block = nodes.literal_block(body.strip(), body.strip())
+            block["language"] = "markdown"
+            section += block
+            document.note_implicit_target(section, section)
+            out.append(section)
+        return out
+
+
 def _copy_reports(app: Any, exception: Exception | None) -> None:
     """Copy ``reports/`` into the built site, so that the reports page's links resolve."""
     if exception is None and app.builder.format == "html":
@@ -244,4 +291,5 @@ def _copy_reports(app: Any, exception: Exception | None) -> None:
 def setup(app: Any) -> None:  # noqa: D103  (Sphinx's hook)
     app.connect("autodoc-process-docstring", _data_docstring)
     app.add_directive("report-list", ReportList)
+    app.add_directive("spec-text", SpecText)
     app.connect("build-finished", _copy_reports)
