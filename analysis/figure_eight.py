@@ -332,11 +332,19 @@ def build(args: argparse.Namespace) -> Report:
         for filt, runs in blocked.items()
     }
     numbers["path_length_m"] = float(_arc_length(path)[-1])
+    # The settings the text's definitions quote.
+    numbers["settings"] = {
+        "lookahead_m": LOOKAHEAD,
+        "pp_lookahead_m": PurePursuitParams().lookahead,
+        "stall_progress_m": SIM.stall_progress,
+        "stall_window_s": SIM.stall_window,
+    }
     tr = numbers["tracking"]
     numbers["ranking"] = rank_runs(tr)
     f = format_number
     c = numbers["curve"]
     rk = numbers["ranking"]
+    st = numbers["settings"]
     ranking = rk["completed_by_rms"] + rk["unfinished_by_progress"]
     lines = [
         "# Tracking the figure-eight",
@@ -358,13 +366,14 @@ def build(args: argparse.Namespace) -> Report:
         "controllers: `p`, `pid` and `sm` (the state machine) are SPEC §3's with its default "
         "gains; `pp_seed` is pure pursuit with the seed's steering (10) as written, "
         "ω = 2 sin α / L_d, and `pp_curvature` pure pursuit steering on the arc (10) is "
-        "derived from, ω = v κ with κ = 2 sin α / L_d (L_d = 0.5 m, the look-ahead distance; "
+        f"derived from, ω = v κ with κ = 2 sin α / L_d (L_d = {f(st['pp_lookahead_m'])} m, the "
+        "look-ahead distance; "
         "α the heading error to the look-ahead point); `mpc` is SPEC §6's model-predictive "
         "tracker with the path and its speed profile v_ref = v_nom / (1 + κ). The others aim "
-        f"at the look-ahead point, the first waypoint at least {f(LOOKAHEAD)} m ahead "
+        f"at the look-ahead point, the first waypoint at least {f(st['lookahead_m'])} m ahead "
         "(pure pursuit's own L_d for `pp_seed` and `pp_curvature`). A run *completes* when it "
         "reaches the end of both laps; it *stalls* when it gets less than "
-        f"{f(SIM.stall_progress)} m closer to the end over {f(SIM.stall_window)} s "
+        f"{f(st['stall_progress_m'])} m closer to the end over {f(st['stall_window_s'])} s "
         "(`SimParams.stall_progress`, `stall_window`).",
         "",
         "## Where the curve bends",
