@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from toolbox.avoidance import make_filter
-from toolbox.compare import clutter_worlds
+from toolbox.compare import clutter_worlds, monte_carlo
 from toolbox.controllers import MPCController, PIDController, make_controller
 from toolbox.faults import corrupt, fault_streams
 from toolbox.model import BatchStep, build_model, linearize, linearize_discrete, rk4
@@ -655,6 +655,12 @@ LIBRARY: list[Case] = [
         lambda: load_scenario(_file("deep.toml", _deep)),
         ValueError,
         "is not valid TOML for a scenario: its arrays or tables are nested too deeply",
+    ),
+    _lib(
+        '`monte_carlo(range(10**9), ["pid"], ["qp"])` (once hours making worlds, silently)',
+        lambda: monte_carlo(range(10**9), ["pid"], ["qp"]),
+        ValueError,
+        "monte_carlo over 1,000,000,000 seeds needs at most",
     ),
 ]
 

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance import FILTERS, make_filter
-from toolbox.budget import Budget, estimate_batch, total
+from toolbox.budget import Budget, available_memory, check_budget, estimate_batch, total
 from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.metrics import METRICS, run_metrics
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
@@ -498,7 +498,38 @@ def monte_carlo(
     >>> mc = monte_carlo(range(4), ["pid"], ["none"])
     >>> mc.n, sorted(mc.summary()["pid"]["none"]["counts"])
     (4, ['collision', 'diverged', 'goal', 'stalled', 'timeout'])
+
+    Raises
+    ------
+    BudgetError
+        A ``ValueError``, in about a millisecond and before any world is made, when the
+        batches of ``len(seeds)`` robots would need more memory than this process could
+        still take (:func:`toolbox.budget.available_memory`; a billion seeds, say): it
+        quotes the estimate.
     """
+    # The estimate from the count and the first world (a seed picks a world, never its time
+    # limit), before the worlds are made: `range(10**9)` would otherwise take hours to make.
+    count = len(seeds)
+    if count:
+        first = clutter_worlds([seeds[0]], scenario)[0]
+        labels_c = list(CONTROLLERS) if controllers is None else controllers
+        labels_f = list(FILTERS) if filters is None else filters
+        per_combination = [
+            estimate_batch(
+                count, first.t_max, c, f, lidar=lidar, sim=sim, n_obstacles=len(first.obstacles)
+            )
+            for c in (labels_c.values() if isinstance(labels_c, Mapping) else labels_c)
+            for f in (labels_f.values() if isinstance(labels_f, Mapping) else labels_f)
+        ]
+        # The library refuses only what cannot fit (the memory this process could still
+        # take); the command line's limits are tighter and can be raised.
+        available = available_memory()
+        check_budget(
+            total(per_combination, workers=workers),
+            max_bytes=math.inf if available is None else available,
+            max_seconds=None,
+            what=f"monte_carlo over {count:,} seeds",
+        )
     return compare(
         clutter_worlds(seeds, scenario),
         controllers,
