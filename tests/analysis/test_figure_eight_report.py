@@ -104,14 +104,16 @@ def test_the_ranking_and_the_best_tracker_come_from_the_completed_laps():
 def test_the_obstacle_table_shows_where_unfinished_runs_ended_not_their_error():
     n = json.loads(NUMBERS.read_text())
     ob = n["obstacles"]
-    rows = {
-        line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+    table = [
+        [c.strip() for c in line.split("|")[1:-1]]
         for line in REPORT.read_text().splitlines()
-        if line.startswith("| ") and line.split("|")[1].strip() in ob
-    }
-    assert set(rows) == set(ob)
+        if line.startswith("| filter |")
+        or (line.startswith("| ") and line.split("|")[1].strip() in ob)
+    ]
+    header, rows = table[0][1:], {row[0]: row[1:] for row in table[1:]}
+    assert set(rows) == set(ob) and set(header) == set(n["tracking"])
     for filt, cells in rows.items():
-        for name, cell in zip(ob[filt], cells, strict=True):
+        for name, cell in zip(header, cells, strict=True):
             m = ob[filt][name]
             if m["completed"]:
                 assert cell == f"completed, {format_number(m['cross_track_rms_m'])}"
