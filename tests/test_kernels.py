@@ -115,3 +115,30 @@ def test_an_unknown_kernel_set_is_refused_in_one_line(monkeypatch):
         kernels.kernels()
     with pytest.raises(ValueError, match="set_kernels: name must be one of"):
         kernels.set_kernels("gpu")
+
+
+def test_the_qp_kernels_agree_with_the_numpy_reference(both):
+    # Whole closed-loop runs of the qp filter, which takes every branch of its kernels here:
+    # rows that bind and rows that cannot, nominal commands that break a row, robots held
+    # by the QP (the symmetry rule chooses a side, keeps it, backs off) and inside their
+    # margin (h < 0, the flanks). The logs must be bit for bit the same.
+    from toolbox.avoidance import SafetyFilter
+    from toolbox.compare import clutter_worlds
+    from toolbox.controllers import make_controller
+    from toolbox.params import SimParams
+    from toolbox.simulate import simulate
+
+    worlds = clutter_worlds(range(12))
+
+    def run():
+        return simulate(
+            worlds, make_controller("pid"), SafetyFilter(), sim=SimParams(record_scans=False)
+        )
+
+    a, b = both(run)
+    np.testing.assert_array_equal(a.commands_filtered, b.commands_filtered)
+    for name in ("status", "min_h", "n_rows", "side", "side_ticks", "back_ticks", "held"):
+        np.testing.assert_array_equal(a.filter_memory[name], b.filter_memory[name], err_msg=name)
+    mem = b.filter_memory
+    assert (mem["back_ticks"] > 0).any() and (mem["side"] != 0).any()
+    assert (mem["min_h"] < 0).any() and (mem["status"] == 1).any()

@@ -13,6 +13,7 @@ references everywhere.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,9 @@ __all__ = [
     "accumulate_tick",
     "kernels",
     "nearest_hits",
+    "qp_binding",
+    "qp_low",
+    "qp_symmetry",
     "rollout_distances",
     "set_kernels",
     "vfh_step",
@@ -561,3 +565,296 @@ def accumulate_tick(
         if changed:
             totals[i, 8] += 1.0
         ticks[i] += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_low(
+    h0: NDArray[np.float64],
+    part: NDArray[np.bool_],
+    robot: NDArray[np.int64],
+    points: NDArray[np.float64],
+    state: NDArray[np.float64],
+    radius: float,
+    h_low: NDArray[np.float64],
+    min_h: NDArray[np.float64],
+    inside: NDArray[np.bool_],
+) -> None:
+    min_h[:] = np.inf
+    for j in range(robot.size):
+        low = np.inf
+        for k in range(2):
+            if part[j, k] and h0[j, k] < low:
+                low = h0[j, k]
+        h_low[j] = low
+        i = robot[j]
+        if low < min_h[i]:
+            min_h[i] = low
+        inside[j] = False
+        if low < 0 and part[j, 1]:
+            dx, dy = points[j, 0] - state[i, 0], points[j, 1] - state[i, 1]
+            inside[j] = np.hypot(dx, dy) >= radius
+
+
+def qp_low(
+    h0: NDArray[np.float64],
+    part: NDArray[np.bool_],
+    robot: NDArray[np.int64],
+    points: NDArray[np.float64],
+    state: NDArray[np.float64],
+    radius: float,
+    n: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """The ``qp`` filter's lowest row per pair and per robot, and its pairs inside the margin.
+
+    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`.
+
+    Parameters
+    ----------
+    h0 : ndarray, shape (m, 2)
+        ``h(x)`` of each (robot, point) pair's two parts [m].
+    part : ndarray of bool, shape (m, 2)
+        Which parts are barrier rows.
+    robot : ndarray of int, shape (m,)
+        Each pair's robot.
+    points : ndarray, shape (m, 2)
+        Each pair's point [m].
+    state : ndarray, shape (n, 5)
+        States.
+    radius : float
+        The robot's radius [m].
+    n : int
+        Robots.
+
+    Returns
+    -------
+    h_low : ndarray, shape (m,)
+        The lower barrier row of each pair (``inf`` with none).
+    min_h : ndarray, shape (n,)
+        Each robot's lowest row (``inf`` with none).
+    inside : ndarray of bool, shape (m,)
+        Pairs with a row below zero, a capsule row, and the point outside the disc.
+    """
+    m = robot.size
+    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.bool_)
+    _qp_low(
+        np.ascontiguousarray(h0, dtype=np.float64),
+        np.ascontiguousarray(part, dtype=np.bool_),
+        np.ascontiguousarray(robot, dtype=np.int64),
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(state, dtype=np.float64),
+        float(radius),
+        h_low,
+        min_h,
+        inside,
+    )
+    return h_low, min_h, inside
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_binding(
+    h0: NDArray[np.float64],
+    h1: NDArray[np.float64],
+    g: NDArray[np.float64],
+    keep: NDArray[np.bool_],
+    robot: NDArray[np.int64],
+    ref: NDArray[np.float64],
+    decay: float,
+    relief: float,
+    box: NDArray[np.float64],
+    rb: NDArray[np.int64],
+    g_n: NDArray[np.float64],
+    b_n: NDArray[np.float64],
+    violation: NDArray[np.float64],
+    broken: NDArray[np.bool_],
+    bounds: NDArray[np.int64],
+) -> int:
+    count = 0
+    broken[:] = False
+    for r in range(h0.size):
+        if not keep[r]:
+            continue
+        cap = 0.0 if h0[r] < 0 else -relief
+        b = decay * h0[r] - h1[r]
+        if cap < b:  # np.minimum's: a NaN stays NaN (and then binds nothing)
+            b = cap
+        if not (-(abs(g[r, 0]) * box[0] + abs(g[r, 1]) * box[1]) < b):
+            continue
+        norm = np.hypot(g[r, 0], g[r, 1])
+        i = robot[r // 2]
+        rb[count] = i
+        g_n[count, 0], g_n[count, 1] = g[r, 0] / norm, g[r, 1] / norm
+        b_n[count] = b / norm
+        violation[count] = b_n[count] - (g_n[count, 0] * ref[i, 0] + g_n[count, 1] * ref[i, 1])
+        if violation[count] > 0:
+            broken[i] = True
+        count += 1
+    # bounds[i] = the first row of robot i (rows are sorted by robot).
+    j = 0
+    for i in range(bounds.size):
+        while j < count and rb[j] < i:
+            j += 1
+        bounds[i] = j
+    return count
+
+
+def qp_binding(
+    h0: NDArray[np.float64],
+    h1: NDArray[np.float64],
+    g: NDArray[np.float64],
+    keep: NDArray[np.bool_],
+    robot: NDArray[np.int64],
+    ref: NDArray[np.float64],
+    gamma: float,
+    relief: float,
+    box: NDArray[np.float64],
+) -> tuple[NDArray[Any], ...]:
+    """The ``qp`` filter's binding rows, normalised, and how far the nominal command breaks them.
+
+    The compiled twin of :func:`toolbox.avoidance.safety_filter._binding_rows` and the lines
+    of :meth:`~toolbox.avoidance.SafetyFilter.step` after it.
+
+    Parameters
+    ----------
+    h0, h1 : ndarray, shape (2 m,)
+        ``h(x)`` and ``h(x⁺(0))`` of each row (two per pair, pair by pair) [m].
+    g : ndarray, shape (2 m, 2)
+        Each row's gradient in ``u``.
+    keep : ndarray of bool, shape (2 m,)
+        Rows that are barrier rows.
+    robot : ndarray of int, shape (m,)
+        Each pair's robot, sorted.
+    ref : ndarray, shape (n, 2)
+        The nominal commands.
+    gamma, relief : float
+        As :class:`toolbox.params.QPParams`.
+    box : ndarray, shape (2,)
+        ``[v_max, ω_max]``.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``rb`` (each binding row's robot), ``g_n``, ``b_n`` (the rows ``g_n · u >= b_n``),
+        ``violation`` (``b_n - g_n · ref``), ``broken`` (n,) (robots whose nominal command
+        breaks a row) and ``bounds`` (n + 1,) (robot ``i``'s rows are
+        ``bounds[i]:bounds[i + 1]``).
+    """
+    rows, n = h0.size, ref.shape[0]
+    rb, g_n = np.empty(rows, dtype=np.int64), np.empty((rows, 2))
+    b_n, violation = np.empty(rows), np.empty(rows)
+    broken, bounds = np.empty(n, dtype=np.bool_), np.empty(n + 1, dtype=np.int64)
+    count = _qp_binding(
+        np.ascontiguousarray(h0, dtype=np.float64),
+        np.ascontiguousarray(h1, dtype=np.float64),
+        np.ascontiguousarray(g, dtype=np.float64),
+        np.ascontiguousarray(keep, dtype=np.bool_),
+        np.ascontiguousarray(robot, dtype=np.int64),
+        np.ascontiguousarray(ref, dtype=np.float64),
+        1.0 - float(gamma),
+        float(relief),
+        np.ascontiguousarray(box, dtype=np.float64),
+        rb,
+        g_n,
+        b_n,
+        violation,
+        broken,
+        bounds,
+    )
+    return rb[:count], g_n[:count], b_n[:count], violation[:count], broken, bounds
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_symmetry(
+    cmd: NDArray[np.float64],
+    held: NDArray[np.bool_],
+    side_in: NDArray[np.int8],
+    side_ticks_in: NDArray[np.int64],
+    held_ticks: NDArray[np.int64],
+    back_in: NDArray[np.int64],
+    freer: NDArray[np.int8],
+    use_freer: bool,
+    turn_rate: float,
+    back_off_speed: float,
+    keep_side: int,
+    stuck: int,
+    back_for: int,
+    box: NDArray[np.float64],
+    ref: NDArray[np.float64],
+    side: NDArray[np.int8],
+    side_ticks: NDArray[np.int64],
+    back: NDArray[np.int64],
+) -> bool:
+    choose_any = False
+    for i in range(cmd.shape[0]):
+        s = side_in[i] if side_ticks_in[i] > 0 else 0
+        if held[i] and s == 0:
+            choose_any = True
+            if use_freer:
+                s = freer[i]
+        side[i] = s
+        side_ticks[i] = keep_side if held[i] else max(side_ticks_in[i] - 1, 0)
+        back[i] = back_for if held_ticks[i] >= stuck else back_in[i]
+        w = s * turn_rate if (held[i] or back[i] > 0) else cmd[i, 1]
+        v = -back_off_speed if back[i] > 0 else cmd[i, 0]
+        ref[i, 0] = min(max(v, -box[0]), box[0])
+        ref[i, 1] = min(max(w, -box[1]), box[1])
+    return choose_any
+
+
+def qp_symmetry(
+    cmd: NDArray[np.float64],
+    held: NDArray[np.bool_],
+    side: NDArray[np.int8],
+    side_ticks: NDArray[np.int_],
+    held_ticks: NDArray[np.int_],
+    back_ticks: NDArray[np.int_],
+    freer: Callable[[], NDArray[np.int8]],
+    *,
+    turn_rate: float,
+    back_off_speed: float,
+    keep_side: int,
+    stuck: int,
+    back_for: int,
+    box: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.int8], NDArray[np.int64], NDArray[np.int64]]:
+    """The ``qp`` filter's symmetry rule: the nominal command handed to the QP, and its state.
+
+    The compiled twin of the numpy lines of ``SafetyFilter._reference`` (its reference).
+
+    Parameters
+    ----------
+    cmd : ndarray, shape (n, 2)
+        The nominal commands.
+    held, side, side_ticks, held_ticks, back_ticks : ndarray, shape (n,)
+        Last tick's rule state (``SafetyFilterMemory``).
+    freer : callable
+        ``freer() -> (n,)`` the freer side of each robot, called only when a robot chooses.
+    turn_rate, back_off_speed : float
+        As :class:`toolbox.params.QPParams`.
+    keep_side, stuck, back_for : int
+        Ticks a side is kept, held ticks before backing off, ticks of backing off.
+    box : ndarray, shape (2,)
+        ``[v_max, ω_max]``.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``ref`` (n, 2), ``side``, ``side_ticks``, ``back_ticks`` (n,).
+    """
+    n = cmd.shape[0]
+    args = (
+        np.ascontiguousarray(cmd, dtype=np.float64),
+        np.ascontiguousarray(held, dtype=np.bool_),
+        np.ascontiguousarray(side, dtype=np.int8),
+        np.ascontiguousarray(side_ticks, dtype=np.int64),
+        np.ascontiguousarray(held_ticks, dtype=np.int64),
+        np.ascontiguousarray(back_ticks, dtype=np.int64),
+    )
+    ref, out_side = np.empty((n, 2)), np.empty(n, dtype=np.int8)
+    out_ticks, out_back = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    rest = (float(turn_rate), float(back_off_speed), int(keep_side), int(stuck), int(back_for))
+    outs = (np.ascontiguousarray(box, dtype=np.float64), ref, out_side, out_ticks, out_back)
+    if _qp_symmetry(*args, np.zeros(n, dtype=np.int8), False, *rest, *outs):
+        # A robot chooses its side: the freer one, from the scan (rare, so computed only now).
+        sides = np.ascontiguousarray(freer(), dtype=np.int8)
+        _qp_symmetry(*args, sides, True, *rest, *outs)
+    return ref, out_side, out_ticks, out_back

@@ -183,6 +183,7 @@ from numpy.typing import NDArray
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots
+from toolbox.kernels import kernels, qp_binding, qp_low, qp_symmetry
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import QPParams
 from toolbox.sensors import Scan
@@ -458,11 +459,23 @@ def _mapped(kind: str, dt: float, n: int) -> MappedFunction:
     # mapped function per (kind, dt, size) serves every tick, sweep and check.
     key = (kind, dt, n)
     if key not in _MAPPED_CACHE:
-        if len(_MAPPED_CACHE) > 32:
+        if len(_MAPPED_CACHE) > 128:
             _MAPPED_CACHE.clear()
         fns = _rows_for(dt)
         _MAPPED_CACHE[key] = MappedFunction(getattr(fns, kind), n)
     return _MAPPED_CACHE[key]
+
+
+def _evaluate(function: MappedFunction, *args: Any) -> list[NDArray[np.float64]]:
+    """Evaluate a mapped function of this module on arrays of its own shapes.
+
+    Without :meth:`MappedFunction.__call__`'s checks and copies (a tenth of a tick for one
+    robot): the outputs are the function's own buffers, valid until its next call.
+    """
+    for buffer, arg in zip(function.inputs, args, strict=True):
+        buffer[...] = arg
+    function.evaluate()
+    return function.outputs
 
 
 def _pairs(
@@ -482,14 +495,17 @@ def _pairs(
     m = robot.size
     if m == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2))
-    (caps,) = _mapped("robot_sweeps", dt, state.shape[0])(state, p, c)
-    cap = _padded(m)
-    take = np.zeros(cap, dtype=robot.dtype)
-    take[:m] = robot
-    q = np.zeros((cap, 2))
+    (caps,) = _evaluate(_mapped("robot_sweeps", dt, state.shape[0]), state, p, c)
+    # Straight into the mapped function's own buffers; the padding rows keep whatever the
+    # last call left there (finite, and never read).
+    rows = _mapped("pair_rows", dt, _padded(m))
+    q, sweeps, constants = rows.inputs
     q[:m] = points
-    r0, r1, rg = _mapped("pair_rows", dt, cap)(q, caps[take], c)
-    return r0[:m], r1[:m], rg[:m].reshape(m, 2, 2)
+    sweeps[:m] = caps[0] if caps.shape[0] == 1 else caps[robot]
+    constants[...] = c
+    rows.evaluate()
+    r0, r1, rg = rows.outputs
+    return r0[:m].copy(), r1[:m].copy(), rg[:m].reshape(m, 2, 2).copy()
 
 
 def _flanks(
@@ -597,11 +613,18 @@ def shadow_points(
 
 
 def _padded(m: int) -> int:
-    """A mapped call's size for ``m`` rows: ``m`` rounded up to a power of two (at least 8).
+    """A mapped call's size for ``m`` rows: a multiple of 8, of 32 from 64, then a power of 2.
 
-    So that a handful of sizes serve a whole run.
+    Multiples of 8 up to 64 rows, of 32 up to 256, powers of two beyond: so that a handful
+    of sizes serve a whole run, and a call evaluates few padding rows (a pair's rows cost
+    about a microsecond: rounding 33 pairs up to 64 doubled the call).
     """
-    return max(8, 1 << int(m - 1).bit_length())
+    m = max(int(m), 1)
+    if m <= 64:
+        return -(-m // 8) * 8
+    if m <= 256:
+        return -(-m // 32) * 32
+    return 1 << (m - 1).bit_length()
 
 
 def barrier_rows(
@@ -1118,6 +1141,13 @@ class SafetyFilter:
             m.held.any() or m.side_ticks.any() or m.back_ticks.any() or m.held_ticks.any()
         ):
             return ref, m.side, m.side_ticks, m.back_ticks
+        if kernels() == "numba":
+            return qp_symmetry(
+                cmd, m.held, m.side, m.side_ticks, m.held_ticks, m.back_ticks,
+                lambda: _freer_side(scan), turn_rate=p.turn_rate,
+                back_off_speed=p.back_off_speed, keep_side=self._side_ticks,
+                stuck=self._stuck_ticks, back_for=self._back_ticks, box=self._box,
+            )  # fmt: skip
         # A side is chosen when the robot is first held and kept while it is held again
         # within side_memory; otherwise it lapses.
         side = np.where(m.side_ticks > 0, m.side, 0).astype(np.int8)
@@ -1164,36 +1194,70 @@ class SafetyFilter:
         # never below where it is for a row below zero (the recovery rule).
         bound = np.where(h_now >= 0, np.maximum(bound, 0.0), h_now) - _NONLINEAR_TOL
         local = np.searchsorted(solved, pr)  # robot -> row of `command`
-        # Every candidate scale at once: the capsule after the tick per (scale, solved robot)
-        # in one mapped call, then each (scale, pair)'s clearance to it in another; the
-        # largest scale whose command keeps every return of its robot is taken (the last, 0,
-        # is the stop).
-        scales = _SCALES
-        ns = solved.size * scales.size
+        pts, keep = points[pick], part[pick]
+        # The command itself first: it keeps the barrier on almost every tick (99 % of the
+        # solved ticks in the clutter batches), so the smaller scales are tried only for the
+        # robots whose command breaks it; the largest scale that keeps every return is
+        # taken (the last, 0, is the stop).
+        scale = np.ones(solved.size)
+        first = self._breaks(state[solved], command, pts, local, bound, keep, c, _SCALES[:1])
+        fail = np.flatnonzero(first[0])
+        if fail.size:
+            sel = np.isin(local, fail)
+            rest = _SCALES[1:]
+            broken = self._breaks(
+                state[solved[fail]],
+                command[fail],
+                pts[sel],
+                np.searchsorted(fail, local[sel]),
+                bound[sel],
+                keep[sel],
+                c,
+                rest,
+            )
+            broken[-1] = False  # the stop keeps the barrier (to round-off)
+            scale[fail] = rest[np.argmax(~broken, axis=0)]
+        return command * scale[:, None], scale < 1.0
+
+    def _breaks(
+        self,
+        states: NDArray[np.float64],
+        commands: NDArray[np.float64],
+        points: NDArray[np.float64],
+        local: NDArray[np.int_],
+        bound: NDArray[np.float64],
+        part: NDArray[np.bool_],
+        c: NDArray[np.float64],
+        scales: NDArray[np.float64],
+    ) -> NDArray[np.bool_]:
+        """Which (scale, robot) commands break the nonlinear barrier, shape (scales, robots).
+
+        Every scale at once: the sweep after the tick per (scale, robot) in one mapped call,
+        then each (scale, pair)'s clearance to it in another. ``local`` gives each pair's
+        robot (a row of ``states``); ``bound`` and ``part`` are per pair and part.
+        """
+        p = self.params
+        s, k, m = states.shape[0], scales.size, local.size
+        ns = s * k
         cap_r = _padded(ns)
         x = np.zeros((cap_r, 5))
-        x[:ns] = np.tile(state[solved], (scales.size, 1))
+        x[:ns] = np.tile(states, (k, 1))
         u = np.zeros((cap_r, 2))
-        u[:ns] = (scales[:, None, None] * command[None]).reshape(-1, 2)
-        (caps,) = _mapped("sweeps_after", p.dt, cap_r)(x, u, self._model_p, c)
-        m = pr.size * scales.size
-        cap = _padded(m)
+        u[:ns] = (scales[:, None, None] * commands[None]).reshape(-1, 2)
+        (caps,) = _evaluate(_mapped("sweeps_after", p.dt, cap_r), x, u, self._model_p, c)
+        mm = m * k
+        cap = _padded(mm)
         take = np.zeros(cap, dtype=int)
-        take[:m] = (np.arange(scales.size)[:, None] * solved.size + local[None]).ravel()
+        take[:mm] = (np.arange(k)[:, None] * s + local[None]).ravel()
         q = np.zeros((cap, 2))
-        q[:m] = np.tile(points[pick], (scales.size, 1))
-        (h_after,) = _mapped("clearance", p.dt, cap)(q, caps[take], c)
-        below = (h_after[:m] < np.tile(bound, (scales.size, 1))) & np.tile(
-            part[pick], (scales.size, 1)
-        )
-        fails = below.any(axis=1).reshape(scales.size, -1)
-        broken = np.zeros((scales.size, solved.size), dtype=bool)
-        for j in range(scales.size):
+        q[:mm] = np.tile(points, (k, 1))
+        (h_after,) = _evaluate(_mapped("clearance", p.dt, cap), q, caps[take], c)
+        below = (h_after[:mm] < np.tile(bound, (k, 1))) & np.tile(part, (k, 1))
+        fails = below.any(axis=1).reshape(k, -1)
+        broken = np.zeros((k, s), dtype=bool)
+        for j in range(k):
             broken[j, local[fails[j]]] = True
-        broken[-1] = False  # the stop keeps the barrier (to round-off)
-        first_ok = np.argmax(~broken, axis=0)
-        scale = scales[first_ok]
-        return command * scale[:, None], scale < 1.0
+        return broken
 
     def step(
         self,
@@ -1287,18 +1351,23 @@ class SafetyFilter:
         # shadow point (and below, for a flank).
         part = np.ones((robot.size, 2), dtype=bool)
         part[:, 1] = ray < returns.shadow_from
-        h_low = np.where(part, h0, np.inf).min(axis=1)
-        min_h = np.full(n, np.inf)
-        if n == 1:
-            min_h[:] = h_low.min(initial=np.inf)
-        else:
-            np.minimum.at(min_h, robot, h_low)
+        compiled = kernels() == "numba"
         # Rows below zero of returns outside the disc (one inside it, as a range read at
         # range_min, is no surface the disc could move off: its capsule's h is flat there).
-        inside = np.flatnonzero((h_low < 0) & part[:, 1])
-        if inside.size:
-            off = points[inside] - st[robot[inside], :2]
-            inside = inside[np.hypot(off[:, 0], off[:, 1]) >= p.robot.robot_radius]
+        if compiled:
+            h_low, min_h, near_in = qp_low(h0, part, robot, points, st, p.robot.robot_radius, n)
+            inside = np.flatnonzero(near_in)
+        else:
+            h_low = np.where(part, h0, np.inf).min(axis=1)
+            min_h = np.full(n, np.inf)
+            if n == 1:
+                min_h[:] = h_low.min(initial=np.inf)
+            else:
+                np.minimum.at(min_h, robot, h_low)
+            inside = np.flatnonzero((h_low < 0) & part[:, 1])
+            if inside.size:
+                off = points[inside] - st[robot[inside], :2]
+                inside = inside[np.hypot(off[:, 0], off[:, 1]) >= p.robot.robot_radius]
         if inside.size:
             # The recovery rule on a return's flanks too (:func:`_flanks`): a robot inside its
             # margin moves out of the surface's nearest point, wherever between two rays it
@@ -1316,21 +1385,27 @@ class SafetyFilter:
             h0, h1, g, part = (
                 np.concatenate(a)[order] for a in ((h0, f0), (h1, f1), (g, fg), (part, f_part))
             )
-        bind, g_n, b_n = _binding_rows(
-            h0.ravel(), h1.ravel(), g.reshape(-1, 2), p, self._box, part.ravel()
-        )
-        rb = np.repeat(robot, 2)[bind]  # sorted by robot, as np.nonzero returns them
-        # How far the nominal command breaks each row; > 0 breaks it.
-        violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
-        broken = np.zeros(n, dtype=bool)
-        broken[rb[violation > 0]] = True
+        if compiled:
+            rb, g_n, b_n, violation, broken, bounds = qp_binding(
+                h0.ravel(), h1.ravel(), g.reshape(-1, 2), part.ravel(), robot, ref,
+                p.gamma, p.relief, self._box,
+            )  # fmt: skip
+        else:
+            bind, g_n, b_n = _binding_rows(
+                h0.ravel(), h1.ravel(), g.reshape(-1, 2), p, self._box, part.ravel()
+            )
+            rb = np.repeat(robot, 2)[bind]  # sorted by robot, as np.nonzero returns them
+            # How far the nominal command breaks each row; > 0 breaks it.
+            violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
+            broken = np.zeros(n, dtype=bool)
+            broken[rb[violation > 0]] = True
+            bounds = np.searchsorted(rb, np.arange(n + 1))
 
         out = ref.copy()
         status = np.where(valid, _NOMINAL, _INVALID).astype(np.int8)
         n_active = np.zeros(n, dtype=int)
         iterations = np.zeros(n, dtype=int)
         solve_time = np.zeros(n)
-        bounds = np.searchsorted(rb, np.arange(n + 1))
         for i in np.flatnonzero(broken):
             lo, hi = bounds[i], bounds[i + 1]
             rows = np.arange(lo, hi)
