@@ -33,6 +33,7 @@ __all__ = [
     "qp_binding",
     "qp_low",
     "qp_symmetry",
+    "qp_tail",
     "rollout_distances",
     "set_kernels",
     "vfh_step",
@@ -577,9 +578,10 @@ def _qp_low(
     radius: float,
     h_low: NDArray[np.float64],
     min_h: NDArray[np.float64],
-    inside: NDArray[np.bool_],
-) -> None:
+    inside: NDArray[np.int64],
+) -> int:
     min_h[:] = np.inf
+    count = 0
     for j in range(robot.size):
         low = np.inf
         for k in range(2):
@@ -589,10 +591,12 @@ def _qp_low(
         i = robot[j]
         if low < min_h[i]:
             min_h[i] = low
-        inside[j] = False
         if low < 0 and part[j, 1]:
             dx, dy = points[j, 0] - state[i, 0], points[j, 1] - state[i, 1]
-            inside[j] = np.hypot(dx, dy) >= radius
+            if np.hypot(dx, dy) >= radius:
+                inside[count] = j
+                count += 1
+    return count
 
 
 def qp_low(
@@ -603,7 +607,7 @@ def qp_low(
     state: NDArray[np.float64],
     radius: float,
     n: int,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """The ``qp`` filter's lowest row per pair and per robot, and its pairs inside the margin.
 
     The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`.
@@ -631,12 +635,12 @@ def qp_low(
         The lower barrier row of each pair (``inf`` with none).
     min_h : ndarray, shape (n,)
         Each robot's lowest row (``inf`` with none).
-    inside : ndarray of bool, shape (m,)
-        Pairs with a row below zero, a capsule row, and the point outside the disc.
+    inside : ndarray of int
+        The pairs with a row below zero, a capsule row, and the point outside the disc.
     """
     m = robot.size
-    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.bool_)
-    _qp_low(
+    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.int64)
+    count = _qp_low(
         np.ascontiguousarray(h0, dtype=np.float64),
         np.ascontiguousarray(part, dtype=np.bool_),
         np.ascontiguousarray(robot, dtype=np.int64),
@@ -647,7 +651,7 @@ def qp_low(
         min_h,
         inside,
     )
-    return h_low, min_h, inside
+    return h_low, min_h, inside[:count]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -858,3 +862,363 @@ def qp_symmetry(
         sides = np.ascontiguousarray(freer(), dtype=np.int8)
         _qp_symmetry(*args, sides, True, *rest, *outs)
     return ref, out_side, out_ticks, out_back
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_tail(
+    out: NDArray[np.float64],
+    given: NDArray[np.float64],
+    v_nom: NDArray[np.float64],
+    valid: NDArray[np.bool_],
+    back: NDArray[np.int64],
+    held_ticks_in: NDArray[np.int64],
+    bounds: NDArray[np.int64],
+    held_ratio: float,
+    held: NDArray[np.bool_],
+    held_ticks: NDArray[np.int64],
+    back_after: NDArray[np.int64],
+    intervention: NDArray[np.float64],
+    n_rows: NDArray[np.int64],
+) -> None:
+    for i in range(out.shape[0]):
+        # Backing off is not being held: the hold count restarts after it.
+        h = valid[i] and not back[i] > 0 and v_nom[i] > 0 and out[i, 0] < held_ratio * v_nom[i]
+        held[i] = h
+        held_ticks[i] = held_ticks_in[i] + 1 if h else 0
+        back_after[i] = max(back[i] - 1, 0)
+        intervention[i] = np.hypot(out[i, 0] - given[i, 0], out[i, 1] - given[i, 1])
+        n_rows[i] = bounds[i + 1] - bounds[i]
+
+
+def qp_tail(
+    out: NDArray[np.float64],
+    given: NDArray[np.float64],
+    v_nom: NDArray[np.float64],
+    valid: NDArray[np.bool_],
+    back_ticks: NDArray[np.int_],
+    held_ticks: NDArray[np.int_],
+    bounds: NDArray[np.int_],
+    held_ratio: float,
+) -> tuple[NDArray[Any], ...]:
+    """The ``qp`` filter's bookkeeping after the solve: held, the counts, the intervention.
+
+    The compiled twin of the last numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`.
+
+    Parameters
+    ----------
+    out, given : ndarray, shape (n, 2)
+        The filtered and the (finite) nominal commands.
+    v_nom : ndarray, shape (n,)
+        The controller's ``v``.
+    valid : ndarray of bool, shape (n,)
+        Robots with finite inputs.
+    back_ticks, held_ticks : ndarray of int, shape (n,)
+        This tick's back-off count and last tick's hold count.
+    bounds : ndarray of int, shape (n + 1,)
+        Each robot's binding rows ``bounds[i]:bounds[i + 1]``.
+    held_ratio : float
+        As :class:`toolbox.params.QPParams`.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``held``, ``held_ticks``, ``back_ticks`` (after the tick), ``intervention`` and
+        ``n_rows``, each (n,).
+    """
+    n = out.shape[0]
+    held, new_held = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64)
+    back_after, intervention = np.empty(n, dtype=np.int64), np.empty(n)
+    n_rows = np.empty(n, dtype=np.int64)
+    _qp_tail(
+        np.ascontiguousarray(out, dtype=np.float64),
+        np.ascontiguousarray(given, dtype=np.float64),
+        np.ascontiguousarray(v_nom, dtype=np.float64),
+        np.ascontiguousarray(valid, dtype=np.bool_),
+        np.ascontiguousarray(back_ticks, dtype=np.int64),
+        np.ascontiguousarray(held_ticks, dtype=np.int64),
+        np.ascontiguousarray(bounds, dtype=np.int64),
+        float(held_ratio),
+        held,
+        new_held,
+        back_after,
+        intervention,
+        n_rows,
+    )
+    return held, new_held, back_after, intervention, n_rows
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_gather(
+    use: NDArray[np.bool_],
+    lost_who: NDArray[np.int64],
+    lost_col: NDArray[np.int64],
+    lost_xy: NDArray[np.float64],
+    state: NDArray[np.float64],
+    reach: float,
+    valid: NDArray[np.bool_],
+    source: NDArray[np.float64],
+    shadow_from: int,
+    robot: NDArray[np.int64],
+    ray: NDArray[np.int64],
+    points: NDArray[np.float64],
+    part: NDArray[np.bool_],
+) -> int:
+    n, cols = use.shape
+    mask = use.copy()
+    for j in range(lost_who.size):
+        i = lost_who[j]
+        dx, dy = lost_xy[j, 0] - state[i, 0], lost_xy[j, 1] - state[i, 1]
+        mask[i, lost_col[j]] = np.hypot(dx, dy) < reach
+    m = 0
+    for i in range(n):
+        if not valid[i]:
+            continue
+        for col in range(cols):
+            if mask[i, col]:
+                robot[m], ray[m] = i, col
+                points[m, 0], points[m, 1] = source[i, col, 0], source[i, col, 1]
+                part[m, 0], part[m, 1] = True, col < shadow_from
+                m += 1
+    return m
+
+
+def qp_gather(
+    use: NDArray[np.bool_],
+    lost_who: NDArray[np.int_],
+    lost_col: NDArray[np.int_],
+    lost_xy: NDArray[np.float64],
+    state: NDArray[np.float64],
+    reach: float,
+    valid: NDArray[np.bool_],
+    source: NDArray[np.float64],
+    shadow_from: int,
+) -> tuple[NDArray[Any], ...]:
+    """The ``qp`` filter's (robot, point) pairs of one tick, as flat arrays.
+
+    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`
+    from the held points still near to the rows' parts: the scan's points in ``use``, the
+    held points the latest scan lacks where within ``reach`` of their robot, valid robots
+    only, robot by robot and column by column (``np.nonzero``'s order).
+
+    Parameters
+    ----------
+    use : ndarray of bool, shape (n, c)
+        The points in use whatever the pose.
+    lost_who, lost_col : ndarray of int, shape (l,)
+        The held points the latest scan lacks: robot and column.
+    lost_xy : ndarray, shape (l, 2)
+        Their positions [m].
+    state : ndarray, shape (n, 5)
+        States.
+    reach : float
+        ``QPParams.return_range`` [m].
+    valid : ndarray of bool, shape (n,)
+        Robots with finite inputs.
+    source : ndarray, shape (n, c, 2)
+        Every column's point [m].
+    shadow_from : int
+        The first shadow column (its points have the stopping path's row only).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``robot``, ``ray`` (m,), ``points`` (m, 2) and ``part`` (m, 2).
+    """
+    n, cols = use.shape
+    size = n * cols
+    robot, ray = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
+    points, part = np.empty((size, 2)), np.empty((size, 2), dtype=np.bool_)
+    m = _qp_gather(
+        np.ascontiguousarray(use, dtype=np.bool_),
+        np.ascontiguousarray(lost_who, dtype=np.int64),
+        np.ascontiguousarray(lost_col, dtype=np.int64),
+        np.ascontiguousarray(lost_xy, dtype=np.float64).reshape(-1, 2),
+        np.ascontiguousarray(state, dtype=np.float64),
+        float(reach),
+        np.ascontiguousarray(valid, dtype=np.bool_),
+        np.ascontiguousarray(source, dtype=np.float64),
+        int(shadow_from),
+        robot,
+        ray,
+        points,
+        part,
+    )
+    return robot[:m], ray[:m], points[:m], part[:m]
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_valid(
+    cmd: NDArray[np.float64],
+    state: NDArray[np.float64],
+    poses: NDArray[np.float64],
+    valid: NDArray[np.bool_],
+) -> bool:
+    every = True
+    for i in range(cmd.shape[0]):
+        ok = True
+        for a in (cmd[i, 0], cmd[i, 1], poses[i, 0], poses[i, 1], poses[i, 2]):
+            ok = ok and np.isfinite(a)
+        for c in range(5):
+            ok = ok and np.isfinite(state[i, c])
+        valid[i] = ok
+        every = every and ok
+    return every
+
+
+def qp_valid(
+    cmd: NDArray[np.float64], state: NDArray[np.float64], poses: NDArray[np.float64]
+) -> tuple[NDArray[np.bool_], bool]:
+    """Robots whose command, state and scan pose are all finite, and whether every one is.
+
+    Parameters
+    ----------
+    cmd : ndarray, shape (n, 2)
+        Commands.
+    state : ndarray, shape (n, 5)
+        States.
+    poses : ndarray, shape (n, 3)
+        Scan poses.
+
+    Returns
+    -------
+    valid : ndarray of bool, shape (n,)
+        Where every one is finite.
+    every : bool
+        ``valid.all()``.
+    """
+    valid = np.empty(cmd.shape[0], dtype=np.bool_)
+    every = _qp_valid(
+        np.ascontiguousarray(cmd, dtype=np.float64),
+        np.ascontiguousarray(state, dtype=np.float64),
+        np.ascontiguousarray(poses, dtype=np.float64),
+        valid,
+    )
+    return valid, bool(every)
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_rows(
+    h0: NDArray[np.float64],
+    h1: NDArray[np.float64],
+    g: NDArray[np.float64],
+    part: NDArray[np.bool_],
+    robot: NDArray[np.int64],
+    points: NDArray[np.float64],
+    state: NDArray[np.float64],
+    radius: float,
+    ref: NDArray[np.float64],
+    decay: float,
+    relief: float,
+    box: NDArray[np.float64],
+    h_low: NDArray[np.float64],
+    min_h: NDArray[np.float64],
+    inside: NDArray[np.int64],
+    rb: NDArray[np.int64],
+    g_n: NDArray[np.float64],
+    b_n: NDArray[np.float64],
+    violation: NDArray[np.float64],
+    broken: NDArray[np.bool_],
+    bounds: NDArray[np.int64],
+) -> tuple[int, int]:
+    n_inside = _qp_low(h0, part, robot, points, state, radius, h_low, min_h, inside)
+    if n_inside:
+        return n_inside, 0
+    m = robot.size
+    count = _qp_binding(
+        h0.reshape(2 * m),
+        h1.reshape(2 * m),
+        g.reshape(2 * m, 2),
+        part.reshape(2 * m),
+        robot,
+        ref,
+        decay,
+        relief,
+        box,
+        rb,
+        g_n,
+        b_n,
+        violation,
+        broken,
+        bounds,
+    )
+    return 0, count
+
+
+def qp_rows(
+    h0: NDArray[np.float64],
+    h1: NDArray[np.float64],
+    g: NDArray[np.float64],
+    part: NDArray[np.bool_],
+    robot: NDArray[np.int64],
+    points: NDArray[np.float64],
+    state: NDArray[np.float64],
+    radius: float,
+    ref: NDArray[np.float64],
+    gamma: float,
+    relief: float,
+    box: NDArray[np.float64],
+) -> tuple[Any, ...]:
+    """:func:`qp_low`, then, when no pair lies inside the margin, :func:`qp_binding`: one call.
+
+    Parameters
+    ----------
+    h0, h1 : ndarray, shape (m, 2)
+        ``h(x)`` and ``h(x⁺(0))`` of each pair's parts [m].
+    g : ndarray, shape (m, 2, 2)
+        Their gradients in ``u``.
+    part : ndarray of bool, shape (m, 2)
+        Which parts are barrier rows.
+    robot : ndarray of int, shape (m,)
+        Each pair's robot, sorted.
+    points : ndarray, shape (m, 2)
+        Each pair's point [m].
+    state : ndarray, shape (n, 5)
+        States.
+    radius : float
+        The robot's radius [m].
+    ref : ndarray, shape (n, 2)
+        The nominal commands.
+    gamma, relief : float
+        As :class:`toolbox.params.QPParams`.
+    box : ndarray, shape (2,)
+        ``[v_max, ω_max]``.
+
+    Returns
+    -------
+    tuple
+        ``h_low``, ``min_h``, ``inside`` as :func:`qp_low`, then the six arrays of
+        :func:`qp_binding`, or None for them where some pair lies inside the margin (the
+        caller adds its flanks first).
+    """
+    m, n = robot.size, ref.shape[0]
+    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.int64)
+    rb, g_n = np.empty(2 * m, dtype=np.int64), np.empty((2 * m, 2))
+    b_n, violation = np.empty(2 * m), np.empty(2 * m)
+    broken, bounds = np.empty(n, dtype=np.bool_), np.empty(n + 1, dtype=np.int64)
+    n_inside, count = _qp_rows(
+        np.ascontiguousarray(h0, dtype=np.float64),
+        np.ascontiguousarray(h1, dtype=np.float64),
+        np.ascontiguousarray(g, dtype=np.float64),
+        np.ascontiguousarray(part, dtype=np.bool_),
+        np.ascontiguousarray(robot, dtype=np.int64),
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(state, dtype=np.float64),
+        float(radius),
+        np.ascontiguousarray(ref, dtype=np.float64),
+        1.0 - float(gamma),
+        float(relief),
+        np.ascontiguousarray(box, dtype=np.float64),
+        h_low,
+        min_h,
+        inside,
+        rb,
+        g_n,
+        b_n,
+        violation,
+        broken,
+        bounds,
+    )
+    if n_inside:
+        return h_low, min_h, inside[:n_inside], None
+    binding = (rb[:count], g_n[:count], b_n[:count], violation[:count], broken, bounds)
+    return h_low, min_h, inside[:0], binding

@@ -173,6 +173,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Any, ClassVar, NamedTuple
 
 import casadi as ca
@@ -183,7 +184,15 @@ from numpy.typing import NDArray
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots
-from toolbox.kernels import kernels, qp_binding, qp_low, qp_symmetry
+from toolbox.kernels import (
+    kernels,
+    qp_binding,
+    qp_gather,
+    qp_rows,
+    qp_symmetry,
+    qp_tail,
+    qp_valid,
+)
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import QPParams
 from toolbox.sensors import Scan
@@ -928,6 +937,19 @@ class _ScanReturns:
     # points the latest scan lacks (in use while within r_det of the robot), and those points
     lost_xy: NDArray[np.float64] | None
     blind: Scan | None  # the untrusted rays as returns, for the stop in their direction
+    k: int = 0  # rays of the latest scan (the held points' columns start there)
+
+    @cached_property
+    def lost_flat(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """The held points the latest scan lacks: robot, column of ``source``, position."""
+        if self.lost_at is None or self.lost_xy is None:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
+        who, which = self.lost_at
+        return (
+            np.ascontiguousarray(who, dtype=np.int64),
+            np.ascontiguousarray(self.k + which, dtype=np.int64),
+            np.ascontiguousarray(self.lost_xy, dtype=np.float64).reshape(-1, 2),
+        )
 
 
 class _Workspace:
@@ -1089,6 +1111,7 @@ class SafetyFilter:
         self._c = _barrier_constants(p)
         self._model_p = p.robot.model_parameters
         self._box = np.array([p.robot.v_max, p.robot.omega_max])
+        self._return_range = p.return_range  # a property, computed: read once
         ticks = lambda s: round(s / p.dt)  # noqa: E731
         self._side_ticks, self._stuck_ticks = ticks(p.side_memory), max(ticks(p.stuck_time), 1)
         self._back_ticks = ticks(p.back_off_time)
@@ -1310,14 +1333,19 @@ class SafetyFilter:
                 f"{ws.k} rays, got {n} and {k}; call init({n}) for this batch"
             )
         st = np.asarray(state, dtype=float)[:, :5]
-        everything_valid = bool(
-            np.isfinite(cmd).all() and np.isfinite(st).all() and np.isfinite(scan.poses).all()
-        )
-        valid = (
-            np.ones(n, dtype=bool)
-            if everything_valid
-            else np.all(np.isfinite(np.hstack([cmd, st, scan.poses])), axis=1)
-        )
+        compiled = kernels() == "numba"
+        if compiled:
+            valid, everything_valid = qp_valid(cmd, st, scan.poses)
+        else:
+            # A sum is finite only where every term is; one of huge terms that overflows
+            # only sends the batch down the exact per-robot check below, which then finds it
+            # valid.
+            everything_valid = math.isfinite(float(cmd.sum() + st.sum() + scan.poses.sum()))
+            valid = (
+                np.ones(n, dtype=bool)
+                if everything_valid
+                else np.all(np.isfinite(np.hstack([cmd, st, scan.poses])), axis=1)
+            )
         if not everything_valid:
             st = np.where(valid[:, None], st, 0.0)
         finite_cmd = cmd if everything_valid else np.where(valid[:, None], cmd, 0.0)
@@ -1327,36 +1355,43 @@ class SafetyFilter:
             returns = self._returns(scan, untrusted, memory)
             ws.keep(scan_in, returns)
         source, use = returns.source, returns.use
-        if returns.lost_at is not None and returns.lost_xy is not None and returns.lost_xy.size:
-            # The latest scan's returns as they are, and the trusted returns of the scans
-            # before it that it lacks and that are still within r_det of the robot.
-            who, which = returns.lost_at
-            pts = returns.lost_xy
-            use = use.copy()
-            near = np.hypot(pts[:, 0] - st[who, 0], pts[:, 1] - st[who, 1]) < p.return_range
-            use[who, k + which] = near
-        if not everything_valid:
-            use = use & valid[:, None]
-        # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays.
-        robot, ray = np.nonzero(use)
+        # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays:
+        # the latest scan's returns as they are, and the trusted returns of the scans before
+        # it that it lacks and that are still within r_det of the robot; two rows per return,
+        # the stopping path's and the capsule's (flat, pair by pair), both for a return, the
+        # stopping path's alone for a shadow point (and below, for a flank).
+        if compiled:
+            lost_who, lost_col, lost_xy = returns.lost_flat
+            robot, ray, points, part = qp_gather(
+                use, lost_who, lost_col, lost_xy, st, self._return_range, valid, source,
+                returns.shadow_from,
+            )  # fmt: skip
+        else:
+            lost_who, lost_col, pts = returns.lost_flat
+            if lost_who.size:
+                use = use.copy()
+                near = np.hypot(pts[:, 0] - st[lost_who, 0], pts[:, 1] - st[lost_who, 1])
+                use[lost_who, lost_col] = near < self._return_range
+            if not everything_valid:
+                use = use & valid[:, None]
+            robot, ray = np.nonzero(use)
+            points = source[robot, ray]
+            part = np.ones((robot.size, 2), dtype=bool)
+            part[:, 1] = ray < returns.shadow_from
         # The margin allows for the sensor's declared range noise (QPParams.noise_margin).
         c = self._c
         if scan.noise_std > 0:
             c = c.copy()
             c[0] += p.noise_margin * scan.noise_std
-        # Two rows per return: the stopping path's and the capsule's (flat, pair by pair).
-        points = source[robot, ray]
         h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt)
-        # Which rows are barrier rows: both for a return, the stopping path's alone for a
-        # shadow point (and below, for a flank).
-        part = np.ones((robot.size, 2), dtype=bool)
-        part[:, 1] = ray < returns.shadow_from
-        compiled = kernels() == "numba"
         # Rows below zero of returns outside the disc (one inside it, as a range read at
         # range_min, is no surface the disc could move off: its capsule's h is flat there).
+        binding = None
         if compiled:
-            h_low, min_h, near_in = qp_low(h0, part, robot, points, st, p.robot.robot_radius, n)
-            inside = np.flatnonzero(near_in)
+            h_low, min_h, inside, binding = qp_rows(
+                h0, h1, g, part, robot, points, st, p.robot.robot_radius, ref, p.gamma,
+                p.relief, self._box,
+            )  # fmt: skip
         else:
             h_low = np.where(part, h0, np.inf).min(axis=1)
             min_h = np.full(n, np.inf)
@@ -1385,7 +1420,9 @@ class SafetyFilter:
             h0, h1, g, part = (
                 np.concatenate(a)[order] for a in ((h0, f0), (h1, f1), (g, fg), (part, f_part))
             )
-        if compiled:
+        if binding is not None:
+            rb, g_n, b_n, violation, broken, bounds = binding
+        elif compiled:
             rb, g_n, b_n, violation, broken, bounds = qp_binding(
                 h0.ravel(), h1.ravel(), g.reshape(-1, 2), part.ravel(), robot, ref,
                 p.gamma, p.relief, self._box,
@@ -1402,7 +1439,11 @@ class SafetyFilter:
             bounds = np.searchsorted(rb, np.arange(n + 1))
 
         out = ref.copy()
-        status = np.where(valid, _NOMINAL, _INVALID).astype(np.int8)
+        status = (
+            np.zeros(n, dtype=np.int8)  # _NOMINAL
+            if everything_valid
+            else np.where(valid, _NOMINAL, _INVALID).astype(np.int8)
+        )
         n_active = np.zeros(n, dtype=int)
         iterations = np.zeros(n, dtype=int)
         solve_time = np.zeros(n)
@@ -1421,11 +1462,14 @@ class SafetyFilter:
             n_active[i], iterations[i] = sol.n_active, sol.iterations
         # Solved commands are checked on the nonlinear barrier, and so are nominal ones of
         # robots inside their margin (where the recovery rule must hold exactly).
-        check = (status == _SOLVED) | (status == _SLACK)
-        if inside.size:
-            check[robot[np.where(part, h0, np.inf).min(axis=1) < 0]] = True
-            check &= status != _INVALID
-        solved = np.flatnonzero(check)
+        if inside.size or broken.any():
+            check = (status == _SOLVED) | (status == _SLACK)
+            if inside.size:
+                check[robot[np.where(part, h0, np.inf).min(axis=1) < 0]] = True
+                check &= status != _INVALID
+            solved = np.flatnonzero(check)
+        else:
+            solved = np.zeros(0, dtype=int)
         if solved.size:
             out[solved], backtracked = self._backtrack(
                 st, points, robot, h0, h1, part, solved, out[solved], c
@@ -1440,22 +1484,32 @@ class SafetyFilter:
             out, blind = emergency_stop(out, returns.blind, p.zones)
             stopped |= blind
         v_nom = cmd[:, Input.V_CMD]
-        # Backing off is not being held: the hold count restarts after it.
-        backing = back_ticks > 0
-        held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
+        if compiled:
+            held, held_ticks, back_after, intervention, n_rows = qp_tail(
+                out, finite_cmd, v_nom, valid, back_ticks, memory.held_ticks, bounds,
+                p.held_ratio,
+            )  # fmt: skip
+        else:
+            # Backing off is not being held: the hold count restarts after it.
+            backing = back_ticks > 0
+            held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
+            held_ticks = np.where(held, memory.held_ticks + 1, 0)
+            back_after = np.maximum(back_ticks - 1, 0)
+            intervention = np.hypot(*(out - finite_cmd).T)
+            n_rows = bounds[1:] - bounds[:-1]
         return out, SafetyFilterMemory(
             status=status,
             n_active=n_active,
-            n_rows=bounds[1:] - bounds[:-1],
+            n_rows=n_rows,
             min_h=min_h,
-            intervention=np.hypot(*(out - finite_cmd).T),
+            intervention=intervention,
             solve_time=solve_time,
             iterations=iterations,
             held=held,
             side=side,
             side_ticks=side_ticks,
-            held_ticks=np.where(held, memory.held_ticks + 1, 0),
-            back_ticks=np.maximum(back_ticks - 1, 0),
+            held_ticks=held_ticks,
+            back_ticks=back_after,
             stopped=stopped,
             robot=memory.robot,
             workspace=ws,
@@ -1504,6 +1558,7 @@ class SafetyFilter:
             lost_at,
             lost_xy,
             blind,
+            scan.angles.size,
         )
 
     def _hold(
