@@ -137,7 +137,8 @@ def test_the_qp_kernels_agree_with_the_numpy_reference(both):
 
     a, b = both(run)
     np.testing.assert_array_equal(a.commands_filtered, b.commands_filtered)
-    for name in ("status", "min_h", "n_rows", "side", "side_ticks", "back_ticks", "held"):
+    names = ("status", "min_h", "n_rows", "n_active", "intervention", "held", "held_ticks")
+    for name in (*names, "side", "side_ticks", "back_ticks"):
         np.testing.assert_array_equal(a.filter_memory[name], b.filter_memory[name], err_msg=name)
     mem = b.filter_memory
     assert (mem["back_ticks"] > 0).any() and (mem["side"] != 0).any()
