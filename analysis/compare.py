@@ -181,6 +181,12 @@ def _pct(rate: float) -> str:
 OUTCOME_COLUMNS = ("goal", "collision", "stalled", "timeout")
 
 
+def _triple(counts: dict[str, int]) -> str:
+    """``goal / collision / stalled`` of one batch, shares of one row (:func:`_row_pcts`)."""
+    r = _row_pcts(counts, OUTCOME_COLUMNS)
+    return f"{r['goal']} / {r['collision']} / {r['stalled']}"
+
+
 def _row_pcts(counts: dict[str, int], keys: Sequence[str]) -> dict[str, str]:
     """The outcome shares of one row as whole percentages that sum to 100.
 
@@ -509,12 +515,7 @@ def _dwa_classic_text(n: dict[str, Any], controllers: list[str]) -> list[str]:
         "`toolbox/avoidance/dwa_classic.py`.",
         "",
         "- Goal / collision / stalled in clutter: "
-        + "; ".join(
-            f"{c} {_pct(mc[c]['dwa_classic']['rates']['goal'])} / "
-            f"{_pct(mc[c]['dwa_classic']['rates']['collision'])} / "
-            f"{_pct(mc[c]['dwa_classic']['rates']['stalled'])}"
-            for c in controllers
-        )
+        + "; ".join(f"{c} {_triple(mc[c]['dwa_classic']['counts'])}" for c in controllers)
         + f"; {collided} collisions in the {worlds} worlds and {shipped} on the scenarios."
         + (
             " Its admissibility check holds the whole rollout, not one tick: a command is "
@@ -978,8 +979,10 @@ def _fault_text(f: dict[str, Any], setup: dict[str, Any]) -> list[str]:
         "has no emergency stop, an untrusted ray ahead zeroes forward speed); a scan older "
         f"than {_fmt(f['max_scan_age_s'])} s stops the robot (a frozen scan, a delay of "
         f"{f['stale_delay_periods']} periods). `qp` holds the trusted returns of its last "
-        f"{qp['held_scans']} scans as world points and widens its margin by "
-        f"{_fmt(qp['noise_margin'])} σ of the sensor's declared noise.",
+        f"{qp['held_scans']} scans as world points, keeps a point older than them until a "
+        "scan shows free space beyond it or the surface again (a dropped ray is no evidence), "
+        f"and widens its margin by {_fmt(qp['noise_margin'])} σ of the sensor's declared "
+        "noise.",
         "",
         format_fault_table(table, filters),
         f"{qp_line} (every fault, every severity); its smallest clearance was "
@@ -1159,10 +1162,7 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
             rate = _pct(mc[top][f]["rates"]["goal"])
             return f"{_and(near)} tie ({rate}, {goals[top]} of {worlds} each)"
         counts = _and([str(goals[c]) for c in near])
-        return (
-            f"{_and(near)} within each other's noise ({counts} of {worlds}, inside the best's "
-            "95 % interval)"
-        )
+        return f"{_and(near)}, not told apart ({counts} of {worlds})"
 
     lines.append(
         "- Best controller per filter in clutter (goal count; controllers inside the best's 95 % "
@@ -1390,12 +1390,8 @@ def _text(n: dict[str, Any], filters: list[str], controllers: list[str]) -> str:
     ]
     for c in controllers:
         for f in raw[c]:
-            a, b = mc[c][f]["rates"], raw[c][f]["rates"]
-            lines.append(
-                f"| {c} | {f} | {_pct(a['goal'])} / {_pct(a['collision'])} / "
-                f"{_pct(a['stalled'])} | {_pct(b['goal'])} / {_pct(b['collision'])} / "
-                f"{_pct(b['stalled'])} |"
-            )
+            a, b = mc[c][f]["counts"], raw[c][f]["counts"]
+            lines.append(f"| {c} | {f} | {_triple(a)} | {_triple(b)} |")
     lines += [
         "",
         "Fed the raw command, the potential field collides in "

@@ -756,14 +756,18 @@ class QPParams(_FilterParams):
         robot moves, so holding more only adds true surface points. 1 uses the latest only.
         Measured on 12 clutter worlds with PID: with 3 held scans half the rays dropping out
         still let 5 of 12 runs graze an obstacle, with 6 none did. A held point becomes a
-        barrier row only where the latest scan lacks it (see ``safety_filter._lost``). At
-        most 100 (a size bound: ``held_scans × n_rays`` points are kept per robot).
+        barrier row only where the latest scan lacks it (see ``safety_filter._lost``).
+        Beyond them, a point is kept until a scan holds evidence about it (a trusted return
+        beyond it, or as near), never because returns stop (``SafetyFilter._hold``). At
+        most 100 (a size bound: ``(held_scans + 2) × n_rays`` points are kept per robot).
     noise_margin : float
         Added margin per metre of the scan's declared range noise σ (``Scan.noise_std``)
         [m/m] (0.5). The robot slides along the barrier's edge, so a surface point read
         too far is an underestimate it acts on; the nearest of the held readings lies below
         the surface on average, and 0.5 σ covers the rest: measured on the same worlds at
-        σ = 0.05, 0.2 and 0.5 m, no collision (without it 1, 7 of 12 at 0.2, 0.5 m).
+        σ = 0.05, 0.2 and 0.5 m, no collision (without it 1, 7 of 12 at 0.2, 0.5 m). A
+        declared noise whose margin reaches :attr:`return_range` (σ >= 4 m by default)
+        leaves nothing the barrier could keep clear of: the filter stops the robot.
     sight_time : float
         The age of the newest scan the guarantee allows for [s] (0.1: one period at SPEC's
         10 Hz); it sets :attr:`sight_range`, and so the range of the returns used and the

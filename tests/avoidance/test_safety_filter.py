@@ -485,3 +485,49 @@ def test_a_robot_inside_its_margin_moves_off_a_pole_between_two_rays():
         worst = min(worst, _true_clearance(state[:, :2], pole, robot.robot_radius)[0])
     assert worst >= start - 1e-9
     assert state[0, 3] > 0.1  # and it drove off: not held at the stop throughout
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.15, -0.3])
+def test_a_sensor_that_goes_blind_keeps_what_it_saw(offset):
+    # One healthy scan sees a circle 0.8 m ahead of the disc (offset sideways); from then on
+    # every ray drops out (reads nothing, as a dropout does), scan after scan at 10 Hz, for
+    # 4 s, while the nominal command drives straight at v_max. Forgetting a held point when
+    # returns stop (the ring of held scans alone, 0.6 s) would drive the disc into the
+    # circle within 1.2 s; kept until evidence of free space, the points hold the robot
+    # off. Judged by the disc's true clearance, ticked with the model's RK4 step.
+    radius = P.robot.robot_radius
+    obstacles = np.array([[[1.2, offset, 0.2]]])
+    state = np.zeros((1, 5))
+    f = SafetyFilter()
+    mem = f.init(1)
+    step = BatchStep(STEP, 1)
+    box = np.array([P.robot.v_max, P.robot.omega_max])
+    worst = np.inf
+    for k in range(200):
+        if k % 5 == 0:
+            scan = lidar_scan(state[:, :3], obstacles, time=k * P.dt)
+            if k:
+                scan = replace(
+                    scan,
+                    ranges=np.full_like(scan.ranges, scan.range_max),
+                    no_return=np.ones_like(scan.no_return),
+                )
+        out, mem = f.step(np.array([[box[0], 0.0]]), scan, state, np.zeros((1, 2)), mem)
+        state = step(state, np.clip(out, -box, box), PM)
+        worst = min(worst, _true_clearance(state[:, :2], obstacles[0], radius)[0])
+    assert worst >= 0.0, worst
+    # And it did drive toward it: the points held it, not a stop from the start.
+    assert state[0, 0] > 0.3
+
+
+def test_a_declared_noise_the_margin_cannot_bear_stops_the_robot():
+    # σ = 20 m: its margin (0.5 σ = 10 m) reaches past r_det, so no return could be kept
+    # clear of; the robot stops (it drove on before). σ = 0.5 m still drives.
+    scan = lidar_scan([[0.0, 0.0, 0.0]], [[[3.0, 1.5, 0.2]]])
+    f = SafetyFilter()
+    cmd = np.array([[0.8, 0.3]])
+    state = np.array([[0.0, 0.0, 0.0, 0.5, 0.0]])
+    out, mem = f.step(cmd, replace(scan, noise_std=20.0), state, np.zeros((1, 2)), f.init(1))
+    assert out.tolist() == [[0.0, 0.0]] and _status(mem) == "stop"
+    out, mem = f.step(cmd, replace(scan, noise_std=0.5), state, np.zeros((1, 2)), f.init(1))
+    assert out[0, 0] > 0.0

@@ -1020,9 +1020,10 @@ class SafetyFilterMemory(NamedTuple):
     workspace : object or None
         The run's OSQP problems (warm starts included), set up on the first step; not
         logged.
-    held_points : ndarray, shape (n, held_scans, n_rays, 2), or None
+    held_points : ndarray, shape (n, held_scans + 2, n_rays, 2), or None
         World points of the trusted returns of the latest scans, newest first (NaN where a
-        ray had none); not logged.
+        ray had none), then those kept beyond them until a scan holds evidence about them
+        (``SafetyFilter._hold``); not logged.
     held_stamp : ndarray, shape (n,), or None
         Stamp (or, for a scan without one, the pose's x) of the newest held scan, to tell a
         new scan from the held one; not logged.
@@ -1079,6 +1080,30 @@ def _lost(points: NDArray[np.float64], scan: Scan) -> NDArray[np.bool_]:
     ranges = np.where(scan.no_return, np.inf, scan.ranges)
     seen = np.take_along_axis(ranges, ray, axis=1)
     return np.asarray(dist < seen - dist * step)  # a NaN distance compares False
+
+
+#: Layers of ``n_rays`` points each that keep held points beyond the ring of held scans
+#: until a scan holds evidence about them (``SafetyFilter._hold``).
+_KEPT_LAYERS = 2
+
+
+def _no_evidence(
+    points: NDArray[np.float64], scan: Scan, untrusted: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """Held points ``(n, m, 2)`` about which ``scan`` holds no evidence, shape (n, m).
+
+    The scan's nearest ray toward a point has no return or an untrusted one. A NaN point
+    (none held) has none to keep: False.
+    """
+    k = scan.angles.size
+    step = 2.0 * np.pi / k
+    dx = points[..., 0] - scan.poses[:, None, 0]
+    dy = points[..., 1] - scan.poses[:, None, 1]
+    bearing = np.arctan2(dy, dx) - scan.poses[:, None, 2]
+    held = np.isfinite(bearing)
+    ray = np.rint((np.where(held, bearing, 0.0) + np.pi) / step).astype(np.int64) % k
+    silent = np.take_along_axis(scan.no_return | untrusted, ray, axis=1)
+    return np.asarray(held & silent)
 
 
 def _freer_side(scan: Scan) -> NDArray[np.int8]:
@@ -1477,6 +1502,11 @@ class SafetyFilter:
             status[solved[backtracked]] = _BACKTRACKED
         if not everything_valid:
             out[~valid] = 0.0
+        if p.noise_margin * scan.noise_std >= self._return_range:
+            # Decision (SPEC §8): a declared noise whose margin reaches past r_det leaves no
+            # return the barrier could keep clear of: the robot stops, as on a stale scan.
+            out[:] = 0.0
+            status[valid] = _STOP
         stopped = np.zeros(n, dtype=bool)
         if p.emergency_stop:
             out, stopped = emergency_stop(out, scan, p.zones)
@@ -1569,20 +1599,43 @@ class SafetyFilter:
         A scan is new when its stamp differs from the newest held one's (for a scan without
         a stamp, when its pose's x does). Only trusted returns are held (NaN elsewhere):
         the latest scan's untrusted rays act through the latest scan alone.
+
+        Decision (SPEC §8): a point is forgotten only on evidence, never because returns
+        stop. The ``held_scans`` layers are a ring; behind them :data:`_KEPT_LAYERS` layers
+        keep what falls off its end while the new scan holds no evidence about it: its ray
+        toward the point has no return or an untrusted one (a dropout reads as nothing, and
+        nothing is no evidence of free space). A trusted return beyond the point by more
+        than the arc between two rays at its distance is evidence of free space, and one as
+        near or nearer shows a surface there that the ring now holds: either forgets it. The
+        nearest kept points first where more than the layers hold are left.
         """
         n, k, depth = scan.ranges.shape[0], scan.angles.size, self.params.held_scans
+        layers = depth + _KEPT_LAYERS
         points, last = memory.held_points, memory.held_stamp
-        if points is None or last is None or points.shape[1:3] != (depth, k):
-            points, last = np.full((n, depth, k, 2), np.nan), np.full(n, np.nan)
+        if points is None or last is None or points.shape[1:3] != (layers, k):
+            points, last = np.full((n, layers, k, 2), np.nan), np.full(n, np.nan)
         stamp_now = scan.stamp if scan.stamp is not None else scan.poses[:, 0]
         new = ~(stamp_now == last)  # NaN (nothing held yet) is new
         if not new.any():
             return points, last
         points, stamp = points.copy(), last.copy()
         rows = np.flatnonzero(new)
-        points[rows, 1:] = points[rows, :-1]
+        latest = scan.rows(rows)
+        # What leaves the ring and what was kept before: kept again without evidence.
+        leaving = points[rows, depth - 1 :].reshape(rows.size, -1, 2)
+        keep = _no_evidence(leaving, latest, untrusted[rows])
+        dist = np.hypot(
+            leaving[..., 0] - latest.poses[:, None, 0], leaving[..., 1] - latest.poses[:, None, 1]
+        )
+        order = np.argsort(np.where(keep, dist, np.inf), axis=1, kind="stable")[
+            :, : _KEPT_LAYERS * k
+        ]
+        kept = np.take_along_axis(leaving, order[..., None], axis=1)
+        kept[~np.take_along_axis(keep, order, axis=1)] = np.nan
+        points[rows, 1:depth] = points[rows, : depth - 1]
         trusted = ~scan.no_return[rows] & ~untrusted[rows]
-        points[rows, 0] = np.where(trusted[..., None], scan.rows(rows).points, np.nan)
+        points[rows, 0] = np.where(trusted[..., None], latest.points, np.nan)
+        points[rows, depth:] = kept.reshape(rows.size, _KEPT_LAYERS, k, 2)
         stamp[rows] = stamp_now[rows]
         return points, stamp
 
