@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -277,3 +278,48 @@ def test_a_report_is_named_as_listed_or_as_its_folder(name, capsys):
     assert exc.value.code == 0
     assert "figure-eight" in capsys.readouterr().out
     assert main(["report", "figure_eights"]) == 2
+
+
+_CTRL_C_AS_THE_CLI_LOADS = """
+import importlib.abc, os, signal, sys
+
+class CtrlC(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name == "toolbox.cli":  # Ctrl-C while the command line loads
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, CtrlC())
+from toolbox._entry import main
+sys.exit(main())
+"""
+
+
+def test_ctrl_c_while_the_command_line_loads_exits_130_in_one_line():
+    # The console script's entry (pyproject: toolbox._entry:main) catches an interrupt that
+    # lands while toolbox.cli and its imports load; the command's own handler is not yet in
+    # place then, and toolbox.cli:main as the entry printed a KeyboardInterrupt traceback.
+    run = subprocess.run(
+        [sys.executable, "-c", _CTRL_C_AS_THE_CLI_LOADS, "scenarios"],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert run.returncode == 130, run.stderr
+    assert run.stderr == "arbiter: interrupted\n"
+
+
+def test_the_console_script_is_the_entry_that_catches_it():
+    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text(encoding="utf-8")
+    assert 'arbiter = "toolbox._entry:main"' in text
+
+
+def test_import_toolbox_imports_none_of_the_heavy_libraries():
+    code = (
+        "import sys, toolbox; "
+        "print(sorted(m for m in ('numpy', 'casadi', 'osqp', 'numba', 'control', "
+        "'matplotlib', 'dask') if m in sys.modules))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == "[]"
