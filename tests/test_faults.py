@@ -241,3 +241,16 @@ def test_a_scan_stamped_in_the_future_is_not_fresh():
     cmd, stale = stale_stop(np.full((3, 2), 0.5), s, now=1.0, max_age=0.3)
     assert stale.tolist() == [False, True, True]
     assert cmd[1:].tolist() == [[0.0, 0.0], [0.0, 0.0]]
+
+
+@pytest.mark.parametrize("name", ["pf", "dwa", "vfh", "dwa_classic"])
+def test_a_declared_noise_wider_than_the_detection_zone_stops_the_reactive_filters(name):
+    # σ = 20 m: a return anywhere in r_det could lie anywhere in it. Closed loop on a
+    # clutter world, as the probe ran it: dwa and vfh drove at up to 0.98 m/s and
+    # collided. Now no forward motion at all; σ = 0.5 m (SPEC's largest) still drives.
+    world = load_scenario("single_obstacle")
+    r = simulate(world, PIDController(), make_filter(name), lidar=LidarParams(noise_std=20.0))
+    assert r.outcome[0] != "collision"
+    assert np.abs(r.states[: r.end_tick[0] + 1, 0, 3]).max() < 1e-9
+    r = simulate(world, PIDController(), make_filter(name), lidar=LidarParams(noise_std=0.5))
+    assert r.states[: r.end_tick[0] + 1, 0, 3].max() > 0.1

@@ -12,6 +12,7 @@ from toolbox.avoidance.base import (
     check_filter_inputs,
     emergency_stop,
     stale_stop,
+    unreadable_noise,
 )
 from toolbox.avoidance.dwa import DWA, DWAMemory, sector_ranges
 from toolbox.avoidance.dwa_classic import DWAClassic, DWAClassicMemory, DWAPlan
@@ -44,6 +45,7 @@ __all__ = [
     "polar_histogram",
     "sector_ranges",
     "stale_stop",
+    "unreadable_noise",
 ]
 
 

@@ -24,6 +24,7 @@ __all__ = [
     "emergency_stop",
     "filter_params",
     "stale_stop",
+    "unreadable_noise",
 ]
 
 M = TypeVar("M")
@@ -296,12 +297,46 @@ def emergency_stop(
     v = cmd[:, Input.V_CMD]
     stopped = ((v > 0) & np.any(close & ahead, axis=1)) | ((v < 0) & np.any(close & behind, axis=1))
     stopped |= bad[:, Input.V_CMD]
-    if not scan.geometry_ok:
-        # Limits or ray angles that are not numbers (Scan.geometry_ok): no direction is
-        # known to be clear, so no motion is taken; the turn in place still passes.
+    if not scan.geometry_ok or unreadable_noise(scan, zones):
+        # Limits or ray angles that are not numbers (Scan.geometry_ok), or a declared range
+        # noise wider than the detection zone: no direction is known to be clear, so no
+        # motion is taken; the turn in place still passes.
         stopped = v != 0
     cmd[:, Input.V_CMD] = np.where(stopped, 0.0, v)
     return cmd, stopped
+
+
+def unreadable_noise(scan: Scan, zones: ZoneParams) -> bool:
+    """Whether the scan's declared range noise is too wide to place a return in the zones.
+
+    Decision (SPEC §8, which goes to σ = 0.5 m): a declared σ at or beyond ``r_det`` (or not
+    a number) means a return read anywhere in the detection zone could lie anywhere in it,
+    so the reactive filters' rules (the sectors, the histogram, the field, the rollouts)
+    cannot tell where an obstacle is; their emergency stop then holds the robot. ``qp``
+    has its own bound (``QPParams.noise_margin``).
+
+    Parameters
+    ----------
+    scan : Scan
+        The scan (its ``noise_std``).
+    zones : ZoneParams
+        ``r_det``.
+
+    Returns
+    -------
+    bool
+        True where the robot must not drive on this scan.
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> from toolbox.sensors import scan_from_returns
+    >>> s = scan_from_returns({0.0: 2.0})
+    >>> unreadable_noise(replace(s, noise_std=0.5), ZoneParams()), unreadable_noise(
+    ...     replace(s, noise_std=20.0), ZoneParams())
+    (False, True)
+    """
+    return not (float(scan.noise_std) < zones.r_det)
 
 
 def stale_stop(

@@ -7,7 +7,13 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop, filter_params
+from toolbox.avoidance.base import (
+    ANGLE_EPS,
+    check_filter_inputs,
+    emergency_stop,
+    filter_params,
+    unreadable_noise,
+)
 from toolbox.geometry import Input, check_robots, tracking_errors, wrap_angle
 from toolbox.kernels import kernels, vfh_step
 from toolbox.params import VFHParams
@@ -347,7 +353,7 @@ class VFH:
             )
             if bad is not None:
                 fields[-1] = fields[-1] | bad[:, Input.V_CMD]
-            if not scan.geometry_ok:
+            if not scan.geometry_ok or unreadable_noise(scan, p.zones):
                 # As emergency_stop does: rays without a direction, or limits that are not
                 # numbers, leave no direction known to be clear (Scan.geometry_ok).
                 fields[-1] = fields[-1] | (out[:, Input.V_CMD] != 0)
