@@ -232,8 +232,10 @@ class ReportList(Directive):
 
 
 # -- The specification ----------------------------------------------------------------------
-#: SPEC, the toolbox's mathematical specification: beside the repository, not in it.
-SPEC_FILE = ROOT.parent / "shared" / "spec" / "SPEC.md"
+#: SPEC, the toolbox's mathematical specification: its copy in the repository (so that a
+#: clone's site shows it; ``tests/test_docs.py`` checks the copy against the original beside
+#: the repository, ``shared/spec/SPEC.md``, where that is present).
+SPEC_FILE = ROOT / "docs" / "spec" / "SPEC.md"
 
 
 class SpecText(Directive):
@@ -250,8 +252,8 @@ class SpecText(Directive):
             return [
                 nodes.paragraph(
                     "",
-                    "SPEC.md was not found beside the repository (shared/spec/SPEC.md) when "
-                    "this site was built; read it there.",
+                    "docs/spec/SPEC.md was not found when this site was built; SPEC is "
+                    "shared/spec/SPEC.md beside the repository.",
                 )
             ]
         text = SPEC_FILE.read_text(encoding="utf-8")

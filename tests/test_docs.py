@@ -53,3 +53,14 @@ def test_a_link_without_a_page_is_reported() -> None:
 
 def test_the_checks_are_configured() -> None:
     assert {"GL08", "PR01", "PR02", "RT01"} <= apicheck.configured_checks()
+
+
+def test_the_repository_s_copy_of_spec_is_the_spec() -> None:
+    # docs/spec/SPEC.md is what the site shows; SPEC is written beside the repository. Where
+    # that original is present (the maintainers' checkout), the copy must be it, word for
+    # word; a clone alone has the copy only.
+    copy = ROOT / "docs" / "spec" / "SPEC.md"
+    assert copy.read_text(encoding="utf-8").startswith("# ")
+    original = ROOT.parent / "shared" / "spec" / "SPEC.md"
+    if original.is_file():
+        assert copy.read_text(encoding="utf-8") == original.read_text(encoding="utf-8")
