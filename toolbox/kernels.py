@@ -32,7 +32,6 @@ __all__ = [
     "nearest_hits",
     "qp_binding",
     "qp_gather",
-    "qp_low",
     "qp_rows",
     "qp_symmetry",
     "qp_tail",
@@ -602,61 +601,6 @@ def _qp_low(
     return count
 
 
-def qp_low(
-    h0: NDArray[np.float64],
-    part: NDArray[np.bool_],
-    robot: NDArray[np.int64],
-    points: NDArray[np.float64],
-    state: NDArray[np.float64],
-    radius: float,
-    n: int,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """The ``qp`` filter's lowest row per pair and per robot, and its pairs inside the margin.
-
-    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`.
-
-    Parameters
-    ----------
-    h0 : ndarray, shape (m, 2)
-        ``h(x)`` of each (robot, point) pair's two parts [m].
-    part : ndarray of bool, shape (m, 2)
-        Which parts are barrier rows.
-    robot : ndarray of int, shape (m,)
-        Each pair's robot.
-    points : ndarray, shape (m, 2)
-        Each pair's point [m].
-    state : ndarray, shape (n, 5)
-        States.
-    radius : float
-        The robot's radius [m].
-    n : int
-        Robots.
-
-    Returns
-    -------
-    h_low : ndarray, shape (m,)
-        The lower barrier row of each pair (``inf`` with none).
-    min_h : ndarray, shape (n,)
-        Each robot's lowest row (``inf`` with none).
-    inside : ndarray of int
-        The pairs with a row below zero, a capsule row, and the point outside the disc.
-    """
-    m = robot.size
-    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.int64)
-    count = _qp_low(
-        np.ascontiguousarray(h0, dtype=np.float64),
-        np.ascontiguousarray(part, dtype=np.bool_),
-        np.ascontiguousarray(robot, dtype=np.int64),
-        np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(state, dtype=np.float64),
-        float(radius),
-        h_low,
-        min_h,
-        inside,
-    )
-    return h_low, min_h, inside[:count]
-
-
 @numba.njit(cache=True, nogil=True)
 def _qp_binding(
     h0: NDArray[np.float64],
@@ -999,9 +943,9 @@ def qp_gather(
     """The ``qp`` filter's (robot, point) pairs of one tick, as flat arrays.
 
     The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`
-    from the held points still near to the rows' parts: the scan's points in ``use``, the
-    held points the latest scan lacks where within ``reach`` of their robot, valid robots
-    only, robot by robot and column by column (``np.nonzero``'s order).
+    that pick the pairs: the scan's points in ``use`` and the held points the latest scan
+    lacks where within ``reach`` of their robot, of valid robots only, robot by robot and
+    column by column (``np.nonzero``'s order), with their points and row parts.
 
     Parameters
     ----------
@@ -1161,7 +1105,11 @@ def qp_rows(
     relief: float,
     box: NDArray[np.float64],
 ) -> tuple[Any, ...]:
-    """:func:`qp_low`, then, when no pair lies inside the margin, :func:`qp_binding`: one call.
+    """The ``qp`` filter's lowest rows, then, when no pair lies inside the margin, its binding rows.
+
+    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step` from
+    the pairs' rows to the binding rows (:func:`qp_binding` alone serves a tick whose pairs
+    get flanks first), in one call.
 
     Parameters
     ----------
@@ -1189,7 +1137,9 @@ def qp_rows(
     Returns
     -------
     tuple
-        ``h_low``, ``min_h``, ``inside`` as :func:`qp_low`, then the six arrays of
+        ``h_low`` (m,), the lower barrier row of each pair (``inf`` with none); ``min_h``
+        (n,), each robot's lowest row; ``inside``, the pairs with a row below zero, a capsule
+        row and the point outside the disc; then the six arrays of
         :func:`qp_binding`, or None for them where some pair lies inside the margin (the
         caller adds its flanks first).
     """
