@@ -283,6 +283,10 @@ def test_a_report_is_named_as_listed_or_as_its_folder(name, capsys):
 _CTRL_C_AS_THE_CLI_LOADS = """
 import importlib.abc, os, signal, sys
 
+# As from a terminal: a suite started in the background of a non-interactive shell runs with
+# SIGINT ignored, and the child would inherit that.
+signal.signal(signal.SIGINT, signal.default_int_handler)
+
 class CtrlC(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path, target=None):
         if name == "toolbox.cli":  # Ctrl-C while the command line loads
