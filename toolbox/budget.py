@@ -95,8 +95,10 @@ OBSTACLE_TICK_SECONDS = 5e-6
 OBSTACLE_BUILD_SECONDS = 0.025
 #: Memory per robot that is not the logs [bytes]: working arrays and the solvers' problems
 #: (the MPC's OSQP problem per robot is the big one). Measured with tracemalloc as the
-#: peak of runs of 4 and 16 robots less their logs (``mpc`` 150-230 KiB, ``qp`` 6 KiB,
-#: ``vfh`` 5 KiB), rounded up. An object outside the registries takes the dearest.
+#: peak of runs of 4 and 16 robots less their logs (``mpc`` 150-230 KiB, ``qp`` 29-35 KiB:
+#: its (held_scans + 2) x n_rays held world points, their copy when a scan arrives, and the
+#: temporaries of the points in use; ``vfh`` 5 KiB), rounded up. An object outside the
+#: registries takes the dearest.
 ROBOT_BYTES: dict[str, dict[str, int]] = {
     "controller": {"p": 4096, "pid": 4096, "pp": 4096, "sm": 4096, "mpc": 256 * 1024},
     "filter": {
@@ -104,7 +106,7 @@ ROBOT_BYTES: dict[str, dict[str, int]] = {
         "pf": 8192,
         "dwa": 8192,
         "vfh": 8192,
-        "qp": 16384,
+        "qp": 48 * 1024,
         "dwa_classic": 16384,
     },
 }

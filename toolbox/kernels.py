@@ -895,7 +895,7 @@ def qp_tail(
 
 
 @numba.njit(cache=True, nogil=True)
-def _qp_gather(
+def _qp_mask(
     use: NDArray[np.bool_],
     lost_who: NDArray[np.int64],
     lost_col: NDArray[np.int64],
@@ -903,15 +903,10 @@ def _qp_gather(
     state: NDArray[np.float64],
     reach: float,
     valid: NDArray[np.bool_],
-    source: NDArray[np.float64],
-    shadow_from: int,
-    robot: NDArray[np.int64],
-    ray: NDArray[np.int64],
-    points: NDArray[np.float64],
-    part: NDArray[np.bool_],
+    mask: NDArray[np.bool_],
 ) -> int:
     n, cols = use.shape
-    mask = use.copy()
+    mask[:] = use
     for j in range(lost_who.size):
         i = lost_who[j]
         dx, dy = lost_xy[j, 0] - state[i, 0], lost_xy[j, 1] - state[i, 1]
@@ -919,14 +914,32 @@ def _qp_gather(
     m = 0
     for i in range(n):
         if not valid[i]:
+            mask[i] = False
             continue
+        for col in range(cols):
+            m += mask[i, col]
+    return m
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_gather(
+    mask: NDArray[np.bool_],
+    source: NDArray[np.float64],
+    shadow_from: int,
+    robot: NDArray[np.int64],
+    ray: NDArray[np.int64],
+    points: NDArray[np.float64],
+    part: NDArray[np.bool_],
+) -> None:
+    n, cols = mask.shape
+    m = 0
+    for i in range(n):
         for col in range(cols):
             if mask[i, col]:
                 robot[m], ray[m] = i, col
                 points[m, 0], points[m, 1] = source[i, col, 0], source[i, col, 1]
                 part[m, 0], part[m, 1] = True, col < shadow_from
                 m += 1
-    return m
 
 
 def qp_gather(
@@ -971,11 +984,10 @@ def qp_gather(
     tuple of ndarray
         ``robot``, ``ray`` (m,), ``points`` (m, 2) and ``part`` (m, 2).
     """
-    n, cols = use.shape
-    size = n * cols
-    robot, ray = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
-    points, part = np.empty((size, 2)), np.empty((size, 2), dtype=np.bool_)
-    m = _qp_gather(
+    # Two passes, so that the pairs' arrays are allocated at their size (a run's memory
+    # estimate counts them), not at every column of every robot.
+    mask = np.empty(use.shape, dtype=np.bool_)
+    m = _qp_mask(
         np.ascontiguousarray(use, dtype=np.bool_),
         np.ascontiguousarray(lost_who, dtype=np.int64),
         np.ascontiguousarray(lost_col, dtype=np.int64),
@@ -983,14 +995,15 @@ def qp_gather(
         np.ascontiguousarray(state, dtype=np.float64),
         float(reach),
         np.ascontiguousarray(valid, dtype=np.bool_),
-        np.ascontiguousarray(source, dtype=np.float64),
-        int(shadow_from),
-        robot,
-        ray,
-        points,
-        part,
+        mask,
     )
-    return robot[:m], ray[:m], points[:m], part[:m]
+    robot, ray = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    points, part = np.empty((m, 2)), np.empty((m, 2), dtype=np.bool_)
+    _qp_gather(
+        mask, np.ascontiguousarray(source, dtype=np.float64), int(shadow_from), robot, ray,
+        points, part,
+    )  # fmt: skip
+    return robot, ray, points, part
 
 
 @numba.njit(cache=True, nogil=True)
