@@ -151,6 +151,33 @@ def bench_qp(world: Scenario, n: int) -> dict[str, float]:
     }
 
 
+def bench_import(repeats: int) -> dict[str, float]:
+    """Wall time of ``import toolbox`` and of loading the command line, each in a new process.
+
+    Each is a fresh interpreter running the import alone, less the interpreter's own start
+    (``python -c pass``), the three measured in alternation; medians [s].
+    """
+    import subprocess
+    import sys
+
+    def run(code: str) -> float:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True)
+        return time.perf_counter() - t0
+
+    bare, package, cli = [], [], []
+    for _ in range(repeats):
+        bare.append(run("pass"))
+        package.append(run("import toolbox"))
+        cli.append(run("import toolbox.cli"))
+    start = statistics.median(bare)
+    return {
+        "toolbox": statistics.median(package) - start,
+        "cli": statistics.median(cli) - start,
+        "interpreter": start,
+    }
+
+
 def bench_mpc() -> dict[str, float]:
     """The MPC's OSQP update + solve per tick, one robot on two laps of the figure-eight."""
     points, _ = figure_eight()
@@ -253,6 +280,17 @@ def main() -> int:
     world = world_20()
     open_field = load_scenario("open_field")
     fig = Figures()
+
+    # Issue 25 item 4: the package imports its names on first use.
+    imports = bench_import(max(args.repeats, 5))
+    fig.add(
+        "import toolbox (a new process, less the interpreter's start)",
+        imports["toolbox"],
+        "s",
+        target=0.4,
+        interpreter_s=imports["interpreter"],
+    )
+    fig.add("  import toolbox.cli (numpy, the harness)", imports["cli"], "s")
 
     # One robot, PID + VFH + LiDAR, beside an IR-SIM step on the same world, same run.
     tick = scale.vfh_tick(world, args.repeats)
