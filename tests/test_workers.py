@@ -62,7 +62,13 @@ def _alive(pid: int) -> bool:
 
 
 def _start_and_wait_for_workers() -> tuple[subprocess.Popen[bytes], list[int]]:
-    proc = subprocess.Popen(SWEEP, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # As from a terminal: a suite run as a background job of a non-interactive shell has
+    # SIGINT ignored, which an exec keeps; a Python handler is reset to the default instead.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen(SWEEP, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     deadline = time.monotonic() + 60
     workers: list[int] = []
     while time.monotonic() < deadline and len(workers) < 2:
@@ -74,7 +80,7 @@ def _start_and_wait_for_workers() -> tuple[subprocess.Popen[bytes], list[int]]:
     return proc, workers
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_no_worker_outlives_its_command(sig):
     proc, workers = _start_and_wait_for_workers()
     proc.send_signal(sig)
@@ -92,6 +98,9 @@ def test_no_worker_outlives_its_command(sig):
     if sig == signal.SIGTERM:
         assert proc.returncode == 143
         assert "Traceback" not in err and "arbiter: terminated" in err
+    if sig == signal.SIGINT:  # Ctrl-C: one line and 130 (a sweep once exited 0)
+        assert proc.returncode == 130
+        assert "Traceback" not in err and err.rstrip().endswith("arbiter: interrupted")
 
 
 def _suicide(job: int) -> int:
