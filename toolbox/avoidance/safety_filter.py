@@ -1069,14 +1069,8 @@ def _lost(points: NDArray[np.float64], scan: Scan) -> NDArray[np.bool_]:
     iterations instead of 35; with this rule, 5 and 35, and no collision on 12 clutter
     worlds at half the rays dropping out or noise σ = 0.2 and 0.5 m).
     """
-    k = scan.angles.size
-    step = 2.0 * np.pi / k
-    dx = points[..., 0] - scan.poses[:, None, 0]
-    dy = points[..., 1] - scan.poses[:, None, 1]
-    dist = np.hypot(dx, dy)
-    bearing = np.arctan2(dy, dx) - scan.poses[:, None, 2]
-    bearing = np.where(np.isfinite(bearing), bearing, 0.0)  # NaN points (none held)
-    ray = np.rint((bearing + np.pi) / step).astype(np.int64) % k
+    dist, ray, _ = _rays_toward(points, scan)
+    step = 2.0 * np.pi / scan.angles.size
     ranges = np.where(scan.no_return, np.inf, scan.ranges)
     seen = np.take_along_axis(ranges, ray, axis=1)
     return np.asarray(dist < seen - dist * step)  # a NaN distance compares False
@@ -1089,21 +1083,31 @@ _KEPT_LAYERS = 2
 
 def _no_evidence(
     points: NDArray[np.float64], scan: Scan, untrusted: NDArray[np.bool_]
-) -> NDArray[np.bool_]:
-    """Held points ``(n, m, 2)`` about which ``scan`` holds no evidence, shape (n, m).
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Held points ``(n, m, 2)`` about which ``scan`` holds no evidence, and their distances.
 
     The scan's nearest ray toward a point has no return or an untrusted one. A NaN point
-    (none held) has none to keep: False.
+    (none held) has none to keep: False. Both (n, m).
+    """
+    dist, ray, held = _rays_toward(points, scan)
+    silent = np.take_along_axis(scan.no_return | untrusted, ray, axis=1)
+    return np.asarray(held & silent), dist
+
+
+def _rays_toward(
+    points: NDArray[np.float64], scan: Scan
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_]]:
+    """Held points' distances from their scan's pose, nearest rays, and which are held.
+
+    Each shape (n, m); a NaN point (none held) is not held and gets ray 0.
     """
     k = scan.angles.size
-    step = 2.0 * np.pi / k
     dx = points[..., 0] - scan.poses[:, None, 0]
     dy = points[..., 1] - scan.poses[:, None, 1]
     bearing = np.arctan2(dy, dx) - scan.poses[:, None, 2]
     held = np.isfinite(bearing)
-    ray = np.rint((np.where(held, bearing, 0.0) + np.pi) / step).astype(np.int64) % k
-    silent = np.take_along_axis(scan.no_return | untrusted, ray, axis=1)
-    return np.asarray(held & silent)
+    ray = np.rint((np.where(held, bearing, 0.0) + np.pi) / (2.0 * np.pi / k)).astype(np.int64) % k
+    return np.hypot(dx, dy), ray, held
 
 
 def _freer_side(scan: Scan) -> NDArray[np.int8]:
@@ -1623,10 +1627,7 @@ class SafetyFilter:
         latest = scan.rows(rows)
         # What leaves the ring and what was kept before: kept again without evidence.
         leaving = points[rows, depth - 1 :].reshape(rows.size, -1, 2)
-        keep = _no_evidence(leaving, latest, untrusted[rows])
-        dist = np.hypot(
-            leaving[..., 0] - latest.poses[:, None, 0], leaving[..., 1] - latest.poses[:, None, 1]
-        )
+        keep, dist = _no_evidence(leaving, latest, untrusted[rows])
         order = np.argsort(np.where(keep, dist, np.inf), axis=1, kind="stable")[
             :, : _KEPT_LAYERS * k
         ]
