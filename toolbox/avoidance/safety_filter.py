@@ -1189,8 +1189,12 @@ class SafetyFilter:
         """The symmetry rule: the nominal command handed to the QP, and the rule's state."""
         p = self.params
         ref = cmd.copy()
+        # count_nonzero, not any(): a fifth of the cost on a small batch, every tick.
         if not p.break_symmetry or not (
-            m.held.any() or m.side_ticks.any() or m.back_ticks.any() or m.held_ticks.any()
+            np.count_nonzero(m.held)
+            or np.count_nonzero(m.side_ticks)
+            or np.count_nonzero(m.back_ticks)
+            or np.count_nonzero(m.held_ticks)
         ):
             return ref, m.side, m.side_ticks, m.back_ticks
         if kernels() == "numba":
@@ -1476,7 +1480,8 @@ class SafetyFilter:
         n_active = np.zeros(n, dtype=int)
         iterations = np.zeros(n, dtype=int)
         solve_time = np.zeros(n)
-        for i in np.flatnonzero(broken):
+        n_broken = np.count_nonzero(broken)
+        for i in np.flatnonzero(broken) if n_broken else ():
             lo, hi = bounds[i], bounds[i + 1]
             rows = np.arange(lo, hi)
             # A problem holds the `max_rows` rows the nominal command breaks most (the likely
@@ -1491,7 +1496,7 @@ class SafetyFilter:
             n_active[i], iterations[i] = sol.n_active, sol.iterations
         # Solved commands are checked on the nonlinear barrier, and so are nominal ones of
         # robots inside their margin (where the recovery rule must hold exactly).
-        if inside.size or broken.any():
+        if inside.size or n_broken:
             check = (status == _SOLVED) | (status == _SLACK)
             if inside.size:
                 check[robot[np.where(part, h0, np.inf).min(axis=1) < 0]] = True
