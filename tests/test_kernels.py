@@ -143,3 +143,33 @@ def test_the_qp_kernels_agree_with_the_numpy_reference(both):
     mem = b.filter_memory
     assert (mem["back_ticks"] > 0).any() and (mem["side"] != 0).any()
     assert (mem["min_h"] < 0).any() and (mem["status"] == 1).any()
+
+
+def test_the_qp_kernels_agree_on_a_batch_with_non_finite_robots(both):
+    # Robots with a non-finite state, command or scan pose have no pairs and stop; the
+    # others are filtered as usual, by either kernel set alike.
+    from toolbox.avoidance import SafetyFilter
+
+    n = 6
+    rng = np.random.default_rng(3)
+    state = np.column_stack([rng.uniform(-0.2, 0.2, (n, 2)), rng.uniform(-1, 1, n)])
+    state = np.column_stack([state, np.full(n, 0.6), np.zeros(n)])
+    scan = lidar_scan(state[:, :3], np.array([[1.0, 0.0, 0.3], [0.0, 1.0, 0.3], [-1, -1, 0.4]]))
+    state[1, 3], state[4, 0] = np.inf, np.nan
+    cmd = np.tile([0.8, 0.3], (n, 1))
+    cmd[2, 1] = np.nan
+    poses = scan.poses.copy()
+    poses[3, 2] = np.nan
+    scan = dataclasses.replace(scan, poses=poses)
+
+    def run():
+        f = SafetyFilter()
+        return f.step(cmd, scan, state, np.zeros((n, 2)), f.init(n))
+
+    (out_a, mem_a), (out_b, mem_b) = both(run)
+    np.testing.assert_array_equal(out_a, out_b)
+    for name in ("status", "min_h", "n_rows", "intervention", "held"):
+        np.testing.assert_array_equal(getattr(mem_a, name), getattr(mem_b, name), err_msg=name)
+    np.testing.assert_array_equal(out_a[1:5], 0.0)
+    # The invalid robots have no pairs (min h = inf); the valid ones see the circles.
+    assert np.all(np.isinf(mem_a.min_h[1:5])) and np.all(np.isfinite(mem_a.min_h[[0, 5]]))

@@ -31,11 +31,10 @@ __all__ = [
     "kernels",
     "nearest_hits",
     "qp_binding",
-    "qp_gather",
+    "qp_pairs",
     "qp_rows",
     "qp_symmetry",
     "qp_tail",
-    "qp_valid",
     "rollout_distances",
     "set_kernels",
     "vfh_step",
@@ -895,18 +894,32 @@ def qp_tail(
 
 
 @numba.njit(cache=True, nogil=True)
-def _qp_mask(
+def _qp_pairs(
+    cmd: NDArray[np.float64],
+    state: NDArray[np.float64],
+    poses: NDArray[np.float64],
     use: NDArray[np.bool_],
     lost_who: NDArray[np.int64],
     lost_col: NDArray[np.int64],
     lost_xy: NDArray[np.float64],
-    state: NDArray[np.float64],
     reach: float,
-    valid: NDArray[np.bool_],
-    mask: NDArray[np.bool_],
-) -> int:
+    source: NDArray[np.float64],
+    shadow_from: int,
+) -> tuple[Any, ...]:
     n, cols = use.shape
-    mask[:] = use
+    valid = np.empty(n, dtype=np.bool_)
+    every = True
+    for i in range(n):
+        ok = True
+        for a in (cmd[i, 0], cmd[i, 1], poses[i, 0], poses[i, 1], poses[i, 2]):
+            ok = ok and np.isfinite(a)
+        for c in range(5):
+            ok = ok and np.isfinite(state[i, c])
+        valid[i] = ok
+        every = every and ok
+    # Two passes, so that the pairs' arrays are allocated at their size (a run's memory
+    # estimate counts them), not at every column of every robot.
+    mask = use.copy()
     for j in range(lost_who.size):
         i = lost_who[j]
         dx, dy = lost_xy[j, 0] - state[i, 0], lost_xy[j, 1] - state[i, 1]
@@ -918,20 +931,8 @@ def _qp_mask(
             continue
         for col in range(cols):
             m += mask[i, col]
-    return m
-
-
-@numba.njit(cache=True, nogil=True)
-def _qp_gather(
-    mask: NDArray[np.bool_],
-    source: NDArray[np.float64],
-    shadow_from: int,
-    robot: NDArray[np.int64],
-    ray: NDArray[np.int64],
-    points: NDArray[np.float64],
-    part: NDArray[np.bool_],
-) -> None:
-    n, cols = mask.shape
+    robot, ray = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    points, part = np.empty((m, 2)), np.empty((m, 2), dtype=np.bool_)
     m = 0
     for i in range(n):
         for col in range(cols):
@@ -940,95 +941,29 @@ def _qp_gather(
                 points[m, 0], points[m, 1] = source[i, col, 0], source[i, col, 1]
                 part[m, 0], part[m, 1] = True, col < shadow_from
                 m += 1
+    return valid, every, robot, ray, points, part
 
 
-def qp_gather(
+def qp_pairs(
+    cmd: NDArray[np.float64],
+    state: NDArray[np.float64],
+    poses: NDArray[np.float64],
     use: NDArray[np.bool_],
     lost_who: NDArray[np.int_],
     lost_col: NDArray[np.int_],
     lost_xy: NDArray[np.float64],
-    state: NDArray[np.float64],
     reach: float,
-    valid: NDArray[np.bool_],
     source: NDArray[np.float64],
     shadow_from: int,
-) -> tuple[NDArray[Any], ...]:
-    """The ``qp`` filter's (robot, point) pairs of one tick, as flat arrays.
+) -> tuple[Any, ...]:
+    """The ``qp`` filter's valid robots and its (robot, point) pairs of one tick, in one call.
 
     The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`
-    that pick the pairs: the scan's points in ``use`` and the held points the latest scan
-    lacks where within ``reach`` of their robot, of valid robots only, robot by robot and
-    column by column (``np.nonzero``'s order), with their points and row parts.
-
-    Parameters
-    ----------
-    use : ndarray of bool, shape (n, c)
-        The points in use whatever the pose.
-    lost_who, lost_col : ndarray of int, shape (l,)
-        The held points the latest scan lacks: robot and column.
-    lost_xy : ndarray, shape (l, 2)
-        Their positions [m].
-    state : ndarray, shape (n, 5)
-        States.
-    reach : float
-        ``QPParams.return_range`` [m].
-    valid : ndarray of bool, shape (n,)
-        Robots with finite inputs.
-    source : ndarray, shape (n, c, 2)
-        Every column's point [m].
-    shadow_from : int
-        The first shadow column (its points have the stopping path's row only).
-
-    Returns
-    -------
-    tuple of ndarray
-        ``robot``, ``ray`` (m,), ``points`` (m, 2) and ``part`` (m, 2).
-    """
-    # Two passes, so that the pairs' arrays are allocated at their size (a run's memory
-    # estimate counts them), not at every column of every robot.
-    mask = np.empty(use.shape, dtype=np.bool_)
-    m = _qp_mask(
-        np.ascontiguousarray(use, dtype=np.bool_),
-        np.ascontiguousarray(lost_who, dtype=np.int64),
-        np.ascontiguousarray(lost_col, dtype=np.int64),
-        np.ascontiguousarray(lost_xy, dtype=np.float64).reshape(-1, 2),
-        np.ascontiguousarray(state, dtype=np.float64),
-        float(reach),
-        np.ascontiguousarray(valid, dtype=np.bool_),
-        mask,
-    )
-    robot, ray = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
-    points, part = np.empty((m, 2)), np.empty((m, 2), dtype=np.bool_)
-    _qp_gather(
-        mask, np.ascontiguousarray(source, dtype=np.float64), int(shadow_from), robot, ray,
-        points, part,
-    )  # fmt: skip
-    return robot, ray, points, part
-
-
-@numba.njit(cache=True, nogil=True)
-def _qp_valid(
-    cmd: NDArray[np.float64],
-    state: NDArray[np.float64],
-    poses: NDArray[np.float64],
-    valid: NDArray[np.bool_],
-) -> bool:
-    every = True
-    for i in range(cmd.shape[0]):
-        ok = True
-        for a in (cmd[i, 0], cmd[i, 1], poses[i, 0], poses[i, 1], poses[i, 2]):
-            ok = ok and np.isfinite(a)
-        for c in range(5):
-            ok = ok and np.isfinite(state[i, c])
-        valid[i] = ok
-        every = every and ok
-    return every
-
-
-def qp_valid(
-    cmd: NDArray[np.float64], state: NDArray[np.float64], poses: NDArray[np.float64]
-) -> tuple[NDArray[np.bool_], bool]:
-    """Robots whose command, state and scan pose are all finite, and whether every one is.
+    that check the inputs and pick the pairs. A robot is valid where its command, state and
+    scan pose are all finite. Its pairs are the scan's points in ``use`` and the held points
+    the latest scan lacks where within ``reach`` of the robot, robot by robot and column by
+    column (``np.nonzero``'s order), with their points and row parts; an invalid robot has
+    none.
 
     Parameters
     ----------
@@ -1038,22 +973,38 @@ def qp_valid(
         States.
     poses : ndarray, shape (n, 3)
         Scan poses.
+    use : ndarray of bool, shape (n, c)
+        The points in use whatever the pose.
+    lost_who, lost_col : ndarray of int, shape (l,)
+        The held points the latest scan lacks: robot and column.
+    lost_xy : ndarray, shape (l, 2)
+        Their positions [m].
+    reach : float
+        ``QPParams.return_range`` [m].
+    source : ndarray, shape (n, c, 2)
+        Every column's point [m].
+    shadow_from : int
+        The first shadow column (its points have the stopping path's row only).
 
     Returns
     -------
-    valid : ndarray of bool, shape (n,)
-        Where every one is finite.
-    every : bool
-        ``valid.all()``.
+    tuple
+        ``valid`` (n,) and whether every robot is valid, then ``robot``, ``ray`` (m,),
+        ``points`` (m, 2) and ``part`` (m, 2).
     """
-    valid = np.empty(cmd.shape[0], dtype=np.bool_)
-    every = _qp_valid(
+    valid, every, robot, ray, points, part = _qp_pairs(
         np.ascontiguousarray(cmd, dtype=np.float64),
         np.ascontiguousarray(state, dtype=np.float64),
         np.ascontiguousarray(poses, dtype=np.float64),
-        valid,
+        np.ascontiguousarray(use, dtype=np.bool_),
+        np.ascontiguousarray(lost_who, dtype=np.int64),
+        np.ascontiguousarray(lost_col, dtype=np.int64),
+        np.ascontiguousarray(lost_xy, dtype=np.float64).reshape(-1, 2),
+        float(reach),
+        np.ascontiguousarray(source, dtype=np.float64),
+        int(shadow_from),
     )
-    return valid, bool(every)
+    return valid, bool(every), robot, ray, points, part
 
 
 @numba.njit(cache=True, nogil=True)

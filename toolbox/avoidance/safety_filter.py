@@ -187,11 +187,10 @@ from toolbox.geometry import Input, State, check_robots
 from toolbox.kernels import (
     kernels,
     qp_binding,
-    qp_gather,
+    qp_pairs,
     qp_rows,
     qp_symmetry,
     qp_tail,
-    qp_valid,
 )
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import QPParams
@@ -1367,8 +1366,23 @@ class SafetyFilter:
             )
         st = np.asarray(state, dtype=float)[:, :5]
         compiled = kernels() == "numba"
+        returns = ws.returns(scan_in, memory)
+        if returns is None:
+            returns = self._returns(scan, untrusted, memory)
+            ws.keep(scan_in, returns)
+        source, use = returns.source, returns.use
+        # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays:
+        # the latest scan's returns as they are, and the trusted returns of the scans before
+        # it that it lacks and that are still within r_det of the robot; two rows per return,
+        # the stopping path's and the capsule's (flat, pair by pair), both for a return, the
+        # stopping path's alone for a shadow point (and below, for a flank). A robot whose
+        # command, state or scan pose is not finite has no pairs.
         if compiled:
-            valid, everything_valid = qp_valid(cmd, st, scan.poses)
+            lost_who, lost_col, lost_xy = returns.lost_flat
+            valid, everything_valid, robot, ray, points, part = qp_pairs(
+                cmd, st, scan.poses, use, lost_who, lost_col, lost_xy, self._return_range,
+                source, returns.shadow_from,
+            )  # fmt: skip
         else:
             # A sum is finite only where every term is; one of huge terms that overflows
             # only sends the batch down the exact per-robot check below, which then finds it
@@ -1383,23 +1397,7 @@ class SafetyFilter:
             st = np.where(valid[:, None], st, 0.0)
         finite_cmd = cmd if everything_valid else np.where(valid[:, None], cmd, 0.0)
         ref, side, side_ticks, back_ticks = self._reference(finite_cmd, scan, memory)
-        returns = ws.returns(scan_in, memory)
-        if returns is None:
-            returns = self._returns(scan, untrusted, memory)
-            ws.keep(scan_in, returns)
-        source, use = returns.source, returns.use
-        # Every row is evaluated on the (robot, return) pairs in use only, as flat arrays:
-        # the latest scan's returns as they are, and the trusted returns of the scans before
-        # it that it lacks and that are still within r_det of the robot; two rows per return,
-        # the stopping path's and the capsule's (flat, pair by pair), both for a return, the
-        # stopping path's alone for a shadow point (and below, for a flank).
-        if compiled:
-            lost_who, lost_col, lost_xy = returns.lost_flat
-            robot, ray, points, part = qp_gather(
-                use, lost_who, lost_col, lost_xy, st, self._return_range, valid, source,
-                returns.shadow_from,
-            )  # fmt: skip
-        else:
+        if not compiled:
             lost_who, lost_col, pts = returns.lost_flat
             if lost_who.size:
                 use = use.copy()
