@@ -173,3 +173,30 @@ def test_the_qp_kernels_agree_on_a_batch_with_non_finite_robots(both):
     np.testing.assert_array_equal(out_a[1:5], 0.0)
     # The invalid robots have no pairs (min h = inf); the valid ones see the circles.
     assert np.all(np.isinf(mem_a.min_h[1:5])) and np.all(np.isfinite(mem_a.min_h[[0, 5]]))
+
+
+@pytest.mark.parametrize("case", ["healthy", "lying", "no_geometry", "noise"])
+def test_the_emergency_stop_kernel_agrees_with_the_numpy_reference(both, case):
+    from toolbox.avoidance import emergency_stop
+    from toolbox.params import ZoneParams
+
+    n = 400
+    scan, _ = random_scans(n, 5)
+    rng = np.random.default_rng(6)
+    ranges = scan.ranges.copy()
+    ranges[:, ::9] = rng.uniform(0.05, 0.35, ranges[:, ::9].shape)  # returns in the cones
+    scan = dataclasses.replace(scan, ranges=ranges)
+    if case == "lying":
+        ranges[rng.random(ranges.shape) < 0.05] = np.nan
+        scan = dataclasses.replace(scan, ranges=ranges)
+    elif case == "no_geometry":
+        scan = dataclasses.replace(scan, range_min=np.nan)
+    elif case == "noise":
+        scan = dataclasses.replace(scan, noise_std=2.0)
+    command = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-2, 2, n)])
+    command[::7] = 0.0
+    command[3::11, 0], command[5::13, 1] = np.nan, np.inf
+    (ca, sa), (cb, sb) = both(lambda: emergency_stop(command, scan, ZoneParams()))
+    np.testing.assert_array_equal(ca, cb)
+    np.testing.assert_array_equal(sa, sb)
+    assert np.all(np.isfinite(ca)) and sb.any() and (~sb).any()

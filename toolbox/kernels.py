@@ -28,6 +28,7 @@ import numba  # after NUMBA_CACHE_DIR is set, which it reads on import
 __all__ = [
     "KERNELS",
     "accumulate_tick",
+    "emergency_stop_kernel",
     "kernels",
     "nearest_hits",
     "qp_binding",
@@ -244,16 +245,12 @@ def _vfh(
     widest: bool,
     speed_factor: float,
     k_gap: float,
-    r_crit: float,
-    ahead: NDArray[np.bool_],
-    behind: NDArray[np.bool_],
     out: NDArray[np.float64],
     hist: NDArray[np.float64],
     active: NDArray[np.bool_],
     gap_start: NDArray[np.int64],
     gap_width: NDArray[np.int64],
     gap_angle: NDArray[np.float64],
-    stopped: NDArray[np.bool_],
 ) -> None:
     n, n_rays = ranges.shape
     m = hist.shape[1]
@@ -319,13 +316,8 @@ def _vfh(
                 v, om = speed_factor * v, k_gap * best_centre
             else:
                 v = 0.0
-        stop = False
-        for r in range(n_rays):
-            close = not no_return[i, r] and ranges[i, r] < r_crit
-            if close and ((v > 0 and ahead[r]) or (v < 0 and behind[r])):
-                stop = True
-        out[i, 0], out[i, 1] = (0.0 if stop else v), om
-        active[i], stopped[i] = act, stop
+        out[i, 0], out[i, 1] = v, om
+        active[i] = act
         gap_start[i] = best_start if any_free else -1
         gap_width[i] = best_len if any_free else 0
         gap_angle[i] = best_centre if any_free else 0.0
@@ -339,8 +331,6 @@ def vfh_step(
     target: NDArray[np.float64],
     command: NDArray[np.float64],
     front: NDArray[np.bool_],
-    ahead: NDArray[np.bool_],
-    behind: NDArray[np.bool_],
     *,
     n_bins: int,
     h_free: float,
@@ -348,12 +338,12 @@ def vfh_step(
     widest: bool,
     speed_factor: float,
     k_gap: float,
-    r_crit: float,
 ) -> tuple[NDArray[Any], ...]:
-    """The VFH filter's tick in one compiled pass: (16), the gap, (17), the emergency stop.
+    """The VFH filter's rule in one compiled pass: (16), the gap, (17).
 
-    The compiled twin of :meth:`toolbox.avoidance.vfh.VFH.step` (its numpy reference), with
-    the bins, the front sector and the stop cones precomputed by the filter.
+    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.vfh.VFH.step` (its
+    reference), with the bins and the front sector precomputed by the filter; the emergency
+    stop follows, as for every filter (:func:`emergency_stop_kernel`).
 
     Parameters
     ----------
@@ -369,8 +359,6 @@ def vfh_step(
         ``[v_cmd, ω_cmd]``.
     front : ndarray of bool, shape (n_bins,)
         Bins that overlap the front sector.
-    ahead, behind : ndarray of bool, shape (n_rays,)
-        Rays in the emergency stop's cones.
     n_bins : int
         Histogram bins over the full circle.
     h_free : float
@@ -383,19 +371,17 @@ def vfh_step(
         ``v = speed_factor v_cmd`` while avoiding [-].
     k_gap : float
         Gain of ``ω = k_gap θ_gap`` [1/s].
-    r_crit : float
-        Radius of the emergency stop [m].
 
     Returns
     -------
     tuple of ndarray
-        ``command (n, 2), histogram (n, n_bins), active, gap_start, gap_width, gap_angle,
-        stopped``, as :class:`toolbox.avoidance.vfh.VFHMemory`.
+        ``command (n, 2), histogram (n, n_bins), active, gap_start, gap_width, gap_angle``,
+        as :class:`toolbox.avoidance.vfh.VFHMemory`.
     """
     n = ranges.shape[0]
     out = np.empty((n, 2))
     hist = np.empty((n, n_bins))
-    active, stopped = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    active = np.empty(n, dtype=np.bool_)
     gap_start, gap_width = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     gap_angle = np.empty(n)
     _vfh(
@@ -411,18 +397,108 @@ def vfh_step(
         bool(widest),
         float(speed_factor),
         float(k_gap),
-        float(r_crit),
-        ahead,
-        behind,
         out,
         hist,
         active,
         gap_start,
         gap_width,
         gap_angle,
+    )
+    return out, hist, active, gap_start, gap_width, gap_angle
+
+
+@numba.njit(cache=True, nogil=True)
+def _emergency_stop(
+    ranges: NDArray[np.float64],
+    no_return: NDArray[np.bool_],
+    angles: NDArray[np.float64],
+    r_crit: float,
+    ahead_to: float,
+    behind_from: float,
+    blind: bool,
+    cmd: NDArray[np.float64],
+    stopped: NDArray[np.bool_],
+) -> None:
+    n, n_rays = ranges.shape
+    for i in range(n):
+        v = cmd[i, 0]
+        bad = not np.isfinite(v)
+        if bad:
+            v = 0.0
+        if not np.isfinite(cmd[i, 1]):
+            cmd[i, 1] = 0.0
+        stop = False
+        if blind:
+            stop = v != 0.0
+        else:
+            if v != 0.0:
+                for r in range(n_rays):
+                    if no_return[i, r] or not ranges[i, r] < r_crit:
+                        continue
+                    phi = abs(angles[r])
+                    if (v > 0.0 and phi <= ahead_to) or (v < 0.0 and phi >= behind_from):
+                        stop = True
+                        break
+            stop = stop or bad
+        stopped[i] = stop
+        cmd[i, 0] = 0.0 if stop else v
+
+
+def emergency_stop_kernel(
+    command: NDArray[np.float64],
+    ranges: NDArray[np.float64],
+    no_return: NDArray[np.bool_],
+    angles: NDArray[np.float64],
+    *,
+    r_crit: float,
+    ahead_to: float,
+    behind_from: float,
+    blind: bool,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The emergency stop of SPEC §4 in one compiled pass.
+
+    The compiled twin of :func:`toolbox.avoidance.emergency_stop` (its numpy reference): on a
+    conservative reading of the scan, ``v = 0`` where a return with ``r < r_crit`` lies in the
+    cone ahead (``|φ| <= ahead_to``) and ``v > 0``, or behind (``|φ| >= behind_from``) and
+    ``v < 0``; a non-finite ``v`` or ``ω`` becomes 0 (a non-finite ``v`` counts as stopped).
+
+    Parameters
+    ----------
+    command : ndarray, shape (n, 2)
+        Filtered ``[v, ω]`` [m/s, rad/s].
+    ranges, no_return : ndarray, shape (n, n_rays)
+        The conservative reading of the scan.
+    angles : ndarray, shape (n_rays,)
+        Ray angles [rad].
+    r_crit : float
+        Radius of the stop [m].
+    ahead_to, behind_from : float
+        The cones' bounds on ``|φ|`` [rad], their slack included.
+    blind : bool
+        No direction is known to be clear (the scan's geometry cannot be read, or its noise
+        is wider than the zones): every nonzero ``v`` stops.
+
+    Returns
+    -------
+    command : ndarray, shape (n, 2)
+        A new array, ``v`` zeroed where the stop holds.
+    stopped : ndarray of bool, shape (n,)
+        Where the stop zeroed ``v`` (or ``v`` was not finite).
+    """
+    cmd = np.array(command, dtype=np.float64, order="C")
+    stopped = np.empty(cmd.shape[0], dtype=np.bool_)
+    _emergency_stop(
+        np.ascontiguousarray(ranges, dtype=np.float64),
+        np.ascontiguousarray(no_return, dtype=np.bool_),
+        np.ascontiguousarray(angles, dtype=np.float64),
+        float(r_crit),
+        float(ahead_to),
+        float(behind_from),
+        bool(blind),
+        cmd,
         stopped,
     )
-    return out, hist, active, gap_start, gap_width, gap_angle, stopped
+    return cmd, stopped
 
 
 @numba.njit(cache=True, nogil=True)
@@ -818,13 +894,11 @@ def _qp_tail(
     valid: NDArray[np.bool_],
     back: NDArray[np.int64],
     held_ticks_in: NDArray[np.int64],
-    bounds: NDArray[np.int64],
     held_ratio: float,
     held: NDArray[np.bool_],
     held_ticks: NDArray[np.int64],
     back_after: NDArray[np.int64],
     intervention: NDArray[np.float64],
-    n_rows: NDArray[np.int64],
 ) -> None:
     for i in range(out.shape[0]):
         # Backing off is not being held: the hold count restarts after it.
@@ -833,7 +907,6 @@ def _qp_tail(
         held_ticks[i] = held_ticks_in[i] + 1 if h else 0
         back_after[i] = max(back[i] - 1, 0)
         intervention[i] = np.hypot(out[i, 0] - given[i, 0], out[i, 1] - given[i, 1])
-        n_rows[i] = bounds[i + 1] - bounds[i]
 
 
 def qp_tail(
@@ -843,12 +916,11 @@ def qp_tail(
     valid: NDArray[np.bool_],
     back_ticks: NDArray[np.int_],
     held_ticks: NDArray[np.int_],
-    bounds: NDArray[np.int_],
     held_ratio: float,
 ) -> tuple[NDArray[Any], ...]:
     """The ``qp`` filter's bookkeeping after the solve: held, the counts, the intervention.
 
-    The compiled twin of the last numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`.
+    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.close`.
 
     Parameters
     ----------
@@ -860,21 +932,18 @@ def qp_tail(
         Robots with finite inputs.
     back_ticks, held_ticks : ndarray of int, shape (n,)
         This tick's back-off count and last tick's hold count.
-    bounds : ndarray of int, shape (n + 1,)
-        Each robot's binding rows ``bounds[i]:bounds[i + 1]``.
     held_ratio : float
         As :class:`toolbox.params.QPParams`.
 
     Returns
     -------
     tuple of ndarray
-        ``held``, ``held_ticks``, ``back_ticks`` (after the tick), ``intervention`` and
-        ``n_rows``, each (n,).
+        ``held``, ``held_ticks``, ``back_ticks`` (after the tick) and ``intervention``,
+        each (n,).
     """
     n = out.shape[0]
     held, new_held = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.int64)
     back_after, intervention = np.empty(n, dtype=np.int64), np.empty(n)
-    n_rows = np.empty(n, dtype=np.int64)
     _qp_tail(
         np.ascontiguousarray(out, dtype=np.float64),
         np.ascontiguousarray(given, dtype=np.float64),
@@ -882,15 +951,13 @@ def qp_tail(
         np.ascontiguousarray(valid, dtype=np.bool_),
         np.ascontiguousarray(back_ticks, dtype=np.int64),
         np.ascontiguousarray(held_ticks, dtype=np.int64),
-        np.ascontiguousarray(bounds, dtype=np.int64),
         float(held_ratio),
         held,
         new_held,
         back_after,
         intervention,
-        n_rows,
     )
-    return held, new_held, back_after, intervention, n_rows
+    return held, new_held, back_after, intervention
 
 
 @numba.njit(cache=True, nogil=True)

@@ -104,7 +104,25 @@ class Scan:
             no_return=self.no_return & ~bad,
         )
         object.__setattr__(self, "_conservative", out)  # computed once per scan
+        object.__setattr__(out, "_replaced", bad)  # the mask, not self: no reference cycle
         return out
+
+    @property
+    def replaced(self) -> NDArray[np.bool_]:
+        """The rays a conservative reading reads as a return at ``range_min``, (n, n_rays).
+
+        Of a scan made by :attr:`conservative`, the :attr:`untrusted` rays of the scan it was
+        read from (its own ranges there are ``range_min``, so it cannot tell them itself); of
+        any other scan, its own :attr:`untrusted` rays, the ones its reading would replace.
+
+        Examples
+        --------
+        >>> s = scan_from_returns({0.0: float("nan"), 90.0: 2.0})
+        >>> int(s.conservative.replaced.sum()), int(s.conservative.untrusted.sum())
+        (1, 0)
+        """
+        kept = self.__dict__.get("_replaced")
+        return self.untrusted if kept is None else kept
 
     @cached_property
     def untrusted(self) -> NDArray[np.bool_]:

@@ -162,3 +162,42 @@ def test_no_filter_increases_forward_speed_toward_an_obstacle_ahead(name, s, v, 
     assert out[0, 0] <= max(v, 0.0)  # never faster forward than asked, never forward if not
     assert abs(out[0, 0]) <= abs(v)
     assert np.all(np.isfinite(out))
+
+
+def test_a_filter_written_on_the_base_gets_the_checks_the_conservative_reading_and_the_stop():
+    # A user's filter writes its rule only: full speed ahead whatever it sees. The base's step
+    # checks the shapes, hands the rule the conservative reading (a NaN ray reads as a
+    # return at range_min) and ends with the emergency stop of SPEC §4.
+    from typing import NamedTuple
+
+    from toolbox.avoidance import ScanFilter
+
+    class Memory(NamedTuple):
+        nearest: np.ndarray
+        stopped: np.ndarray
+
+    class Reckless(ScanFilter[Memory]):
+        name = "reckless"
+
+        def __init__(self) -> None:
+            self.params = QPParams()  # any parameter set with zones
+
+        def init(self, n):
+            return Memory(np.full(n, np.inf), np.zeros(n, dtype=bool))
+
+        def rule(self, command, scan, state, target, memory):
+            seen = np.where(scan.no_return, np.inf, scan.ranges).min(axis=1)
+            return np.tile([1.0, 0.0], (command.shape[0], 1)), memory._replace(nearest=seen)
+
+    f = Reckless()
+    s = scan({0.0: float("nan")})  # one lying ray, dead ahead
+    out, mem = f.step(np.array([[0.5, 0.2]]), s, np.zeros((1, 5)), np.zeros((1, 2)), f.init(1))
+    assert mem.nearest[0] == s.range_min  # the rule saw the conservative reading
+    np.testing.assert_array_equal(out, [[0.0, 0.0]])  # and the stop held it
+    assert mem.stopped[0]
+    clear = scan({90.0: 2.0})
+    out, mem = f.step(np.array([[0.5, 0.2]]), clear, np.zeros((1, 5)), np.zeros((1, 2)), f.init(1))
+    np.testing.assert_array_equal(out, [[1.0, 0.0]])
+    assert not mem.stopped[0]
+    with pytest.raises(ValueError, match="Reckless: command must have shape"):
+        f.step(np.zeros(2), clear, np.zeros((1, 5)), np.zeros((1, 2)), f.init(1))

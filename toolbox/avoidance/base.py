@@ -1,4 +1,4 @@
-"""What every obstacle-avoidance filter shares: the protocol, input checks, the emergency stop.
+"""What every obstacle-avoidance filter shares: the protocol, the step, the emergency stop.
 
 Every filter of SPEC §4 ends with the same rule, :func:`emergency_stop`: inside the critical
 zone, in the direction of travel, the linear command is zeroed while the angular one passes.
@@ -6,12 +6,13 @@ zone, in the direction of travel, the linear command is zeroed while the angular
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Protocol, TypeVar
+from typing import Any, ClassVar, Generic, NamedTuple, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.geometry import Input, State, check_robots
+from toolbox.kernels import emergency_stop_kernel, kernels
 from toolbox.params import ZoneParams
 from toolbox.sensors import Scan
 
@@ -20,6 +21,7 @@ __all__ = [
     "Filter",
     "PassThrough",
     "PassThroughMemory",
+    "ScanFilter",
     "check_filter_inputs",
     "emergency_stop",
     "filter_params",
@@ -167,6 +169,137 @@ class PassThrough:
         return command, memory
 
 
+class ScanFilter(Generic[M]):
+    """The base of the filters that read the LiDAR: what each does around its own rule.
+
+    :meth:`step` is written once here. It checks the inputs' shapes
+    (:func:`check_filter_inputs`), reads the scan conservatively (SPEC §8: a range that cannot
+    be trusted is a return at ``range_min``, :attr:`~toolbox.sensors.Scan.conservative`),
+    applies the filter's own rule (:meth:`rule`), then the emergency stop of SPEC §4
+    (:func:`emergency_stop`, where :attr:`stops`), whose flags join the memory's ``stopped``,
+    and last :meth:`close`. A filter writes ``init``, ``rule`` and, where it keeps books on
+    the command as it leaves, ``close``; its memory is a NamedTuple with a ``stopped`` field.
+
+    Attributes
+    ----------
+    name : str
+        Registry key.
+    params : Any
+        The filter's parameter set (with its ``zones``).
+    """
+
+    name: ClassVar[str]
+    #: A filter of this kind reads the scan, so the simulator takes one for it.
+    needs_scan: ClassVar[bool] = True
+    #: The name in error messages (the class's name where empty).
+    label: ClassVar[str] = ""
+    #: Whether :meth:`step` checks the memory's batch axis (a filter that checks its own
+    #: memory, and would pay for the check every tick, says False).
+    checks_memory: ClassVar[bool] = True
+    params: Any
+
+    @property
+    def stops(self) -> bool:
+        """Whether :meth:`step` ends with the emergency stop (every reactive filter's last rule).
+
+        Returns
+        -------
+        bool
+            True; a filter whose parameters can turn the stop off overrides it.
+        """
+        return True
+
+    def step(
+        self,
+        command: NDArray[np.float64],
+        scan: Scan,
+        state: NDArray[np.float64],
+        target: NDArray[np.float64],
+        memory: M,
+    ) -> tuple[NDArray[np.float64], M]:
+        """Safe commands ``(n, 2)`` from commands, the latest scan, states and targets.
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            The (clamped) controller commands ``[v_cmd, ω_cmd]`` [m/s, rad/s].
+        scan : Scan
+            The latest LiDAR scan, ranges ``(n, n_rays)`` [m], held between scans (SPEC §5).
+        state : ndarray, shape (n, 5)
+            Robot states ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
+        target : ndarray, shape (n, 2)
+            The controller's targets (goal or look-ahead point) [m].
+        memory : NamedTuple
+            The filter's memory from ``init`` or the previous tick.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            The safe commands ``[v_safe, ω_safe]`` [m/s, rad/s], never NaN.
+        memory : NamedTuple
+            The memory after this tick (what the filter logs and remembers).
+        """
+        who = self.label or type(self).__name__
+        checked = memory if self.checks_memory else None
+        cmd = check_filter_inputs(who, command, scan, state, target, checked)
+        reading = scan.conservative
+        out, after = self.rule(cmd, reading, state, target, memory)
+        if self.stops:
+            out, stopped = emergency_stop(out, reading, self.params.zones)
+            kept: Any = after
+            after = kept._replace(stopped=kept.stopped | stopped)
+        return out, self.close(cmd, out, after)
+
+    def rule(
+        self,
+        command: NDArray[np.float64],
+        scan: Scan,
+        state: NDArray[np.float64],
+        target: NDArray[np.float64],
+        memory: M,
+    ) -> tuple[NDArray[np.float64], M]:
+        """The filter's own rule: the command before the emergency stop, and the memory.
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            The checked commands, as floats.
+        scan : Scan
+            The conservative reading of the latest scan.
+        state, target : ndarray
+            As :meth:`step` (shapes checked).
+        memory : NamedTuple
+            Last tick's memory.
+
+        Returns
+        -------
+        command : ndarray, shape (n, 2)
+            The command the rule gives.
+        memory : NamedTuple
+            This tick's memory, ``stopped`` as far as the rule itself stopped.
+        """
+        raise NotImplementedError(f"{type(self).__name__} must define rule()")
+
+    def close(self, command: NDArray[np.float64], out: NDArray[np.float64], memory: M) -> M:
+        """The memory's entries that depend on the command as it leaves (none by default).
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            The checked commands the filter was given.
+        out : ndarray, shape (n, 2)
+            The command as it leaves, after the emergency stop.
+        memory : NamedTuple
+            The memory from :meth:`rule`, with the stop's flags.
+
+        Returns
+        -------
+        NamedTuple
+            The memory after this tick.
+        """
+        return memory
+
+
 def filter_params(params: P | None, params_type: type[P], who: str) -> P:
     """A filter's parameter set: the defaults when None, else it must be ``params_type``.
 
@@ -284,12 +417,22 @@ def emergency_stop(
     >>> emergency_stop(np.array([[-0.5, 0.3]]), scan, ZoneParams())[0]  # reversing away
     array([[-0.5,  0.3]])
     """
+    scan = scan.conservative  # a reading that cannot be trusted is an obstacle
+    # Limits or ray angles that are not numbers (Scan.geometry_ok), or a declared range noise
+    # wider than the detection zone: no direction is known to be clear, so no motion is
+    # taken; the turn in place still passes.
+    blind = not scan.geometry_ok or unreadable_noise(scan, zones)
+    if kernels() == "numba":
+        return emergency_stop_kernel(
+            command, scan.ranges, scan.no_return, scan.angles, r_crit=zones.r_crit,
+            ahead_to=zones.stop_half_angle + ANGLE_EPS,
+            behind_from=np.pi - zones.stop_half_angle - ANGLE_EPS, blind=blind,
+        )  # fmt: skip
     cmd = np.array(command, dtype=float)
     # SPEC §8: a command that is not a number stops the robot; it never passes on.
     bad = ~np.isfinite(cmd)
     if bad.any():
         cmd[bad] = 0.0
-    scan = scan.conservative  # a reading that cannot be trusted is an obstacle
     close = (~scan.no_return) & (scan.ranges < zones.r_crit)  # (n, n_rays)
     phi = np.abs(scan.angles)
     ahead = phi <= zones.stop_half_angle + ANGLE_EPS
@@ -297,10 +440,7 @@ def emergency_stop(
     v = cmd[:, Input.V_CMD]
     stopped = ((v > 0) & np.any(close & ahead, axis=1)) | ((v < 0) & np.any(close & behind, axis=1))
     stopped |= bad[:, Input.V_CMD]
-    if not scan.geometry_ok or unreadable_noise(scan, zones):
-        # Limits or ray angles that are not numbers (Scan.geometry_ok), or a declared range
-        # noise wider than the detection zone: no direction is known to be clear, so no
-        # motion is taken; the turn in place still passes.
+    if blind:
         stopped = v != 0
     cmd[:, Input.V_CMD] = np.where(stopped, 0.0, v)
     return cmd, stopped

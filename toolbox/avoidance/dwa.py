@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ANGLE_EPS, check_filter_inputs, emergency_stop, filter_params
+from toolbox.avoidance.base import ANGLE_EPS, ScanFilter, filter_params
 from toolbox.geometry import Input, check_robots
 from toolbox.params import DWAParams
 from toolbox.sensors import Scan
@@ -82,7 +82,7 @@ def sector_ranges(
     return r_front, r_left, r_right
 
 
-class DWA:
+class DWA(ScanFilter[DWAMemory]):
     """Sector-based avoidance, SPEC (14)-(15) (the seed calls it DWA; it samples no windows).
 
     If the front sector's minimum range ``r_front < r_det``::
@@ -147,7 +147,7 @@ class DWA:
             stopped=np.zeros(n, dtype=bool),
         )
 
-    def step(
+    def rule(
         self,
         command: NDArray[np.float64],
         scan: Scan,
@@ -155,30 +155,26 @@ class DWA:
         target: NDArray[np.float64],
         memory: DWAMemory,
     ) -> tuple[NDArray[np.float64], DWAMemory]:
-        """Safe commands ``(n, 2)`` from commands ``(n, 2)`` and the latest scan.
+        """SPEC (14)-(15) on the conservative reading of the scan, before the emergency stop.
 
         Parameters
         ----------
         command : ndarray, shape (n, 2)
             Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s].
         scan : Scan
-            Latest scan, ranges ``(n, n_rays)``.
-        state : ndarray, shape (n, 5)
-            States (unused by this filter; checked for shape).
-        target : ndarray, shape (n, 2)
-            Targets (unused by this filter; checked for shape).
+            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
+        state, target : ndarray
+            Unused by this filter (checked for shape by :meth:`step`).
         memory : DWAMemory
             Last tick's memory (unused: the law is static).
 
         Returns
         -------
         command : ndarray, shape (n, 2)
-            ``[v_safe, ω_safe]``.
+            ``[v, ω]`` before the stop.
         memory : DWAMemory
             This tick's sector ranges, chosen side and flags.
         """
-        cmd = check_filter_inputs("DWA", command, scan, state, target, memory)
-        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         p, z = self.params, self.params.zones
         r_front, r_left, r_right = sector_ranges(scan, p.front_half_angle, p.side_angle)
         active = r_front < z.r_det
@@ -188,8 +184,8 @@ class DWA:
         factor = np.where(active, np.clip((r_front - z.r_crit) / z.r_warn, 0.0, 1.0), 1.0)
         turn = np.where(active, side * p.k_turn / np.maximum(r_front, p.r_floor), 0.0)
         out = np.stack(
-            [cmd[:, Input.V_CMD] * factor, cmd[:, Input.OMEGA_CMD] + turn],
+            [command[:, Input.V_CMD] * factor, command[:, Input.OMEGA_CMD] + turn],
             axis=1,
         )
-        out, stopped = emergency_stop(out, scan, z)
+        stopped = np.zeros(command.shape[0], dtype=bool)
         return out, DWAMemory(r_front, r_left, r_right, side, factor, active, stopped)

@@ -108,7 +108,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
+from toolbox.avoidance.base import ScanFilter, check_filter_inputs, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots, wrap_angle
 from toolbox.kernels import kernels, rollout_distances
@@ -378,7 +378,7 @@ def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:
         start += k
 
 
-class DWAClassic:
+class DWAClassic(ScanFilter[DWAClassicMemory]):
     """The textbook sampled Dynamic Window Approach, registry name ``"dwa_classic"`` (SPEC §4).
 
     The decisions (the window, the stop tail, the normalisation, the re-plan period, the
@@ -829,7 +829,7 @@ class DWAClassic:
             detour=detour,
         )
 
-    def step(
+    def rule(
         self,
         command: NDArray[np.float64],
         scan: Scan,
@@ -837,7 +837,7 @@ class DWAClassic:
         target: NDArray[np.float64],
         memory: DWAClassicMemory,
     ) -> tuple[NDArray[np.float64], DWAClassicMemory]:
-        """Commands ``(n, 2)``: the plan in effect, re-planned every ``window_time``.
+        """The plan held or made anew, before the emergency stop.
 
         Parameters
         ----------
@@ -845,7 +845,7 @@ class DWAClassic:
             Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s]; with ``follow_command`` it
             bounds the planned ``v`` and passes while no return is within reach.
         scan : Scan
-            Latest scan, ranges ``(n, n_rays)``.
+            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
         state : ndarray, shape (n, 5)
             States ``[x, y, θ, v, ω]``.
         target : ndarray, shape (n, 2)
@@ -856,12 +856,11 @@ class DWAClassic:
         Returns
         -------
         command : ndarray, shape (n, 2)
-            ``[v, ω]`` after the emergency stop.
+            ``[v, ω]`` of the plan, before the stop.
         memory : DWAClassicMemory
             This tick's plan and flags.
         """
-        cmd = check_filter_inputs("DWAClassic", command, scan, state, target, memory)
-        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
+        cmd = command
         p, x = self.params, _states(state)
         tgt = np.asarray(target, dtype=float)
         n = cmd.shape[0]
@@ -926,8 +925,7 @@ class DWAClassic:
         if bad.any():
             out[bad], age[bad], n_adm[bad], score[bad], clearance[bad] = 0.0, 0, 0, 0.0, 0.0
             detour[bad], blocked[bad] = 0.0, True
-        safe, stopped = emergency_stop(out, scan, p.zones)
-        return safe, DWAClassicMemory(
+        return out, DWAClassicMemory(
             command=out,
             age=age,
             active=active | bad,
@@ -937,7 +935,7 @@ class DWAClassic:
             clearance=clearance,
             detour=detour,
             blocked=blocked,
-            stopped=stopped,
+            stopped=np.zeros(n, dtype=bool),
         )
 
 

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
+from toolbox.avoidance.base import ScanFilter, filter_params
 from toolbox.geometry import Input, check_robots, wrap_angle
 from toolbox.params import PotentialFieldParams
 from toolbox.sensors import Scan
@@ -43,7 +43,7 @@ class PotentialFieldMemory(NamedTuple):
     stopped: NDArray[np.bool_]
 
 
-class PotentialField:
+class PotentialField(ScanFilter[PotentialFieldMemory]):
     """Repulsive potential field between controller and clamp, SPEC (12)-(13).
 
     For each robot, over the returns ``i`` with ``r_i < r_det`` (rays with no return never
@@ -106,7 +106,7 @@ class PotentialField:
             stopped=np.zeros(n, dtype=bool),
         )
 
-    def step(
+    def rule(
         self,
         command: NDArray[np.float64],
         scan: Scan,
@@ -114,30 +114,26 @@ class PotentialField:
         target: NDArray[np.float64],
         memory: PotentialFieldMemory,
     ) -> tuple[NDArray[np.float64], PotentialFieldMemory]:
-        """Safe commands ``(n, 2)`` from commands ``(n, 2)`` and the latest scan.
+        """SPEC (12)-(13) on the conservative reading of the scan, before the emergency stop.
 
         Parameters
         ----------
         command : ndarray, shape (n, 2)
             Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s].
         scan : Scan
-            Latest scan, ranges ``(n, n_rays)``.
-        state : ndarray, shape (n, 5)
-            States (unused by this filter; checked for shape).
-        target : ndarray, shape (n, 2)
-            Targets (unused by this filter; checked for shape).
+            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
+        state, target : ndarray
+            Unused by this filter (checked for shape by :meth:`step`).
         memory : PotentialFieldMemory
             Last tick's memory (unused: the law is static).
 
         Returns
         -------
         command : ndarray, shape (n, 2)
-            ``[v_safe, ω_safe]``.
+            ``[v, ω]`` before the stop.
         memory : PotentialFieldMemory
             This tick's force, speed factor and flags.
         """
-        cmd = check_filter_inputs("PotentialField", command, scan, state, target, memory)
-        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
         z = self.params.zones
         valid = ~scan.no_return
         r = scan.ranges
@@ -159,10 +155,10 @@ class PotentialField:
         factor = np.clip((r_min - z.r_crit) / (z.r_warn - z.r_crit), 0.0, 1.0)
         out = np.stack(
             [
-                cmd[:, Input.V_CMD] * factor,
-                cmd[:, Input.OMEGA_CMD] + self.params.k_steer * angle,
+                command[:, Input.V_CMD] * factor,
+                command[:, Input.OMEGA_CMD] + self.params.k_steer * angle,
             ],
             axis=1,
         )
-        out, stopped = emergency_stop(out, scan, z)
+        stopped = np.zeros(command.shape[0], dtype=bool)
         return out, PotentialFieldMemory(force, angle, r_min, factor, active, stopped)

@@ -181,7 +181,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
+from toolbox.avoidance.base import ScanFilter, emergency_stop, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots
 from toolbox.kernels import (
@@ -960,6 +960,9 @@ class _Workspace:
         self._problems: dict[int, RobotQP] = {}
         self._scan_key: tuple[object, object] | None = None
         self._scan_returns: _ScanReturns | None = None
+        #: What ``rule`` hands ``close`` within one step: valid robots, the finite nominal
+        #: commands, this tick's back-off counts and last tick's hold counts.
+        self.tail: tuple[NDArray[Any], ...] | None = None
 
     def returns(self, scan: Scan, memory: SafetyFilterMemory) -> _ScanReturns | None:
         """The returns derived last tick, if this tick has the same scan and held memory.
@@ -1118,7 +1121,13 @@ def _freer_side(scan: Scan) -> NDArray[np.int8]:
     return np.where(right > left, -1, 1).astype(np.int8)  # ties go left
 
 
-class SafetyFilter:
+_HELD, _HELD_TICKS, _BACK_TICKS, _INTERVENTION = (
+    SafetyFilterMemory._fields.index(f)
+    for f in ("held", "held_ticks", "back_ticks", "intervention")
+)
+
+
+class SafetyFilter(ScanFilter[SafetyFilterMemory]):
     """The OSQP safety filter, registry name ``"qp"`` (see the module docstring).
 
     Parameters
@@ -1128,6 +1137,9 @@ class SafetyFilter:
     """
 
     name = "qp"
+    label = "QP safety filter"
+    #: The memory's batch is checked by :meth:`rule` (with the rays), once.
+    checks_memory = False
     #: One OSQP problem per robot, warm-started from its last solve and found through the
     #: memory's ``robot`` ids, so the simulator may drop the rows of robots that have ended.
     compactable = True
@@ -1314,7 +1326,18 @@ class SafetyFilter:
             broken[j, local[fails[j]]] = True
         return broken
 
-    def step(
+    @property
+    def stops(self) -> bool:
+        """Whether :meth:`step` ends with the emergency stop: ``QPParams.emergency_stop``.
+
+        Returns
+        -------
+        bool
+            The parameter (off by default: the barrier keeps the disc clear).
+        """
+        return bool(self.params.emergency_stop)
+
+    def rule(
         self,
         command: NDArray[np.float64],
         scan: Scan,
@@ -1322,15 +1345,20 @@ class SafetyFilter:
         target: NDArray[np.float64],
         memory: SafetyFilterMemory,
     ) -> tuple[NDArray[np.float64], SafetyFilterMemory]:
-        """Safe commands ``(n, 2)``: the solution of each robot's QP.
+        """The solution of each robot's QP, checked on the nonlinear barrier.
+
+        SPEC §8: a range that cannot be trusted is a return at ``range_min`` (the reading is
+        conservative), not an invalid input: the filter still steers by the other rays. The
+        books kept on the command as it leaves (held, the hold count, the intervention) are
+        :meth:`close`'s.
 
         Parameters
         ----------
         command : ndarray, shape (n, 2)
             Nominal ``[v_nom, ω_nom]`` [m/s, rad/s] (the clamped controller output).
         scan : Scan
-            Latest scan, ranges ``(n, n_rays)``; its returns within ``r_det`` are taken as
-            world points from the pose the scan was taken at.
+            The conservative reading of the latest scan, ranges ``(n, n_rays)``; its returns
+            within ``r_det`` are taken as world points from the pose the scan was taken at.
         state : ndarray, shape (n, 5)
             States ``[x, y, θ, v, ω]`` (the barrier needs ``v`` and ``ω``).
         target : ndarray, shape (n, 2)
@@ -1343,14 +1371,10 @@ class SafetyFilter:
         command : ndarray, shape (n, 2)
             ``[v, ω]``, never NaN.
         memory : SafetyFilterMemory
-            Status, active rows, ``min h``, intervention, solve time and the rule's state.
+            Status, rows, ``min h``, solve time and the rule's state; ``held_ticks`` still
+            last tick's and ``back_ticks`` this tick's, until :meth:`close`.
         """
-        cmd = check_filter_inputs("QP safety filter", command, scan, state, target)
-        # SPEC §8: a range that cannot be trusted is a return at range_min, not an invalid
-        # input: the filter still steers by the other rays.
-        scan_in = scan
-        untrusted = scan.untrusted
-        scan = scan.conservative
+        cmd, scan_in, untrusted = command, scan, scan.replaced
         p = self.params
         n, k = cmd.shape[0], scan.angles.size
         if p.margin is None and k != p.n_rays:
@@ -1514,45 +1538,74 @@ class SafetyFilter:
             # return the barrier could keep clear of: the robot stops, as on a stale scan.
             out[:] = 0.0
             status[valid] = _STOP
-        stopped = np.zeros(n, dtype=bool)
-        if p.emergency_stop:
-            out, stopped = emergency_stop(out, scan, p.zones)
+        ws.tail = (valid, finite_cmd, back_ticks, memory.held_ticks)  # for close
         if returns.blind is not None:
-            out, blind = emergency_stop(out, returns.blind, p.zones)
-            stopped |= blind
-        v_nom = cmd[:, Input.V_CMD]
-        if compiled:
-            held, held_ticks, back_after, intervention, n_rows = qp_tail(
-                out, finite_cmd, v_nom, valid, back_ticks, memory.held_ticks, bounds,
-                p.held_ratio,
-            )  # fmt: skip
+            # The untrusted rays' directions are obstacles too (SPEC §8).
+            out, stopped = emergency_stop(out, returns.blind, p.zones)
         else:
-            # Backing off is not being held: the hold count restarts after it.
-            backing = back_ticks > 0
-            held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
-            held_ticks = np.where(held, memory.held_ticks + 1, 0)
-            back_after = np.maximum(back_ticks - 1, 0)
-            intervention = np.hypot(*(out - finite_cmd).T)
-            n_rows = bounds[1:] - bounds[:-1]
+            stopped = np.zeros(n, dtype=bool)
         return out, SafetyFilterMemory(
             status=status,
             n_active=n_active,
-            n_rows=n_rows,
+            n_rows=bounds[1:] - bounds[:-1],
             min_h=min_h,
-            intervention=intervention,
+            intervention=memory.intervention,  # these four are close's
             solve_time=solve_time,
             iterations=iterations,
-            held=held,
+            held=memory.held,
             side=side,
             side_ticks=side_ticks,
-            held_ticks=held_ticks,
-            back_ticks=back_after,
+            held_ticks=memory.held_ticks,
+            back_ticks=memory.back_ticks,
             stopped=stopped,
             robot=memory.robot,
             workspace=ws,
             held_points=returns.held_points,
             held_stamp=returns.held_stamp,
         )
+
+    def close(
+        self, command: NDArray[np.float64], out: NDArray[np.float64], memory: SafetyFilterMemory
+    ) -> SafetyFilterMemory:
+        """The books kept on the command as it leaves: held, the counts, the intervention.
+
+        A robot is held where the filter cut its forward speed below ``held_ratio`` of the
+        nominal (not while backing off, after which the hold count restarts).
+
+        Parameters
+        ----------
+        command : ndarray, shape (n, 2)
+            The nominal commands (non-finite for the invalid robots).
+        out : ndarray, shape (n, 2)
+            The command as it leaves, after any stop.
+        memory : SafetyFilterMemory
+            :meth:`rule`'s memory.
+
+        Returns
+        -------
+        SafetyFilterMemory
+            The memory after this tick.
+        """
+        p, ws = self.params, memory.workspace
+        if ws is None or ws.tail is None:
+            raise ValueError("SafetyFilter.close: call it after rule(), with rule's memory")
+        valid, finite_cmd, back_ticks, held_before = ws.tail
+        ws.tail = None
+        v_nom = command[:, Input.V_CMD]
+        if kernels() == "numba":
+            held, held_ticks, back_after, intervention = qp_tail(
+                out, finite_cmd, v_nom, valid, back_ticks, held_before, p.held_ratio
+            )
+        else:
+            backing = back_ticks > 0
+            held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
+            held_ticks = np.where(held, held_before + 1, 0)
+            back_after = np.maximum(back_ticks - 1, 0)
+            intervention = np.hypot(*(out - finite_cmd).T)
+        fields: list[Any] = list(memory)  # fields by position: a third of _replace's cost
+        fields[_HELD], fields[_HELD_TICKS], fields[_BACK_TICKS] = held, held_ticks, back_after
+        fields[_INTERVENTION] = intervention
+        return SafetyFilterMemory(*fields)
 
     def _returns(
         self, scan: Scan, untrusted: NDArray[np.bool_], memory: SafetyFilterMemory

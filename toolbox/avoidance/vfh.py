@@ -7,13 +7,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import (
-    ANGLE_EPS,
-    check_filter_inputs,
-    emergency_stop,
-    filter_params,
-    unreadable_noise,
-)
+from toolbox.avoidance.base import ANGLE_EPS, ScanFilter, filter_params
 from toolbox.geometry import Input, check_robots, tracking_errors, wrap_angle
 from toolbox.kernels import kernels, vfh_step
 from toolbox.params import VFHParams
@@ -201,7 +195,7 @@ def _lexicographic_argmin(
     return np.argmax(keep, axis=1)
 
 
-class VFH:
+class VFH(ScanFilter[VFHMemory]):
     """Vector field histogram between controller and clamp, SPEC (16)-(17).
 
     Each tick: the histogram ``h`` of (16); bins with ``h[k] < h_free`` are free. Avoidance is
@@ -249,25 +243,21 @@ class VFH:
         self.front_bins = (lo < a - ANGLE_EPS) & (lo + w > -a + ANGLE_EPS)
         self._tables: tuple[NDArray[Any], ...] | None = None
 
-    def _ray_tables(
-        self, angles: NDArray[np.float64]
-    ) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
-        """Each ray's bin and whether it lies in the stop's cones (kept for the last angles)."""
+    def _bins(self, angles: NDArray[np.float64]) -> NDArray[np.int64]:
+        """Each ray's histogram bin, as :func:`polar_histogram` finds it (kept per angles)."""
         kept = self._tables
         if kept is not None and kept[0] is angles:  # a scan's angles: one array per sensor
-            return kept[1], kept[2], kept[3]
-        if kept is None or not np.array_equal(kept[4], angles):
-            p, width = self.params, 2.0 * np.pi / self.params.n_bins
-            # As polar_histogram and emergency_stop compute them.
+            return kept[1]
+        if kept is None or not np.array_equal(kept[2], angles):
+            width = 2.0 * np.pi / self.params.n_bins
             # A non-finite angle gets bin 0 (its scan stops the robot: Scan.geometry_ok).
             finite = np.where(np.isfinite(angles), angles, 0.0)
-            bins = np.floor((finite + np.pi) / width + ANGLE_EPS).astype(np.int64) % p.n_bins
-            phi = np.abs(angles)
-            ahead = phi <= p.zones.stop_half_angle + ANGLE_EPS
-            behind = phi >= np.pi - p.zones.stop_half_angle - ANGLE_EPS
-            kept = (angles, bins, ahead, behind, angles.copy())
+            bins = (
+                np.floor((finite + np.pi) / width + ANGLE_EPS).astype(np.int64) % self.params.n_bins
+            )
+            kept = (angles, bins, angles.copy())
         self._tables = (angles, *kept[1:])
-        return kept[1], kept[2], kept[3]
+        return kept[1]
 
     def init(self, n: int) -> VFHMemory:
         """Memory of ``n`` robots before their first tick: an empty histogram, inactive.
@@ -292,7 +282,7 @@ class VFH:
             stopped=np.zeros(n, dtype=bool),
         )
 
-    def step(
+    def rule(
         self,
         command: NDArray[np.float64],
         scan: Scan,
@@ -300,14 +290,14 @@ class VFH:
         target: NDArray[np.float64],
         memory: VFHMemory,
     ) -> tuple[NDArray[np.float64], VFHMemory]:
-        """Safe commands ``(n, 2)`` from commands ``(n, 2)``, the latest scan and the targets.
+        """SPEC (16)-(17) on the conservative reading of the scan, before the emergency stop.
 
         Parameters
         ----------
         command : ndarray, shape (n, 2)
             Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s].
         scan : Scan
-            Latest scan, ranges ``(n, n_rays)``.
+            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
         state : ndarray, shape (n, 5)
             States; the pose gives the target direction in the body frame.
         target : ndarray, shape (n, 2)
@@ -319,46 +309,29 @@ class VFH:
         Returns
         -------
         command : ndarray, shape (n, 2)
-            ``[v_safe, ω_safe]``.
+            ``[v, ω]`` before the stop.
         memory : VFHMemory
             This tick's histogram, chosen gap and flags.
         """
-        cmd = check_filter_inputs("VFH", command, scan, state, target, memory)
-        scan = scan.conservative  # SPEC §8: a reading that cannot be trusted is an obstacle
-        p = self.params
-        if kernels() == "numba":  # the same tick in one compiled pass
-            # The kernel's emergency stop takes finite commands: a non-finite one is zeroed
-            # here and counted as stopped, as emergency_stop does on the numpy path.
-            bad = None if np.isfinite(cmd).all() else ~np.isfinite(cmd)
-            if bad is not None:
-                cmd = np.where(bad, 0.0, cmd)
-            bins, ahead, behind = self._ray_tables(scan.angles)
-            out, *fields = vfh_step(
+        p, cmd = self.params, command
+        stopped = np.zeros(cmd.shape[0], dtype=bool)
+        if kernels() == "numba":  # the same rule in one compiled pass
+            out, hist, active, start, width, angle = vfh_step(
                 scan.ranges,
                 scan.no_return,
-                bins,
+                self._bins(scan.angles),
                 state,
                 target,
                 cmd,
                 self.front_bins,
-                ahead,
-                behind,
                 n_bins=p.n_bins,
                 h_free=p.h_free,
                 r_det=p.zones.r_det,
                 widest=p.gap_rule == "widest",
                 speed_factor=p.speed_factor,
                 k_gap=p.k_gap,
-                r_crit=p.zones.r_crit,
             )
-            if bad is not None:
-                fields[-1] = fields[-1] | bad[:, Input.V_CMD]
-            if not scan.geometry_ok or unreadable_noise(scan, p.zones):
-                # As emergency_stop does: rays without a direction, or limits that are not
-                # numbers, leave no direction known to be clear (Scan.geometry_ok).
-                fields[-1] = fields[-1] | (out[:, Input.V_CMD] != 0)
-                out[:, Input.V_CMD] = 0.0
-            return out, VFHMemory(*fields)
+            return out, VFHMemory(hist, active, start, width, angle, stopped)
         hist = polar_histogram(scan, p.n_bins, p.zones.r_det)
         free = hist < p.h_free
         active = np.any(~free & self.front_bins[None, :], axis=1)
@@ -371,5 +344,4 @@ class VFH:
             [np.where(active, v_avoid, v), np.where(active, w_avoid, cmd[:, Input.OMEGA_CMD])],
             axis=1,
         )
-        out, stopped = emergency_stop(out, scan, p.zones)
         return out, VFHMemory(hist, active, gaps.start, gaps.width, gaps.angle, stopped)
