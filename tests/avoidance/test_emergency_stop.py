@@ -185,9 +185,10 @@ def test_a_filter_written_on_the_base_gets_the_checks_the_conservative_reading_a
         def init(self, n):
             return Memory(np.full(n, np.inf), np.zeros(n, dtype=bool))
 
-        def rule(self, command, scan, state, target, memory):
-            seen = np.where(scan.no_return, np.inf, scan.ranges).min(axis=1)
-            return np.tile([1.0, 0.0], (command.shape[0], 1)), memory._replace(nearest=seen)
+        def _rule(self, tick):
+            seen = np.where(tick.scan.no_return, np.inf, tick.scan.ranges).min(axis=1)
+            n = tick.command.shape[0]
+            return np.tile([1.0, 0.0], (n, 1)), tick.memory._replace(nearest=seen)
 
     f = Reckless()
     s = scan({0.0: float("nan")})  # one lying ray, dead ahead

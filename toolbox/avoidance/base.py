@@ -22,6 +22,7 @@ __all__ = [
     "PassThrough",
     "PassThroughMemory",
     "ScanFilter",
+    "Tick",
     "check_filter_inputs",
     "emergency_stop",
     "filter_params",
@@ -169,16 +170,42 @@ class PassThrough:
         return command, memory
 
 
+class Tick(NamedTuple):
+    """What a filter's rule is handed in one step: its inputs, checked.
+
+    Attributes
+    ----------
+    command : ndarray, shape (n, 2)
+        The controller's commands ``[v_cmd, ω_cmd]`` as floats [m/s, rad/s].
+    scan : Scan
+        The conservative reading of the latest scan (:attr:`~toolbox.sensors.Scan.conservative`).
+    state : ndarray, shape (n, 5)
+        Robot states ``[x, y, θ, v, ω]``.
+    target : ndarray, shape (n, 2)
+        The controller's targets [m].
+    memory : NamedTuple
+        The filter's memory from the previous tick (or ``init``).
+    """
+
+    command: NDArray[np.float64]
+    scan: Scan
+    state: NDArray[np.float64]
+    target: NDArray[np.float64]
+    memory: Any
+
+
 class ScanFilter(Generic[M]):
     """The base of the filters that read the LiDAR: what each does around its own rule.
 
     :meth:`step` is written once here. It checks the inputs' shapes
     (:func:`check_filter_inputs`), reads the scan conservatively (SPEC §8: a range that cannot
     be trusted is a return at ``range_min``, :attr:`~toolbox.sensors.Scan.conservative`),
-    applies the filter's own rule (:meth:`rule`), then the emergency stop of SPEC §4
+    hands the filter's own rule the checked inputs (``_rule(tick)``, a :class:`Tick`; it
+    returns the command and this tick's memory), applies the emergency stop of SPEC §4
     (:func:`emergency_stop`, where :attr:`stops`), whose flags join the memory's ``stopped``,
-    and last :meth:`close`. A filter writes ``init``, ``rule`` and, where it keeps books on
-    the command as it leaves, ``close``; its memory is a NamedTuple with a ``stopped`` field.
+    and last ``_close(tick, out, memory)``: the books a filter keeps on the command as it
+    leaves (none by default). A filter writes ``init`` and ``_rule`` (and ``_close`` where
+    it keeps such books); its memory is a NamedTuple with a ``stopped`` field.
 
     Attributes
     ----------
@@ -186,6 +213,23 @@ class ScanFilter(Generic[M]):
         Registry key.
     params : Any
         The filter's parameter set (with its ``zones``).
+
+    Examples
+    --------
+    >>> from typing import NamedTuple
+    >>> from toolbox.params import ZoneParams
+    >>> from toolbox.sensors import scan_from_returns
+    >>> class Seen(NamedTuple):
+    ...     stopped: np.ndarray
+    >>> class Ahead(ScanFilter[Seen]):  # full speed ahead, whatever it sees
+    ...     name, params = "ahead", type("P", (), {"zones": ZoneParams()})()
+    ...     def init(self, n):
+    ...         return Seen(np.zeros(n, dtype=bool))
+    ...     def _rule(self, tick):
+    ...         return np.tile([1.0, 0.0], (tick.command.shape[0], 1)), tick.memory
+    >>> f, wall = Ahead(), scan_from_returns({0.0: 0.2})  # a return 0.2 m dead ahead
+    >>> f.step(np.array([[0.5, 0.3]]), wall, np.zeros((1, 5)), np.zeros((1, 2)), f.init(1))
+    (array([[0., 0.]]), Seen(stopped=array([ True])))
     """
 
     name: ClassVar[str]
@@ -242,61 +286,20 @@ class ScanFilter(Generic[M]):
         who = self.label or type(self).__name__
         checked = memory if self.checks_memory else None
         cmd = check_filter_inputs(who, command, scan, state, target, checked)
-        reading = scan.conservative
-        out, after = self.rule(cmd, reading, state, target, memory)
+        tick = Tick(cmd, scan.conservative, state, target, memory)
+        out, after = self._rule(tick)
         if self.stops:
-            out, stopped = emergency_stop(out, reading, self.params.zones)
+            out, stopped = emergency_stop(out, tick.scan, self.params.zones)
             kept: Any = after
             after = kept._replace(stopped=kept.stopped | stopped)
-        return out, self.close(cmd, out, after)
+        return out, self._close(tick, out, after)
 
-    def rule(
-        self,
-        command: NDArray[np.float64],
-        scan: Scan,
-        state: NDArray[np.float64],
-        target: NDArray[np.float64],
-        memory: M,
-    ) -> tuple[NDArray[np.float64], M]:
-        """The filter's own rule: the command before the emergency stop, and the memory.
+    def _rule(self, tick: Tick) -> tuple[NDArray[np.float64], M]:
+        """The filter's own rule: the command before the emergency stop, and the memory."""
+        raise NotImplementedError(f"{type(self).__name__} must define _rule(tick)")
 
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            The checked commands, as floats.
-        scan : Scan
-            The conservative reading of the latest scan.
-        state, target : ndarray
-            As :meth:`step` (shapes checked).
-        memory : NamedTuple
-            Last tick's memory.
-
-        Returns
-        -------
-        command : ndarray, shape (n, 2)
-            The command the rule gives.
-        memory : NamedTuple
-            This tick's memory, ``stopped`` as far as the rule itself stopped.
-        """
-        raise NotImplementedError(f"{type(self).__name__} must define rule()")
-
-    def close(self, command: NDArray[np.float64], out: NDArray[np.float64], memory: M) -> M:
-        """The memory's entries that depend on the command as it leaves (none by default).
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            The checked commands the filter was given.
-        out : ndarray, shape (n, 2)
-            The command as it leaves, after the emergency stop.
-        memory : NamedTuple
-            The memory from :meth:`rule`, with the stop's flags.
-
-        Returns
-        -------
-        NamedTuple
-            The memory after this tick.
-        """
+    def _close(self, tick: Tick, out: NDArray[np.float64], memory: M) -> M:
+        """The memory's entries that depend on the command as it leaves (none by default)."""
         return memory
 
 

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ANGLE_EPS, ScanFilter, filter_params
+from toolbox.avoidance.base import ANGLE_EPS, ScanFilter, Tick, filter_params
 from toolbox.geometry import Input, check_robots
 from toolbox.params import DWAParams
 from toolbox.sensors import Scan
@@ -147,34 +147,9 @@ class DWA(ScanFilter[DWAMemory]):
             stopped=np.zeros(n, dtype=bool),
         )
 
-    def rule(
-        self,
-        command: NDArray[np.float64],
-        scan: Scan,
-        state: NDArray[np.float64],
-        target: NDArray[np.float64],
-        memory: DWAMemory,
-    ) -> tuple[NDArray[np.float64], DWAMemory]:
-        """SPEC (14)-(15) on the conservative reading of the scan, before the emergency stop.
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s].
-        scan : Scan
-            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
-        state, target : ndarray
-            Unused by this filter (checked for shape by :meth:`step`).
-        memory : DWAMemory
-            Last tick's memory (unused: the law is static).
-
-        Returns
-        -------
-        command : ndarray, shape (n, 2)
-            ``[v, ω]`` before the stop.
-        memory : DWAMemory
-            This tick's sector ranges, chosen side and flags.
-        """
+    def _rule(self, tick: Tick) -> tuple[NDArray[np.float64], DWAMemory]:
+        """SPEC (14)-(15) on the tick's conservative reading, before the emergency stop."""
+        command, scan = tick.command, tick.scan
         p, z = self.params, self.params.zones
         r_front, r_left, r_right = sector_ranges(scan, p.front_half_angle, p.side_angle)
         active = r_front < z.r_det

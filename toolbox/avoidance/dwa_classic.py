@@ -108,7 +108,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ScanFilter, check_filter_inputs, filter_params
+from toolbox.avoidance.base import ScanFilter, Tick, check_filter_inputs, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots, wrap_angle
 from toolbox.kernels import kernels, rollout_distances
@@ -829,38 +829,9 @@ class DWAClassic(ScanFilter[DWAClassicMemory]):
             detour=detour,
         )
 
-    def rule(
-        self,
-        command: NDArray[np.float64],
-        scan: Scan,
-        state: NDArray[np.float64],
-        target: NDArray[np.float64],
-        memory: DWAClassicMemory,
-    ) -> tuple[NDArray[np.float64], DWAClassicMemory]:
-        """The plan held or made anew, before the emergency stop.
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s]; with ``follow_command`` it
-            bounds the planned ``v`` and passes while no return is within reach.
-        scan : Scan
-            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
-        state : ndarray, shape (n, 5)
-            States ``[x, y, θ, v, ω]``.
-        target : ndarray, shape (n, 2)
-            Targets of the heading term [m].
-        memory : DWAClassicMemory
-            Last tick's memory: the plan held and its age.
-
-        Returns
-        -------
-        command : ndarray, shape (n, 2)
-            ``[v, ω]`` of the plan, before the stop.
-        memory : DWAClassicMemory
-            This tick's plan and flags.
-        """
-        cmd = command
+    def _rule(self, tick: Tick) -> tuple[NDArray[np.float64], DWAClassicMemory]:
+        """The plan held or made anew (every plan_every ticks), before the emergency stop."""
+        cmd, scan, state, target, memory = tick
         p, x = self.params, _states(state)
         tgt = np.asarray(target, dtype=float)
         n = cmd.shape[0]

@@ -7,10 +7,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ScanFilter, filter_params
+from toolbox.avoidance.base import ScanFilter, Tick, filter_params
 from toolbox.geometry import Input, check_robots, wrap_angle
 from toolbox.params import PotentialFieldParams
-from toolbox.sensors import Scan
 
 __all__ = ["PotentialField", "PotentialFieldMemory"]
 
@@ -106,34 +105,9 @@ class PotentialField(ScanFilter[PotentialFieldMemory]):
             stopped=np.zeros(n, dtype=bool),
         )
 
-    def rule(
-        self,
-        command: NDArray[np.float64],
-        scan: Scan,
-        state: NDArray[np.float64],
-        target: NDArray[np.float64],
-        memory: PotentialFieldMemory,
-    ) -> tuple[NDArray[np.float64], PotentialFieldMemory]:
-        """SPEC (12)-(13) on the conservative reading of the scan, before the emergency stop.
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s].
-        scan : Scan
-            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
-        state, target : ndarray
-            Unused by this filter (checked for shape by :meth:`step`).
-        memory : PotentialFieldMemory
-            Last tick's memory (unused: the law is static).
-
-        Returns
-        -------
-        command : ndarray, shape (n, 2)
-            ``[v, ω]`` before the stop.
-        memory : PotentialFieldMemory
-            This tick's force, speed factor and flags.
-        """
+    def _rule(self, tick: Tick) -> tuple[NDArray[np.float64], PotentialFieldMemory]:
+        """SPEC (12)-(13) on the tick's conservative reading, before the emergency stop."""
+        command, scan = tick.command, tick.scan
         z = self.params.zones
         valid = ~scan.no_return
         r = scan.ranges

@@ -181,7 +181,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ScanFilter, emergency_stop, filter_params
+from toolbox.avoidance.base import ScanFilter, Tick, emergency_stop, filter_params
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots
 from toolbox.kernels import (
@@ -1337,44 +1337,16 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         """
         return bool(self.params.emergency_stop)
 
-    def rule(
-        self,
-        command: NDArray[np.float64],
-        scan: Scan,
-        state: NDArray[np.float64],
-        target: NDArray[np.float64],
-        memory: SafetyFilterMemory,
-    ) -> tuple[NDArray[np.float64], SafetyFilterMemory]:
-        """The solution of each robot's QP, checked on the nonlinear barrier.
+    def _rule(self, tick: Tick) -> tuple[NDArray[np.float64], SafetyFilterMemory]:
+        """The solution of each robot's QP, checked on the nonlinear barrier, before any stop.
 
-        SPEC §8: a range that cannot be trusted is a return at ``range_min`` (the reading is
-        conservative), not an invalid input: the filter still steers by the other rays. The
-        books kept on the command as it leaves (held, the hold count, the intervention) are
-        :meth:`close`'s.
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            Nominal ``[v_nom, ω_nom]`` [m/s, rad/s] (the clamped controller output).
-        scan : Scan
-            The conservative reading of the latest scan, ranges ``(n, n_rays)``; its returns
-            within ``r_det`` are taken as world points from the pose the scan was taken at.
-        state : ndarray, shape (n, 5)
-            States ``[x, y, θ, v, ω]`` (the barrier needs ``v`` and ``ω``).
-        target : ndarray, shape (n, 2)
-            Targets (unused; checked for shape).
-        memory : SafetyFilterMemory
-            Last tick's memory, from :meth:`init` or the previous ``step``.
-
-        Returns
-        -------
-        command : ndarray, shape (n, 2)
-            ``[v, ω]``, never NaN.
-        memory : SafetyFilterMemory
-            Status, rows, ``min h``, solve time and the rule's state; ``held_ticks`` still
-            last tick's and ``back_ticks`` this tick's, until :meth:`close`.
+        SPEC §8: a range that cannot be trusted is a return at ``range_min`` (the tick's
+        reading is conservative), not an invalid input: the filter still steers by the other
+        rays; the untrusted rays' directions stop the robot (``returns.blind``). The four
+        entries kept on the command as it leaves are :meth:`_close`'s.
         """
-        cmd, scan_in, untrusted = command, scan, scan.replaced
+        cmd, scan, state, _, memory = tick
+        scan_in, untrusted = scan, scan.replaced
         p = self.params
         n, k = cmd.shape[0], scan.angles.size
         if p.margin is None and k != p.n_rays:
@@ -1564,34 +1536,20 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
             held_stamp=returns.held_stamp,
         )
 
-    def close(
-        self, command: NDArray[np.float64], out: NDArray[np.float64], memory: SafetyFilterMemory
+    def _close(
+        self, tick: Tick, out: NDArray[np.float64], memory: SafetyFilterMemory
     ) -> SafetyFilterMemory:
         """The books kept on the command as it leaves: held, the counts, the intervention.
 
         A robot is held where the filter cut its forward speed below ``held_ratio`` of the
         nominal (not while backing off, after which the hold count restarts).
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            The nominal commands (non-finite for the invalid robots).
-        out : ndarray, shape (n, 2)
-            The command as it leaves, after any stop.
-        memory : SafetyFilterMemory
-            :meth:`rule`'s memory.
-
-        Returns
-        -------
-        SafetyFilterMemory
-            The memory after this tick.
         """
         p, ws = self.params, memory.workspace
         if ws is None or ws.tail is None:
-            raise ValueError("SafetyFilter.close: call it after rule(), with rule's memory")
+            raise ValueError("SafetyFilter._close: call it after _rule(), with its memory")
         valid, finite_cmd, back_ticks, held_before = ws.tail
         ws.tail = None
-        v_nom = command[:, Input.V_CMD]
+        v_nom = tick.command[:, Input.V_CMD]
         if kernels() == "numba":
             held, held_ticks, back_after, intervention = qp_tail(
                 out, finite_cmd, v_nom, valid, back_ticks, held_before, p.held_ratio

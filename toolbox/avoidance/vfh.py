@@ -7,7 +7,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.avoidance.base import ANGLE_EPS, ScanFilter, filter_params
+from toolbox.avoidance.base import ANGLE_EPS, ScanFilter, Tick, filter_params
 from toolbox.geometry import Input, check_robots, tracking_errors, wrap_angle
 from toolbox.kernels import kernels, vfh_step
 from toolbox.params import VFHParams
@@ -282,38 +282,10 @@ class VFH(ScanFilter[VFHMemory]):
             stopped=np.zeros(n, dtype=bool),
         )
 
-    def rule(
-        self,
-        command: NDArray[np.float64],
-        scan: Scan,
-        state: NDArray[np.float64],
-        target: NDArray[np.float64],
-        memory: VFHMemory,
-    ) -> tuple[NDArray[np.float64], VFHMemory]:
-        """SPEC (16)-(17) on the conservative reading of the scan, before the emergency stop.
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            Controller output ``[v_cmd, ω_cmd]`` [m/s, rad/s].
-        scan : Scan
-            The conservative reading of the latest scan, ranges ``(n, n_rays)``.
-        state : ndarray, shape (n, 5)
-            States; the pose gives the target direction in the body frame.
-        target : ndarray, shape (n, 2)
-            Targets [m]; their direction breaks ties (``widest``) or picks the gap
-            (``nearest_to_target``).
-        memory : VFHMemory
-            Last tick's memory (unused: the law is static).
-
-        Returns
-        -------
-        command : ndarray, shape (n, 2)
-            ``[v, ω]`` before the stop.
-        memory : VFHMemory
-            This tick's histogram, chosen gap and flags.
-        """
-        p, cmd = self.params, command
+    def _rule(self, tick: Tick) -> tuple[NDArray[np.float64], VFHMemory]:
+        """SPEC (16)-(17) on the tick's conservative reading, before the emergency stop."""
+        cmd, scan, state, target = tick[:4]
+        p = self.params
         stopped = np.zeros(cmd.shape[0], dtype=bool)
         if kernels() == "numba":  # the same rule in one compiled pass
             out, hist, active, start, width, angle = vfh_step(
