@@ -21,10 +21,11 @@ import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
+from toolbox.files import write_atomically
 from toolbox.harness import OneLineParser, Progress
 
 __all__ = ["main"]
@@ -35,30 +36,6 @@ _NOTE_SECONDS = 10.0
 #: Worlds from which ``compare --seeds`` shows the making of the worlds as progress (half
 #: a millisecond each: a second's worth).
 _WORLDS_PROGRESS = 2000
-
-
-def _write_atomically(target: Path, write: Callable[[IO[bytes]], object]) -> None:
-    """Write ``target`` through a temporary file beside it, renamed into place when complete.
-
-    A full disk, a quota or an interrupt leaves the old file (or none) and no temporary;
-    an ``OSError`` becomes a ValueError naming the target, the command's one-line error.
-    """
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            write(stream)
-            stream.flush()
-            os.fsync(stream.fileno())  # a full disk may only tell on the flush to it
-        # mkstemp makes the file private (0600); the target gets the usual permissions.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
-    except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise ValueError(f"cannot write {target}: {exc.strerror or exc}") from exc
-        raise
 
 
 def _writable_folder(folder: Path, option: str) -> None:
@@ -297,9 +274,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         )
         arrays[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
         stem = f"{scenario.name}_{result.controller}_{result.filter}"
-        _write_atomically(out / f"{stem}.npz", lambda f: np.savez_compressed(f, **arrays))
+        write_atomically(out / f"{stem}.npz", lambda f: np.savez_compressed(f, **arrays))
         fig = plot_run(result)
-        _write_atomically(
+        write_atomically(
             out / f"{stem}.png",
             lambda f: fig.savefig(f, format="png", dpi=FIGURE_DPI, metadata=FIGURE_METADATA),
         )
@@ -322,7 +299,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         # The zones the filter works with, where it has them; SPEC's otherwise.
         zones = getattr(getattr(avoidance, "params", None), "zones", None)
         page = replay_html(result, path=scenario.path, zones=zones).encode("utf-8")
-        _write_atomically(args.html, lambda f: f.write(page))
+        write_atomically(args.html, lambda f: f.write(page))
         n_frames = len(embedded_data(page.decode("utf-8"))["frame_ticks"])
         print(f"wrote {args.html} ({n_frames} frames, {len(page) / 1e6:.2f} MB)")
     return 0
@@ -598,7 +575,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.out is not None:
         out: Path = args.out
         text = result.to_csv().encode("utf-8")
-        _write_atomically(out, lambda f: f.write(text))
+        write_atomically(out, lambda f: f.write(text))
         print(f"wrote {out} (one row per run, every metric)")
     return 0
 

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from toolbox.files import replacing
+
 __all__ = ["cache_dir", "compile_function", "find_compiler"]
 
 #: Flags of every compilation. ``-O2`` measured fastest on the rollouts (``-O3`` and
@@ -122,10 +124,9 @@ def compile_function(
     if not library.exists():
         # Compile into a private temporary name and rename into place, so that processes
         # compiling the same function at once never load a half-written library.
-        with tempfile.TemporaryDirectory(dir=where) as tmp:
+        with tempfile.TemporaryDirectory(dir=where) as tmp, replacing(library, mode=0o777) as built:
             c_file = Path(tmp) / f"{function.name()}.c"
             c_file.write_text(source)
-            built = Path(tmp) / library.name
             run = subprocess.run(
                 [cc, *FLAGS, str(c_file), "-o", str(built), "-lm"],
                 capture_output=True,
@@ -136,7 +137,6 @@ def compile_function(
                 raise RuntimeError(
                     f"compile_function: {cc} failed on {function.name()}: {run.stderr.strip()}"
                 )
-            os.replace(built, library)
     loaded = ca.external(function.name(), str(library))
     _LOADED[library] = loaded
     return loaded

@@ -16,7 +16,6 @@ disc with its heading; and a controller's predicted plan where its memory logs o
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 from numpy.typing import NDArray
 
+from toolbox.files import replacing
 from toolbox.params import ZoneParams
 from toolbox.plotting.runs import plot_obstacles
 from toolbox.simulate import RunResult
@@ -280,10 +280,6 @@ def save_animation(
     target.parent.mkdir(parents=True, exist_ok=True)
     callback = None if progress is None else (lambda i, n: progress(1))
     # Written beside the target and renamed into place: a failed render loses nothing.
-    partial = target.with_name(f".{target.stem}.partial{suffix}")
-    try:
+    with replacing(target) as partial:
         anim.save(str(partial), writer=writer, dpi=dpi, progress_callback=callback)
-        os.replace(partial, target)
-    finally:
-        partial.unlink(missing_ok=True)
     return int(anim.frame_count)  # type: ignore[attr-defined]
