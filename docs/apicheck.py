@@ -50,6 +50,7 @@ PUBLIC_MODULES = (
     "toolbox.diagnostics",
     "toolbox.integration",
     "toolbox.codegen",
+    "toolbox.cache",
     "toolbox.kernels",
     "toolbox.avoidance.envelope",
 )

@@ -125,3 +125,35 @@ def test_a_class_redefined_under_the_same_name_runs_its_own_law():
     np.testing.assert_array_equal(mine, 0.0)
     run = simulate(load_scenario("open_field"), PController())
     assert np.all(run.commands == 0.0)
+
+
+def test_each_redefinition_of_a_class_under_one_name_runs_its_own_law():
+    # Issue 22: the law cache was keyed by the class's name, so the second class of a name
+    # ran the first one's law. Define a class that commands the stop, run it, then redefine
+    # a class of the same name that drives straight on at 0.3 m/s, in the same process.
+    from toolbox.controllers import PController as BuiltIn
+    from toolbox.simulate import simulate
+    from toolbox.world import load_scenario
+
+    open_field = load_scenario("open_field")  # at rest at the origin, heading +x
+
+    class PController(BuiltIn):
+        @classmethod
+        def expressions(cls, x, target, memory, gains, dt, variant):
+            return x[:2] * 0.0, memory
+
+    still = simulate(open_field, PController())
+
+    class PController(BuiltIn):  # type: ignore[no-redef]
+        @classmethod
+        def expressions(cls, x, target, memory, gains, dt, variant):
+            return x[:2] * 0.0 + np.array([0.3, 0.0]), memory
+
+    ahead = simulate(open_field, PController())
+    # A [0, 0] law leaves the robot where it started, at rest.
+    np.testing.assert_array_equal(still.states[:, 0, :], 0.0)
+    # A constant v = 0.3 m/s, ω = 0 moves it along its heading (+x) and never sideways: the
+    # speed rises toward 0.3 m/s (the actuator lag), the heading and y stay 0.
+    end = ahead.states[int(ahead.end_tick[0]), 0]
+    assert end[0] > 1.0 and 0.29 < end[3] <= 0.3
+    np.testing.assert_array_equal(ahead.states[:, 0, [1, 2, 4]], 0.0)

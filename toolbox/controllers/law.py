@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.controllers.base import batch_gains, check_batch
 from toolbox.geometry import State
@@ -110,11 +111,6 @@ def clamp_expression(raw: ca.SX, limits: ca.SX) -> ca.SX:
             for i in range(2)
         )
     )
-
-
-_LAWS: dict[tuple[Any, ...], ca.Function] = {}
-_COMPILED: dict[tuple[Any, ...], ca.Function | None] = {}
-_MAPPED: dict[tuple[Any, ...], MappedFunction] = {}
 
 
 class SymbolicController(ABC):
@@ -212,25 +208,25 @@ class SymbolicController(ABC):
     @property
     def law(self) -> ca.Function:
         """``(x, target, memory, gains, limits) -> (raw, command, memory_next)``, CasADi VM."""
-        key = self.law_key
-        if key not in _LAWS:
-            x = ca.SX.sym("x", 5)
-            target = ca.SX.sym("target", 2)
-            memory = ca.SX.sym("memory", self.memory_size)
-            g = ca.SX.sym("gains", len(self.gain_names))
-            limits = ca.SX.sym("limits", 2)
-            named = {n: g[i] for i, n in enumerate(self.gain_names)}
-            raw, nxt = self.expressions(x, target, memory, named, self.dt, self.variant)
-            raw = ca.densify(ca.vertcat(raw[0], raw[1]))
-            nxt = ca.densify(ca.vertcat(*[nxt[i] for i in range(self.memory_size)]))
-            _LAWS[key] = ca.Function(
-                f"law_{self.name}",
-                [x, target, memory, g, limits],
-                [raw, ca.densify(clamp_expression(raw, limits)), nxt],
-                list(LAW_INPUTS),
-                list(LAW_OUTPUTS),
-            )
-        return _LAWS[key]
+        return cached(("law", *self.law_key), self._build_law)
+
+    def _build_law(self) -> ca.Function:
+        x = ca.SX.sym("x", 5)
+        target = ca.SX.sym("target", 2)
+        memory = ca.SX.sym("memory", self.memory_size)
+        g = ca.SX.sym("gains", len(self.gain_names))
+        limits = ca.SX.sym("limits", 2)
+        named = {n: g[i] for i, n in enumerate(self.gain_names)}
+        raw, nxt = self.expressions(x, target, memory, named, self.dt, self.variant)
+        raw = ca.densify(ca.vertcat(raw[0], raw[1]))
+        nxt = ca.densify(ca.vertcat(*[nxt[i] for i in range(self.memory_size)]))
+        return ca.Function(
+            f"law_{self.name}",
+            [x, target, memory, g, limits],
+            [raw, ca.densify(clamp_expression(raw, limits)), nxt],
+            list(LAW_INPUTS),
+            list(LAW_OUTPUTS),
+        )
 
     def compiled_law(self, backend: str = "auto") -> tuple[ca.Function, str]:
         """The law as C where a compiler is found (``backend="auto"``), else the VM.
@@ -251,10 +247,8 @@ class SymbolicController(ABC):
             raise ValueError(f"backend must be 'auto', 'c' or 'vm', got {backend!r}")
         if backend == "vm":
             return self.law, "vm"
-        key = self.law_key
-        if key not in _COMPILED:
-            _COMPILED[key] = compile_function(self.law)
-        fast = _COMPILED[key]
+        law = self.law
+        fast = cached(("compiled_law", *self.law_key), lambda: compile_function(law))
         if fast is None:
             if backend == "c":
                 raise ValueError("backend 'c' needs a C compiler; none was found (set $CC)")
@@ -359,12 +353,8 @@ class SymbolicController(ABC):
                     f"state for {n}; call init({n}) for this batch"
                 )
         check_batch(self.batch_size, n, who)
-        key = (*self.law_key, n)
-        if key not in _MAPPED:
-            if len(_MAPPED) > 64:
-                _MAPPED.clear()
-            _MAPPED[key] = MappedFunction(self.law, n)
-        fn = _MAPPED[key]
+        law = self.law
+        fn = cached(("mapped_law", *self.law_key, n), lambda: MappedFunction(law, n))
         packed = self.pack(memory, n)
         raw, _, nxt = fn(
             state,
