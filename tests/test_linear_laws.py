@@ -149,8 +149,9 @@ def test_controller_tf_is_the_black_box_linearisation_of_the_law(cls, params, ch
 
 def test_a_law_with_memory_of_another_form_is_refused(monkeypatch):
     # A derivative filtered by a first-order lag (memory eigenvalue 0.5) is not PID form: the
-    # analysis must refuse it rather than read it as a PID.
-    import toolbox.linear.controllers as lc
+    # analysis must refuse it rather than read it as a PID. Registered as the user guide
+    # registers a controller: the analysis reads the registry.
+    from toolbox.controllers import CONTROLLERS
 
     def expressions(cls, x, target, memory, gains, dt, variant):
         import casadi as ca
@@ -167,7 +168,7 @@ def test_a_law_with_memory_of_another_form_is_refused(monkeypatch):
         name = "pid_filtered"
 
     Filtered.expressions = classmethod(expressions)  # type: ignore[method-assign]
-    monkeypatch.setitem(lc.LAWS, "pid_filtered", (Filtered, ()))
+    monkeypatch.setitem(CONTROLLERS, "pid_filtered", (Filtered, PIDParams))
     with pytest.raises(ValueError, match="not of PID form"):
         channel_gain_arrays("pid_filtered", {}, "linear")
 

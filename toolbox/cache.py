@@ -84,7 +84,7 @@ def cached(key: tuple[Hashable, ...], build: Callable[[], T]) -> T:
         if key in _ENTRIES:
             _ENTRIES.move_to_end(key)
             _COUNTS["hits"] += 1
-            return _ENTRIES[key]  # type: ignore[no-any-return]
+            return _ENTRIES[key]
         _COUNTS["misses"] += 1
     value = build()  # outside the lock's bookkeeping: a build may take seconds
     with _LOCK:

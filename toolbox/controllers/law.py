@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -41,11 +41,12 @@ from toolbox.codegen import compile_function
 from toolbox.controllers.base import batch_gains, check_batch
 from toolbox.geometry import State
 from toolbox.model import MappedFunction
-from toolbox.params import DT, ControllerParams, check_dt
+from toolbox.params import DT, ControllerParams, check_dt, gain_box
 
 __all__ = [
     "LAW_INPUTS",
     "LAW_OUTPUTS",
+    "ApproachLaw",
     "SymbolicController",
     "clamp_expression",
     "error_expressions",
@@ -113,6 +114,27 @@ def clamp_expression(raw: ca.SX, limits: ca.SX) -> ca.SX:
     )
 
 
+@dataclass(frozen=True)
+class ApproachLaw:
+    """What the coupled approach analysis (:mod:`toolbox.linear.approach`) needs of a law.
+
+    Attributes
+    ----------
+    gains : tuple of str
+        The two gains the analysis varies (the axes of its maps), the others at SPEC's
+        defaults.
+    memory : tuple of float
+        The law's memory vector near the goal (empty for a static law).
+    suffix : str
+        Appended to the law's name to name the approach law (``"_drive"``: the state
+        machine's ``sm_drive``).
+    """
+
+    gains: tuple[str, ...]
+    memory: tuple[float, ...] = ()
+    suffix: str = ""
+
+
 class SymbolicController(ABC):
     """Base of the controllers: gains, memory protocol and batch semantics around one law.
 
@@ -133,6 +155,71 @@ class SymbolicController(ABC):
     memory_type: ClassVar[type[Any]]
     #: Width of each memory field in the packed vector, in field order.
     memory_widths: ClassVar[tuple[int, ...]] = ()
+
+    # ------------------------------------------------ what the analysis and budget read
+    # Declared here, where the law is written, and read through the registry
+    # (:func:`toolbox.controllers.analysed_laws`): nothing else lists the controllers.
+    #: The laws the analysis reads: suffix of the law's name (``""``: the registry name
+    #: itself) -> the string fields of the parameter set that choose it (pure pursuit:
+    #: ``{"_seed": {"steering": "seed"}, "_curvature": {"steering": "curvature"}}``).
+    analysed_variants: ClassVar[dict[str, dict[str, str]]] = {"": {}}
+    #: The channels the law closes around the operating point (``"linear"``, ``"angular"``).
+    channels: ClassVar[tuple[str, ...]] = ("linear", "angular")
+    #: Modes of the operating point, the first the one the prediction reads (the state
+    #: machine: ``("drive", "turn")``); empty for a law without modes.
+    modes: ClassVar[tuple[str, ...]] = ()
+    #: The near-goal law of the coupled approach analysis, or None when it has none.
+    approach: ClassVar[ApproachLaw | None] = None
+    #: Whether the validation also samples points near the predicted class boundaries (not
+    #: where the prediction cannot vary over the box).
+    validation_boundary: ClassVar[bool] = True
+    #: Wall time per robot and tick [s] and memory per robot besides the logs [bytes], for
+    #: :mod:`toolbox.budget`; None: taken at the dearest registered controller.
+    tick_seconds: ClassVar[float | None] = None
+    robot_bytes: ClassVar[int | None] = None
+
+    @classmethod
+    def validation_box(cls) -> dict[str, tuple[float, float]]:
+        """The gain box the nonlinear validation samples: SPEC's ranges of the parameters.
+
+        Returns
+        -------
+        dict of str to (float, float)
+            Each ranged gain's ``(low, high)``, in field order.
+        """
+        return gain_box(cls.params_type)
+
+    @classmethod
+    def operating_point(
+        cls,
+        n: int,
+        gains: dict[str, NDArray[np.float64]],
+        mode: str | None,
+        distance: float | None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Distance and heading error of the channels' operating point, per gain point.
+
+        The robot at rest, the target ``d`` straight ahead (heading error ``α``); by default
+        ``d = 1`` m and ``α = 0``. A law whose small-signal loop depends on where it is read
+        (pure pursuit's near-goal region, the state machine's mode) overrides this.
+
+        Parameters
+        ----------
+        n : int
+            Number of gain points ``N``.
+        gains : dict of str to ndarray, shape (N,)
+            The numeric gains by name, one entry per point.
+        mode : str or None
+            One of :attr:`modes`, or None.
+        distance : float or None
+            A distance asked for [m], where the law reads one.
+
+        Returns
+        -------
+        d, alpha : ndarray, shape (N,)
+            [m] and [rad].
+        """
+        return np.ones(n), np.zeros(n)
 
     def __init__(
         self, params: ControllerParams | Sequence[ControllerParams] | None = None, dt: float = DT

@@ -220,6 +220,10 @@ class MPCController:
     """
 
     name = "mpc"
+    #: Budget (:mod:`toolbox.budget`): measured 2 ms per robot and tick on 2 shared cores,
+    #: and 150-230 KiB per robot (its OSQP problem), rounded up.
+    tick_seconds = 3e-3
+    robot_bytes = 256 * 1024
 
     def __init__(
         self,

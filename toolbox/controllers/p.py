@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 
 from toolbox.controllers.base import NoMemory
-from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.controllers.law import ApproachLaw, SymbolicController, error_expressions
 from toolbox.geometry import check_robots
 from toolbox.params import PParams
 
@@ -35,6 +35,10 @@ class PController(SymbolicController):
     name = "p"
     params_type = PParams
     memory_type = NoMemory
+    approach = ApproachLaw(gains=("kp_lin", "kp_ang"))
+    # Budget: measured 14 µs per robot and tick on 2 shared cores (toolbox.budget), rounded up.
+    tick_seconds = 20e-6
+    robot_bytes = 4096
 
     @classmethod
     def expressions(

@@ -69,6 +69,9 @@ class PIDController(SymbolicController):
     params_type = PIDParams
     memory_type = PIDMemory
     memory_widths = (2, 2, 1)
+    # No approach law: the integrators hold no equilibrium of the scaled approach model.
+    tick_seconds = 20e-6  # measured 14 µs per robot and tick (toolbox.budget), rounded up
+    robot_bytes = 4096
 
     @classmethod
     def expressions(

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+from typing import ClassVar
+
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.controllers.base import NoMemory
-from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.controllers.law import ApproachLaw, SymbolicController, error_expressions
 from toolbox.geometry import check_robots
 from toolbox.params import PurePursuitParams
 
@@ -44,6 +47,55 @@ class PurePursuit(SymbolicController):
     name = "pp"
     params_type = PurePursuitParams
     memory_type = NoMemory
+    #: Each steering is a law of its own for the analysis: ``pp_seed``, ``pp_curvature``.
+    analysed_variants: ClassVar[dict[str, dict[str, str]]] = {
+        "_seed": {"steering": "seed"},
+        "_curvature": {"steering": "curvature"},
+    }
+    approach = ApproachLaw(gains=("lookahead", "kp"))  # inside L_d
+    tick_seconds = 30e-6  # measured per robot and tick (toolbox.budget), rounded up
+    robot_bytes = 4096
+
+    @classmethod
+    def operating_point(
+        cls,
+        n: int,
+        gains: dict[str, NDArray[np.float64]],
+        mode: str | None,
+        distance: float | None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Inside the near-goal region ``d < L_d``: at ``distance``, or at its edge.
+
+        Parameters
+        ----------
+        n : int
+            Number of gain points ``N``.
+        gains : dict of str to ndarray, shape (N,)
+            The numeric gains by name (``lookahead`` among them).
+        mode : str or None
+            Unused: pure pursuit has no modes.
+        distance : float or None
+            The distance ``0 < d <= L_d`` of the operating point [m]; the edge ``L_d`` when
+            None.
+
+        Returns
+        -------
+        d, alpha : ndarray, shape (N,)
+            The distance, one rounding step inside ``L_d`` where it is on the edge, and a
+            zero heading error.
+        """
+        look = gains["lookahead"]
+        if distance is not None:
+            if not (math.isfinite(distance) and np.all((distance > 0.0) & (distance <= look))):
+                raise ValueError(
+                    f"distance must be in (0, lookahead] m (the near-goal region of pure "
+                    f"pursuit), got {distance!r}"
+                )
+            d_op = np.full(n, float(distance))
+        else:
+            d_op = np.where(look > 0, look, 1.0)
+        # Inside the near-goal region d < L_d: at its edge, by one rounding step.
+        return np.where(d_op >= look, np.nextafter(d_op, 0.0), d_op), np.zeros(n)
 
     @classmethod
     def expressions(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -9,9 +10,9 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.controllers.law import SymbolicController, error_expressions
+from toolbox.controllers.law import ApproachLaw, SymbolicController, error_expressions
 from toolbox.geometry import check_robots
-from toolbox.params import StateMachineParams
+from toolbox.params import StateMachineParams, gain_box
 
 __all__ = ["Mode", "StateMachine", "StateMachineMemory"]
 
@@ -63,6 +64,60 @@ class StateMachine(SymbolicController):
     params_type = StateMachineParams
     memory_type = StateMachineMemory
     memory_widths = (1,)
+    modes = ("drive", "turn")
+    #: Near the goal in DRIVE; the field is the law itself, so beyond ``|α| > tol`` it turns.
+    approach = ApproachLaw(
+        gains=("k_drive_lin", "k_drive_ang"), memory=(float(Mode.DRIVE),), suffix="_drive"
+    )
+    #: Its prediction does not vary over its one ranged parameter: no boundary to sample.
+    validation_boundary = False
+    tick_seconds = 20e-6  # measured per robot and tick (toolbox.budget), rounded up
+    robot_bytes = 4096
+
+    @classmethod
+    def validation_box(cls) -> dict[str, tuple[float, float]]:
+        """The switching threshold ``tol`` from 0.05 rad: its gains have no SPEC range.
+
+        Returns
+        -------
+        dict of str to (float, float)
+            ``{"tol": (0.05, high)}`` (0 is excluded).
+        """
+        lo, hi = gain_box(StateMachineParams, "tol")["tol"]
+        return {"tol": (max(lo, 0.05), hi)}
+
+    @classmethod
+    def operating_point(
+        cls,
+        n: int,
+        gains: dict[str, NDArray[np.float64]],
+        mode: str | None,
+        distance: float | None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """At ``d = 1`` m; in DRIVE at ``α = 0``, in TURN halfway from ``tol + h`` to π.
+
+        Parameters
+        ----------
+        n : int
+            Number of gain points ``N``.
+        gains : dict of str to ndarray, shape (N,)
+            The numeric gains by name (``tol``, ``hysteresis`` among them).
+        mode : {"drive", "turn"}
+            Which mode's loop.
+        distance : float or None
+            Unused.
+
+        Returns
+        -------
+        d, alpha : ndarray, shape (N,)
+            [m] and [rad].
+        """
+        if mode not in ("drive", "turn"):
+            raise ValueError(f"mode must be 'drive' or 'turn' for the state machine, got {mode!r}")
+        alpha = np.zeros(n)
+        if mode == "turn":  # a heading error well inside TURN: halfway from tol + h to π
+            alpha = alpha + 0.5 * (gains["tol"] + gains["hysteresis"] + math.pi)
+        return np.ones(n), alpha
 
     @classmethod
     def expressions(

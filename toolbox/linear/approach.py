@@ -8,35 +8,78 @@ law (:mod:`toolbox.controllers`), rewritten by the chain rule in ``z = (s, α, �
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import casadi as ca
 
+from toolbox.cache import cached
+from toolbox.controllers import AnalysedLaw, analysed_law, analysed_laws
 from toolbox.controllers.law import error_expressions
-from toolbox.controllers.state_machine import Mode
 from toolbox.geometry import State
-from toolbox.linear.controllers import _instance, law_name
+from toolbox.linear.controllers import law_name
 from toolbox.model import PARAM_NAMES, build_model
-from toolbox.params import (
-    DT,
-    ControllerParams,
-    PParams,
-    PurePursuitParams,
-    StateMachineParams,
-)
+from toolbox.params import DT, ControllerParams, StateMachineParams
+
+#: The parameter set of the example in :func:`approach_gains`.
+_EXAMPLE = StateMachineParams
 
 __all__ = ["APPROACH_LAWS", "ApproachModel", "approach_gains", "approach_model"]
 
+
+def _approach_laws() -> dict[str, AnalysedLaw]:
+    """Approach law name -> the analysed law that declares it, from the registry."""
+    return {
+        law.approach_name: law for law in analysed_laws().values() if law.approach_name is not None
+    }
+
+
+class _ApproachLaws(Mapping[str, tuple[str, tuple[float, ...], tuple[str, ...]]]):
+    """Approach law -> (analysed law, its memory near the goal, the gains the analysis varies).
+
+    Read from the registry on every access: what each controller class declares as its
+    ``approach`` (:class:`toolbox.controllers.law.ApproachLaw`).
+    """
+
+    def __getitem__(self, name: str) -> tuple[str, tuple[float, ...], tuple[str, ...]]:
+        law = _approach_laws()[name]
+        assert law.approach is not None
+        return law.name, law.approach.memory, law.approach.gains
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_approach_laws())
+
+    def __len__(self) -> int:
+        return len(_approach_laws())
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
+
+
 #: Near-goal laws of the coupled analysis: name -> (controller law of
 #: :data:`~toolbox.linear.controllers.LAWS`, its memory near the goal, the gains that the
-#: analysis varies). Pure pursuit is inside ``L_d``; the state machine is in DRIVE (its field
-#: is the law itself, so beyond ``|α| > tol`` it turns, as the robot would).
-APPROACH_LAWS: dict[str, tuple[str, tuple[float, ...], tuple[str, ...]]] = {
-    "p": ("p", (), ("kp_lin", "kp_ang")),
-    "pp_seed": ("pp_seed", (), ("lookahead", "kp")),
-    "pp_curvature": ("pp_curvature", (), ("lookahead", "kp")),
-    "sm_drive": ("sm", (float(Mode.DRIVE),), ("k_drive_lin", "k_drive_ang")),
-}
+#: analysis varies), as each controller class declares them (``approach``). Pure pursuit is
+#: inside ``L_d``; the state machine is in DRIVE (its field is the law itself, so beyond
+#: ``|α| > tol`` it turns, as the robot would).
+APPROACH_LAWS: Mapping[str, tuple[str, tuple[float, ...], tuple[str, ...]]] = _ApproachLaws()
+
+
+def _approach_law(law: str) -> AnalysedLaw:
+    """The analysed law declaring approach law ``law``, or a refusal that says what is missing."""
+    laws = _approach_laws()
+    if law in laws:
+        return laws[law]
+    try:
+        analysed = analysed_law(law)
+    except ValueError:
+        analysed = None
+    if analysed is not None:
+        raise ValueError(
+            f"controller {law!r} ({analysed.cls.__name__}) declares no approach law: the "
+            "coupled approach analysis needs its class's `approach`, an "
+            "toolbox.controllers.law.ApproachLaw naming the two gains it varies"
+        )
+    raise ValueError(f"law must be one of {', '.join(map(repr, laws))}, got {law!r}")
 
 
 @dataclass(frozen=True)
@@ -65,9 +108,6 @@ class ApproachModel:
     jacobian: ca.Function
 
 
-_APPROACH: dict[str, ApproachModel] = {}
-
-
 def approach_model(law: str) -> ApproachModel:
     """The scaled approach-phase dynamics of one controller, from the CasADi model.
 
@@ -89,12 +129,17 @@ def approach_model(law: str) -> ApproachModel:
     >>> np.asarray(zdot).ravel().round(6)  # ṡ = k Kp - (k + β) s + s² at α = 0
     array([-0.1,  0. ,  0. ])
     """
-    if law not in APPROACH_LAWS:
-        raise ValueError(f"law must be one of {', '.join(map(repr, APPROACH_LAWS))}, got {law!r}")
-    if law in _APPROACH:
-        return _APPROACH[law]
-    controller, memory, names = APPROACH_LAWS[law]
-    ctrl = _instance(controller, DT)
+    analysed = _approach_law(law)
+    assert analysed.approach is not None
+    ctrl = analysed.instance(DT)
+    key = ("approach_model", law, *ctrl.law_key, analysed.approach)
+    return cached(key, lambda: _build_approach_model(law, analysed))
+
+
+def _build_approach_model(law: str, analysed: AnalysedLaw) -> ApproachModel:
+    assert analysed.approach is not None
+    memory, names = analysed.approach.memory, analysed.approach.gains
+    ctrl = analysed.instance(DT)
     model = build_model()
     z = ca.SX.sym("z", 3)
     g = ca.SX.sym("g", len(names))
@@ -125,9 +170,7 @@ def approach_model(law: str) -> ApproachModel:
     jac = ca.Function(
         f"approach_{law}_jac", [z, g, p, d], [ca.jacobian(zdot, z)], ["z", "g", "p", "d"], ["J"]
     )
-    out = ApproachModel(law=law, gain_names=names, rhs=rhs, jacobian=jac)
-    _APPROACH[law] = out
-    return out
+    return ApproachModel(law=law, gain_names=names, rhs=rhs, jacobian=jac)
 
 
 def approach_gains(params: ControllerParams) -> tuple[str, tuple[float, ...]]:
@@ -150,11 +193,14 @@ def approach_gains(params: ControllerParams) -> tuple[str, tuple[float, ...]]:
     >>> approach_gains(StateMachineParams())
     ('sm_drive', (0.8, 1.0))
     """
-    if not isinstance(params, (PParams, PurePursuitParams, StateMachineParams)):
+    with_approach = {law.cls.params_type for law in _approach_laws().values()}
+    if type(params) not in with_approach:
         raise ValueError(
-            "params must be PParams, PurePursuitParams or StateMachineParams (the controllers "
-            f"with a near-goal approach law), got {type(params).__name__}"
+            "params must be "
+            + " or ".join(sorted(t.__name__ for t in with_approach))
+            + f" (the controllers with a near-goal approach law), got {type(params).__name__}"
         )
-    name = law_name(params)
-    law = "sm_drive" if name == "sm" else name
-    return law, tuple(float(getattr(params, n)) for n in APPROACH_LAWS[law][2])
+    law = analysed_law(law_name(params))
+    assert law.approach is not None
+    assert law.approach_name is not None
+    return law.approach_name, tuple(float(getattr(params, n)) for n in law.approach.gains)

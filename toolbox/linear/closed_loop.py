@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from toolbox.cache import cached
 from toolbox.geometry import State
 from toolbox.linear.controllers import Mode, _gain_matrix, _instance, _operating_point
 from toolbox.linear.plants import Channel, _check_channel
@@ -29,16 +30,14 @@ __all__ = ["tick_jacobian", "tick_poles"]
 
 Array = NDArray[np.float64]
 
-_TICK_JACOBIANS: dict[tuple[str, float], ca.Function] = {}
-
 
 def _tick_jacobian_function(law: str, dt: float) -> ca.Function:
     """``(x, target, memory, gains, limits, p) -> (memory⁺, ∂(x⁺, m⁺)/∂(x, m))``."""
-    key = (law, dt)
-    if key not in _TICK_JACOBIANS:
+    ctrl = _instance(law, dt)
+
+    def build() -> ca.Function:
         from toolbox.simulate import _tick_functions
 
-        ctrl = _instance(law, dt)
         tick = _tick_functions(ctrl, dt, True, "vm").functions["fused"]
         x, t = ca.SX.sym("x", 5), ca.SX.sym("t", 2)
         m, g = ca.SX.sym("m", ctrl.memory_size), ca.SX.sym("g", len(ctrl.gain_names))
@@ -46,12 +45,13 @@ def _tick_jacobian_function(law: str, dt: float) -> ca.Function:
         out = tick(x, t, m, g, limits, p, t)
         nxt = ca.vertcat(out[6:11], out[11 : 11 + ctrl.memory_size])
         z = ca.vertcat(x, m)
-        _TICK_JACOBIANS[key] = ca.Function(
+        return ca.Function(
             f"tick_jac_{law}",
             [x, t, m, g, limits, p],
             [ca.densify(out[11 : 11 + ctrl.memory_size]), ca.densify(ca.jacobian(nxt, z))],
         )
-    return _TICK_JACOBIANS[key]
+
+    return cached(("tick_jacobian", *ctrl.law_key), build)
 
 
 def _cycle(pattern: NDArray[np.bool_], start: int) -> list[int]:

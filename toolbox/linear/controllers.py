@@ -50,20 +50,17 @@ Examples
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, fields
-from typing import Literal
 
 import casadi as ca
 import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from toolbox.cache import cached
+from toolbox.controllers import analysed_law, analysed_laws
 from toolbox.controllers.law import SymbolicController
-from toolbox.controllers.p import PController
-from toolbox.controllers.pid import PIDController
-from toolbox.controllers.pure_pursuit import PurePursuit
-from toolbox.controllers.state_machine import StateMachine
 from toolbox.geometry import State
 from toolbox.linear.plants import Channel, _check_channel, _clean, channel_plant
 from toolbox.params import (
@@ -89,17 +86,38 @@ __all__ = [
     "pid_polynomials",
 ]
 
+#: The parameter sets of the examples in the docstrings.
+_EXAMPLES = (PIDParams, PParams, PurePursuitParams, StateMachineParams)
 Array = NDArray[np.float64]
-Mode = Literal["drive", "turn"]
+#: A mode of a law's operating point: one of its class's ``modes`` (the state machine's
+#: ``"drive"``, ``"turn"``).
+Mode = str
 
-#: The analysed laws: name -> (controller class, variant of the law).
-LAWS: dict[str, tuple[type[SymbolicController], tuple[str, ...]]] = {
-    "p": (PController, ()),
-    "pid": (PIDController, ()),
-    "pp_seed": (PurePursuit, ("seed",)),
-    "pp_curvature": (PurePursuit, ("curvature",)),
-    "sm": (StateMachine, ()),
-}
+
+class _Laws(Mapping[str, tuple[type[SymbolicController], tuple[str, ...]]]):
+    """The analysed laws, name -> (controller class, variant), read from the registry.
+
+    Not a table of its own: every access reads :data:`toolbox.controllers.CONTROLLERS` and
+    what each class declares (:func:`toolbox.controllers.analysed_laws`), so a controller
+    registered at run time is here as soon as it is registered.
+    """
+
+    def __getitem__(self, name: str) -> tuple[type[SymbolicController], tuple[str, ...]]:
+        law = analysed_laws()[name]
+        return law.cls, law.variant
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(analysed_laws())
+
+    def __len__(self) -> int:
+        return len(analysed_laws())
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
+
+
+#: The analysed laws: name -> (controller class, variant of the law), from the registry.
+LAWS: Mapping[str, tuple[type[SymbolicController], tuple[str, ...]]] = _Laws()
 _CHANNEL_INDEX = {"linear": 0, "angular": 1}
 #: The state perturbation that raises one error by 1 and leaves the other: back along the
 #: heading (``d``), or a turn clockwise (``α``), at the operating point's heading +x.
@@ -124,34 +142,27 @@ def law_name(params: ControllerParams) -> str:
     >>> law_name(PurePursuitParams(steering="curvature"))
     'pp_curvature'
     """
-    if isinstance(params, PurePursuitParams):
-        return f"pp_{params.steering}"
-    for name, (cls, _) in LAWS.items():
-        if type(params) is cls.params_type:
+    for name, law in analysed_laws().items():
+        if type(params) is law.cls.params_type and all(
+            getattr(params, k) == v for k, v in law.fixed.items()
+        ):
             return name
     raise ValueError(f"params must be a controller parameter set, got {type(params).__name__}")
 
 
 def _instance(law: str, dt: float) -> SymbolicController:
-    if law not in LAWS:
-        raise ValueError(f"controller must be one of {', '.join(LAWS)}, got {law!r}")
-    cls, variant = LAWS[law]
-    params = cls.params_type(steering=variant[0]) if variant else cls.params_type()  # type: ignore[call-arg]
-    return cls(params, dt=dt)
-
-
-_JACOBIANS: dict[tuple[str, float], ca.Function] = {}
+    return analysed_law(law).instance(dt)
 
 
 def _jacobian_function(law: str, dt: float) -> ca.Function:
     """``(x, target, memory, gains) -> (memory_next, ∂u/∂x, ∂u/∂m, ∂m⁺/∂x, ∂m⁺/∂m)``.
 
     Of the raw law: inside the clamp's box, where a small-signal loop lives, the clamp is
-    the identity.
+    the identity. Cached by the law's key (the class object, ``dt``, the variant).
     """
-    key = (law, dt)
-    if key not in _JACOBIANS:
-        ctrl = _instance(law, dt)
+    ctrl = _instance(law, dt)
+
+    def build() -> ca.Function:
         f = ctrl.law
         x, t = ca.SX.sym("x", 5), ca.SX.sym("t", 2)
         m, g = ca.SX.sym("m", ctrl.memory_size), ca.SX.sym("g", len(ctrl.gain_names))
@@ -161,10 +172,9 @@ def _jacobian_function(law: str, dt: float) -> ca.Function:
         # The derivative along one direction of (x, m), by forward AD through the law.
         sx, sm = ca.SX.sym("sx", 5), ca.SX.sym("sm", ctrl.memory_size)
         outs.append(ca.jtimes(raw, ca.vertcat(x, m), ca.vertcat(sx, sm)))
-        _JACOBIANS[key] = ca.Function(
-            f"jac_{law}", [x, t, m, g, sx, sm], [ca.densify(o) for o in outs]
-        )
-    return _JACOBIANS[key]
+        return ca.Function(f"jac_{law}", [x, t, m, g, sx, sm], [ca.densify(o) for o in outs])
+
+    return cached(("law_jacobians", *ctrl.law_key), build)
 
 
 @dataclass(frozen=True)
@@ -211,26 +221,7 @@ def _operating_point(
     """States and targets ``(N, 5)``, ``(N, 2)`` of the channels' operating point per point."""
     n = g.shape[0]
     gain = {name: g[:, i] for i, name in enumerate(ctrl.gain_names)}
-    d_op = np.ones(n)
-    alpha = np.zeros(n)
-    if law.startswith("pp"):
-        look = gain["lookahead"]
-        if distance is not None:
-            if not (math.isfinite(distance) and np.all((distance > 0.0) & (distance <= look))):
-                raise ValueError(
-                    f"distance must be in (0, lookahead] m (the near-goal region of pure "
-                    f"pursuit), got {distance!r}"
-                )
-            d_op = np.full(n, float(distance))
-        else:
-            d_op = np.where(look > 0, look, 1.0)
-        # Inside the near-goal region d < L_d: at its edge, by one rounding step.
-        d_op = np.where(d_op >= look, np.nextafter(d_op, 0.0), d_op)
-    if law == "sm":
-        if mode not in ("drive", "turn"):
-            raise ValueError(f"mode must be 'drive' or 'turn' for the state machine, got {mode!r}")
-        if mode == "turn":  # a heading error well inside TURN: halfway from tol + h to π
-            alpha = 0.5 * (gain["tol"] + gain["hysteresis"] + math.pi)
+    d_op, alpha = type(ctrl).operating_point(n, gain, mode, distance)
     x = np.zeros((n, 5))
     x[:, State.THETA] = -alpha
     target = np.stack([d_op, np.zeros(n)], axis=1)
@@ -283,6 +274,11 @@ def channel_realization(
     ch = _check_channel(channel)
     h = check_dt(dt)
     ctrl = _instance(controller, h)
+    if ch not in ctrl.channels:
+        raise ValueError(
+            f"controller {controller!r} declares the channels {', '.join(ctrl.channels)}; "
+            f"channel {ch!r} is not one of them"
+        )
     g = _gain_matrix(ctrl, points)
     n, m = g.shape[0], ctrl.memory_size
     x, target = _operating_point(controller, ctrl, g, mode, distance)
@@ -410,8 +406,6 @@ def channel_gains(
     >>> channel_gains(StateMachineParams(), "angular", mode="turn")
     (2.0, 0.0, 0.0)
     """
-    if not isinstance(params, (PParams, PIDParams, PurePursuitParams, StateMachineParams)):
-        raise ValueError(f"params must be a controller parameter set, got {type(params).__name__}")
     law = law_name(params)
     ctrl = _instance(law, DT)
     points = {n: getattr(params, n) for n in ctrl.gain_names}

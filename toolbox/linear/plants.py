@@ -33,6 +33,7 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from toolbox.cache import cached
 from toolbox.controllers.law import error_expressions
 from toolbox.geometry import Input
 from toolbox.model import Model, build_model, linearize, linearize_discrete, rk4
@@ -147,19 +148,13 @@ def _jacobian_function(model: Model, dt: float | None) -> ca.Function:
     )
 
 
-_JACOBIANS: dict[float | None, ca.Function] = {}
-
-
 def _batched_jacobians(
     p: NDArray[np.float64], dt: float | None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """A and B at the channel operating point for each parameter row ``p`` (N, 3)."""
-    if dt not in _JACOBIANS:
-        if len(_JACOBIANS) > 8:
-            _JACOBIANS.clear()
-        _JACOBIANS[dt] = _jacobian_function(build_model(), dt)
+    jac = cached(("plant_jacobians", dt), lambda: _jacobian_function(build_model(), dt))
     n = p.shape[0]
-    fun = _JACOBIANS[dt].map(n)
+    fun = jac.map(n)
     a, b = fun(np.zeros((5, n)), np.zeros((2, n)), p.T)
     # CasADi stacks mapped matrix outputs horizontally: (5, 5 n) and (5, 2 n).
     a = np.asarray(a).reshape(5, n, 5).transpose(1, 0, 2)

@@ -51,6 +51,7 @@ from toolbox.stability.maps import (
     LABELS,
     StabilityMap,
     approach_map,
+    law_map,
     pid_map,
     robustness_map,
 )
@@ -135,6 +136,7 @@ __all__ = [
     "frequency_data",
     "hurwitz_stable",
     "integral_gain_limit",
+    "law_map",
     "margins_control",
     "margins_control_default",
     "margins_sweep",

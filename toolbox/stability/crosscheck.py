@@ -156,7 +156,7 @@ def tick_map_crosscheck(
     out: dict[str, dict[str, float]] = {}
     for name, law, channel, pts, mode in loops:
         poles = tick_poles(law, pts, channel, dt=dt, mode=mode)
-        kp, ki, kd = channel_gain_arrays(law, pts, channel, mode=mode, dt=dt)  # type: ignore[arg-type]
+        kp, ki, kd = channel_gain_arrays(law, pts, channel, mode=mode, dt=dt)
         worst = 0.0
         for i, tick in enumerate(poles):
             poly = pid_characteristic(channel, kp[i], ki[i], kd[i], dt=dt, integral=ki[i] != 0.0)

@@ -12,8 +12,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.linear import Channel, approach_model
-from toolbox.params import RobotParams
+from toolbox.controllers import analysed_law
+from toolbox.linear import APPROACH_LAWS, CHANNELS, Channel, approach_model, channel_gain_arrays
+from toolbox.params import DT, RobotParams, gain_box
 from toolbox.stability.approach import approach_equilibrium
 from toolbox.stability.channels import pid_measure, pid_stable
 
@@ -23,6 +24,7 @@ __all__ = [
     "LABELS",
     "StabilityMap",
     "approach_map",
+    "law_map",
     "pid_map",
     "robustness_map",
 ]
@@ -184,8 +186,10 @@ def approach_map(
 
     Parameters
     ----------
-    law : {"p", "pp_seed", "pp_curvature", "sm_drive"}
-        The approach law; its two gains span the map (:data:`APPROACH_LAWS`).
+    law : {"p", "pp_seed", "pp_curvature"} or str
+        The approach law; its two gains span the map (:data:`APPROACH_LAWS`: what the
+        controllers' classes declare, a controller registered at run time among them). They
+        must be SPEC-ranged gains (not the state machine's ``sm_drive``).
     n : int
         Grid points per axis.
     robot : RobotParams, optional
@@ -206,19 +210,22 @@ def approach_map(
     >>> bool(m.exists[0, 0]), bool(m.exists[0, -1])  # Kp_lin = 0.1 yes, 5.0 no (underdamped)
     (True, False)
     """
-    from toolbox.params import PParams, PurePursuitParams, gain_box
-
-    params_type: Any = PParams if law == "p" else PurePursuitParams
-    if law not in ("p", "pp_seed", "pp_curvature"):
-        raise ValueError(f"law must be 'p', 'pp_seed' or 'pp_curvature', got {law!r}")
-    names = approach_model(law).gain_names
+    names = approach_model(law).gain_names  # refuses a law that declares no approach
+    analysed = analysed_law(APPROACH_LAWS[law][0])
+    params_type: Any = analysed.cls.params_type
+    ranged = gain_box(params_type)
+    if not all(k in ranged for k in names):
+        raise ValueError(
+            f"approach_map: the gains {', '.join(names)} of law {law!r} are not all SPEC-ranged "
+            f"gains of {params_type.__name__} (ranged: {', '.join(ranged)}), so they span no box"
+        )
     box = gain_box(params_type, *names)
     x = np.linspace(*box[names[0]], n)
     y = np.linspace(*box[names[1]], n)
     xx, yy = np.meshgrid(x, y)
     res = approach_equilibrium(law, {names[0]: xx, names[1]: yy}, robot, distance)
     measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
-    defaults = params_type()
+    defaults = analysed.params()
     where = "at the goal" if distance is None else f"at d = {distance:g} m"
     return StabilityMap(
         names[0],
@@ -228,10 +235,93 @@ def approach_map(
         measure,
         res.stable,
         f"approach phase, {law} ({where})",
-        LABELS[names[0]],
-        LABELS[names[1]],
+        LABELS.get(names[0], names[0]),
+        LABELS.get(names[1], names[1]),
         (getattr(defaults, names[0]), getattr(defaults, names[1])),
         exists=res.exists,
+    )
+
+
+def law_map(
+    controller: str,
+    x_name: str,
+    y_name: str,
+    *,
+    dt: float | None = DT,
+    n: int = 121,
+    robot: RobotParams | None = None,
+) -> StabilityMap:
+    """Stability of a law's decoupled channel loops over two of its gains, the rest at SPEC's.
+
+    For any analysed law, a controller registered at run time among them: its channel gains
+    are read off the Jacobians of its CasADi law at its operating point
+    (:func:`toolbox.linear.channel_gain_arrays`), each channel closed around its plant; a
+    point is stable when every channel the law declares is.
+
+    Parameters
+    ----------
+    controller : str
+        An analysed law (:func:`toolbox.controllers.analysed_laws`).
+    x_name, y_name : str
+        Two different SPEC-ranged gains of its parameter class, spanning their ranges.
+    dt : float or None
+        Sample time [s]: the loops as implemented (Schur-Cohn-Jury), the default; continuous
+        (Routh-Hurwitz) when None.
+    n : int
+        Grid points per axis, >= 2.
+    robot : RobotParams, optional
+        Model parameters; SPEC defaults when omitted.
+
+    Returns
+    -------
+    StabilityMap
+        The slowest mode of the channel loops (the largest spectral abscissa) [1/s] over
+        the grid, and the verdict.
+
+    Raises
+    ------
+    ValueError
+        Naming the controller and what it lacks: a registered controller whose law is not
+        written in CasADi (the MPC), gains that are not SPEC-ranged, a memory not of PID form.
+
+    Examples
+    --------
+    >>> m = law_map("p", "kp_lin", "kp_ang", n=5)
+    >>> m.measure.shape, bool(m.stable.all())
+    ((5, 5), True)
+    """
+    law = analysed_law(controller)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        raise ValueError(f"law_map: n must be an integer >= 2, got {n!r}")
+    if x_name == y_name:
+        raise ValueError(f"law_map: x_name and y_name must differ, got {x_name!r} twice")
+    box = gain_box(law.cls.params_type, x_name, y_name)
+    x = np.linspace(*box[x_name], n)
+    y = np.linspace(*box[y_name], n)
+    xx, yy = np.meshgrid(x, y)
+    points = {x_name: xx.reshape(-1), y_name: yy.reshape(-1)}
+    h = DT if dt is None else dt
+    measure = np.full(xx.size, -np.inf)
+    stable = np.ones(xx.size, dtype=bool)
+    for channel in CHANNELS:
+        if channel not in law.cls.channels:
+            continue
+        kp, ki, kd = channel_gain_arrays(controller, points, channel, mode=law.mode, dt=h)
+        measure = np.maximum(measure, pid_measure(channel, kp, ki, kd, dt=dt, robot=robot))
+        stable &= pid_stable(channel, kp, ki, kd, dt=dt, robot=robot)
+    defaults = law.params()
+    domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
+    return StabilityMap(
+        x_name,
+        y_name,
+        x,
+        y,
+        measure.reshape(xx.shape),
+        stable.reshape(xx.shape),
+        f"{controller}: channel loops ({domain})",
+        LABELS.get(x_name, x_name),
+        LABELS.get(y_name, y_name),
+        (getattr(defaults, x_name), getattr(defaults, y_name)),
     )
 
 
@@ -257,8 +347,8 @@ def robustness_map(
     ----------
     loop : str
         ``"pid_linear"``, ``"pid_angular"`` (decoupled PID channels, continuous or discrete),
-        or an approach law ``"p"``, ``"pp_seed"``, ``"sm_drive"`` (continuous approach phase
-        at the goal).
+        or an approach law of :data:`~toolbox.linear.APPROACH_LAWS` (``"p"``, ``"pp_seed"``,
+        ``"sm_drive"``, ...: the continuous approach phase at the goal).
     dt : float, optional
         Sample time for the PID channels.
     n : int
@@ -277,7 +367,7 @@ def robustness_map(
     >>> m.x_name, m.y_name, m.stable.shape
     ('k_act', 'drag', (5, 5))
     """
-    from toolbox.params import PIDParams, PParams, PurePursuitParams, StateMachineParams
+    from toolbox.params import PIDParams
 
     x = np.linspace(*k_act, n)
     y = np.linspace(*drag, n)
@@ -295,24 +385,18 @@ def robustness_map(
         stable = measure < 0
         domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
         title = f"PID {ch} channel at default gains ({domain})"
-    elif loop in ("p", "pp_seed", "sm_drive"):
-        if loop == "p":
-            gains = {"kp_lin": PParams().kp_lin, "kp_ang": PParams().kp_ang}
-        elif loop == "pp_seed":
-            gains = {"lookahead": PurePursuitParams().lookahead, "kp": PurePursuitParams().kp}
-        else:
-            sm = StateMachineParams()
-            gains = {"k_drive_lin": sm.k_drive_lin, "k_drive_ang": sm.k_drive_ang}
+    elif loop in APPROACH_LAWS:
+        law, _, names = APPROACH_LAWS[loop]
+        defaults = analysed_law(law).params()
+        gains = {k: getattr(defaults, k) for k in names}
         res = approach_equilibrium(loop, gains, parameters=pm)
         measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
         stable = res.stable
         exists = res.exists
         title = f"approach phase, {loop}, default gains"
     else:
-        raise ValueError(
-            "loop must be one of 'pid_linear', 'pid_angular', 'p', 'pp_seed', 'sm_drive', "
-            f"got {loop!r}"
-        )
+        loops = ["pid_linear", "pid_angular", *APPROACH_LAWS]
+        raise ValueError(f"loop must be one of {', '.join(map(repr, loops))}, got {loop!r}")
     marker = (RobotParams().k_act, RobotParams().beta_lin)
     return StabilityMap(
         "k_act",

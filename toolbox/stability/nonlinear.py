@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.params import PIDParams, PParams, PurePursuitParams, gain_box
+from toolbox.controllers import analysed_law
+from toolbox.params import gain_box
 from toolbox.stability.maps import LABELS, StabilityMap
 from toolbox.stability.runs import standard_scenario
 
@@ -25,13 +26,6 @@ __all__ = ["HEADINGS", "NonlinearMap", "agreement", "nonlinear_map"]
 
 #: Bearings of the goal from the initial heading [deg]: ahead, beside, behind.
 HEADINGS = (0.0, 90.0, 180.0)
-
-_PARAMS: dict[str, tuple[str, type[Any], dict[str, Any]]] = {
-    "p": ("p", PParams, {}),
-    "pid": ("pid", PIDParams, {}),
-    "pp_seed": ("pp", PurePursuitParams, {"steering": "seed"}),
-    "pp_curvature": ("pp", PurePursuitParams, {"steering": "curvature"}),
-}
 
 
 @dataclass(frozen=True)
@@ -102,8 +96,7 @@ class NonlinearMap:
     @property
     def defaults(self) -> tuple[float, float]:
         """SPEC's defaults of the two gains (the marker of the map)."""
-        _, params_type, fixed = _PARAMS[self.controller]
-        defaults = params_type(**fixed)
+        defaults = analysed_law(self.controller).params()
         return (getattr(defaults, self.x_name), getattr(defaults, self.y_name))
 
 
@@ -124,10 +117,11 @@ def nonlinear_map(
 
     Parameters
     ----------
-    controller : {"p", "pid", "pp_seed", "pp_curvature"}
-        The law; every other gain at its SPEC default.
+    controller : {"p", "pid", "pp_seed", "pp_curvature"} or str
+        An analysed law (:func:`toolbox.controllers.analysed_laws`, a controller registered
+        at run time among them); every other gain at its SPEC default.
     x_name, y_name : str
-        Two ranged gains of its parameter class.
+        Two ranged gains of its parameter class (a ``ValueError`` names the allowed ones).
     n : int
         Grid points per axis.
     headings : sequence of float
@@ -152,10 +146,9 @@ def nonlinear_map(
     """
     from toolbox.sweep import RunSpec, sweep
 
-    if controller not in _PARAMS:
-        raise ValueError(f"controller must be one of {', '.join(_PARAMS)}, got {controller!r}")
-    name, params_type, fixed = _PARAMS[controller]
-    box = gain_box(params_type, x_name, y_name)
+    law = analysed_law(controller)
+    name, fixed = law.controller, dict[str, Any](law.fixed)
+    box = gain_box(law.cls.params_type, x_name, y_name)
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise ValueError(f"nonlinear_map: n must be an integer >= 2, got {n!r}")
     headings = tuple(float(h) for h in headings)

@@ -7,15 +7,15 @@ coupled approach equilibrium together give each gain point a class (:func:`predi
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from toolbox.controllers import analysed_law, analysed_laws
 from toolbox.linear import (
-    approach_model,
     channel_gain_arrays,
     channel_realization,
     channel_state_space,
@@ -35,8 +35,27 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: Validated controllers.
-VALIDATED = ("p", "pid", "pp_seed", "pp_curvature", "sm")
+
+class _Validated(Sequence[str]):
+    """The validated laws: every analysed law of the registry, read on every access."""
+
+    @overload
+    def __getitem__(self, i: int) -> str: ...
+    @overload
+    def __getitem__(self, i: slice) -> Sequence[str]: ...
+    def __getitem__(self, i: int | slice) -> str | Sequence[str]:
+        return tuple(analysed_laws())[i]
+
+    def __len__(self) -> int:
+        return len(analysed_laws())
+
+    def __repr__(self) -> str:
+        return repr(tuple(self))
+
+
+#: Validated controllers: every law of :func:`toolbox.controllers.analysed_laws` (the
+#: registry's CasADi laws, each variant apart), read from the registry on every access.
+VALIDATED: Sequence[str] = _Validated()
 #: Classes of a run and of a prediction.
 CLASSES = ("converged", "overshooting", "oscillating", "diverged")
 
@@ -44,8 +63,10 @@ CLASSES = ("converged", "overshooting", "oscillating", "diverged")
 def validation_box(controller: str) -> dict[str, tuple[float, float]]:
     """The gain box a controller is validated over: SPEC's ranges from the parameter classes.
 
-    The state machine has no SPEC gain range (its gains are fixed); it is validated over its
-    one ranged parameter, the switching threshold ``tol``, from 0.05 rad (0 is excluded).
+    As the controller's class declares it (``validation_box``): SPEC's ranges of its
+    parameter class unless it says otherwise. The state machine has no SPEC gain range (its
+    gains are fixed); it is validated over its one ranged parameter, the switching threshold
+    ``tol``, from 0.05 rad (0 is excluded).
 
     Parameters
     ----------
@@ -62,24 +83,7 @@ def validation_box(controller: str) -> dict[str, tuple[float, float]]:
     >>> validation_box("pp_seed")
     {'lookahead': (0.1, 2.0), 'kp': (0.1, 3.0)}
     """
-    from toolbox.params import (
-        PIDParams,
-        PParams,
-        PurePursuitParams,
-        StateMachineParams,
-        gain_box,
-    )
-
-    if controller == "p":
-        return gain_box(PParams)
-    if controller == "pid":
-        return gain_box(PIDParams)
-    if controller in ("pp_seed", "pp_curvature"):
-        return gain_box(PurePursuitParams)
-    if controller == "sm":
-        lo, hi = gain_box(StateMachineParams, "tol")["tol"]
-        return {"tol": (max(lo, 0.05), hi)}
-    raise ValueError(f"controller must be one of {', '.join(VALIDATED)}, got {controller!r}")
+    return analysed_law(controller).cls.validation_box()
 
 
 def _linear_step_overshoot(
@@ -98,7 +102,7 @@ def _linear_step_overshoot(
     plant of :func:`toolbox.linear.channel_state_space`, from rest. Unstable loops return
     ``inf``.
     """
-    mode: Literal["drive"] | None = "drive" if controller == "sm" else None
+    mode = analysed_law(controller).mode
     first = channel_realization(controller, points, "linear", mode=mode, dt=dt, first=True)
     run = channel_realization(controller, points, "linear", mode=mode, dt=dt)
     plant = channel_state_space("linear", robot, dt)
@@ -154,9 +158,7 @@ def _channel_gain_arrays(
     pure pursuit with curvature steering at the edge of the near-goal region, ``d = L_d``
     (gain ``Kp``), the state machine in DRIVE.
     """
-    if controller not in VALIDATED:
-        raise ValueError(f"controller must be one of {', '.join(VALIDATED)}, got {controller!r}")
-    mode: Literal["drive"] | None = "drive" if controller == "sm" else None
+    mode = analysed_law(controller).mode
     lin = channel_gain_arrays(controller, points, "linear", mode=mode)
     ang = channel_gain_arrays(controller, points, "angular", mode=mode)
     return lin, ang
@@ -222,22 +224,16 @@ def predict(
     exists = np.ones(n, dtype=bool)
     ok = np.ones(n, dtype=bool)
     lam = np.zeros(n)
-    if controller != "pid":
-        if controller == "sm":
-            from toolbox.params import StateMachineParams
-
-            sm = StateMachineParams()
-            law, gains = "sm_drive", {"k_drive_lin": sm.k_drive_lin, "k_drive_ang": sm.k_drive_ang}
-            res = approach_equilibrium(law, gains, robot)
-            exists = np.broadcast_to(res.exists, (n,)).copy()
-            ok = np.broadcast_to(res.stable, (n,)).copy()
-            lam = np.broadcast_to(np.max(res.eigenvalues.real, axis=-1), (n,)).copy()
-        else:
-            law = "p" if controller == "p" else controller
-            names = approach_model(law).gain_names
-            res = approach_equilibrium(law, {k: cols[k] for k in names}, robot)
-            exists, ok = res.exists, res.stable
-            lam = np.max(res.eigenvalues.real, axis=-1)
+    law = analysed_law(controller)
+    if law.approach is not None and law.approach_name is not None:
+        # The approach law's gains at the points, or at SPEC's defaults where the box does
+        # not vary them (the state machine's DRIVE gains).
+        defaults = law.params()
+        gains = {k: cols[k] if k in cols else getattr(defaults, k) for k in law.approach.gains}
+        res = approach_equilibrium(law.approach_name, gains, robot)
+        exists = np.broadcast_to(res.exists, (n,)).copy()
+        ok = np.broadcast_to(res.stable, (n,)).copy()
+        lam = np.broadcast_to(np.max(res.eigenvalues.real, axis=-1), (n,)).copy()
     cls = np.where(
         ~stable,
         "diverged",

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from toolbox.controllers import analysed_law
 from toolbox.params import RobotParams
-from toolbox.stability.prediction import VALIDATED
 
 __all__ = ["RunClasses", "classify_runs", "standard_scenario", "validation_params"]
 
@@ -63,8 +63,9 @@ def validation_params(controller: str, points: Mapping[str, ArrayLike]) -> list[
 
     Parameters
     ----------
-    controller : {"p", "pid", "pp_seed", "pp_curvature", "sm"}
-        Which controller (pure pursuit's steering from the name).
+    controller : {"p", "pid", "pp_seed", "pp_curvature", "sm"} or str
+        Which analysed law (:func:`toolbox.controllers.analysed_laws`; the variant, pure
+        pursuit's steering, from the name).
     points : mapping of str to array_like
         Gains by name, one entry per point, broadcast together.
 
@@ -78,21 +79,11 @@ def validation_params(controller: str, points: Mapping[str, ArrayLike]) -> list[
     >>> validation_params("pp_curvature", {"lookahead": [1.0], "kp": [0.5]})[0].steering
     'curvature'
     """
-    from toolbox.params import PIDParams, PParams, PurePursuitParams, StateMachineParams
-
+    law = analysed_law(controller)
     cols = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in points.items()}
     n = next(iter(cols.values())).size
     rows = [{k: float(v[i]) for k, v in cols.items()} for i in range(n)]
-    if controller == "p":
-        return [PParams(**r) for r in rows]
-    if controller == "pid":
-        return [PIDParams(**r) for r in rows]
-    if controller in ("pp_seed", "pp_curvature"):
-        steering = controller.split("_", 1)[1]
-        return [PurePursuitParams(**r, steering=steering) for r in rows]  # type: ignore[arg-type]
-    if controller == "sm":
-        return [StateMachineParams(**r) for r in rows]
-    raise ValueError(f"controller must be one of {', '.join(VALIDATED)}, got {controller!r}")
+    return [law.params(**r) for r in rows]
 
 
 @dataclass(frozen=True)
@@ -255,7 +246,7 @@ def _run_classes(
     import dataclasses
 
     from toolbox.controllers import make_controller
-    from toolbox.params import PIDParams, SimParams
+    from toolbox.params import SimParams
     from toolbox.simulate import simulate
 
     scenario = standard_scenario(t_max=t_max)
@@ -267,7 +258,8 @@ def _run_classes(
     # overshoot or an orbit is seen rather than cut off when the robot first nears the goal.
     run_robot = dataclasses.replace(robot, goal_tolerance=1e-6)
     sim = SimParams(record_scans=False, stall_window=t_max)
-    name = controller.split("_", 1)[0]
+    name = analysed_law(controller).controller
     result = simulate(scenario, make_controller(name, list(params)), robot=run_robot, sim=sim)
-    limit = params[0].integral_limit if isinstance(params[0], PIDParams) else None
+    # A law with an anti-windup limit: how long its distance integral sat on it.
+    limit = getattr(params[0], "integral_limit", None)
     return classify_runs(result, tolerance=tolerance, robot=robot, integral_limit=limit)

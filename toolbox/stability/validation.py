@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.controllers import analysed_law
 from toolbox.params import RobotParams
 from toolbox.stability.prediction import Prediction, predict, sample_gain_points
 from toolbox.stability.runs import RunClasses, _run_classes, validation_params
@@ -194,7 +195,8 @@ def validate(
     robot = robot or RobotParams()
     eps = robot.goal_tolerance if tolerance is None else float(tolerance)
     rng = np.random.default_rng(seed)
-    if controller == "sm":
+    law = analysed_law(controller)
+    if not law.cls.validation_boundary:  # a prediction that cannot vary: no boundary
         n_spread, n_boundary = n_spread + n_boundary, 0
     points, near = sample_gain_points(controller, n_spread, n_boundary, rng, robot=robot)
     pred = predict(controller, points, robot=robot, tolerance=eps)
@@ -209,7 +211,9 @@ def validate(
         ("initial_heading", robot, True, False),
         ("saturation_and_initial_heading", free, True, False),
     ]
-    if controller == "pid":
+    # A law with an integrator and its anti-windup limit.
+    windup = any(f.name == "integral_limit" for f in dataclasses.fields(law.cls.params_type))  # type: ignore[arg-type]
+    if windup:
         trials.append(("anti_windup", robot, False, True))
     for key, trial_robot, aligned, no_windup in trials:
         if todo.size == 0:
@@ -227,7 +231,7 @@ def validate(
         p, o = pred.cls[i], runs.cls[i]
         # Passed the goal at all (1 mm is far above the simulator's 1 µm goal tolerance).
         passed = runs.passed_m[i] > 1e-3
-        if controller == "pid" and o == "oscillating" and runs.final_integral[i] > 0:
+        if windup and o == "oscillating" and runs.final_integral[i] > 0:
             explanation[i] = "unsigned_integral"
         elif p == "overshooting" and o == "converged" and runs.integral_clamped[i] > 0.05:
             explanation[i] = "anti_windup_limit"
