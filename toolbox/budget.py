@@ -31,10 +31,9 @@ Examples
 from __future__ import annotations
 
 import contextlib
-import functools
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,13 +67,46 @@ __all__ = [
 #: a batch of one (the fused loop without a filter, the loop with the dearest filters) on
 #: the development machine (2 shared cores); the per-robot costs below cover the rest.
 TICK_SECONDS = 100e-6
+
+
+class _DeclaredCosts(Mapping[str, Any]):
+    """Registry controller -> the cost its class declares (``tick_seconds``, ``robot_bytes``).
+
+    Read from :data:`toolbox.controllers.CONTROLLERS` on every access, so the costs live
+    where each controller is defined; a controller that declares none is not here (and is
+    taken at the dearest).
+    """
+
+    def __init__(self, attribute: str) -> None:
+        self.attribute = attribute
+
+    def _costs(self) -> dict[str, Any]:
+        from toolbox.controllers import CONTROLLERS
+
+        found = {k: getattr(cls, self.attribute, None) for k, (cls, _) in CONTROLLERS.items()}
+        return {k: v for k, v in found.items() if v is not None}
+
+    def __getitem__(self, name: str) -> Any:
+        return self._costs()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._costs())
+
+    def __len__(self) -> int:
+        return len(self._costs())
+
+    def __repr__(self) -> str:
+        return repr(self._costs())
+
+
 #: Wall time per robot and tick of each registry controller and filter [s]: measured on the
 #: development machine (2 cores shared by several jobs, so about 3 times slower than
 #: alone) with 16 robots that all run to their time limit (``pid`` 14 µs, ``mpc`` 2 ms;
-#: with ``pid``: ``vfh`` 70 µs, ``qp`` 190 µs more) and rounded up. An object outside the
-#: registries is taken at the dearest of its kind.
-ROBOT_TICK_SECONDS: dict[str, dict[str, float]] = {
-    "controller": {"p": 20e-6, "pid": 20e-6, "pp": 30e-6, "sm": 20e-6, "mpc": 3e-3},
+#: with ``pid``: ``vfh`` 70 µs, ``qp`` 190 µs more) and rounded up. A controller's is its
+#: class's ``tick_seconds`` (read from the registry); an object outside the registries, or
+#: a controller that declares none, is taken at the dearest of its kind.
+ROBOT_TICK_SECONDS: dict[str, Mapping[str, float]] = {
+    "controller": _DeclaredCosts("tick_seconds"),
     "filter": {
         "none": 0.0,
         "pf": 100e-6,
@@ -97,10 +129,11 @@ OBSTACLE_BUILD_SECONDS = 0.025
 #: (the MPC's OSQP problem per robot is the big one). Measured with tracemalloc as the
 #: peak of runs of 4 and 16 robots less their logs (``mpc`` 150-230 KiB, ``qp`` 29-35 KiB:
 #: its (held_scans + 2) x n_rays held world points, their copy when a scan arrives, and the
-#: temporaries of the points in use; ``vfh`` 5 KiB), rounded up. An object outside the
-#: registries takes the dearest.
-ROBOT_BYTES: dict[str, dict[str, int]] = {
-    "controller": {"p": 4096, "pid": 4096, "pp": 4096, "sm": 4096, "mpc": 256 * 1024},
+#: temporaries of the points in use; ``vfh`` 5 KiB), rounded up. A controller's is its
+#: class's ``robot_bytes`` (read from the registry); an object outside the registries, or a
+#: controller that declares none, takes the dearest.
+ROBOT_BYTES: dict[str, Mapping[str, int]] = {
+    "controller": _DeclaredCosts("robot_bytes"),
     "filter": {
         "none": 0,
         "pf": 8192,
@@ -210,18 +243,23 @@ def _name(obj: Any) -> str:
     return obj if isinstance(obj, str) else str(getattr(obj, "name", ""))
 
 
-def _lookup(table: dict[str, dict[str, Any]], obj: Any, kind: str) -> Any:
+def _lookup(table: Mapping[str, Mapping[str, Any]], obj: Any, kind: str) -> Any:
     """A registry name's entry of ``table[kind]``; the dearest for anything else."""
-    entries = table[kind]
+    entries = dict(table[kind])
     return entries.get(_name(obj), max(entries.values()))
 
 
-@functools.cache
 def _registry_log_bytes(name: str, kind: str) -> int:
-    from toolbox.avoidance import make_filter
-    from toolbox.controllers import make_controller
+    from toolbox.avoidance import FILTERS, make_filter
+    from toolbox.cache import cached
+    from toolbox.controllers import CONTROLLERS, make_controller
 
-    return _log_bytes(make_controller(name) if kind == "controller" else make_filter(name), kind)
+    if kind == "controller":
+        # Keyed by the registered class, not the name: a name registered again is another key.
+        cls = CONTROLLERS[name][0] if name in CONTROLLERS else name
+        return cached(("log_bytes", kind, cls), lambda: _log_bytes(make_controller(name), kind))
+    factory = FILTERS.get(name, name)
+    return cached(("log_bytes", kind, factory), lambda: _log_bytes(make_filter(name), kind))
 
 
 def _log_bytes(obj: Any, kind: str) -> int:
