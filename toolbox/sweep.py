@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import json
 import logging
 import os
@@ -285,16 +284,19 @@ class SweepResult:
         return "\n".join(lines) + "\n"
 
 
-@functools.cache
 def _filter_defaults(name: str) -> Any:
-    """A registry filter's default parameter set (None for one without), once per name.
+    """A registry filter's default parameter set (None for one without), once per factory.
 
     Building some filters (dwa_classic steps the model) costs milliseconds, once per spec
-    before; the parameter sets are frozen, so one instance serves every spec.
+    before; the parameter sets are frozen, so one instance serves every spec. Kept in
+    :mod:`toolbox.cache` under the registered factory, not the name (a name registered
+    again is another key).
     """
-    from toolbox.avoidance import make_filter
+    from toolbox.avoidance import FILTERS, make_filter
+    from toolbox.cache import cached
 
-    return getattr(make_filter(name), "params", None)
+    factory = FILTERS.get(name, name)
+    return cached(("filter_defaults", factory), lambda: getattr(make_filter(name), "params", None))
 
 
 def _batches(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:

@@ -473,8 +473,10 @@ def test_without_a_compiler_auto_falls_back_to_the_vm_and_c_refuses(monkeypatch)
     monkeypatch.setitem(
         filter_globals["compile_function"].__globals__, "find_compiler", lambda: None
     )
-    monkeypatch.setitem(filter_globals, "_FUNCTIONS", {})
-    monkeypatch.setitem(filter_globals, "_EVALUATORS", {})
+    # The one cache (toolbox.cache), emptied for the test and restored after it.
+    from collections import OrderedDict
+
+    monkeypatch.setitem(filter_globals["cached"].__globals__, "_ENTRIES", OrderedDict())
     assert DWAClassic(DWAClassicParams(backend="auto")).backend == "vm"
     with pytest.raises(RuntimeError, match="needs a C compiler"):
         _ = DWAClassic(DWAClassicParams(backend="c")).backend

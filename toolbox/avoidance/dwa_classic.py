@@ -102,13 +102,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import check_filter_inputs, emergency_stop, filter_params
+from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots, wrap_angle
 from toolbox.kernels import kernels, rollout_distances
@@ -332,8 +333,8 @@ def _rollout_backend(
 
     ``n_v = 0`` gives :func:`rollout_function`, else :func:`grid_rollout_function`.
     """
-    key = (rollout_dt, n_hold, n_tail, backend, n_v)
-    if key not in _FUNCTIONS:
+
+    def build() -> tuple[ca.Function, str]:
         if n_v:
             function = grid_rollout_function(rollout_dt, n_hold, n_tail, n_v)
         else:
@@ -350,23 +351,18 @@ def _rollout_backend(
                 raise RuntimeError("DWAClassic backend 'c' needs a C compiler; none was found")
             if compiled is not None:
                 function, used = compiled, "c"
-        _FUNCTIONS[key] = (function, used)
-    return _FUNCTIONS[key]
+        return function, used
 
-
-# Built functions, by (rollout_dt, n_hold, n_tail, backend), and their maps, by size.
-_FUNCTIONS: dict[tuple[Any, ...], tuple[ca.Function, str]] = {}
-_EVALUATORS: dict[tuple[Any, ...], MappedFunction] = {}
+    return cached(("dwa_rollout", rollout_dt, n_hold, n_tail, backend, n_v), build)
 
 
 def _evaluator(function: ca.Function, size: int) -> MappedFunction:
-    """``function`` mapped over ``size`` columns, built once and kept (a few dozen at most)."""
-    key = (function.name(), id(function), size)
-    if key not in _EVALUATORS:
-        if len(_EVALUATORS) > 32:
-            _EVALUATORS.clear()
-        _EVALUATORS[key] = MappedFunction(function, size)
-    return _EVALUATORS[key]
+    """``function`` mapped over ``size`` columns, built once and kept (:mod:`toolbox.cache`).
+
+    Keyed by the Function object itself (hashed by identity, and kept alive by the key, so
+    its identity is never reused for another).
+    """
+    return cached(("dwa_evaluator", function, size), lambda: MappedFunction(function, size))
 
 
 def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:

@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, barrier_rows, shadow_points
+from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.geometry import State, wrap_angle
 from toolbox.model import BatchStep, build_model, rk4
@@ -519,21 +520,16 @@ def _filter_params(qp: QPParams, robot: RobotParams, lidar: LidarParams) -> QPPa
 
 # --- the roll under the stop ----------------------------------------------------------------
 
-_STEP_FUNCTIONS: dict[float, Any] = {}
-_STEPS: dict[tuple[float, int], BatchStep] = {}
-
 
 def _batch_step(dt: float, size: int) -> BatchStep:
     """The model's RK4 step mapped over ``size`` robots (compiled to C where it can be)."""
-    if dt not in _STEP_FUNCTIONS:
+
+    def build_step() -> Any:
         step = rk4(build_model(), dt)
-        _STEP_FUNCTIONS[dt] = compile_function(step) or step
-    key = (dt, size)
-    if key not in _STEPS:
-        if len(_STEPS) > 24:
-            _STEPS.clear()
-        _STEPS[key] = BatchStep(_STEP_FUNCTIONS[dt], size)
-    return _STEPS[key]
+        return compile_function(step) or step
+
+    step = cached(("envelope_step", dt), build_step)
+    return cached(("envelope_batch_step", dt, size), lambda: BatchStep(step, size))
 
 
 def _bucket(n: int) -> int:

@@ -44,6 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from toolbox.cache import cached
 from toolbox.controllers.base import batch_gains, check_batch
 from toolbox.geometry import check_robots
 from toolbox.model import MappedFunction, build_model, rk4
@@ -170,13 +171,10 @@ class _Path:
         return xy, self.heading[i], kappa
 
 
-_PREDICTIONS: dict[tuple[int, float], ca.Function] = {}
-
-
 def _prediction(horizon: int, dt: float) -> ca.Function:
     """``(x0[5], U[2N], p[3]) -> (X[5N], S[5N x 2N])``: the RK4 rollout and its Jacobian."""
-    key = (horizon, dt)
-    if key not in _PREDICTIONS:
+
+    def build() -> ca.Function:
         step = rk4(build_model(), dt)
         x0, u, p = ca.SX.sym("x0", 5), ca.SX.sym("U", 2 * horizon), ca.SX.sym("p", 3)
         x, states = x0, []
@@ -184,12 +182,13 @@ def _prediction(horizon: int, dt: float) -> ca.Function:
             x = step(x, u[2 * k : 2 * k + 2], p)
             states.append(x)
         big = ca.vertcat(*states)
-        _PREDICTIONS[key] = ca.Function(
+        return ca.Function(
             f"mpc_prediction_{horizon}",
             [x0, u, p],
             [big, ca.densify(ca.reshape(ca.jacobian(big, u), -1, 1))],
         )
-    return _PREDICTIONS[key]
+
+    return cached(("mpc_prediction", horizon, dt), build)
 
 
 class MPCController:

@@ -9,11 +9,10 @@ slowest mode (:func:`pid_measure`), and the unstable region of a gain box as an 
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from toolbox.cache import cached
 from toolbox.linear import (
     CHANNELS,
     Channel,
@@ -37,12 +36,16 @@ __all__ = [
 Array = NDArray[np.float64]
 
 
-@lru_cache(maxsize=32)
 def _plant(channel: Channel, robot: RobotParams, dt: float | None) -> tuple[Array, Array]:
-    num, den = plant_polynomials(channel, robot.k_act, robot.beta_lin, robot.beta_ang, dt=dt)
-    num.setflags(write=False)
-    den.setflags(write=False)
-    return num, den
+    """The channel plant's polynomials, read-only, kept in :mod:`toolbox.cache`."""
+
+    def build() -> tuple[Array, Array]:
+        num, den = plant_polynomials(channel, robot.k_act, robot.beta_lin, robot.beta_ang, dt=dt)
+        num.setflags(write=False)
+        den.setflags(write=False)
+        return num, den
+
+    return cached(("plant_polynomials", channel, robot, dt), build)
 
 
 def pid_characteristic(
