@@ -627,16 +627,12 @@ LIBRARY: list[Case] = [
     ),
     # Worlds too big to run, and files that are no scenario.
     _lib(
-        "a scenario of 2,000 obstacles (once 50 s of silent compiling)",
-        lambda: Scenario(name="many", start=[0, 0, 0], goal=[5, 0], obstacles=_obstacles(2000)),
+        "a scenario of 2,000,000 obstacles (2,000 once meant 50 s of silent compiling)",
+        lambda: Scenario(
+            name="many", start=[0, 0, 0], goal=[5, 0], obstacles=_obstacles(2_000_000)
+        ),
         ValueError,
-        "scenario 'many': obstacles must hold at most 1000 circles, got 2000",
-    ),
-    _lib(
-        "a scenario of 200,000 obstacles",
-        lambda: Scenario(name="more", start=[0, 0, 0], goal=[5, 0], obstacles=_obstacles(200_000)),
-        ValueError,
-        "scenario 'more': obstacles must hold at most 1000 circles, got 200000",
+        "scenario 'many': obstacles must hold at most 1000000 circles, got 2000000",
     ),
     _lib(
         "a FIFO as the scenario file (once a wait for a writer, forever)",

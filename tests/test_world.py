@@ -325,7 +325,11 @@ def test_scenario_files_are_regular_bounded_and_shallow(tmp_path):
 def test_a_scenario_holds_at_most_max_obstacles():
     from toolbox.world import MAX_OBSTACLES
 
-    row = [[20.0 + 0.5 * i, 5.0, 0.1] for i in range(MAX_OBSTACLES + 1)]
+    row = np.column_stack(
+        [20.0 + 0.5 * np.arange(MAX_OBSTACLES + 1), np.full((MAX_OBSTACLES + 1, 2), [5.0, 0.1])]
+    )
     assert len(Scenario(name="s", start=[0, 0, 0], goal=[1, 0], obstacles=row[:-1]).obstacles)
-    with pytest.raises(ValueError, match="obstacles must hold at most 1000 circles, got 1001"):
+    with pytest.raises(
+        ValueError, match="obstacles must hold at most 1000000 circles, got 1000001"
+    ):
         Scenario(name="s", start=[0, 0, 0], goal=[1, 0], obstacles=row)

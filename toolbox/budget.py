@@ -46,7 +46,6 @@ from toolbox.params import LidarParams, SimParams
 __all__ = [
     "DEFAULT_MAX_BYTES",
     "DEFAULT_MAX_SECONDS",
-    "OBSTACLE_BUILD_SECONDS",
     "OBSTACLE_TICK_SECONDS",
     "ROBOT_BYTES",
     "ROBOT_TICK_SECONDS",
@@ -84,15 +83,12 @@ ROBOT_TICK_SECONDS: dict[str, dict[str, float]] = {
         "dwa_classic": 200e-6,
     },
 }
-#: Wall time per robot, tick and obstacle circle [s]: the clearance and collision test of
-#: each circle in the tick Function, and the LiDAR's ray casts. Measured 2.5-3 µs with 1000
-#: and 2000 circles on the development machine, rounded up.
-OBSTACLE_TICK_SECONDS = 5e-6
-#: Wall time per obstacle circle of building and compiling the tick Functions, once per
-#: machine and obstacle count with the C backend [s]: measured 15 s at 1000 circles and 50 s
-#: at 2000 (``toolbox.world.MAX_OBSTACLES`` is 1000), rounded up; counted whenever the
-#: backend may be C (``SimParams.backend`` other than ``"vm"``), as if nothing were cached.
-OBSTACLE_BUILD_SECONDS = 0.025
+#: Wall time per robot, tick and obstacle circle [s]: the collision check of the new state
+#: against each circle (:func:`toolbox.kernels.clearances`) and the LiDAR's ray casts at
+#: 10 Hz. Measured 3.6 ns on the development machine (1.8 ns each) with 10,000 and 200,000
+#: circles, rounded up. The tick's Functions hold no world: no cost of building them grows
+#: with it.
+OBSTACLE_TICK_SECONDS = 5e-9
 #: Memory per robot that is not the logs [bytes]: working arrays and the solvers' problems
 #: (the MPC's OSQP problem per robot is the big one). Measured with tracemalloc as the
 #: peak of runs of 4 and 16 robots less their logs (``mpc`` 150-230 KiB, ``qp`` 29-35 KiB:
@@ -267,15 +263,13 @@ def estimate_batch(
         Tick, light logs, recorded scans; SPEC defaults when omitted.
     n_obstacles : int
         Obstacle circles of the batch's largest world: each costs
-        :data:`OBSTACLE_TICK_SECONDS` per robot and tick, and :data:`OBSTACLE_BUILD_SECONDS`
-        once where the tick Functions may be compiled to C.
+        :data:`OBSTACLE_TICK_SECONDS` per robot and tick.
 
     Returns
     -------
     Budget
         Peak memory of the batch's logs and of what each robot needs besides [bytes], its
-        wall time as if every robot ran to ``t_max`` (and the build of its tick Functions)
-        [s], and its robot-ticks.
+        wall time as if every robot ran to ``t_max`` [s], and its robot-ticks.
 
     Raises
     ------
@@ -328,10 +322,9 @@ def estimate_batch(
         + _lookup(ROBOT_TICK_SECONDS, avoidance, "filter")
         + int(n_obstacles) * OBSTACLE_TICK_SECONDS
     )
-    build = int(n_obstacles) * OBSTACLE_BUILD_SECONDS if sim.backend != "vm" else 0.0
     return Budget(
         bytes=int(total_bytes),
-        seconds=build + ticks * (TICK_SECONDS + n * per_robot),
+        seconds=ticks * (TICK_SECONDS + n * per_robot),
         robot_ticks=ticks * n,
     )
 

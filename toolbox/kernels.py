@@ -28,6 +28,7 @@ import numba  # after NUMBA_CACHE_DIR is set, which it reads on import
 __all__ = [
     "KERNELS",
     "accumulate_tick",
+    "clearances",
     "kernels",
     "nearest_hits",
     "qp_binding",
@@ -516,6 +517,82 @@ def nearest_hits(
         nearest,
     )
     return nearest
+
+
+@numba.njit(cache=True, nogil=True)
+def _clearances(
+    pos: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    world: NDArray[np.int64],
+    radius: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    for i in range(pos.shape[0]):
+        w = world[i]
+        best = np.inf
+        for j in range(obs.shape[1]):
+            r = obs[w, j, 2]
+            if r <= 0:
+                continue  # padding
+            dx = obs[w, j, 0] - pos[i, 0]
+            dy = obs[w, j, 1] - pos[i, 1]
+            # hypot(dx, dy) >= |dx|, |dy| in floating point too, and subtraction rounds
+            # monotonically: a circle whose bound is no nearer cannot be the nearest.
+            if abs(dx) - r >= best or abs(dy) - r >= best:
+                continue
+            gap = np.hypot(dx, dy) - r
+            if gap < best:
+                best = gap
+        out[i] = best - radius[i]
+
+
+def clearances(
+    positions: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    world: NDArray[np.int64],
+    radius: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Gap between each robot disc and the nearest circle in one compiled pass, ``(n,)``.
+
+    The compiled twin of :func:`toolbox.world.clearance` (its numpy reference), the same
+    arithmetic term by term: ``min_j (hypot(c_j - p) - R_j) - robot_radius`` over the circles
+    of radius > 0. A circle is skipped without its square root when one coordinate alone
+    puts it no nearer than the nearest so far, so a large world costs a few operations per
+    circle. Each robot reads its own world by index, so a batch of robots in a few worlds
+    (or the live rows of a batch) is checked without copying the worlds.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (n, 2) or (n, 5)
+        Robot centres ``[x, y, ...]`` [m].
+    obs : ndarray, shape (w, m, 3)
+        Worlds of circles ``[x, y, radius]`` [m]; radius 0 is padding.
+    world : ndarray of int, shape (n,)
+        Index into ``obs`` of each robot's world.
+    radius : ndarray, shape (n,)
+        Robot disc radius [m].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Clearance [m]; negative means overlap (a collision), ``inf`` with no circle.
+
+    Examples
+    --------
+    >>> obs = np.array([[[1.0, 0.0, 0.5], [5.0, 0.0, 1.0]]])
+    >>> clearances(np.array([[0.0, 0.0], [4.5, 0.0]]), obs, np.zeros(2, dtype=np.int64),
+    ...            np.array([0.2, 0.2]))
+    array([ 0.3, -0.7])
+    """
+    out = np.empty(positions.shape[0])
+    _clearances(
+        np.ascontiguousarray(positions, dtype=np.float64),
+        np.ascontiguousarray(obs, dtype=np.float64),
+        np.ascontiguousarray(world, dtype=np.int64),
+        np.ascontiguousarray(radius, dtype=np.float64),
+        out,
+    )
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

@@ -199,14 +199,15 @@ def _array(value: Any, shape_text: str, who: str, ndim: int, width: int) -> NDAr
     return arr
 
 
-#: Most obstacles of a :class:`Scenario`, as :data:`MAX_CLUTTER_OBSTACLES`. The simulator's
-#: tick Function holds every circle as an expression, compiled to C once per machine and
-#: obstacle count: about 15 s at 1000 circles and 50 s at 2000 on the development machine,
-#: after which each circle costs a few microseconds per robot and tick (the run's estimate,
-#: :func:`toolbox.budget.estimate_batch`, counts both). The shipped worlds hold at most 36.
-MAX_OBSTACLES = 1000
-#: Largest scenario file read [bytes]: 1 MiB, thirty times a file of :data:`MAX_OBSTACLES`
-#: obstacles written one per line with comments. A larger file is refused before it is read.
+#: Most obstacles of a :class:`Scenario`: a million circles, 24 MB. The simulator holds the
+#: world as arrays, not in its tick's Functions, so a world compiles nothing; each circle
+#: costs a few nanoseconds per robot and tick (the collision check and the LiDAR; the run's
+#: estimate, :func:`toolbox.budget.estimate_batch`, counts it). The shipped worlds hold at
+#: most 36.
+MAX_OBSTACLES = 1_000_000
+#: Largest scenario file read [bytes]: 1 MiB, some 30,000 obstacles written one per line
+#: with comments (a larger world is built in code, as an array of circles). A larger file is
+#: refused before it is read.
 MAX_SCENARIO_BYTES = 2**20
 
 
@@ -235,7 +236,7 @@ class Scenario:
     start : array_like, shape (3,)
         Start pose ``[x, y, θ]`` [m, m, rad]; the robot starts at rest.
     obstacles : array_like, shape (m, 3)
-        Circles ``[x, y, radius]`` [m], radius > 0; at most :data:`MAX_OBSTACLES` (1000).
+        Circles ``[x, y, radius]`` [m], radius > 0; at most :data:`MAX_OBSTACLES` (1,000,000).
     goal : array_like, shape (2,), optional
         Goal point [m] of a point-to-point run.
     path : array_like, shape (k, 2), optional

@@ -36,20 +36,20 @@ def _tick_jacobian_function(law: str, dt: float) -> ca.Function:
     """``(x, target, memory, gains, limits, p) -> (memory⁺, ∂(x⁺, m⁺)/∂(x, m))``."""
     key = (law, dt)
     if key not in _TICK_JACOBIANS:
-        from toolbox.simulate import _tick_functions
+        from toolbox.simulate.tick import _tick_functions
 
         ctrl = _instance(law, dt)
-        tick = _tick_functions(ctrl, dt, True, "vm").functions["fused"]
+        tick = _tick_functions(ctrl, dt, True, "vm").function("fused")
         x, t = ca.SX.sym("x", 5), ca.SX.sym("t", 2)
         m, g = ca.SX.sym("m", ctrl.memory_size), ca.SX.sym("g", len(ctrl.gain_names))
         limits, p = ca.SX.sym("limits", 2), ca.SX.sym("p", 3)
-        out = tick(x, t, m, g, limits, p, t)
-        nxt = ca.vertcat(out[6:11], out[11 : 11 + ctrl.memory_size])
+        out = tick(x=x, target=t, memory=m, gains=g, limits=limits, p=p, goal=t)
+        nxt = ca.vertcat(out["x_next"], out["memory_next"])
         z = ca.vertcat(x, m)
         _TICK_JACOBIANS[key] = ca.Function(
             f"tick_jac_{law}",
             [x, t, m, g, limits, p],
-            [ca.densify(out[11 : 11 + ctrl.memory_size]), ca.densify(ca.jacobian(nxt, z))],
+            [ca.densify(out["memory_next"]), ca.densify(ca.jacobian(nxt, z))],
         )
     return _TICK_JACOBIANS[key]
 

@@ -44,7 +44,7 @@ from toolbox.simulate.checks import (
     _check_step_size,
     _check_types,
 )
-from toolbox.simulate.loop import _run_fused, _run_general
+from toolbox.simulate.loop import _run
 from toolbox.simulate.result import OUTCOMES, STAGES, RunResult
 from toolbox.simulate.scans import _Scanner
 from toolbox.simulate.tick import _tick_functions
@@ -186,15 +186,8 @@ def simulate(
     _check_memory(ticks, size, sim, getattr(avoidance, "needs_scan", True), lidar.n_rays)
 
     symbolic = hasattr(controller, "law_key")  # a law written in CasADi (every built-in)
-    # With the identity filter and a CasADi law the whole tick is one Function call, and the
-    # batch is compacted to the robots still running (a finished robot costs nothing).
-    fused = symbolic and isinstance(avoidance, PassThrough)
     tick_fns = _tick_functions(
-        controller if symbolic else None,
-        sim.dt,
-        sim.clamp_before_filter,
-        sim.backend,
-        obstacles.shape[-2],
+        controller if symbolic else None, sim.dt, sim.clamp_before_filter, sim.backend
     )
     start = np.zeros((size, 5))
     start[:, :3] = [s.start for s in scenarios]
@@ -225,10 +218,7 @@ def simulate(
             fault_streams(seeds) if faults.per_ray else None,
         ),
     )
-    if fused:
-        logs = _run_fused(batch, controller, tick_fns)
-    else:
-        logs = _run_general(batch, controller, avoidance, tick_fns)
+    logs = _run(batch, controller, avoidance, tick_fns)
     return RunResult(
         t=logs.logged.astype(float) * sim.dt,
         states=logs.states,

@@ -10,11 +10,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.kernels import clearances, kernels
 from toolbox.params import SimParams
 from toolbox.simulate.result import _COLLISION, _DIVERGED, _GOAL, _RUNNING, _STALLED, _TIMEOUT
 from toolbox.simulate.scans import _Scanner
 from toolbox.trajectories import remaining_length
-from toolbox.world import Scenario
+from toolbox.world import Scenario, clearance
 
 #: Beyond this many times the clamp's speeds the velocity states have left the physics: a
 #: first-order lag driven by a clamped command never exceeds the clamp.
@@ -64,6 +65,27 @@ class _Batch:
         out[:, :2], out[:, 2] = bound, np.inf
         out[:, 3:] = self.limits * SPEED_BOUND
         return out
+
+    @cached_property
+    def worlds(self) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """The worlds ``(w, m, 3)`` and the index of each robot's, ``(n,)``."""
+        if self.obstacles.ndim == 2:
+            return self.obstacles[None], np.zeros(self.size, dtype=np.int64)
+        return self.obstacles, np.arange(self.size, dtype=np.int64)
+
+    def clearance(self, x: NDArray[np.float64], rows: Any) -> NDArray[np.float64]:
+        """SPEC §7's clearance of the robots ``rows`` at the states ``x`` [m], ``(len(x),)``.
+
+        The gap between each robot's disc and the nearest circle of its world; negative is a
+        collision. The worlds are arrays, not part of the tick's Functions: a compiled pass
+        over the circles (:func:`toolbox.kernels.clearances`), or its numpy reference
+        :func:`toolbox.world.clearance` under ``ARBITER_KERNELS=numpy``.
+        """
+        obs, world = self.worlds
+        if kernels() == "numba":
+            return clearances(x, obs, world[rows], self.radius[rows])
+        own = obs[0] if obs.shape[0] == 1 else obs[world[rows]]
+        return clearance(x, own, self.radius[rows])
 
     @cached_property
     def first_limit(self) -> int:
