@@ -448,6 +448,26 @@ def main() -> int:
                 seconds=mem["seconds"],
             )
 
+    # Issue 28: geometry as data. The tick's Functions hold no world; a large one starts
+    # as fast as a small one, on a fresh compile cache, and runs a minute of PID + VFH.
+    for n in (10, 10_000) if args.quick else (10, 10_000, 200_000):
+        for cold in ("all", "warm-kernels"):
+            world_run = scale.big_world(n, cold)
+            what = "everything cold" if cold == "all" else "numba kernels cached"
+            fig.add(
+                f"{n:,} circles, PID + VFH: simulate to its first tick, fresh cache, {what}",
+                world_run["start"],
+                "s",
+                target=2.0 if n == 10_000 else None,
+            )
+        fig.add(
+            f"  then a 60 s run, {world_run['circles']:,.0f} circles",
+            world_run["run"],
+            "s",
+            target=60.0 if n == 10_000 else None,
+            ticks=world_run["ticks"],
+        )
+
     # The closed loop with no filter: one fused CasADi Function per tick.
     for path in ("c", "vm") if find_compiler() else ("vm",):
         for label, w_ in (("open_field", open_field), ("20 circles", world)):

@@ -36,6 +36,72 @@ def corridor(t_max: float = 60.0) -> Scenario:
     )
 
 
+def forest(n: int, t_max: float = 60.0, seed: int = 0) -> Scenario:
+    """About ``n`` random circles in a 200 m square, a free lane 3 m wide along the x axis.
+
+    The robot drives down the lane toward a goal 1 km away: it runs until ``t_max``.
+    """
+    rng = np.random.default_rng(seed)
+    c = np.column_stack(
+        [rng.uniform(-100, 100, n), rng.uniform(-100, 100, n), rng.uniform(0.1, 0.3, n)]
+    )
+    return Scenario(
+        name="forest",
+        start=np.zeros(3),
+        goal=np.array([1000.0, 0.0]),
+        obstacles=c[np.abs(c[:, 1]) - c[:, 2] > 1.5],
+        t_max=t_max,
+    )
+
+
+_BIG_WORLD = """
+import os, sys, tempfile, time, json
+cache = tempfile.mkdtemp()
+os.environ["XDG_CACHE_HOME"] = cache
+if sys.argv[2] == "warm-kernels":  # the numba kernels cached, the tick's Functions not
+    os.environ["NUMBA_CACHE_DIR"] = sys.argv[3]
+else:  # every cache fresh (the toolbox puts numba's under XDG_CACHE_HOME)
+    os.environ.pop("NUMBA_CACHE_DIR", None)
+from bench.scale import forest
+from toolbox.avoidance import make_filter
+from toolbox.controllers import PIDController
+from toolbox.params import SimParams
+from toolbox.simulate import simulate
+sim = SimParams(record_scans=False)
+world = forest(int(sys.argv[1]), t_max=0.02)
+t0 = time.perf_counter()
+simulate(world, PIDController(), make_filter("vfh"), sim=sim)  # starts and runs one tick
+start = time.perf_counter() - t0
+world = forest(int(sys.argv[1]) + 1, t_max=60.0)  # one more circle, a full minute
+t0 = time.perf_counter()
+r = simulate(world, PIDController(), make_filter("vfh"), sim=sim)
+run = time.perf_counter() - t0
+print(json.dumps({"start": start, "run": run, "circles": world.obstacles.shape[0],
+                  "ticks": int(r.end_tick[0])}))
+"""
+
+
+def big_world(n: int, cold: str) -> dict[str, float]:
+    """A world of about ``n`` circles, PID + VFH, in a new process on a fresh compile cache.
+
+    ``start``: from the call of ``simulate`` to the end of a run of one tick (the tick's
+    Functions built and compiled, the numba kernels compiled with ``cold="all"`` or loaded
+    from their cache with ``cold="warm-kernels"``); ``run``: then a 60 s run in a world of
+    one circle more [s].
+    """
+    from toolbox.codegen import cache_dir
+
+    kernels_cache = str(cache_dir() / "numba")  # where this process's kernels are cached
+    code = subprocess.run(
+        [sys.executable, "-c", _BIG_WORLD, str(n), cold, kernels_cache],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": os.getcwd()},
+    )
+    return dict(json.loads(code.stdout.strip().splitlines()[-1]))
+
+
 def vfh_tick(world: Scenario, repeats: int) -> dict[str, float]:
     """One robot, PID + VFH + the 72-ray LiDAR at 10 Hz: median and mean tick [s].
 

@@ -32,8 +32,9 @@ NO_SCANS = SimParams(record_scans=False)
 def test_the_estimate_is_the_documented_arithmetic():
     b = estimate_batch(100, 40.0, "pid", "none", sim=NO_SCANS)
     ticks = 2000
-    # The fused loop's row: 13 floats and the PID's 5 memory floats, twice, and 3 more.
-    row = 2 * 8 * (13 + 5) + 8 * 3
+    # The loop's row: state, target, three commands and the look-ahead index (14 numbers of
+    # 8 bytes), and the PID's 5 memory floats.
+    row = 8 * 14 + 8 * 5
     fixed = ROBOT_BYTES["controller"]["pid"] + ROBOT_BYTES["filter"]["none"]
     assert b.bytes == (ticks + 1) * 100 * row + 8 * ticks + 100 * fixed
     assert b.robot_ticks == ticks * 100

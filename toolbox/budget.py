@@ -64,7 +64,7 @@ __all__ = [
 
 #: Wall time of one batch tick whatever the batch size [s]: the Python around the tick's
 #: Function calls, the goal, collision and stall checks, the logging. Measured 7-200 µs with
-#: a batch of one (the fused loop without a filter, the loop with the dearest filters) on
+#: a batch of one (the fused tick without a filter, the loop with the dearest filters) on
 #: the development machine (2 shared cores); the per-robot costs below cover the rest.
 TICK_SECONDS = 100e-6
 #: Wall time per robot and tick of each registry controller and filter [s]: measured on the
@@ -302,17 +302,14 @@ def estimate_batch(
     rows = ticks + 1 if every == 1 else (ticks // every + 2 if every else 2)
     c_bytes = _log_bytes(controller, "controller")
     f_bytes = _log_bytes(avoidance, "filter")
-    # A row per robot: the loop with a filter logs state 5, target 2, three commands 6 and
-    # the look-ahead index 1, beside the memories; the fused loop without one keeps a row of
-    # 13 floats and the law's memory twice (the chunks and the log stacked from them), the
-    # target and the index. The larger of the two, whichever loop the simulator picks.
-    general = _FLOAT * 14 + c_bytes + f_bytes
-    fused = 2 * (_FLOAT * 13 + c_bytes) + _FLOAT * 3
+    # A row per robot: the loop logs state 5, target 2, three commands 6 and the look-ahead
+    # index 1, beside the memories.
+    row = _FLOAT * 14 + c_bytes + f_bytes
     fixed = _lookup(ROBOT_BYTES, controller, "controller") + _lookup(
         ROBOT_BYTES, avoidance, "filter"
     )
     # The logs, the wall time of each tick, what each robot needs besides.
-    total_bytes = rows * n * max(general, fused) + ticks * _FLOAT + n * fixed
+    total_bytes = rows * n * row + ticks * _FLOAT + n * fixed
     if sim.record_scans:
         scan_every = max(round(1.0 / (lidar.rate * sim.dt)), 1)
         # Kept as a list of scans, then stacked into one array: twice.

@@ -74,6 +74,11 @@ def _accumulator(b: _Batch) -> Any:
     )
 
 
+#: Where each logged quantity lies in a log row (the law's memory follows from _MEMORY on).
+_TARGET, _RAW, _FILTERED, _COMMAND = slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8)
+_STATE, _INDEX, _MEMORY = slice(8, 13), 13, 14
+
+
 def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -> _Logs:
     """The closed loop of SPEC §7, one tick after another, for the whole batch.
 
@@ -99,21 +104,19 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
     n_rows = _light_rows(ticks, every)  # state rows; a tick's logs go with the state after it
     symbolic = hasattr(controller, "law_key")
     fused = symbolic and isinstance(avoidance, PassThrough)
+    m = controller.memory_size if symbolic else 0
     if symbolic:
         gains = np.ascontiguousarray(
             np.broadcast_to(controller.gain_matrix, (size, controller.gain_matrix.shape[-1]))
         )
         memory = controller.pack(controller.init(size), size)
-        mem_log = np.zeros((n_rows - 1, size, controller.memory_size))
         c_mem = None
     else:
+        memory = np.zeros((size, 0))
         c_mem = controller.init(size)
+    memory0 = memory.copy()
     state = b.start.copy()
-    states = np.zeros((n_rows, size, 5))
-    states[0] = state
-    targets = np.zeros((n_rows - 1, size, 2))
-    raw_log, filt_log, cmd_log = (np.zeros((n_rows - 1, size, 2)) for _ in range(3))
-    index_log = np.zeros((n_rows - 1, size), dtype=int)
+    index = np.zeros(size, dtype=int)
     # The distance still to go, kept for the stall window only: a ring of window + 1 rows.
     ring = b.window + 1
     togo = np.zeros((ring, size))
@@ -124,10 +127,9 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
     # filter says so with `compactable`): then a robot's rows can be dropped when it ends.
     per_robot = all(_per_robot(v, size) for v in f_mem)  # (a filter may say otherwise)
     compact = symbolic and bool(getattr(avoidance, "compactable", per_robot))
-    index = np.zeros(size, dtype=int)
     outcome, togo[0] = b.initial()
     acc = _accumulator(b)
-    logged = [0]
+    logged = [0]  # the tick of each state row
     end_tick = np.zeros(size, dtype=int)
     active = outcome == _RUNNING
     b.scanner.first(state)
@@ -141,16 +143,22 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
         or (b.scanner.every - 1) * b.sim.dt > b.sim.max_scan_age
     )
     has_obstacles = b.obstacles.shape[-2] > 0
-    rows = np.flatnonzero(active)  # the robots computed each tick
-    n_live = rows.size
-    # The Functions mapped over the rows of the current bucket, their constant inputs
-    # written when the rows change, the rest every tick.
+    # A log row per robot and logged tick: target, raw, filtered and applied command, the
+    # state after the tick, the look-ahead index, the law's memory.
+    width, mem_slot = _MEMORY + m, slice(_MEMORY, _MEMORY + m)
+    # (first log row, robots, rows written so far, array): one chunk per set of live robots,
+    # written contiguously; scattered into one robot-major log at the end.
+    chunks: list[tuple[int, NDArray[np.int_], list[int], NDArray[np.float64]]] = []
+    # The working rows: the robots computed each tick, their state, memory, look-ahead
+    # index and distances to go, and what is constant while they run.
+    rows = np.flatnonzero(active) if compact else np.arange(size)
+    live: dict[str, Any] = {}
     pre_fn: Any = None  # the law (and, fused, the whole tick)
     post_fn: Any = None  # after the filter
     f_live = f_mem  # the filter's memory of the rows computed
 
     def gather() -> None:
-        nonlocal post_fn, pre_fn, f_live, n_live
+        nonlocal post_fn, pre_fn, f_live
         n_live = rows.size
         bucket = _bucket(n_live, size) if compact else size
         pad = np.concatenate([rows, np.full(bucket - n_live, rows[0])])
@@ -164,49 +172,66 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
             for name, buffer in [] if fn is None else fn.inputs.items():
                 if name in constants:
                     buffer[...] = constants[name][pad]
+        live.update(
+            x=state[rows],
+            memory=memory[rows],
+            index=index[rows],
+            togo=togo[:, rows],
+            goals=b.goals[rows],
+            tolerance=b.tolerance[rows],
+            limit=b.limit_ticks[rows],
+            lookahead=b.lookahead[rows],
+        )
         if compact and n_live < size:
             f_live = _subset(f_mem, rows, size)
             b.scanner.rows(rows)
+        # Untouched pages cost nothing: the chunk may reach to the time limit.
+        left = ticks - k if every == 1 else _light_rows(ticks - k, every)
+        chunks.append((len(logged), rows, [0], np.empty((left, n_live, width))))
 
-    if not compact:
-        rows = np.arange(size)  # every row, finished ones masked
+    def scatter() -> None:
+        # The working rows back into the whole batch's arrays.
+        state[rows], memory[rows], index[rows] = live["x"], live["memory"], live["index"]
+        togo[:, rows] = live["togo"]
+
+    k = 0
     if rows.size:
         gather()
-    no_collision = np.zeros(size, dtype=bool)
-    k = 0
     while k < ticks and active.any():
         t0 = time.perf_counter()
+        n_live = rows.size
         full = n_live == size
         sel: Any = slice(None) if full else rows
-        scan = b.scanner.at(k, state, None if full else rows)
-        x = state if full else state[sel]
-        if b.path is not None:
-            index[sel] = np.where(
-                active[sel], lookahead_index(b.path, x, index[sel], b.lookahead[sel]), index[sel]
-            )
-            target = b.path[index[sel]]
-        else:
-            target = b.goals if full else b.goals[sel]
+        x, mem, ix, ring_live = live["x"], live["memory"], live["index"], live["togo"]
+        if b.scanner.needed and not full:
+            state[rows] = x  # the scanner reads the whole batch's state
+        scan = b.scanner.at(k, x if full else state, None if full else rows)
         # Compacted, every row computed is live; otherwise a finished robot's rows are masked.
-        masked = not bool(active[sel].all())
-        live = active[sel][:, None]
-        memory_before = None
+        running = active[sel]
+        masked = not compact and not bool(running.all())
+        run_col = running[:, None]
+        if b.path is not None:
+            ahead = lookahead_index(b.path, x, ix, live["lookahead"])
+            ix = live["index"] = np.where(running, ahead, ix) if masked else ahead
+            target = b.path[ix]
+        else:
+            target = live["goals"]
         if symbolic:
             law = pre_fn.outputs
             pre_fn.inputs["x"][:n_live] = x
-            pre_fn.inputs["memory"][:n_live] = memory[sel]
-            memory_before = pre_fn.inputs["memory"][:n_live]  # the Function's copy
+            pre_fn.inputs["memory"][:n_live] = mem
             if b.path is not None:
                 pre_fn.inputs["target"][:n_live] = target
             pre_fn.evaluate()
             raw, seen = law["raw"][:n_live], law["seen"][:n_live]
-            memory[sel] = _kept(masked, live, law["memory_next"][:n_live], memory_before)
+            mem_next = _kept(masked, run_col, law["memory_next"][:n_live], mem)
         else:
-            raw, c_mem = controller.step(state, target, c_mem)
+            raw, c_mem = controller.step(x, target, c_mem)
             # SPEC §2: every controller output goes through the clamp, so the filter works on
             # a command the robot can execute; SPEC §7: the filter's output is clamped again
             # (in the post Function).
             seen = clamp(raw, b.limits[:, 0], b.limits[:, 1]) if b.sim.clamp_before_filter else raw
+            mem_next = mem
         if fused:  # the identity filter: the fused call ran the whole tick
             filtered, post = seen, pre_fn.outputs
         else:
@@ -217,8 +242,8 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
             post_fn.inputs["filtered"][:n_live], post_fn.inputs["x"][:n_live] = filtered, x
             post_fn.evaluate()
             post = post_fn.outputs
-        command = _kept(masked, live, post["command"][:n_live], 0.0)
-        new_x = _kept(masked, live, post["x_next"][:n_live], x)
+        command = _kept(masked, run_col, post["command"][:n_live], 0.0)
+        new_x = _kept(masked, run_col, post["x_next"][:n_live], x)
         d_goal = post["d_goal"][:n_live, 0]
         k += 1
         # SPEC §7's collision check, on the new state.
@@ -228,50 +253,48 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
             # A diverged tick is not executed: the robot keeps its state and memory, its
             # commands read zero (no NaN reaches the logs or the metrics), and its run ends
             # here.
-            bad = div[0] & active[sel]
-            who_bad = np.flatnonzero(bad) if full else rows[bad]
-            stage[who_bad] = div[1][bad]
+            bad = div[0] & running
+            stage[rows[bad]] = div[1][bad]
             raw, filtered = np.where(bad[:, None], 0.0, raw), np.where(bad[:, None], 0.0, filtered)
             command = np.where(bad[:, None], 0.0, command)
             new_x = np.where(bad[:, None], x, new_x)
-            if memory_before is not None:
-                memory[sel] = np.where(bad[:, None], memory_before, memory[sel])
+            mem_next = np.where(bad[:, None], mem, mem_next)
             if gaps is not None:
                 gaps = np.where(bad, np.inf, gaps)
             div = (bad, div[1])
+        who = np.flatnonzero(running) if masked else None
         if acc is not None:
-            who = np.flatnonzero(active[sel])
-            ran = who if full else rows[who]
-            gap = gaps[who] if gaps is not None else None
-            acc.tick(ran, x[who], new_x[who], raw[who], filtered[who], command[who], gap)
-        to_go = np.where(active[sel], b.to_go(new_x, index[sel], d_goal), togo[(k - 1) % ring, sel])
-        togo[k % ring, sel] = to_go
-        past = togo[(k - b.window) % ring, sel] if k >= b.window else None
-        # A finished robot's row is its frozen state's, which `ended &= active` ignores.
-        collided = gaps < 0 if gaps is not None else no_collision[:n_live]
+            if who is None:
+                acc.tick(rows, x, new_x, raw, filtered, command, gaps)
+            else:
+                gap = gaps[who] if gaps is not None else None
+                acc.tick(rows[who], x[who], new_x[who], raw[who], filtered[who], command[who], gap)
+        to_go = b.to_go(new_x, ix, d_goal)
+        if masked:
+            to_go = np.where(running, to_go, ring_live[(k - 1) % ring])
+        ring_live[k % ring] = to_go
+        past = ring_live[(k - b.window) % ring] if k >= b.window else None
+        # A finished robot's row is its frozen state's, which `ended &= running` ignores.
+        collided = gaps < 0 if gaps is not None else np.zeros(n_live, dtype=bool)
         ended, codes = b.ends(
             k,
             d_goal,
             to_go,
             past,
             collided,
-            b.tolerance[sel],
-            b.limit_ticks[sel],
-            index[sel],
+            live["tolerance"],
+            live["limit"],
+            ix,
             None if div is None else div[0],
         )
-        if full:
-            state = new_x
-        else:
-            state[sel] = new_x
-        was_active = active
+        live["x"], live["memory"] = new_x, mem_next
+        ran = rows if who is None else rows[who]
         if codes is not None:
             new = np.full(n_live, _RUNNING, dtype=np.int8)
             new[ended] = codes
-            ended &= active[sel]  # a finished robot's rows are not checked again
-            who_ended = np.flatnonzero(ended) if full else rows[ended]
-            outcome[who_ended] = new[ended]
-            end_tick[who_ended] = k
+            ended &= running  # a finished robot's rows are not checked again
+            outcome[rows[ended]] = new[ended]
+            end_tick[rows[ended]] = k
             active = outcome == _RUNNING
         # Full logs keep every tick; light logs every `every`-th and the last.
         last = k >= ticks or not active.any()
@@ -282,39 +305,71 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
         if logging:
             r = len(logged)
             logged.append(k)
-            states[r] = state
-            targets[r - 1, sel] = _kept(masked, live, target, 0.0)
-            raw_log[r - 1, sel] = _kept(masked, live, raw, 0.0)
-            filt_log[r - 1, sel] = _kept(masked, live, filtered, 0.0)
-            cmd_log[r - 1, sel] = command
-            index_log[r - 1] = index
-            if symbolic:
-                mem_log[r - 1] = memory
-            else:
+            written = chunks[-1][2]
+            row = chunks[-1][3][written[0]]
+            written[0] += 1
+            row[:, _TARGET] = _kept(masked, run_col, target, 0.0)
+            row[:, _RAW] = _kept(masked, run_col, raw, 0.0)
+            row[:, _FILTERED] = _kept(masked, run_col, filtered, 0.0)
+            row[:, _COMMAND], row[:, _STATE], row[:, _INDEX], row[:, mem_slot] = (
+                command,
+                new_x,
+                ix,
+                mem_next,
+            )
+            if not symbolic:
                 c_log.put(r - 1, c_mem)
             f_log.put(r - 1, f_mem)
         if regather:
+            scatter()
             rows = np.flatnonzero(active)
             gather()
         tick_seconds[k - 1] = time.perf_counter() - t0
         if acc is not None:
-            acc.tick_time(np.flatnonzero(was_active), tick_seconds[k - 1])
-    n = len(logged) - 1
-    memory_logs = dict(controller.unpack(mem_log[:n])._asdict()) if symbolic else c_log.trimmed(n)
+            acc.tick_time(ran, tick_seconds[k - 1])
+    if live:
+        scatter()
+    # Robot-major, so that each robot's rows are contiguous (the scatter of the chunks and
+    # the frozen tail are block copies); the result's arrays are time-major views of it.
+    ticks_logged = np.array(logged)
+    n_logged = ticks_logged.size
+    log = np.zeros((size, n_logged, width))
+    log[:, 0, _STATE] = b.start
+    for first, who_, written, chunk in chunks:
+        log[who_, first : first + written[0]] = chunk[: written[0]].transpose(1, 0, 2)
+    # A finished robot's log rows after its end: its state, look-ahead index and memory at
+    # its end, zero commands and targets (a robot that ended at k = 0: as it started).
+    for i in range(size):
+        e = int(end_tick[i])
+        after = int(np.searchsorted(ticks_logged, e, side="right"))  # first row past its end
+        if after < n_logged:
+            tail = log[i, after:]
+            tail[:, : _STATE.start] = 0.0
+            tail[:, _STATE] = state[i] if e > 0 else b.start[i]
+            tail[:, _INDEX] = index[i] if e > 0 else 0
+            tail[:, mem_slot] = memory[i] if e > 0 else memory0[i]
+    by_time = log.transpose(1, 0, 2)
+    n = n_logged - 1
+    commands = by_time[1:]
+    memory_logs = (
+        dict(controller.unpack(commands[:, :, mem_slot])._asdict())
+        if symbolic
+        else c_log.trimmed(n)
+    )
     return _Logs(
         ticks=k,
-        states=states[: n + 1],
-        targets=targets[:n],
-        raw=raw_log[:n],
-        filtered=filt_log[:n],
-        commands=cmd_log[:n],
+        states=by_time[:, :, _STATE],
+        targets=commands[:, :, _TARGET],
+        raw=commands[:, :, _RAW],
+        filtered=commands[:, :, _FILTERED],
+        commands=commands[:, :, _COMMAND],
         controller_memory=memory_logs,
         filter_memory=f_log.trimmed(n),
-        target_index=index_log[:n],
+        target_index=commands[:, :, _INDEX].astype(int),
         outcome=outcome,
         end_tick=end_tick,
         tick_seconds=tick_seconds[:k],
-        logged=np.array(logged),
+        logged=ticks_logged,
         stage=stage,
         accumulator=acc,
     )
