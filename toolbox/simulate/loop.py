@@ -146,9 +146,11 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
     # A log row per robot and logged tick: target, raw, filtered and applied command, the
     # state after the tick, the look-ahead index, the law's memory.
     width, mem_slot = _MEMORY + m, slice(_MEMORY, _MEMORY + m)
-    # (first log row, robots, rows written so far, array): one chunk per set of live robots,
-    # written contiguously; scattered into one robot-major log at the end.
-    chunks: list[tuple[int, NDArray[np.int_], list[int], NDArray[np.float64]]] = []
+    # Robot-major, so that a finished robot's frozen tail is a block copy; the result's
+    # arrays are time-major views of it. Untouched pages cost nothing: it may reach to the
+    # time limit.
+    log = np.zeros((size, n_rows, width))
+    log[:, 0, _STATE] = b.start
     # The working rows: the robots computed each tick, their state, memory, look-ahead
     # index and distances to go, and what is constant while they run.
     rows = np.flatnonzero(active) if compact else np.arange(size)
@@ -185,9 +187,7 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
         if compact and n_live < size:
             f_live = _subset(f_mem, rows, size)
             b.scanner.rows(rows)
-        # Untouched pages cost nothing: the chunk may reach to the time limit.
-        left = ticks - k if every == 1 else _light_rows(ticks - k, every)
-        chunks.append((len(logged), rows, [0], np.empty((left, n_live, width))))
+        live["row"] = np.empty((n_live, width))  # a logged tick's rows, then scattered
 
     def scatter() -> None:
         # The working rows back into the whole batch's arrays.
@@ -305,9 +305,7 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
         if logging:
             r = len(logged)
             logged.append(k)
-            written = chunks[-1][2]
-            row = chunks[-1][3][written[0]]
-            written[0] += 1
+            row = live["row"]
             row[:, _TARGET] = _kept(masked, run_col, target, 0.0)
             row[:, _RAW] = _kept(masked, run_col, raw, 0.0)
             row[:, _FILTERED] = _kept(masked, run_col, filtered, 0.0)
@@ -317,6 +315,10 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
                 ix,
                 mem_next,
             )
+            if full:
+                log[:, r] = row
+            else:
+                log[rows, r] = row
             if not symbolic:
                 c_log.put(r - 1, c_mem)
             f_log.put(r - 1, f_mem)
@@ -329,14 +331,9 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
             acc.tick_time(ran, tick_seconds[k - 1])
     if live:
         scatter()
-    # Robot-major, so that each robot's rows are contiguous (the scatter of the chunks and
-    # the frozen tail are block copies); the result's arrays are time-major views of it.
     ticks_logged = np.array(logged)
     n_logged = ticks_logged.size
-    log = np.zeros((size, n_logged, width))
-    log[:, 0, _STATE] = b.start
-    for first, who_, written, chunk in chunks:
-        log[who_, first : first + written[0]] = chunk[: written[0]].transpose(1, 0, 2)
+    log = log[:, :n_logged]
     # A finished robot's log rows after its end: its state, look-ahead index and memory at
     # its end, zero commands and targets (a robot that ended at k = 0: as it started).
     for i in range(size):
