@@ -45,7 +45,6 @@ from toolbox.params import LidarParams, SimParams
 __all__ = [
     "DEFAULT_MAX_BYTES",
     "DEFAULT_MAX_SECONDS",
-    "OBSTACLE_BUILD_SECONDS",
     "OBSTACLE_TICK_SECONDS",
     "ROBOT_BYTES",
     "ROBOT_TICK_SECONDS",
@@ -64,7 +63,7 @@ __all__ = [
 
 #: Wall time of one batch tick whatever the batch size [s]: the Python around the tick's
 #: Function calls, the goal, collision and stall checks, the logging. Measured 7-200 µs with
-#: a batch of one (the fused loop without a filter, the loop with the dearest filters) on
+#: a batch of one (the fused tick without a filter, the loop with the dearest filters) on
 #: the development machine (2 shared cores); the per-robot costs below cover the rest.
 TICK_SECONDS = 100e-6
 
@@ -116,15 +115,12 @@ ROBOT_TICK_SECONDS: dict[str, Mapping[str, float]] = {
         "dwa_classic": 200e-6,
     },
 }
-#: Wall time per robot, tick and obstacle circle [s]: the clearance and collision test of
-#: each circle in the tick Function, and the LiDAR's ray casts. Measured 2.5-3 µs with 1000
-#: and 2000 circles on the development machine, rounded up.
-OBSTACLE_TICK_SECONDS = 5e-6
-#: Wall time per obstacle circle of building and compiling the tick Functions, once per
-#: machine and obstacle count with the C backend [s]: measured 15 s at 1000 circles and 50 s
-#: at 2000 (``toolbox.world.MAX_OBSTACLES`` is 1000), rounded up; counted whenever the
-#: backend may be C (``SimParams.backend`` other than ``"vm"``), as if nothing were cached.
-OBSTACLE_BUILD_SECONDS = 0.025
+#: Wall time per robot, tick and obstacle circle [s]: the collision check of the new state
+#: against each circle (:func:`toolbox.kernels.clearances`) and the LiDAR's ray casts at
+#: 10 Hz. Measured 3.6 ns on the development machine (1.8 ns each) with 10,000 and 200,000
+#: circles, rounded up. The tick's Functions hold no world: no cost of building them grows
+#: with it.
+OBSTACLE_TICK_SECONDS = 5e-9
 #: Memory per robot that is not the logs [bytes]: working arrays and the solvers' problems
 #: (the MPC's OSQP problem per robot is the big one). Measured with tracemalloc as the
 #: peak of runs of 4 and 16 robots less their logs (``mpc`` 150-230 KiB, ``qp`` 29-35 KiB:
@@ -305,15 +301,13 @@ def estimate_batch(
         Tick, light logs, recorded scans; SPEC defaults when omitted.
     n_obstacles : int
         Obstacle circles of the batch's largest world: each costs
-        :data:`OBSTACLE_TICK_SECONDS` per robot and tick, and :data:`OBSTACLE_BUILD_SECONDS`
-        once where the tick Functions may be compiled to C.
+        :data:`OBSTACLE_TICK_SECONDS` per robot and tick.
 
     Returns
     -------
     Budget
         Peak memory of the batch's logs and of what each robot needs besides [bytes], its
-        wall time as if every robot ran to ``t_max`` (and the build of its tick Functions)
-        [s], and its robot-ticks.
+        wall time as if every robot ran to ``t_max`` [s], and its robot-ticks.
 
     Raises
     ------
@@ -346,17 +340,14 @@ def estimate_batch(
     rows = ticks + 1 if every == 1 else (ticks // every + 2 if every else 2)
     c_bytes = _log_bytes(controller, "controller")
     f_bytes = _log_bytes(avoidance, "filter")
-    # A row per robot: the loop with a filter logs state 5, target 2, three commands 6 and
-    # the look-ahead index 1, beside the memories; the fused loop without one keeps a row of
-    # 13 floats and the law's memory twice (the chunks and the log stacked from them), the
-    # target and the index. The larger of the two, whichever loop the simulator picks.
-    general = _FLOAT * 14 + c_bytes + f_bytes
-    fused = 2 * (_FLOAT * 13 + c_bytes) + _FLOAT * 3
+    # A row per robot: the loop logs state 5, target 2, three commands 6 and the look-ahead
+    # index 1, beside the memories.
+    row = _FLOAT * 14 + c_bytes + f_bytes
     fixed = _lookup(ROBOT_BYTES, controller, "controller") + _lookup(
         ROBOT_BYTES, avoidance, "filter"
     )
     # The logs, the wall time of each tick, what each robot needs besides.
-    total_bytes = rows * n * max(general, fused) + ticks * _FLOAT + n * fixed
+    total_bytes = rows * n * row + ticks * _FLOAT + n * fixed
     if sim.record_scans:
         scan_every = max(round(1.0 / (lidar.rate * sim.dt)), 1)
         # Kept as a list of scans, then stacked into one array: twice.
@@ -366,10 +357,9 @@ def estimate_batch(
         + _lookup(ROBOT_TICK_SECONDS, avoidance, "filter")
         + int(n_obstacles) * OBSTACLE_TICK_SECONDS
     )
-    build = int(n_obstacles) * OBSTACLE_BUILD_SECONDS if sim.backend != "vm" else 0.0
     return Budget(
         bytes=int(total_bytes),
-        seconds=build + ticks * (TICK_SECONDS + n * per_robot),
+        seconds=ticks * (TICK_SECONDS + n * per_robot),
         robot_ticks=ticks * n,
     )
 

@@ -36,19 +36,19 @@ def _tick_jacobian_function(law: str, dt: float) -> ca.Function:
     ctrl = _instance(law, dt)
 
     def build() -> ca.Function:
-        from toolbox.simulate import _tick_functions
+        from toolbox.simulate.tick import _tick_functions
 
-        tick = _tick_functions(ctrl, dt, True, "vm").functions["fused"]
+        tick = _tick_functions(ctrl, dt, True, "vm").function("fused")
         x, t = ca.SX.sym("x", 5), ca.SX.sym("t", 2)
         m, g = ca.SX.sym("m", ctrl.memory_size), ca.SX.sym("g", len(ctrl.gain_names))
         limits, p = ca.SX.sym("limits", 2), ca.SX.sym("p", 3)
-        out = tick(x, t, m, g, limits, p, t)
-        nxt = ca.vertcat(out[6:11], out[11 : 11 + ctrl.memory_size])
+        out = tick(x=x, target=t, memory=m, gains=g, limits=limits, p=p, goal=t)
+        nxt = ca.vertcat(out["x_next"], out["memory_next"])
         z = ca.vertcat(x, m)
         return ca.Function(
             f"tick_jac_{law}",
             [x, t, m, g, limits, p],
-            [ca.densify(out[11 : 11 + ctrl.memory_size]), ca.densify(ca.jacobian(nxt, z))],
+            [ca.densify(out["memory_next"]), ca.densify(ca.jacobian(nxt, z))],
         )
 
     return cached(("tick_jacobian", *ctrl.law_key), build)
