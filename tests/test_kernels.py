@@ -1,4 +1,4 @@
-"""The compiled kernels against their numpy references (toolbox.kernels)."""
+"""The compiled kernels against their numpy references (toolbox.kernels, tests/references.py)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from tests import references
 from toolbox import kernels
 from toolbox.avoidance import make_filter
 from toolbox.params import LidarParams, VFHParams
@@ -15,18 +16,15 @@ from toolbox.world import clutter
 
 
 @pytest.fixture
-def both():
-    """Run a callable under each kernel set; give back both results."""
+def both(monkeypatch):
+    """Run a callable with the kernels, then with their numpy references; give back both."""
 
     def run(fn):
-        out = {}
-        for name in kernels.KERNELS:
-            previous = kernels.set_kernels(name)
-            try:
-                out[name] = fn()
-            finally:
-                kernels.set_kernels(previous)
-        return out["numba"], out["numpy"]
+        compiled = fn()
+        with monkeypatch.context() as m:
+            references.install(m)
+            reference = fn()
+        return compiled, reference
 
     return run
 
@@ -109,12 +107,38 @@ def test_the_compiled_metric_accumulator_agrees_with_its_numpy_reference(both):
             np.testing.assert_array_equal(values, b[name], err_msg=name)
 
 
-def test_an_unknown_kernel_set_is_refused_in_one_line(monkeypatch):
-    monkeypatch.setattr(kernels, "_active", "gpu")
-    with pytest.raises(ValueError, match="ARBITER_KERNELS must be one of numba, numpy, got 'gpu'"):
-        kernels.kernels()
-    with pytest.raises(ValueError, match="set_kernels: name must be one of"):
-        kernels.set_kernels("gpu")
+def test_the_references_replace_every_kernel_the_library_calls(monkeypatch):
+    # Every kernel a library module imports has a reference that install() puts in its place,
+    # so a run "with the references" runs no compiled kernel at all.
+    import ast
+    import importlib
+    import pathlib
+
+    root = pathlib.Path(kernels.__file__).parent.parent
+    used = set()
+    for path in (root / "toolbox").rglob("*.py"):
+        module = ".".join(path.relative_to(root).with_suffix("").parts).removesuffix(".__init__")
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == "toolbox.kernels":
+                used |= {(module, alias.name) for alias in node.names}
+    assert {name for _, name in used} >= {"qp_pairs", "vfh_step", "nearest_hits", "clearances"}
+    with monkeypatch.context() as m:
+        references.install(m)
+        for module, name in used:
+            got = getattr(importlib.import_module(module), name)
+            assert got is getattr(references, name), (module, name)
+
+
+def test_importing_the_kernels_writes_nothing_to_the_environment():
+    import subprocess
+    import sys
+
+    code = (
+        "import os; before = dict(os.environ); import toolbox.kernels, toolbox.simulate; "
+        "assert dict(os.environ) == before, set(os.environ) ^ set(before)"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
 
 
 def test_the_qp_kernels_agree_with_the_numpy_reference(both):

@@ -10,7 +10,7 @@ checks, one robot at rest per example, that no filter but ``qp`` speeds up towar
 ahead; the property below extends it to batches of moving robots, held memories, the
 stronger statement ``v_safe`` in ``[min(0, v_cmd), max(0, v_cmd)]`` and a statement for
 ``qp``. ``tests/test_sensors.py`` checks the LiDAR against a brute-force loop for poses
-near the origin with the default kernels; the property below adds both kernel sets, far
+near the origin with the kernels; the property below adds their numpy references, far
 poses and any heading, per-robot worlds with padding, random sensors and the range limits on
 every ray, against a reference written independently of both.
 
@@ -30,10 +30,10 @@ from hypothesis import Phase, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from tests import references
 from toolbox.avoidance import FILTERS, make_filter
 from toolbox.avoidance.base import ANGLE_EPS
 from toolbox.controllers import CONTROLLERS, clamp, make_controller
-from toolbox.kernels import KERNELS, set_kernels
 from toolbox.model import MappedFunction, build_model, rk4
 from toolbox.params import DT, LidarParams, RobotParams, ZoneParams
 from toolbox.sensors import Scan, lidar_scan, ray_index
@@ -566,8 +566,8 @@ def _world(draw: Any, pose: np.ndarray, reach: float) -> np.ndarray:
     return rows[draw(st.permutations(list(range(rows.shape[0]))))] if rows.size else rows
 
 
-@pytest.mark.parametrize("kernel_set", KERNELS)
-def test_lidar_matches_a_brute_force_reference_on_random_worlds(kernel_set):
+@pytest.mark.parametrize("compiled", [True, False])
+def test_lidar_matches_a_brute_force_reference_on_random_worlds(compiled, monkeypatch):
     """Property: for 1 to 4 robots anywhere (x, y within ±1e3 m, θ within ±1e6 rad), circles
     around them (one world shared, or one per robot, padded with radius-0 rows to one array)
     and any sensor, with either kernel set: every range lies in [range_min, range_max]; a
@@ -603,8 +603,6 @@ def test_lidar_matches_a_brute_force_reference_on_random_worlds(kernel_set):
         np.testing.assert_allclose(scan.ranges[ok], ranges[ok], rtol=0, atol=1e-9)
         np.testing.assert_array_equal(scan.no_return[ok], no_return[ok])
 
-    previous = set_kernels(kernel_set)
-    try:
-        _run(prop, {}, None, share=2.0)  # cheap: twice the profile's examples
-    finally:
-        set_kernels(previous)
+    if not compiled:  # the kernel's numpy reference (tests/references.py)
+        references.install(monkeypatch)
+    _run(prop, {}, None, share=2.0)  # cheap: twice the profile's examples

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from tests import references
 from toolbox import kernels
 from toolbox.avoidance import VFH
 from toolbox.controllers import PIDController
@@ -153,16 +154,15 @@ def test_a_new_obstacle_count_compiles_nothing(monkeypatch):
     assert len(kernels._clearances.signatures) == signatures  # nor a new kernel type
 
 
-@pytest.mark.parametrize("kernel_set", kernels.KERNELS)
-def test_a_batch_of_worlds_collides_as_each_world_alone(kernel_set):
-    # Per-robot worlds, compacted as robots end: each robot reads its own world's circles.
-    previous = kernels.set_kernels(kernel_set)
-    try:
-        worlds = [_straight_into(x) for x in (2.0, 3.0, 4.0)]
-        batch = simulate(worlds, PIDController(), sim=SimParams(record_scans=False))
-        alone = [simulate(w, PIDController(), sim=SimParams(record_scans=False)) for w in worlds]
-    finally:
-        kernels.set_kernels(previous)
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_batch_of_worlds_collides_as_each_world_alone(compiled, monkeypatch):
+    # Per-robot worlds, compacted as robots end: each robot reads its own world's circles,
+    # with the clearance kernel and with its numpy reference.
+    if not compiled:
+        references.install(monkeypatch)
+    worlds = [_straight_into(x) for x in (2.0, 3.0, 4.0)]
+    batch = simulate(worlds, PIDController(), sim=SimParams(record_scans=False))
+    alone = [simulate(w, PIDController(), sim=SimParams(record_scans=False)) for w in worlds]
     assert batch.outcome.tolist() == ["collision"] * 3
     assert batch.end_tick.tolist() == [int(r.end_tick[0]) for r in alone]
     assert len(set(batch.end_tick.tolist())) == 3

@@ -1,13 +1,12 @@
-"""Compiled loops for the numeric per-tick work that numpy does slowly, beside its reference.
+"""Compiled loops for the numeric per-tick work that numpy does slowly.
 
 The dynamics and the controller laws are CasADi Functions (:mod:`toolbox.model`,
-:mod:`toolbox.controllers`). What is left per tick is geometry on the scan: distances from
-rollout points to returns, rays against circles, histograms. numpy computes it with large
-temporaries and one pass per operation; the loops here (compiled by numba, cached on disk
-beside the CasADi libraries of :mod:`toolbox.codegen`) make one pass and allocate nothing.
-Each kernel has a numpy reference in the module that uses it; the tests check that the two
-agree, and ``ARBITER_KERNELS=numpy`` in the environment (or :func:`set_kernels`) runs the
-references everywhere.
+:mod:`toolbox.controllers`). What is left per tick is geometry on the scan and the filters'
+bookkeeping: distances from rollout points to returns, rays against circles, histograms,
+the barrier's rows. numpy computes it with large temporaries and one pass per operation;
+the loops here (compiled by numba, cached on disk beside the CasADi libraries of
+:mod:`toolbox.codegen`) make one pass and allocate little. Each kernel's numpy reference
+lives in the tests (``tests/references.py``), which hold the two to the same results.
 """
 
 from __future__ import annotations
@@ -16,21 +15,21 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.codegen import cache_dir
 
-os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))
-
-import numba  # after NUMBA_CACHE_DIR is set, which it reads on import
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    # Numba's own setting, not the environment: the kernels below are cached beside the
+    # CasADi libraries (it is read when each is decorated, so before them).
+    numba.config.CACHE_DIR = str(cache_dir() / "numba")  # type: ignore[attr-defined]
 
 __all__ = [
-    "KERNELS",
     "accumulate_tick",
     "clearances",
     "emergency_stop_kernel",
-    "kernels",
     "nearest_hits",
     "qp_binding",
     "qp_pairs",
@@ -38,59 +37,8 @@ __all__ = [
     "qp_symmetry",
     "qp_tail",
     "rollout_distances",
-    "set_kernels",
     "vfh_step",
 ]
-
-#: The kernel sets: compiled loops, or the numpy references.
-KERNELS = ("numba", "numpy")
-
-_active = os.environ.get("ARBITER_KERNELS", "numba")
-
-
-def kernels() -> str:
-    """The kernel set in use: ``"numba"`` (default) or ``"numpy"``.
-
-    Returns
-    -------
-    str
-        One of :data:`KERNELS`: ``ARBITER_KERNELS`` of the environment at import, or what
-        :func:`set_kernels` chose since.
-
-    Raises
-    ------
-    ValueError
-        When ``ARBITER_KERNELS`` names neither (raised here, at first use, so that the
-        command line reports it in one line).
-
-    Examples
-    --------
-    >>> kernels() in KERNELS
-    True
-    """
-    if _active not in KERNELS:
-        raise ValueError(f"ARBITER_KERNELS must be one of {', '.join(KERNELS)}, got {_active!r}")
-    return _active
-
-
-def set_kernels(name: str) -> str:
-    """Choose the kernel set for the whole process; returns the previous one.
-
-    Parameters
-    ----------
-    name : {"numba", "numpy"}
-        Compiled loops, or the numpy references.
-
-    Returns
-    -------
-    str
-        The set in use before.
-    """
-    global _active
-    if name not in KERNELS:
-        raise ValueError(f"set_kernels: name must be one of {KERNELS}, got {name!r}")
-    previous, _active = _active, name
-    return previous
 
 
 @numba.njit(cache=True, nogil=True)
@@ -165,8 +113,8 @@ def rollout_distances(
     """Squared distances from rollouts to the nearest return that can matter, in one pass.
 
     A return counts when it lies within ``extent + pad`` of the robot, ``extent`` being the
-    farthest rollout point from it: the numpy reference in
-    :meth:`toolbox.avoidance.dwa_classic.DWAClassic` keeps the same returns.
+    farthest rollout point from it (the numpy reference in the tests keeps the same
+    returns).
 
     Parameters
     ----------
@@ -342,9 +290,11 @@ def vfh_step(
 ) -> tuple[NDArray[Any], ...]:
     """The VFH filter's rule in one compiled pass: (16), the gap, (17).
 
-    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.vfh.VFH.step` (its
-    reference), with the bins and the front sector precomputed by the filter; the emergency
-    stop follows, as for every filter (:func:`emergency_stop_kernel`).
+    Held by the tests to its numpy reference (the histogram of
+    :func:`toolbox.avoidance.vfh.polar_histogram`, the gap of
+    :func:`toolbox.avoidance.vfh.find_gap`), with the bins and the front sector precomputed
+    by the filter; the emergency stop follows, as for every filter
+    (:func:`emergency_stop_kernel`).
 
     Parameters
     ----------
@@ -458,10 +408,11 @@ def emergency_stop_kernel(
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """The emergency stop of SPEC §4 in one compiled pass.
 
-    The compiled twin of :func:`toolbox.avoidance.emergency_stop` (its numpy reference): on a
-    conservative reading of the scan, ``v = 0`` where a return with ``r < r_crit`` lies in the
-    cone ahead (``|φ| <= ahead_to``) and ``v > 0``, or behind (``|φ| >= behind_from``) and
-    ``v < 0``; a non-finite ``v`` or ``ω`` becomes 0 (a non-finite ``v`` counts as stopped).
+    The pass behind :func:`toolbox.avoidance.emergency_stop` (its numpy reference is in the
+    tests): on a conservative reading of the scan, ``v = 0`` where a return with
+    ``r < r_crit`` lies in the cone ahead (``|φ| <= ahead_to``) and ``v > 0``, or behind
+    (``|φ| >= behind_from``) and ``v < 0``; a non-finite ``v`` or ``ω`` becomes 0 (a
+    non-finite ``v`` counts as stopped).
 
     Parameters
     ----------
@@ -563,7 +514,7 @@ def nearest_hits(
 ) -> NDArray[np.float64]:
     """Nearest intersection per ray in one compiled pass (``inf`` for none), ``(n, n_rays)``.
 
-    The compiled twin of :func:`toolbox.sensors._nearest_hits` (its numpy reference): the
+    Behind :func:`toolbox.sensors.lidar_scan` (its numpy reference is in the tests): the
     same window of rays per (robot, circle) pair, circles beyond ``range_max`` skipped.
 
     Parameters
@@ -629,7 +580,7 @@ def clearances(
 ) -> NDArray[np.float64]:
     """Gap between each robot disc and the nearest circle in one compiled pass, ``(n,)``.
 
-    The compiled twin of :func:`toolbox.world.clearance` (its numpy reference), the same
+    The compiled pass of :func:`toolbox.world.clearance` (its reference in the tests), the same
     arithmetic term by term: ``min_j (hypot(c_j - p) - R_j) - robot_radius`` over the circles
     of radius > 0. A circle is skipped without its square root when one coordinate alone
     puts it no nearer than the nearest so far, so a large world costs a few operations per
@@ -687,7 +638,7 @@ def accumulate_tick(
     totals: NDArray[np.float64],
     ticks: NDArray[np.int64],
 ) -> None:
-    """One tick of :class:`toolbox.metrics.MetricAccumulator`, compiled (its numpy twin).
+    """One tick of :class:`toolbox.metrics.MetricAccumulator` (its numpy reference: the tests).
 
     ``totals`` is ``(n, 10)``: path, minimum gap, the speed two states back, jerk sum and
     peak, angular acceleration sum and peak, effort sum, changed ticks, wall time (unused
@@ -813,7 +764,7 @@ def qp_binding(
 ) -> tuple[NDArray[Any], ...]:
     """The ``qp`` filter's binding rows, normalised, and how far the nominal command breaks them.
 
-    The compiled twin of :func:`toolbox.avoidance.safety_filter._binding_rows` and the lines
+    The pass of :func:`toolbox.avoidance.safety_filter._binding_rows` and the lines
     of :meth:`~toolbox.avoidance.SafetyFilter.step` after it.
 
     Parameters
@@ -921,7 +872,7 @@ def qp_symmetry(
 ) -> tuple[NDArray[np.float64], NDArray[np.int8], NDArray[np.int64], NDArray[np.int64]]:
     """The ``qp`` filter's symmetry rule: the nominal command handed to the QP, and its state.
 
-    The compiled twin of the numpy lines of ``SafetyFilter._reference`` (its reference).
+    The rule of ``SafetyFilter._reference`` in one pass (its numpy reference is in the tests).
 
     Parameters
     ----------
@@ -997,7 +948,7 @@ def qp_tail(
 ) -> tuple[NDArray[Any], ...]:
     """The ``qp`` filter's bookkeeping after the solve: held, the counts, the intervention.
 
-    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.close`.
+    The books of ``SafetyFilter._close`` in one pass (its numpy reference is in the tests).
 
     Parameters
     ----------
@@ -1102,8 +1053,8 @@ def qp_pairs(
 ) -> tuple[Any, ...]:
     """The ``qp`` filter's valid robots and its (robot, point) pairs of one tick, in one call.
 
-    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step`
-    that check the inputs and pick the pairs. A robot is valid where its command, state and
+    A part of the ``qp`` filter's rule (its numpy reference is in the tests): the inputs
+    checked and the pairs picked. A robot is valid where its command, state and
     scan pose are all finite. Its pairs are the scan's points in ``use`` and the held points
     the latest scan lacks where within ``reach`` of the robot, robot by robot and column by
     column (``np.nonzero``'s order), with their points and row parts; an invalid robot has
@@ -1215,9 +1166,9 @@ def qp_rows(
 ) -> tuple[Any, ...]:
     """The ``qp`` filter's lowest rows, then, when no pair lies inside the margin, its binding rows.
 
-    The compiled twin of the numpy lines of :meth:`toolbox.avoidance.SafetyFilter.step` from
-    the pairs' rows to the binding rows (:func:`qp_binding` alone serves a tick whose pairs
-    get flanks first), in one call.
+    A part of the ``qp`` filter's rule (its numpy reference is in the tests): from the pairs'
+    rows to the binding rows (:func:`qp_binding` alone serves a tick whose pairs get flanks
+    first), in one call.
 
     Parameters
     ----------

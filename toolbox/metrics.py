@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.geometry import Input, State, wheel_speeds
-from toolbox.kernels import accumulate_tick, kernels
+from toolbox.kernels import accumulate_tick
 from toolbox.params import RobotParams
 from toolbox.simulate import RunResult
 from toolbox.world import clearance
@@ -421,43 +421,22 @@ class MetricAccumulator:
         if gap is None:
             obs = self.obstacles if self.obstacles.ndim == 2 else self.obstacles[who]
             gap = clearance(after, obs, 0.0) - self.radius[who]
-        if kernels() == "numba":
-            accumulate_tick(
-                np.asarray(who, dtype=np.int64),
-                np.ascontiguousarray(before, dtype=float),
-                np.ascontiguousarray(after, dtype=float),
-                np.ascontiguousarray(raw, dtype=float),
-                np.ascontiguousarray(filtered, dtype=float),
-                np.ascontiguousarray(command, dtype=float),
-                np.ascontiguousarray(gap, dtype=float),
-                self.limits,
-                self.clamp_before_filter,
-                self.dt,
-                self.b,
-                _CHANGE_TOL,
-                self.totals,
-                self.ticks,
-            )
-            return
-        t = self.totals  # the numpy reference of the same sums
-        t[who, 0] += np.hypot(after[:, 0] - before[:, 0], after[:, 1] - before[:, 1])
-        t[who, 1] = np.minimum(t[who, 1], gap)
-        acc = np.abs((after[:, State.OMEGA] - before[:, State.OMEGA]) / self.dt)
-        t[who, 5] += acc
-        t[who, 6] = np.maximum(t[who, 6], acc)
-        v0, v1, v2 = t[who, 2], before[:, State.V], after[:, State.V]
-        counts = self.ticks[who] >= 1  # a triple needs the state before `before`
-        second = np.where(counts, np.abs((v2 - 2.0 * v1 + v0) / self.dt**2), 0.0)
-        t[who, 3] += second
-        t[who, 4] = np.maximum(t[who, 4], second)
-        t[who, 2] = v1
-        left, right = wheel_speeds(command[:, Input.V_CMD], command[:, Input.OMEGA_CMD], self.b)
-        t[who, 7] += 0.5 * (left**2 + right**2)
-        seen = raw
-        if self.clamp_before_filter:
-            seen = np.clip(raw, -self.limits[who], self.limits[who])
-        t[who, 8] += np.any(np.abs(filtered - seen) > _CHANGE_TOL, axis=1)
-        self.ticks[who] += 1
+        accumulate_tick(
+            np.asarray(who, dtype=np.int64),
+            np.ascontiguousarray(before, dtype=float),
+            np.ascontiguousarray(after, dtype=float),
+            np.ascontiguousarray(raw, dtype=float),
+            np.ascontiguousarray(filtered, dtype=float),
+            np.ascontiguousarray(command, dtype=float),
+            np.ascontiguousarray(gap, dtype=float),
+            self.limits,
+            self.clamp_before_filter,
+            self.dt,
+            self.b,
+            _CHANGE_TOL,
+            self.totals,
+            self.ticks,
+        )
 
     def tick_time(self, who: NDArray[np.int_], seconds: float) -> None:
         """Charge each robot of ``who`` its ``1 / n`` share of a batch tick of ``seconds``."""

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from toolbox.geometry import State
-from toolbox.kernels import kernels, nearest_hits
+from toolbox.kernels import nearest_hits
 from toolbox.params import LidarParams
 
 __all__ = [
@@ -278,58 +278,6 @@ def check_obstacles(obstacles: ArrayLike, name: str = "obstacles") -> NDArray[np
     return obs
 
 
-def _nearest_hits(
-    pose: NDArray[np.float64],
-    obs: NDArray[np.float64],
-    angles: NDArray[np.float64],
-    range_max: float,
-) -> NDArray[np.float64]:
-    """Nearest intersection distance per ray, ``inf`` for no hit, shape (n, n_rays).
-
-    Only the rays that can touch a circle are intersected with it: a circle of radius R at
-    distance D subtends ``±asin(R / D)`` about its bearing, so each (robot, circle) pair gets
-    the few rays of that window (widened by one ray either side; the exact discriminant test
-    decides). Circles beyond ``range_max`` are skipped. For a batch this is several times
-    cheaper than intersecting every ray with every circle, with identical results.
-    """
-    n, k = pose.shape[0], angles.size
-    step = 2.0 * np.pi / k
-    wx = obs[..., 0] - pose[:, 0, None]  # circle centres relative to the sensor, (n, m)
-    wy = obs[..., 1] - pose[:, 1, None]
-    radius = np.broadcast_to(obs[..., 2], wx.shape)
-    dist2 = wx * wx + wy * wy
-    real = radius > 0  # radius 0 is padding
-    inside = real & (dist2 <= radius * radius)
-    dist = np.sqrt(dist2)
-    robot, circle = np.nonzero(real & ~inside & (dist - radius <= range_max))
-    bearing = np.arctan2(wy[robot, circle], wx[robot, circle]) - pose[robot, 2]
-    half = np.arcsin(np.minimum(radius[robot, circle] / dist[robot, circle], 1.0))
-    first = np.floor((bearing - half + np.pi) / step).astype(np.int64)
-    last = np.ceil((bearing + half + np.pi) / step).astype(np.int64)
-    count = np.minimum(last - first + 1, k)
-    pair = np.repeat(np.arange(robot.size), count)  # one entry per (pair, candidate ray)
-    offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
-    ray = (first[pair] + offset) % k
-    r_of, c_of = robot[pair], circle[pair]
-    # The ray's direction, cos and sin of θ + φ by the sum formulas (no trigonometry per ray).
-    cos_th, sin_th = np.cos(pose[:, 2])[r_of], np.sin(pose[:, 2])[r_of]
-    cos_phi, sin_phi = np.cos(angles)[ray], np.sin(angles)[ray]
-    ux = cos_th * cos_phi - sin_th * sin_phi
-    uy = sin_th * cos_phi + cos_th * sin_phi
-    cx, cy = wx[r_of, c_of], wy[r_of, c_of]
-    along = cx * ux + cy * uy  # distance along the ray to the point nearest the centre
-    across = cx * uy - cy * ux  # perpendicular miss distance (no cancellation for far circles)
-    disc = radius[r_of, c_of] ** 2 - across**2
-    t_near = along - np.sqrt(np.maximum(disc, 0.0))
-    hit = (disc >= 0) & (t_near >= 0)  # outside the circle, t_near >= 0 means ahead
-    nearest = np.full(n * k, np.inf)
-    np.minimum.at(nearest, (r_of * k + ray)[hit], t_near[hit])
-    nearest = nearest.reshape(n, k)
-    # Inside a circle: the solid surrounds the sensor, distance 0 on every ray.
-    nearest[inside.any(axis=1)] = 0.0
-    return nearest
-
-
 def lidar_scan(
     poses: ArrayLike,
     obstacles: ArrayLike,
@@ -393,10 +341,7 @@ def lidar_scan(
     if obs.shape[0] not in (1, n):
         raise ValueError(f"obstacles per robot must be {n} sets to match poses, got {obs.shape[0]}")
 
-    if kernels() == "numba":
-        nearest = nearest_hits(pose, obs, angles, params.range_max)
-    else:
-        nearest = _nearest_hits(pose, obs, angles, params.range_max)
+    nearest = nearest_hits(pose, obs, angles, params.range_max)
     no_return = nearest > params.range_max
     ranges = np.where(no_return, params.range_max, np.maximum(nearest, params.range_min))
     if params.noise_std > 0:

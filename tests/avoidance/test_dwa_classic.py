@@ -174,7 +174,7 @@ def test_the_grid_rollout_keeps_the_per_sample_rollouts_to_the_bit(backend):
 
 
 def test_the_compiled_distance_kernel_agrees_with_the_numpy_reference():
-    from toolbox.avoidance.dwa_classic import _rollout_distances
+    from tests.references import rollout_distances as _rollout_distances
     from toolbox.kernels import rollout_distances
 
     rng = np.random.default_rng(3)
@@ -201,7 +201,7 @@ def test_the_compiled_distance_kernel_agrees_with_the_numpy_reference():
 
 
 def test_plans_with_the_compiled_kernels_and_the_numpy_references_agree(monkeypatch):
-    from toolbox import kernels
+    from tests import references
 
     world = load_scenario("clutter").obstacles
     rng = np.random.default_rng(8)
@@ -219,14 +219,10 @@ def test_plans_with_the_compiled_kernels_and_the_numpy_references_agree(monkeypa
     command = np.column_stack([rng.uniform(-0.5, 1, n), rng.uniform(-1, 1, n)])
     target = np.tile([10.0, 0.0], (n, 1))
     f = DWAClassic()
-    plans = {}
-    for name in kernels.KERNELS:
-        previous = kernels.set_kernels(name)
-        try:
-            plans[name] = f.plan(command, s, state, target)
-        finally:
-            kernels.set_kernels(previous)
-    a, b = plans["numba"], plans["numpy"]
+    a = f.plan(command, s, state, target)
+    with monkeypatch.context() as m:
+        references.install(m)
+        b = f.plan(command, s, state, target)
     assert a.admissible.any() and not a.admissible.all()
     np.testing.assert_array_equal(a.admissible, b.admissible)
     np.testing.assert_allclose(a.clearance, b.clearance, rtol=0, atol=1e-12)

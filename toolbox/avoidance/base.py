@@ -11,8 +11,8 @@ from typing import Any, ClassVar, Generic, NamedTuple, Protocol, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.geometry import Input, State, check_robots
-from toolbox.kernels import emergency_stop_kernel, kernels
+from toolbox.geometry import State, check_robots
+from toolbox.kernels import emergency_stop_kernel
 from toolbox.params import ZoneParams
 from toolbox.sensors import Scan
 
@@ -425,28 +425,11 @@ def emergency_stop(
     # wider than the detection zone: no direction is known to be clear, so no motion is
     # taken; the turn in place still passes.
     blind = not scan.geometry_ok or unreadable_noise(scan, zones)
-    if kernels() == "numba":
-        return emergency_stop_kernel(
-            command, scan.ranges, scan.no_return, scan.angles, r_crit=zones.r_crit,
-            ahead_to=zones.stop_half_angle + ANGLE_EPS,
-            behind_from=np.pi - zones.stop_half_angle - ANGLE_EPS, blind=blind,
-        )  # fmt: skip
-    cmd = np.array(command, dtype=float)
-    # SPEC §8: a command that is not a number stops the robot; it never passes on.
-    bad = ~np.isfinite(cmd)
-    if bad.any():
-        cmd[bad] = 0.0
-    close = (~scan.no_return) & (scan.ranges < zones.r_crit)  # (n, n_rays)
-    phi = np.abs(scan.angles)
-    ahead = phi <= zones.stop_half_angle + ANGLE_EPS
-    behind = phi >= np.pi - zones.stop_half_angle - ANGLE_EPS
-    v = cmd[:, Input.V_CMD]
-    stopped = ((v > 0) & np.any(close & ahead, axis=1)) | ((v < 0) & np.any(close & behind, axis=1))
-    stopped |= bad[:, Input.V_CMD]
-    if blind:
-        stopped = v != 0
-    cmd[:, Input.V_CMD] = np.where(stopped, 0.0, v)
-    return cmd, stopped
+    return emergency_stop_kernel(
+        command, scan.ranges, scan.no_return, scan.angles, r_crit=zones.r_crit,
+        ahead_to=zones.stop_half_angle + ANGLE_EPS,
+        behind_from=np.pi - zones.stop_half_angle - ANGLE_EPS, blind=blind,
+    )  # fmt: skip
 
 
 def unreadable_noise(scan: Scan, zones: ZoneParams) -> bool:

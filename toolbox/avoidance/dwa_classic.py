@@ -93,9 +93,10 @@ subexpressions eliminated, so the heading and its ``sin`` and ``cos`` are evalua
 per column; it is mapped over the columns of every robot due and compiled to C when a
 compiler is found (:mod:`toolbox.codegen`), half the time of rolling each sample out alone,
 to the bit. The distances to the returns are one compiled pass
-(:func:`toolbox.kernels.rollout_distances`; the numpy reference expands ``|q|² - 2 p·q +
-|p|²`` as one matrix product). A whole plan of one robot, measured by ``make bench``, takes
-about 0.7 ms at the default grid and 0.8 ms at 240 samples of 30 steps.
+(:func:`toolbox.kernels.rollout_distances`; its numpy reference in the tests expands
+``|q|² - 2 p·q + |p|²`` as one matrix product). A whole plan of one robot, measured by
+``make bench``, takes about 0.7 ms at the default grid and 0.8 ms at 240 samples of 30
+steps.
 """
 
 from __future__ import annotations
@@ -112,7 +113,7 @@ from toolbox.avoidance.base import ScanFilter, Tick, check_filter_inputs, filter
 from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots, wrap_angle
-from toolbox.kernels import kernels, rollout_distances
+from toolbox.kernels import rollout_distances
 from toolbox.model import MappedFunction, build_model, linearize, rk4
 from toolbox.params import DWAClassicParams
 from toolbox.sensors import Scan
@@ -137,13 +138,6 @@ MAX_CHUNK = 16
 #: Scores this close to the best (relative) tie, and ties go to the first sample in grid
 #: order; the terms' rounding is ~1e-16 relative, a real difference in score far larger.
 TIE_RTOL = 1e-9
-
-#: Elements of the distance matrix computed at once (2 MB), to stay in cache.
-DISTANCE_CHUNK = 1 << 18
-
-#: A padding return row ``(0, 0, FAR)`` of the distance product never wins (finite: BLAS may
-#: multiply a padding value by 0).
-FAR = 1e300
 
 #: Detour angles from the target's bearing in the order they are tried [rad]: 0, then 5°
 #: steps alternating left and right, up to 180°.
@@ -748,8 +742,7 @@ class DWAClassic(ScanFilter[DWAClassicMemory]):
         # Distances in coordinates relative to each robot (small numbers, little rounding).
         x0, y0 = state[:, _X, None, None], state[:, _Y, None, None]
         qx, qy = points[..., 0] - x0[:, 0], points[..., 1] - y0[:, 0]  # (n, R)
-        distances = rollout_distances if kernels() == "numba" else _rollout_distances
-        nearest_sq, last_sq, start_sq, extent = distances(
+        nearest_sq, last_sq, start_sq, extent = rollout_distances(
             rollouts, k, x0[:, 0, 0], y0[:, 0, 0], qx, qy, has_return, radius + cap
         )
 
@@ -927,74 +920,3 @@ def _passage(
     t = np.clip((rx * sx + ry * sy) / np.where(length_sq > 0, length_sq, 1.0), 0.0, 1.0)
     gx, gy = rx - t * sx, ry - t * sy
     return np.sqrt(np.min(gx * gx + gy * gy, axis=2))
-
-
-def _rollout_distances(
-    rollouts: NDArray[np.float64],
-    k: int,
-    x0: NDArray[np.float64],
-    y0: NDArray[np.float64],
-    qx: NDArray[np.float64],
-    qy: NDArray[np.float64],
-    has_return: NDArray[np.bool_],
-    pad: float,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The numpy reference of :func:`toolbox.kernels.rollout_distances` (same arguments)."""
-    n, s = rollouts.shape[:2]
-    # Rows [p_x, p_y, 1] per robot, the right factor of the distance product.
-    p_aug = np.empty((n, 3, s * k))
-    px, py = p_aug[:, 0].reshape(n, s, k), p_aug[:, 1].reshape(n, s, k)
-    np.subtract(rollouts[:, :, :k], x0[:, None, None], out=px)
-    np.subtract(rollouts[:, :, k : 2 * k], y0[:, None, None], out=py)
-    p_aug[:, 2] = 1.0
-    p_sq = px * px + py * py
-    extent = np.sqrt(np.max(p_sq, axis=(1, 2)))
-    keep = has_return & (qx * qx + qy * qy <= ((extent + pad) ** 2)[:, None])
-    d_sq = _min_sq_distance(p_aug, p_sq.reshape(n, -1), qx, qy, keep).reshape(n, s, k)
-    d_sq[~keep.any(axis=1)] = np.inf  # not FAR, the padding, for a robot without returns
-    return np.min(d_sq[:, :, :-1], axis=2), d_sq[:, :, -1], d_sq[:, 0, 0], extent
-
-
-def _min_sq_distance(
-    p_aug: NDArray[np.float64],
-    p_sq: NDArray[np.float64],
-    qx: NDArray[np.float64],
-    qy: NDArray[np.float64],
-    keep: NDArray[np.bool_],
-) -> NDArray[np.float64]:
-    """Squared distance from each point to the nearest kept return (``FAR`` or ``inf`` without).
-
-    Parameters
-    ----------
-    p_aug : ndarray, shape (n, 3, P)
-        Points per robot as rows ``[p_x, p_y, 1]`` [m].
-    p_sq : ndarray, shape (n, P)
-        Their squared norms [m²].
-    qx, qy : ndarray, shape (n, R)
-        Returns per robot [m].
-    keep : ndarray of bool, shape (n, R)
-        The returns that count.
-
-    Returns
-    -------
-    ndarray, shape (n, P)
-    """
-    n, n_points = p_sq.shape
-    out = np.full((n, n_points), np.inf)
-    m = int(keep.sum(axis=1).max(initial=0))
-    if m == 0:
-        return out
-    # The kept returns first (stable: in ray order), padded with rows that never win.
-    # [-2 q_x, -2 q_y, |q|²] against [p_x, p_y, 1] gives |q|² - 2 p·q.
-    order = np.argsort(~keep, axis=1, kind="stable")[:, :m]
-    rows = np.arange(n)[:, None]
-    used, ox, oy = keep[rows, order], qx[rows, order], qy[rows, order]
-    q_aug = np.empty((n, m, 3))
-    q_aug[..., 0], q_aug[..., 1], q_aug[..., 2] = -2.0 * ox, -2.0 * oy, ox * ox + oy * oy
-    q_aug[~used] = (0.0, 0.0, FAR)
-    per_chunk = max(1, DISTANCE_CHUNK // (m * n_points))
-    for start in range(0, n, per_chunk):
-        stop = min(start + per_chunk, n)
-        g = np.matmul(q_aug[start:stop], p_aug[start:stop])  # (c, m, P)
-        out[start:stop] = np.maximum(g.min(axis=1) + p_sq[start:stop], 0.0)
-    return out

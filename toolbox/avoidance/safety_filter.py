@@ -185,7 +185,6 @@ from toolbox.avoidance.base import ScanFilter, Tick, emergency_stop, filter_para
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots
 from toolbox.kernels import (
-    kernels,
     qp_binding,
     qp_pairs,
     qp_rows,
@@ -1199,7 +1198,6 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
     ) -> tuple[NDArray[np.float64], NDArray[np.int8], NDArray[np.int_], NDArray[np.int_]]:
         """The symmetry rule: the nominal command handed to the QP, and the rule's state."""
         p = self.params
-        ref = cmd.copy()
         # count_nonzero, not any(): a fifth of the cost on a small batch, every tick.
         if not p.break_symmetry or not (
             np.count_nonzero(m.held)
@@ -1207,26 +1205,15 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
             or np.count_nonzero(m.back_ticks)
             or np.count_nonzero(m.held_ticks)
         ):
-            return ref, m.side, m.side_ticks, m.back_ticks
-        if kernels() == "numba":
-            return qp_symmetry(
-                cmd, m.held, m.side, m.side_ticks, m.held_ticks, m.back_ticks,
-                lambda: _freer_side(scan), turn_rate=p.turn_rate,
-                back_off_speed=p.back_off_speed, keep_side=self._side_ticks,
-                stuck=self._stuck_ticks, back_for=self._back_ticks, box=self._box,
-            )  # fmt: skip
+            return cmd.copy(), m.side, m.side_ticks, m.back_ticks
         # A side is chosen when the robot is first held and kept while it is held again
-        # within side_memory; otherwise it lapses.
-        side = np.where(m.side_ticks > 0, m.side, 0).astype(np.int8)
-        choose = m.held & (side == 0)
-        if choose.any():
-            side = np.where(choose, _freer_side(scan), side).astype(np.int8)
-        side_ticks = np.where(m.held, self._side_ticks, np.maximum(m.side_ticks - 1, 0))
-        back = np.where(m.held_ticks >= self._stuck_ticks, self._back_ticks, m.back_ticks)
-        turning = m.held | (back > 0)
-        ref[:, Input.OMEGA_CMD] = np.where(turning, side * p.turn_rate, ref[:, Input.OMEGA_CMD])
-        ref[:, Input.V_CMD] = np.where(back > 0, -p.back_off_speed, ref[:, Input.V_CMD])
-        return np.clip(ref, -self._box, self._box), side, side_ticks, back
+        # within side_memory; otherwise it lapses (the freer side, from the scan).
+        return qp_symmetry(
+            cmd, m.held, m.side, m.side_ticks, m.held_ticks, m.back_ticks,
+            lambda: _freer_side(scan), turn_rate=p.turn_rate,
+            back_off_speed=p.back_off_speed, keep_side=self._side_ticks,
+            stuck=self._stuck_ticks, back_for=self._back_ticks, box=self._box,
+        )  # fmt: skip
 
     def _backtrack(
         self,
@@ -1361,7 +1348,6 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
                 f"{ws.k} rays, got {n} and {k}; call init({n}) for this batch"
             )
         st = np.asarray(state, dtype=float)[:, :5]
-        compiled = kernels() == "numba"
         returns = ws.returns(scan_in, memory)
         if returns is None:
             returns = self._returns(scan, untrusted, memory)
@@ -1373,38 +1359,15 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         # the stopping path's and the capsule's (flat, pair by pair), both for a return, the
         # stopping path's alone for a shadow point (and below, for a flank). A robot whose
         # command, state or scan pose is not finite has no pairs.
-        if compiled:
-            lost_who, lost_col, lost_xy = returns.lost_flat
-            valid, everything_valid, robot, ray, points, part = qp_pairs(
-                cmd, st, scan.poses, use, lost_who, lost_col, lost_xy, self._return_range,
-                source, returns.shadow_from,
-            )  # fmt: skip
-        else:
-            # A sum is finite only where every term is; one of huge terms that overflows
-            # only sends the batch down the exact per-robot check below, which then finds it
-            # valid.
-            everything_valid = math.isfinite(float(cmd.sum() + st.sum() + scan.poses.sum()))
-            valid = (
-                np.ones(n, dtype=bool)
-                if everything_valid
-                else np.all(np.isfinite(np.hstack([cmd, st, scan.poses])), axis=1)
-            )
+        lost_who, lost_col, lost_xy = returns.lost_flat
+        valid, everything_valid, robot, _, points, part = qp_pairs(
+            cmd, st, scan.poses, use, lost_who, lost_col, lost_xy, self._return_range,
+            source, returns.shadow_from,
+        )  # fmt: skip
         if not everything_valid:
             st = np.where(valid[:, None], st, 0.0)
         finite_cmd = cmd if everything_valid else np.where(valid[:, None], cmd, 0.0)
         ref, side, side_ticks, back_ticks = self._reference(finite_cmd, scan, memory)
-        if not compiled:
-            lost_who, lost_col, pts = returns.lost_flat
-            if lost_who.size:
-                use = use.copy()
-                near = np.hypot(pts[:, 0] - st[lost_who, 0], pts[:, 1] - st[lost_who, 1])
-                use[lost_who, lost_col] = near < self._return_range
-            if not everything_valid:
-                use = use & valid[:, None]
-            robot, ray = np.nonzero(use)
-            points = source[robot, ray]
-            part = np.ones((robot.size, 2), dtype=bool)
-            part[:, 1] = ray < returns.shadow_from
         # The margin allows for the sensor's declared range noise (QPParams.noise_margin).
         c = self._c
         if scan.noise_std > 0:
@@ -1413,23 +1376,20 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt)
         # Rows below zero of returns outside the disc (one inside it, as a range read at
         # range_min, is no surface the disc could move off: its capsule's h is flat there).
-        binding = None
-        if compiled:
-            h_low, min_h, inside, binding = qp_rows(
-                h0, h1, g, part, robot, points, st, p.robot.robot_radius, ref, p.gamma,
-                p.relief, self._box,
-            )  # fmt: skip
-        else:
-            h_low = np.where(part, h0, np.inf).min(axis=1)
-            min_h = np.full(n, np.inf)
-            if n == 1:
-                min_h[:] = h_low.min(initial=np.inf)
-            else:
-                np.minimum.at(min_h, robot, h_low)
-            inside = np.flatnonzero((h_low < 0) & part[:, 1])
-            if inside.size:
-                off = points[inside] - st[robot[inside], :2]
-                inside = inside[np.hypot(off[:, 0], off[:, 1]) >= p.robot.robot_radius]
+        _, min_h, inside, binding = qp_rows(
+            h0,
+            h1,
+            g,
+            part,
+            robot,
+            points,
+            st,
+            p.robot.robot_radius,
+            ref,
+            p.gamma,
+            p.relief,
+            self._box,
+        )
         if inside.size:
             # The recovery rule on a return's flanks too (:func:`_flanks`): a robot inside its
             # margin moves out of the surface's nearest point, wherever between two rays it
@@ -1448,22 +1408,12 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
                 np.concatenate(a)[order] for a in ((h0, f0), (h1, f1), (g, fg), (part, f_part))
             )
         if binding is not None:
-            rb, g_n, b_n, violation, broken, bounds = binding
-        elif compiled:
-            rb, g_n, b_n, violation, broken, bounds = qp_binding(
+            _, g_n, b_n, violation, broken, bounds = binding
+        else:  # the pairs got flanks after qp_rows
+            _, g_n, b_n, violation, broken, bounds = qp_binding(
                 h0.ravel(), h1.ravel(), g.reshape(-1, 2), part.ravel(), robot, ref,
                 p.gamma, p.relief, self._box,
             )  # fmt: skip
-        else:
-            bind, g_n, b_n = _binding_rows(
-                h0.ravel(), h1.ravel(), g.reshape(-1, 2), p, self._box, part.ravel()
-            )
-            rb = np.repeat(robot, 2)[bind]  # sorted by robot, as np.nonzero returns them
-            # How far the nominal command breaks each row; > 0 breaks it.
-            violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
-            broken = np.zeros(n, dtype=bool)
-            broken[rb[violation > 0]] = True
-            bounds = np.searchsorted(rb, np.arange(n + 1))
 
         out = ref.copy()
         status = (
@@ -1550,16 +1500,9 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         valid, finite_cmd, back_ticks, held_before = ws.tail
         ws.tail = None
         v_nom = tick.command[:, Input.V_CMD]
-        if kernels() == "numba":
-            held, held_ticks, back_after, intervention = qp_tail(
-                out, finite_cmd, v_nom, valid, back_ticks, held_before, p.held_ratio
-            )
-        else:
-            backing = back_ticks > 0
-            held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < p.held_ratio * v_nom)
-            held_ticks = np.where(held, held_before + 1, 0)
-            back_after = np.maximum(back_ticks - 1, 0)
-            intervention = np.hypot(*(out - finite_cmd).T)
+        held, held_ticks, back_after, intervention = qp_tail(
+            out, finite_cmd, v_nom, valid, back_ticks, held_before, p.held_ratio
+        )
         fields: list[Any] = list(memory)  # fields by position: a third of _replace's cost
         fields[_HELD], fields[_HELD_TICKS], fields[_BACK_TICKS] = held, held_ticks, back_after
         fields[_INTERVENTION] = intervention

@@ -8,8 +8,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import ANGLE_EPS, ScanFilter, Tick, filter_params
-from toolbox.geometry import Input, check_robots, tracking_errors, wrap_angle
-from toolbox.kernels import kernels, vfh_step
+from toolbox.geometry import check_robots, wrap_angle
+from toolbox.kernels import vfh_step
 from toolbox.params import VFHParams
 from toolbox.sensors import Scan
 
@@ -287,33 +287,20 @@ class VFH(ScanFilter[VFHMemory]):
         cmd, scan, state, target = tick[:4]
         p = self.params
         stopped = np.zeros(cmd.shape[0], dtype=bool)
-        if kernels() == "numba":  # the same rule in one compiled pass
-            out, hist, active, start, width, angle = vfh_step(
-                scan.ranges,
-                scan.no_return,
-                self._bins(scan.angles),
-                state,
-                target,
-                cmd,
-                self.front_bins,
-                n_bins=p.n_bins,
-                h_free=p.h_free,
-                r_det=p.zones.r_det,
-                widest=p.gap_rule == "widest",
-                speed_factor=p.speed_factor,
-                k_gap=p.k_gap,
-            )
-            return out, VFHMemory(hist, active, start, width, angle, stopped)
-        hist = polar_histogram(scan, p.n_bins, p.zones.r_det)
-        free = hist < p.h_free
-        active = np.any(~free & self.front_bins[None, :], axis=1)
-        _, beta = tracking_errors(np.asarray(state, dtype=float), np.asarray(target, dtype=float))
-        gaps = find_gap(free, beta, p.gap_rule)
-        v = cmd[:, Input.V_CMD]
-        v_avoid = np.where(gaps.found, p.speed_factor * v, 0.0)
-        w_avoid = np.where(gaps.found, p.k_gap * gaps.angle, cmd[:, Input.OMEGA_CMD])
-        out = np.stack(
-            [np.where(active, v_avoid, v), np.where(active, w_avoid, cmd[:, Input.OMEGA_CMD])],
-            axis=1,
+        # The rule in one compiled pass (its numpy reference is in the tests).
+        out, hist, active, start, width, angle = vfh_step(
+            scan.ranges,
+            scan.no_return,
+            self._bins(scan.angles),
+            state,
+            target,
+            cmd,
+            self.front_bins,
+            n_bins=p.n_bins,
+            h_free=p.h_free,
+            r_det=p.zones.r_det,
+            widest=p.gap_rule == "widest",
+            speed_factor=p.speed_factor,
+            k_gap=p.k_gap,
         )
-        return out, VFHMemory(hist, active, gaps.start, gaps.width, gaps.angle, stopped)
+        return out, VFHMemory(hist, active, start, width, angle, stopped)

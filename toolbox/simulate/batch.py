@@ -10,12 +10,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.kernels import clearances, kernels
+from toolbox.kernels import clearances
 from toolbox.params import SimParams
 from toolbox.simulate.result import _COLLISION, _DIVERGED, _GOAL, _RUNNING, _STALLED, _TIMEOUT
 from toolbox.simulate.scans import _Scanner
 from toolbox.trajectories import remaining_length
-from toolbox.world import Scenario, clearance
+from toolbox.world import Scenario
 
 #: Beyond this many times the clamp's speeds the velocity states have left the physics: a
 #: first-order lag driven by a clamped command never exceeds the clamp.
@@ -78,14 +78,11 @@ class _Batch:
 
         The gap between each robot's disc and the nearest circle of its world; negative is a
         collision. The worlds are arrays, not part of the tick's Functions: a compiled pass
-        over the circles (:func:`toolbox.kernels.clearances`), or its numpy reference
-        :func:`toolbox.world.clearance` under ``ARBITER_KERNELS=numpy``.
+        over the circles (:func:`toolbox.kernels.clearances`, whose reference
+        :func:`toolbox.world.clearance` the tests hold it to).
         """
         obs, world = self.worlds
-        if kernels() == "numba":
-            return clearances(x, obs, world[rows], self.radius[rows])
-        own = obs[0] if obs.shape[0] == 1 else obs[world[rows]]
-        return clearance(x, own, self.radius[rows])
+        return clearances(x, obs, world[rows], self.radius[rows])
 
     @cached_property
     def first_limit(self) -> int:

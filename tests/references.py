@@ -1,0 +1,350 @@
+"""The numpy references of the compiled kernels (:mod:`toolbox.kernels`).
+
+Each function here has the signature and the results of the kernel of the same name: the
+numpy lines that the library ran before its loops were compiled, kept as the reference the
+tests hold the kernels to. :func:`install` puts every one in place of its kernel in the
+modules that call it (``monkeypatch``), so a whole run can be made with the references and
+compared with the run the library makes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from toolbox.avoidance.vfh import find_gap
+from toolbox.geometry import Input, State, tracking_errors, wheel_speeds
+from toolbox.world import clearance
+
+#: A padding return row ``(0, 0, FAR)`` of the distance product never wins (finite: BLAS may
+#: multiply a padding value by 0).
+FAR = 1e300
+#: Elements of the distance matrix computed at once (2 MB), to stay in cache.
+DISTANCE_CHUNK = 1 << 18
+
+
+def install(monkeypatch: Any) -> None:
+    """Run the numpy references in place of every kernel (for one test)."""
+    import importlib
+
+    this = globals()
+    for module, names in (
+        ("toolbox.sensors", ["nearest_hits"]),
+        ("toolbox.avoidance.dwa_classic", ["rollout_distances"]),
+        ("toolbox.simulate.batch", ["clearances"]),
+        ("toolbox.metrics", ["accumulate_tick"]),
+        ("toolbox.avoidance.base", ["emergency_stop_kernel"]),
+        ("toolbox.avoidance.vfh", ["vfh_step"]),
+        (
+            "toolbox.avoidance.safety_filter",
+            ["qp_pairs", "qp_rows", "qp_binding", "qp_symmetry", "qp_tail"],
+        ),
+    ):
+        loaded = importlib.import_module(module)
+        for name in names:
+            assert hasattr(loaded, name), (module, name)
+            monkeypatch.setattr(loaded, name, this[name])
+
+
+def nearest_hits(
+    pose: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    angles: NDArray[np.float64],
+    range_max: float,
+) -> NDArray[np.float64]:
+    """Nearest intersection distance per ray, ``inf`` for no hit, shape (n, n_rays).
+
+    Only the rays that can touch a circle are intersected with it: a circle of radius R at
+    distance D subtends ``±asin(R / D)`` about its bearing, so each (robot, circle) pair gets
+    the few rays of that window (widened by one ray either side; the exact discriminant test
+    decides). Circles beyond ``range_max`` are skipped. For a batch this is several times
+    cheaper than intersecting every ray with every circle, with identical results.
+    """
+    n, k = pose.shape[0], angles.size
+    step = 2.0 * np.pi / k
+    wx = obs[..., 0] - pose[:, 0, None]  # circle centres relative to the sensor, (n, m)
+    wy = obs[..., 1] - pose[:, 1, None]
+    radius = np.broadcast_to(obs[..., 2], wx.shape)
+    dist2 = wx * wx + wy * wy
+    real = radius > 0  # radius 0 is padding
+    inside = real & (dist2 <= radius * radius)
+    dist = np.sqrt(dist2)
+    robot, circle = np.nonzero(real & ~inside & (dist - radius <= range_max))
+    bearing = np.arctan2(wy[robot, circle], wx[robot, circle]) - pose[robot, 2]
+    half = np.arcsin(np.minimum(radius[robot, circle] / dist[robot, circle], 1.0))
+    first = np.floor((bearing - half + np.pi) / step).astype(np.int64)
+    last = np.ceil((bearing + half + np.pi) / step).astype(np.int64)
+    count = np.minimum(last - first + 1, k)
+    pair = np.repeat(np.arange(robot.size), count)  # one entry per (pair, candidate ray)
+    offset = np.arange(pair.size) - np.repeat(np.cumsum(count) - count, count)
+    ray = (first[pair] + offset) % k
+    r_of, c_of = robot[pair], circle[pair]
+    # The ray's direction, cos and sin of θ + φ by the sum formulas (no trigonometry per ray).
+    cos_th, sin_th = np.cos(pose[:, 2])[r_of], np.sin(pose[:, 2])[r_of]
+    cos_phi, sin_phi = np.cos(angles)[ray], np.sin(angles)[ray]
+    ux = cos_th * cos_phi - sin_th * sin_phi
+    uy = sin_th * cos_phi + cos_th * sin_phi
+    cx, cy = wx[r_of, c_of], wy[r_of, c_of]
+    along = cx * ux + cy * uy  # distance along the ray to the point nearest the centre
+    across = cx * uy - cy * ux  # perpendicular miss distance (no cancellation for far circles)
+    disc = radius[r_of, c_of] ** 2 - across**2
+    t_near = along - np.sqrt(np.maximum(disc, 0.0))
+    hit = (disc >= 0) & (t_near >= 0)  # outside the circle, t_near >= 0 means ahead
+    nearest = np.full(n * k, np.inf)
+    np.minimum.at(nearest, (r_of * k + ray)[hit], t_near[hit])
+    nearest = nearest.reshape(n, k)
+    # Inside a circle: the solid surrounds the sensor, distance 0 on every ray.
+    nearest[inside.any(axis=1)] = 0.0
+    return nearest
+
+
+def rollout_distances(
+    rollouts: NDArray[np.float64],
+    k: int,
+    x0: NDArray[np.float64],
+    y0: NDArray[np.float64],
+    qx: NDArray[np.float64],
+    qy: NDArray[np.float64],
+    has_return: NDArray[np.bool_],
+    pad: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`toolbox.kernels.rollout_distances`."""
+    n, s = rollouts.shape[:2]
+    # Rows [p_x, p_y, 1] per robot, the right factor of the distance product.
+    p_aug = np.empty((n, 3, s * k))
+    px, py = p_aug[:, 0].reshape(n, s, k), p_aug[:, 1].reshape(n, s, k)
+    np.subtract(rollouts[:, :, :k], x0[:, None, None], out=px)
+    np.subtract(rollouts[:, :, k : 2 * k], y0[:, None, None], out=py)
+    p_aug[:, 2] = 1.0
+    p_sq = px * px + py * py
+    extent = np.sqrt(np.max(p_sq, axis=(1, 2)))
+    keep = has_return & (qx * qx + qy * qy <= ((extent + pad) ** 2)[:, None])
+    d_sq = _min_sq_distance(p_aug, p_sq.reshape(n, -1), qx, qy, keep).reshape(n, s, k)
+    d_sq[~keep.any(axis=1)] = np.inf  # not FAR, the padding, for a robot without returns
+    return np.min(d_sq[:, :, :-1], axis=2), d_sq[:, :, -1], d_sq[:, 0, 0], extent
+
+
+def _min_sq_distance(
+    p_aug: NDArray[np.float64],
+    p_sq: NDArray[np.float64],
+    qx: NDArray[np.float64],
+    qy: NDArray[np.float64],
+    keep: NDArray[np.bool_],
+) -> NDArray[np.float64]:
+    """Squared distance from each point to the nearest kept return (``FAR`` or ``inf`` without).
+
+    Parameters
+    ----------
+    p_aug : ndarray, shape (n, 3, P)
+        Points per robot as rows ``[p_x, p_y, 1]`` [m].
+    p_sq : ndarray, shape (n, P)
+        Their squared norms [m²].
+    qx, qy : ndarray, shape (n, R)
+        Returns per robot [m].
+    keep : ndarray of bool, shape (n, R)
+        The returns that count.
+
+    Returns
+    -------
+    ndarray, shape (n, P)
+    """
+    n, n_points = p_sq.shape
+    out = np.full((n, n_points), np.inf)
+    m = int(keep.sum(axis=1).max(initial=0))
+    if m == 0:
+        return out
+    # The kept returns first (stable: in ray order), padded with rows that never win.
+    # [-2 q_x, -2 q_y, |q|²] against [p_x, p_y, 1] gives |q|² - 2 p·q.
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :m]
+    rows = np.arange(n)[:, None]
+    used, ox, oy = keep[rows, order], qx[rows, order], qy[rows, order]
+    q_aug = np.empty((n, m, 3))
+    q_aug[..., 0], q_aug[..., 1], q_aug[..., 2] = -2.0 * ox, -2.0 * oy, ox * ox + oy * oy
+    q_aug[~used] = (0.0, 0.0, FAR)
+    per_chunk = max(1, DISTANCE_CHUNK // (m * n_points))
+    for start in range(0, n, per_chunk):
+        stop = min(start + per_chunk, n)
+        g = np.matmul(q_aug[start:stop], p_aug[start:stop])  # (c, m, P)
+        out[start:stop] = np.maximum(g.min(axis=1) + p_sq[start:stop], 0.0)
+    return out
+
+
+def clearances(
+    x: NDArray[np.float64], obs: NDArray[np.float64], world: NDArray[np.int64], radius: Any
+) -> NDArray[np.float64]:
+    """:func:`toolbox.kernels.clearances`: :func:`toolbox.world.clearance` of each robot's world."""
+    own = obs[0] if obs.shape[0] == 1 else obs[world]
+    return clearance(x, own, radius)
+
+
+def accumulate_tick(
+    who: Any, before: Any, after: Any, raw: Any, filtered: Any, command: Any, gap: Any,
+    limits: Any, clamp_before_filter: bool, dt: float, b: float, tol: float, totals: Any,
+    ticks: Any,
+) -> None:  # fmt: skip
+    """:func:`toolbox.kernels.accumulate_tick`: one tick of the metric sums, in place."""
+    t = totals
+    t[who, 0] += np.hypot(after[:, 0] - before[:, 0], after[:, 1] - before[:, 1])
+    t[who, 1] = np.minimum(t[who, 1], gap)
+    acc = np.abs((after[:, State.OMEGA] - before[:, State.OMEGA]) / dt)
+    t[who, 5] += acc
+    t[who, 6] = np.maximum(t[who, 6], acc)
+    v0, v1, v2 = t[who, 2], before[:, State.V], after[:, State.V]
+    counts = ticks[who] >= 1  # a triple needs the state before `before`
+    second = np.where(counts, np.abs((v2 - 2.0 * v1 + v0) / dt**2), 0.0)
+    t[who, 3] += second
+    t[who, 4] = np.maximum(t[who, 4], second)
+    t[who, 2] = v1
+    left, right = wheel_speeds(command[:, Input.V_CMD], command[:, Input.OMEGA_CMD], b)
+    t[who, 7] += 0.5 * (left**2 + right**2)
+    seen = raw
+    if clamp_before_filter:
+        seen = np.clip(raw, -limits[who], limits[who])
+    t[who, 8] += np.any(np.abs(filtered - seen) > tol, axis=1)
+    ticks[who] += 1
+
+
+def emergency_stop_kernel(
+    command: Any, ranges: Any, no_return: Any, angles: Any, *, r_crit: float,
+    ahead_to: float, behind_from: float, blind: bool,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:  # fmt: skip
+    """:func:`toolbox.kernels.emergency_stop_kernel`: SPEC §4's stop."""
+    cmd = np.array(command, dtype=float)
+    # SPEC §8: a command that is not a number stops the robot; it never passes on.
+    bad = ~np.isfinite(cmd)
+    if bad.any():
+        cmd[bad] = 0.0
+    close = (~no_return) & (ranges < r_crit)  # (n, n_rays)
+    phi = np.abs(angles)
+    ahead, behind = phi <= ahead_to, phi >= behind_from
+    v = cmd[:, Input.V_CMD]
+    stopped = ((v > 0) & np.any(close & ahead, axis=1)) | ((v < 0) & np.any(close & behind, axis=1))
+    stopped |= bad[:, Input.V_CMD]
+    if blind:
+        stopped = v != 0
+    cmd[:, Input.V_CMD] = np.where(stopped, 0.0, v)
+    return cmd, stopped
+
+
+def vfh_step(
+    ranges: Any, no_return: Any, bin_of_ray: Any, state: Any, target: Any, command: Any,
+    front: Any, *, n_bins: int, h_free: float, r_det: float, widest: bool,
+    speed_factor: float, k_gap: float,
+) -> tuple[NDArray[Any], ...]:  # fmt: skip
+    """:func:`toolbox.kernels.vfh_step`: SPEC (16), the gap (:func:`find_gap`) and (17)."""
+    near = (~no_return) & (ranges < r_det)
+    weight = np.where(near, 1.0 / np.where(near, ranges, 1.0), 0.0)  # (n, n_rays)
+    onehot = bin_of_ray[:, None] == np.arange(n_bins)[None, :]  # (n_rays, n_bins)
+    hist = np.asarray(weight @ onehot)
+    free = hist < h_free
+    active = np.any(~free & front[None, :], axis=1)
+    _, beta = tracking_errors(np.asarray(state, dtype=float), np.asarray(target, dtype=float))
+    gaps = find_gap(free, beta, "widest" if widest else "nearest_to_target")
+    cmd = np.asarray(command, dtype=float)
+    v = cmd[:, Input.V_CMD]
+    v_avoid = np.where(gaps.found, speed_factor * v, 0.0)
+    w_avoid = np.where(gaps.found, k_gap * gaps.angle, cmd[:, Input.OMEGA_CMD])
+    out = np.stack(
+        [np.where(active, v_avoid, v), np.where(active, w_avoid, cmd[:, Input.OMEGA_CMD])],
+        axis=1,
+    )
+    return out, hist, active, gaps.start, gaps.width, gaps.angle
+
+
+def qp_pairs(
+    cmd: Any, state: Any, poses: Any, use: Any, lost_who: Any, lost_col: Any, lost_xy: Any,
+    reach: float, source: Any, shadow_from: int,
+) -> tuple[Any, ...]:  # fmt: skip
+    """:func:`toolbox.kernels.qp_pairs`: the valid robots and their (robot, point) pairs."""
+    n = cmd.shape[0]
+    valid = np.all(np.isfinite(np.hstack([cmd, state[:, :5], poses[:, :3]])), axis=1)
+    st = np.where(valid[:, None], state[:, :5], 0.0)
+    use = use.copy()
+    pts = np.asarray(lost_xy, dtype=float).reshape(-1, 2)
+    if lost_who.size:
+        near = np.hypot(pts[:, 0] - st[lost_who, 0], pts[:, 1] - st[lost_who, 1])
+        use[lost_who, lost_col] = near < reach
+    use &= valid[:, None]
+    robot, ray = np.nonzero(use)
+    points = source[robot, ray]
+    part = np.ones((robot.size, 2), dtype=bool)
+    part[:, 1] = ray < shadow_from
+    assert valid.shape == (n,)
+    return valid, bool(valid.all()), robot, ray, points, part
+
+
+def qp_binding(
+    h0: Any, h1: Any, g: Any, keep: Any, robot: Any, ref: Any, gamma: float, relief: float,
+    box: Any,
+) -> tuple[Any, ...]:  # fmt: skip
+    """:func:`toolbox.kernels.qp_binding`: the rows that can bind, normalised, and the broken."""
+    n = ref.shape[0]
+    # A row below zero gets no relief: h(x⁺) >= min((1 - γ) h(x), h(x⁺(0))) to first order.
+    b = np.minimum((1.0 - gamma) * h0 - h1, np.where(h0 < 0, 0.0, -relief))
+    bind = (-(np.abs(g) @ box) < b) & keep
+    norm = np.hypot(g[bind, 0], g[bind, 1])
+    g_n, b_n = g[bind] / norm[:, None], b[bind] / norm
+    rb = np.repeat(robot, 2)[bind]  # sorted by robot, as np.nonzero returns them
+    # How far the nominal command breaks each row; > 0 breaks it.
+    violation = b_n - np.einsum("mj,mj->m", g_n, ref[rb])
+    broken = np.zeros(n, dtype=bool)
+    broken[rb[violation > 0]] = True
+    bounds = np.searchsorted(rb, np.arange(n + 1))
+    return rb, g_n, b_n, violation, broken, bounds
+
+
+def qp_rows(
+    h0: Any, h1: Any, g: Any, part: Any, robot: Any, points: Any, state: Any, radius: float,
+    ref: Any, gamma: float, relief: float, box: Any,
+) -> tuple[Any, ...]:  # fmt: skip
+    """:func:`toolbox.kernels.qp_rows`: the lowest rows, then the binding ones (or None)."""
+    n = ref.shape[0]
+    h_low = np.where(part, h0, np.inf).min(axis=1)
+    min_h = np.full(n, np.inf)
+    np.minimum.at(min_h, robot, h_low)
+    inside = np.flatnonzero((h_low < 0) & part[:, 1])
+    if inside.size:
+        off = points[inside] - state[robot[inside], :2]
+        inside = inside[np.hypot(off[:, 0], off[:, 1]) >= radius]
+    if inside.size:
+        return h_low, min_h, inside, None
+    binding = qp_binding(
+        h0.ravel(), h1.ravel(), g.reshape(-1, 2), part.ravel(), robot, ref, gamma, relief, box
+    )
+    return h_low, min_h, inside, binding
+
+
+def qp_symmetry(
+    cmd: Any, held: Any, side: Any, side_ticks: Any, held_ticks: Any, back_ticks: Any,
+    freer: Any, *, turn_rate: float, back_off_speed: float, keep_side: int, stuck: int,
+    back_for: int, box: Any,
+) -> tuple[Any, ...]:  # fmt: skip
+    """:func:`toolbox.kernels.qp_symmetry`: the symmetry rule's reference command and state."""
+    ref = np.array(cmd, dtype=float)
+    # A side is chosen when the robot is first held and kept while it is held again within
+    # side_memory; otherwise it lapses.
+    side = np.where(side_ticks > 0, side, 0).astype(np.int8)
+    choose = held & (side == 0)
+    if choose.any():
+        side = np.where(choose, freer(), side).astype(np.int8)
+    side_ticks = np.where(held, keep_side, np.maximum(side_ticks - 1, 0))
+    back = np.where(held_ticks >= stuck, back_for, back_ticks)
+    turning = held | (back > 0)
+    ref[:, Input.OMEGA_CMD] = np.where(turning, side * turn_rate, ref[:, Input.OMEGA_CMD])
+    ref[:, Input.V_CMD] = np.where(back > 0, -back_off_speed, ref[:, Input.V_CMD])
+    return np.clip(ref, -box, box), side, side_ticks, back
+
+
+def qp_tail(
+    out: Any, given: Any, v_nom: Any, valid: Any, back_ticks: Any, held_ticks: Any,
+    held_ratio: float,
+) -> tuple[Any, ...]:  # fmt: skip
+    """:func:`toolbox.kernels.qp_tail`: held, the counts and the intervention."""
+    backing = back_ticks > 0
+    held = valid & ~backing & (v_nom > 0) & (out[:, Input.V_CMD] < held_ratio * v_nom)
+    new_held = np.where(held, held_ticks + 1, 0)
+    back_after = np.maximum(back_ticks - 1, 0)
+    intervention = np.hypot(*(out - given).T)
+    return held, new_held, back_after, intervention
