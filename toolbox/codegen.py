@@ -22,6 +22,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from toolbox.cache import cached
 from toolbox.files import replacing
 
 __all__ = ["cache_dir", "compile_function", "find_compiler"]
@@ -29,8 +30,6 @@ __all__ = ["cache_dir", "compile_function", "find_compiler"]
 #: Flags of every compilation. ``-O2`` measured fastest on the rollouts (``-O3`` and
 #: ``-march=native`` were no faster); no ``-ffast-math``, so the C code rounds as the VM does.
 FLAGS = ("-O2", "-fPIC", "-shared")
-
-_LOADED: dict[Path, ca.Function] = {}
 
 
 def find_compiler() -> str | None:
@@ -119,24 +118,29 @@ def compile_function(
         where = Path(tempfile.gettempdir()) / "arbiter-toolbox"
         where.mkdir(parents=True, exist_ok=True)
     library = where / f"{function.name()}_{digest}.so"
-    if library in _LOADED:
-        return _LOADED[library]
-    if not library.exists():
-        # Compile into a private temporary name and rename into place, so that processes
-        # compiling the same function at once never load a half-written library.
-        with tempfile.TemporaryDirectory(dir=where) as tmp, replacing(library, mode=0o777) as built:
-            c_file = Path(tmp) / f"{function.name()}.c"
-            c_file.write_text(source)
-            run = subprocess.run(
-                [cc, *FLAGS, str(c_file), "-o", str(built), "-lm"],
-                capture_output=True,
-                text=True,
-                check=False,
-            )
-            if run.returncode != 0:
-                raise RuntimeError(
-                    f"compile_function: {cc} failed on {function.name()}: {run.stderr.strip()}"
+
+    def load() -> ca.Function:
+        if not library.exists():
+            # Compiled into a private temporary name and renamed into place, so that
+            # processes compiling the same function at once never load a half-written one.
+            with (
+                tempfile.TemporaryDirectory(dir=where) as tmp,
+                replacing(library, mode=0o777) as built,
+            ):
+                c_file = Path(tmp) / f"{function.name()}.c"
+                c_file.write_text(source)
+                run = subprocess.run(
+                    [cc, *FLAGS, str(c_file), "-o", str(built), "-lm"],
+                    capture_output=True,
+                    text=True,
+                    check=False,
                 )
-    loaded = ca.external(function.name(), str(library))
-    _LOADED[library] = loaded
-    return loaded
+                if run.returncode != 0:
+                    raise RuntimeError(
+                        f"compile_function: {cc} failed on {function.name()}: {run.stderr.strip()}"
+                    )
+        return ca.external(function.name(), str(library))
+
+    # The library's path holds the digest of its source, compiler and flags: the key of
+    # what it is built from.
+    return cached(("library", str(library)), load)
