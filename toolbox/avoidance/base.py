@@ -261,28 +261,7 @@ class ScanFilter(Generic[M]):
         target: NDArray[np.float64],
         memory: M,
     ) -> tuple[NDArray[np.float64], M]:
-        """Safe commands ``(n, 2)`` from commands, the latest scan, states and targets.
-
-        Parameters
-        ----------
-        command : ndarray, shape (n, 2)
-            The (clamped) controller commands ``[v_cmd, ω_cmd]`` [m/s, rad/s].
-        scan : Scan
-            The latest LiDAR scan, ranges ``(n, n_rays)`` [m], held between scans (SPEC §5).
-        state : ndarray, shape (n, 5)
-            Robot states ``[x, y, θ, v, ω]`` [m, m, rad, m/s, rad/s].
-        target : ndarray, shape (n, 2)
-            The controller's targets (goal or look-ahead point) [m].
-        memory : NamedTuple
-            The filter's memory from ``init`` or the previous tick.
-
-        Returns
-        -------
-        command : ndarray, shape (n, 2)
-            The safe commands ``[v_safe, ω_safe]`` [m/s, rad/s], never NaN.
-        memory : NamedTuple
-            The memory after this tick (what the filter logs and remembers).
-        """
+        """Safe commands: the contract of :meth:`Filter.step`, whose docstring this takes."""
         who = self.label or type(self).__name__
         checked = memory if self.checks_memory else None
         cmd = check_filter_inputs(who, command, scan, state, target, checked)
@@ -301,6 +280,9 @@ class ScanFilter(Generic[M]):
     def _close(self, tick: Tick, out: NDArray[np.float64], memory: M) -> M:
         """The memory's entries that depend on the command as it leaves (none by default)."""
         return memory
+
+
+ScanFilter.step.__doc__ = Filter.step.__doc__
 
 
 def filter_params(params: P | None, params_type: type[P], who: str) -> P:
