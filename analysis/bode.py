@@ -13,13 +13,17 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 from matplotlib.figure import Figure
 
 from toolbox.harness import report_main
 from toolbox.linear import CHANNELS, loop_tf
 from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, StateMachineParams
-from toolbox.plotting import plot_bode, plot_locus, plot_nyquist
+from toolbox.plotting import (
+    plot_bode_channels,
+    plot_dt_convergence,
+    plot_loci,
+    plot_nyquist_channels,
+)
 from toolbox.reporting import Report, Tolerance, format_number
 from toolbox.stability import (
     MarginCheck,
@@ -132,39 +136,15 @@ def build(args: argparse.Namespace) -> Report:
     )
 
     conv: dict[str, Any] = {}
-    for ch in CHANNELS:
-        study = dt_convergence(PIDParams(), ch, DTS)
+    studies: dict[str, Any] = {ch: dt_convergence(PIDParams(), ch, DTS) for ch in CHANNELS}
+    for ch, study in studies.items():
         conv[ch] = {
             "continuous": study["continuous"],
             "discrete": {f"{dt:g}": row for dt, row in study["discrete"].items()},
         }
     numbers["dt_convergence"] = conv
 
-    # ---- figures -------------------------------------------------------------------------
-    for key, _, _, channels in LOOPS:
-        fig = Figure(figsize=(6.5 * len(channels), 6.0), layout="constrained")
-        axes = fig.subplots(2, len(channels), squeeze=False, sharex="col")
-        for j, ch in enumerate(channels):
-            plot_bode(freq[(key, ch)], ax=(axes[0, j], axes[1, j]))
-        fig.suptitle(f"{key}: loop L, sensitivity S and complementary sensitivity T")
-        figures[f"bode_{key}"] = fig
-    fig = Figure(figsize=(12.0, 6.0), layout="constrained")
-    ax_l, ax_a = fig.subplots(1, 2)
-    plot_nyquist([fd for (k, ch), v in freq.items() if ch == "linear" for fd in v], ax=ax_l)
-    plot_nyquist([fd for (k, ch), v in freq.items() if ch == "angular" for fd in v], ax=ax_a)
-    ax_l.set_title("linear channel", fontsize="medium")
-    ax_a.set_title("angular channel", fontsize="medium")
-    fig.suptitle("Nyquist plots at the default gains (dotted: negative frequencies)")
-    figures["nyquist"] = fig
     loci = parameter_loci()
-    fig = Figure(figsize=(16.0, 9.0), layout="constrained")
-    axes = fig.subplots(2, 3)
-    for ax, locus in zip(axes.flat, loci, strict=False):
-        plot_locus(locus, ax=ax)
-    for ax in list(axes.flat)[len(loci) :]:
-        ax.set_visible(False)
-    fig.suptitle("Root loci against parameters other than a loop gain")
-    figures["root_loci"] = fig
     numbers["root_loci"] = {
         f"{lc.name} vs {lc.parameter}": {
             "max_real_part": lc.max_real_part,
@@ -172,27 +152,19 @@ def build(args: argparse.Namespace) -> Report:
         }
         for lc in loci
     }
-    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
-    axes = fig.subplots(1, 2)
-    for ax, key, unit in zip(
-        axes, ("phase_margin_deg", "delay_margin_s"), ("deg", "s"), strict=True
-    ):
-        for ch in ("linear", "angular"):
-            dts = np.array(DTS)
-            vals = [conv[ch]["discrete"][f"{d:g}"][key] for d in DTS]
-            line = ax.semilogx(dts, vals, "o-", label=f"{ch}, discrete")[0]
-            ax.axhline(
-                conv[ch]["continuous"][key],
-                color=line.get_color(),
-                linestyle=":",
-                label=f"{ch}, continuous",
-            )
-        ax.set_xlabel("sample time dt [s]")
-        ax.set_ylabel(f"{key.replace('_', ' ').rsplit(' ', 1)[0]} [{unit}]")
-        ax.grid(True, which="both", linewidth=0.3, alpha=0.6)
-        ax.legend(fontsize="small")
-    fig.suptitle("PID at the defaults: discrete margins approach the continuous ones")
-    figures["dt_convergence"] = fig
+    for key, _, _, channels in LOOPS:
+        figures[f"bode_{key}"] = plot_bode_channels(
+            {ch: freq[(key, ch)] for ch in channels},
+            f"{key}: loop L, sensitivity S and complementary sensitivity T",
+        )
+    figures["nyquist"] = plot_nyquist_channels(
+        {ch: [fd for (_, c), v in freq.items() if c == ch for fd in v] for ch in CHANNELS},
+        "Nyquist plots at the default gains (dotted: negative frequencies)",
+    )
+    figures["root_loci"] = plot_loci(loci, "Root loci against parameters other than a loop gain")
+    figures["dt_convergence"] = plot_dt_convergence(
+        studies, "PID at the defaults: discrete margins approach the continuous ones"
+    )
     return Report(
         name=NAME,
         text=_text(numbers, notes),

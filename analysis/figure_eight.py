@@ -14,7 +14,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from toolbox.avoidance import make_filter
 from toolbox.controllers import (
@@ -25,7 +24,7 @@ from toolbox.controllers import (
 )
 from toolbox.harness import Progress, report_main
 from toolbox.params import DT, PurePursuitParams, SimParams
-from toolbox.plotting import plot_obstacles
+from toolbox.plotting import plot_curvature_profile, plot_tracking_along, plot_tracking_grid
 from toolbox.replay import replay_html
 from toolbox.reporting import Replay, Report, Tolerance, format_number
 from toolbox.simulate import RunResult, simulate
@@ -204,87 +203,6 @@ def _solve_times(r: RunResult) -> dict[str, float]:
     """The MPC's OSQP update and solve time per tick of a run [s]: wall time."""
     solve = r.controller_memory["solve_time"][: int(r.end_tick[0]), 0]
     return {"median_s": float(np.median(solve)), "p99_s": float(np.percentile(solve, 99))}
-
-
-def _curvature_figure(numbers: dict[str, Any]) -> Figure:
-    fig = Figure(figsize=(8.0, 3.6), layout="constrained")
-    ax = fig.add_subplot()
-    t = np.linspace(0.0, 2.0 * np.pi, 2001)
-    kappa = curvature(t, A, B)
-    ax.plot(t, kappa, color="C0", label="κ(t)")
-    ax2 = ax.twinx()
-    ax2.plot(t, speed_profile(kappa), color="C1", linestyle="--", label="v_ref(t)")
-    ax2.set_ylabel("reference speed v_ref [m/s]")
-    c = numbers["curve"]
-    for tp in c["peak_t_rad"]:
-        ax.axvline(tp, color="C3", linewidth=0.8)
-    ax.plot(
-        c["peak_t_rad"],
-        [c["peak_kappa_per_m"]] * len(c["peak_t_rad"]),
-        "v",
-        color="C3",
-        label=f"peaks, κ = {c['peak_kappa_per_m']:.2f} 1/m",
-    )
-    ax.plot([0.0, np.pi, 2 * np.pi], [0.0, 0.0, 0.0], "o", color="k", label="crossover, κ = 0")
-    ax.set_xlabel("curve parameter t [rad]")
-    ax.set_ylabel("curvature κ [1/m]")
-    ax.grid(True, linewidth=0.4, alpha=0.6)
-    lines = ax.get_legend_handles_labels()
-    lines2 = ax2.get_legend_handles_labels()
-    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize="small", loc="upper right")
-    ax.set_title("The figure-eight: curvature and the reference speed along one lap")
-    return fig
-
-
-def _paths_figure(runs: dict[str, RunResult], path: np.ndarray, title: str) -> Figure:
-    names = list(runs)
-    cols = 3
-    rows = math.ceil(len(names) / cols)
-    fig = Figure(figsize=(4.0 * cols, 2.4 * rows + 0.5), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True).ravel()
-    for ax, name in zip(axes, names, strict=False):
-        r = runs[name]
-        end = int(r.end_tick[0])
-        plot_obstacles(r.obstacles, ax)
-        ax.plot(path[:, 0], path[:, 1], color="0.6", linestyle="--", linewidth=1.0, label="path")
-        ax.plot(r.states[: end + 1, 0, 0], r.states[: end + 1, 0, 1], color="C0", linewidth=1.2)
-        ax.set_title(f"{name}: {r.outcome[0]} at {r.end_time[0]:.1f} s", fontsize="small")
-        ax.set_aspect("equal", adjustable="box")
-        ax.grid(True, linewidth=0.4, alpha=0.5)
-    for ax in axes[len(names) :]:
-        ax.set_visible(False)
-    for ax in axes[::cols]:
-        ax.set_ylabel("y [m]")
-    for ax in axes[-cols:]:
-        ax.set_xlabel("x [m]")
-    fig.suptitle(title)
-    return fig
-
-
-def _along_figure(runs: dict[str, RunResult]) -> Figure:
-    fig = Figure(figsize=(9.0, 6.0), layout="constrained")
-    ax_v, ax_e = fig.subplots(2, 1, sharex=True)
-    for i, (name, r) in enumerate(runs.items()):
-        end = int(r.end_tick[0])
-        xy = r.states[1 : end + 1, 0, :2]
-        error, _ = nearest_on_curve(xy, A, B)
-        # Progress in laps: the look-ahead waypoint's index (the curve parameter alone is
-        # ambiguous at the crossover, where both branches meet).
-        progress = r.target_index[:end, 0] / WAYPOINTS
-        ax_v.plot(progress, r.states[1 : end + 1, 0, 3], color=f"C{i}", linewidth=1.0, label=name)
-        ax_e.semilogy(progress, np.maximum(error, 1e-6), color=f"C{i}", linewidth=1.0, label=name)
-    s = np.linspace(0.0, LAPS, 4001)
-    ax_v.plot(
-        s, speed_profile(curvature(2 * np.pi * s, A, B)), color="k", linestyle="--", label="v_ref"
-    )
-    ax_v.set_ylabel("speed v [m/s]")
-    ax_e.set_ylabel("cross-track error [m]")
-    ax_e.set_xlabel("laps (index of the look-ahead waypoint / 200)")
-    for ax in (ax_v, ax_e):
-        ax.grid(True, linewidth=0.4, alpha=0.6)
-    ax_v.legend(fontsize="small", ncol=4)
-    fig.suptitle("Speed against the reference profile, and the error to the curve, along the laps")
-    return fig
 
 
 def build(args: argparse.Namespace) -> Report:
@@ -552,10 +470,10 @@ def build(args: argparse.Namespace) -> Report:
         "",
     ]
     figures = {
-        "curvature": _curvature_figure(numbers),
-        "paths": _paths_figure(free, path, "Two laps of the figure-eight, no obstacles"),
-        "along": _along_figure(free),
-        "obstacles_qp": _paths_figure(
+        "curvature": plot_curvature_profile(A, B, numbers["curve"]["peak_t_rad"]),
+        "paths": plot_tracking_grid(free, path, "Two laps of the figure-eight, no obstacles"),
+        "along": plot_tracking_along(free, A, B, LAPS, WAYPOINTS),
+        "obstacles_qp": plot_tracking_grid(
             blocked["qp"], path, "Two laps with three obstacles on the path, under qp"
         ),
     }

@@ -1,6 +1,6 @@
 """Figures: each ``plot_*(data, ax=None)`` returns a Figure; nothing here shows or saves.
 
-One module per subject (runs, linear analysis, avoidance internals), re-exported here.
+One module per subject (runs, tracking, linear analysis, avoidance internals), re-exported here.
 """
 
 from toolbox.plotting.avoidance import (
@@ -16,23 +16,37 @@ from toolbox.plotting.avoidance import (
 )
 from toolbox.plotting.linear import (
     plot_bode,
+    plot_bode_channels,
+    plot_dt_convergence,
+    plot_loci,
     plot_locus,
     plot_nyquist,
+    plot_nyquist_channels,
     plot_slice,
     plot_stability_map,
     plot_validation,
 )
 from toolbox.plotting.runs import plot_obstacles, plot_run, plot_runs_grid
+from toolbox.plotting.tracking import (
+    plot_curvature_profile,
+    plot_tracking_along,
+    plot_tracking_grid,
+)
 
 __all__ = [
     "plot_barrier_history",
     "plot_bode",
+    "plot_bode_channels",
     "plot_comparison_grid",
+    "plot_curvature_profile",
+    "plot_dt_convergence",
     "plot_dwa_fan",
     "plot_dwa_internals",
     "plot_filter_internals",
+    "plot_loci",
     "plot_locus",
     "plot_nyquist",
+    "plot_nyquist_channels",
     "plot_obstacles",
     "plot_outcome_rates",
     "plot_pf_internals",
@@ -41,6 +55,8 @@ __all__ = [
     "plot_runs_grid",
     "plot_slice",
     "plot_stability_map",
+    "plot_tracking_along",
+    "plot_tracking_grid",
     "plot_validation",
     "plot_vfh_internals",
 ]

@@ -6,7 +6,8 @@ pair of axes for Bode) and returns the Figure; nothing here computes a result, s
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -19,8 +20,12 @@ from toolbox.stability import LABELS, FrequencyData, Locus, Slice, StabilityMap,
 
 __all__ = [
     "plot_bode",
+    "plot_bode_channels",
+    "plot_dt_convergence",
+    "plot_loci",
     "plot_locus",
     "plot_nyquist",
+    "plot_nyquist_channels",
     "plot_slice",
     "plot_stability_map",
     "plot_validation",
@@ -389,4 +394,167 @@ def plot_validation(
         f"{data.controller}: nonlinear runs, agreement {100 * data.agreement:.0f} %",
         fontsize="medium",
     )
+    return fig
+
+
+def plot_bode_channels(data: Mapping[str, Sequence[FrequencyData]], title: str = "") -> Figure:
+    """Bode of ``L``, ``S`` and ``T`` of a controller's loops, one column per channel.
+
+    Parameters
+    ----------
+    data : mapping of str to sequence of FrequencyData
+        Per channel (the column's name), its loops (say continuous and discrete), as
+        :func:`plot_bode` takes them.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure: magnitude on top, phase below, the columns in ``data``'s order.
+
+    Examples
+    --------
+    >>> import control
+    >>> from toolbox.stability import frequency_data
+    >>> fd = frequency_data(control.tf([1.0], [1.0, 1.0, 0.0]), "L", points=50)
+    >>> fig = plot_bode_channels({"linear": [fd], "angular": [fd]})
+    >>> len(fig.axes), fig.axes[2].get_ylabel()
+    (4, 'phase of L [deg]')
+    """
+    n = max(len(data), 1)
+    fig = Figure(figsize=(6.5 * n, 6.0), layout="constrained")
+    axes = fig.subplots(2, n, squeeze=False, sharex="col")
+    for j, loops in enumerate(data.values()):
+        plot_bode(loops, ax=(axes[0, j], axes[1, j]))
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_nyquist_channels(data: Mapping[str, Sequence[FrequencyData]], title: str = "") -> Figure:
+    """Nyquist curves side by side, one axes per channel, titled ``<channel> channel``.
+
+    Parameters
+    ----------
+    data : mapping of str to sequence of FrequencyData
+        Per channel, the loops to draw on its axes (see :func:`plot_nyquist`).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure, one axes per channel in ``data``'s order.
+
+    Examples
+    --------
+    >>> import control
+    >>> from toolbox.stability import frequency_data
+    >>> fd = frequency_data(control.tf([1.0], [1.0, 1.0, 0.0]), "L", points=50)
+    >>> fig = plot_nyquist_channels({"linear": [fd], "angular": [fd, fd]})
+    >>> [ax.get_title() for ax in fig.axes]
+    ['linear channel', 'angular channel']
+    """
+    n = max(len(data), 1)
+    fig = Figure(figsize=(6.0 * n, 6.0), layout="constrained")
+    axes = fig.subplots(1, n, squeeze=False)[0]
+    for ax, (channel, loops) in zip(axes, data.items(), strict=False):
+        plot_nyquist(loops, ax=ax)
+        ax.set_title(f"{channel} channel", fontsize="medium")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_loci(data: Sequence[Locus], title: str = "", cols: int = 3) -> Figure:
+    """Several root loci on a grid of ``cols`` columns (see :func:`plot_locus`).
+
+    Parameters
+    ----------
+    data : sequence of Locus
+        From :func:`toolbox.stability.parameter_loci`.
+    title : str
+        Figure title.
+    cols : int
+        Columns of the grid; the unused cells of the last row are hidden.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure, one visible axes (with its colour bar) per locus.
+
+    Examples
+    --------
+    >>> from toolbox.stability import parameter_loci
+    >>> fig = plot_loci(parameter_loci(n=5)[:2], cols=3)
+    >>> sum(ax.get_visible() and ax.get_xlabel() == "Re λ [1/s]" for ax in fig.axes)
+    2
+    """
+    rows = max(-(-len(data) // cols), 1)
+    fig = Figure(figsize=(16.0 / 3.0 * cols, 4.5 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax, locus in zip(axes, data, strict=False):
+        plot_locus(locus, ax=ax)
+    for ax in axes[len(data) :]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+#: The margins :func:`plot_dt_convergence` draws: key of the study, axis label.
+CONVERGENCE_AXES = (
+    ("phase_margin_deg", "phase margin [deg]"),
+    ("delay_margin_s", "delay margin [s]"),
+)
+
+
+def plot_dt_convergence(
+    data: Mapping[str, Mapping[str, Any]],
+    title: str = "",
+) -> Figure:
+    """Discrete phase and delay margins against the sample time, the continuous ones dotted.
+
+    Parameters
+    ----------
+    data : mapping of str to dict
+        Per channel, a study of :func:`toolbox.stability.dt_convergence`: ``continuous``
+        margins and ``discrete`` margins keyed by the sample time ``dt`` [s].
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure: phase margin [deg] and delay margin [s] against ``dt`` [s], log scale;
+        per channel a line of the discrete values and a dotted level of the continuous one.
+
+    Examples
+    --------
+    >>> from toolbox.params import PIDParams
+    >>> from toolbox.stability import dt_convergence
+    >>> fig = plot_dt_convergence({"angular": dt_convergence(PIDParams(), "angular", [0.02])})
+    >>> [ax.get_ylabel() for ax in fig.axes]
+    ['phase margin [deg]', 'delay margin [s]']
+    """
+    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
+    axes = fig.subplots(1, len(CONVERGENCE_AXES))
+    for ax, (key, label) in zip(axes, CONVERGENCE_AXES, strict=True):
+        for channel, study in data.items():
+            dts = sorted(study["discrete"], reverse=True)
+            values = [study["discrete"][dt][key] for dt in dts]
+            line = ax.semilogx(dts, values, "o-", label=f"{channel}, discrete")[0]
+            ax.axhline(
+                study["continuous"][key],
+                color=line.get_color(),
+                linestyle=":",
+                label=f"{channel}, continuous",
+            )
+        ax.set_xlabel("sample time dt [s]")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", linewidth=0.3, alpha=0.6)
+        ax.legend(fontsize="small")
+    if title:
+        fig.suptitle(title)
     return fig
