@@ -36,6 +36,7 @@ import secrets
 import shutil
 import socket
 import stat
+import string
 import subprocess
 import sys
 from collections.abc import Callable, Mapping
@@ -54,6 +55,7 @@ __all__ = [
     "NumbersDiff",
     "Replay",
     "Report",
+    "ReportTemplate",
     "Tolerance",
     "check_report",
     "compare_numbers",
@@ -64,6 +66,7 @@ __all__ = [
     "git_state",
     "index_page",
     "load_numbers",
+    "load_template",
     "manifest",
     "remove_leftovers",
     "to_json",
@@ -293,6 +296,171 @@ def format_number(value: Any, digits: int = 3) -> str:
     if math.isinf(x):
         return "∞" if x > 0 else "-∞"
     return f"{x:.{digits}g}"
+
+
+# ------------------------------------------------------------------------------ templates
+
+#: The placeholders of a template's text: ``$name`` or ``${name}`` (``$$`` is a dollar sign).
+_PLACEHOLDER = re.compile(r"\$(?:\$|([A-Za-z_][A-Za-z0-9_]*)|\{([A-Za-z_][A-Za-z0-9_]*)\})")
+#: The line that opens a phrase of a template: ``<!-- phrase NAME VARIANT -->``.
+_PHRASE = re.compile(r"^<!-- phrase ([A-Za-z_][A-Za-z0-9_]*) ([A-Za-z0-9_]+) -->$", re.MULTILINE)
+
+
+@dataclass(frozen=True)
+class ReportTemplate:
+    """The words of a report: a body with ``$placeholders`` and phrases chosen by findings.
+
+    A driver computes its numbers, formats the values the text quotes and decides, from the
+    numbers, which variant of each phrase applies (a finding that holds or does not); the
+    template holds the words. :meth:`fill` refuses a placeholder left unfilled, a value that
+    nothing quotes, a phrase left unchosen and a variant that does not exist, so a template and
+    its driver cannot drift apart silently.
+
+    Attributes
+    ----------
+    body : str
+        Markdown with :class:`string.Template` placeholders (``$name`` or ``${name}``); ends
+        with one newline.
+    phrases : dict of str to dict of str to str
+        Per phrase, its variants' text (itself a template, filled from the same values); a
+        phrase is quoted in the body, or in another phrase, as ``$<phrase name>``.
+    """
+
+    body: str
+    phrases: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    @classmethod
+    def parse(cls, text: str) -> ReportTemplate:
+        r"""Read a template: the body, then phrases, each opened by a marker line.
+
+        A marker line is ``<!-- phrase NAME VARIANT -->``; the phrase's text runs to the next
+        marker or the end, without the newlines around it. Everything before the first marker
+        is the body.
+
+        Parameters
+        ----------
+        text : str
+            The template file's text.
+
+        Returns
+        -------
+        ReportTemplate
+            Its body and phrases.
+
+        Raises
+        ------
+        ValueError
+            When a variant of a phrase is given twice.
+
+        Examples
+        --------
+        >>> t = ReportTemplate.parse(
+        ...     "It is $verdict.\n\n<!-- phrase verdict true -->\nstable\n"
+        ...     "<!-- phrase verdict false -->\nunstable, at $x\n"
+        ... )
+        >>> t.body, t.phrases["verdict"]["false"]
+        ('It is $verdict.\n', 'unstable, at $x')
+        """
+        parts = _PHRASE.split(text)
+        body = parts[0].rstrip("\n") + "\n"
+        phrases: dict[str, dict[str, str]] = {}
+        for name, variant, words in zip(parts[1::3], parts[2::3], parts[3::3], strict=True):
+            variants = phrases.setdefault(name, {})
+            if variant in variants:
+                raise ValueError(f"phrase {name!r}: variant {variant!r} given twice")
+            variants[variant] = words.strip("\n")
+        return cls(body, phrases)
+
+    def fill(
+        self, values: Mapping[str, str], choices: Mapping[str, str | bool] | None = None
+    ) -> str:
+        r"""The report's text: each phrase's chosen variant and the values put in place.
+
+        Parameters
+        ----------
+        values : mapping of str to str
+            The formatted values the body and the chosen phrases quote, by placeholder.
+        choices : mapping of str to str or bool, optional
+            The variant of every phrase, by phrase name; ``True`` and ``False`` choose the
+            variants ``true`` and ``false``.
+
+        Returns
+        -------
+        str
+            The filled body.
+
+        Raises
+        ------
+        KeyError
+            When a placeholder has no value, or a phrase is not chosen, or a chosen variant
+            does not exist.
+        ValueError
+            When a value or a choice is given that nothing quotes.
+
+        Examples
+        --------
+        >>> t = ReportTemplate.parse(
+        ...     "It is $verdict.\n<!-- phrase verdict true -->\nstable\n"
+        ...     "<!-- phrase verdict false -->\nunstable, at $x\n"
+        ... )
+        >>> t.fill({"x": "3 s"}, {"verdict": False})
+        'It is unstable, at 3 s.\n'
+        """
+        choices = dict(choices or {})
+        unknown = set(choices) - set(self.phrases)
+        if unknown:
+            raise ValueError(f"choices for phrases the template lacks: {sorted(unknown)}")
+        missing = set(self.phrases) - set(choices)
+        if missing:
+            raise KeyError(f"phrases not chosen: {sorted(missing)}")
+
+        def quotes(text: str) -> set[str]:
+            return {m.group(1) or m.group(2) for m in _PLACEHOLDER.finditer(text)} - {None}
+
+        chosen: dict[str, str] = {}
+        for name, choice in choices.items():
+            variant = ("true" if choice else "false") if isinstance(choice, bool) else choice
+            if variant not in self.phrases[name]:
+                raise KeyError(f"phrase {name!r} has no variant {variant!r}")
+            chosen[name] = self.phrases[name][variant]
+        clash = set(values) & set(chosen)
+        if clash:
+            raise ValueError(f"values named like phrases: {sorted(clash)}")
+        quoted = quotes(self.body).union(*(quotes(t) for t in chosen.values()))
+        unused = set(values) - quoted
+        if unused:
+            raise ValueError(f"values the text does not quote: {sorted(unused)}")
+        # Phrases may quote phrases: fill them in the order they are needed.
+        filled: dict[str, str] = {}
+
+        def phrase(name: str, stack: tuple[str, ...] = ()) -> str:
+            if name in stack:
+                raise ValueError(f"phrases quote each other: {' -> '.join((*stack, name))}")
+            if name not in filled:
+                text = chosen[name]
+                inner = {k: phrase(k, (*stack, name)) for k in quotes(text) if k in chosen}
+                filled[name] = string.Template(text).substitute({**values, **inner})
+            return filled[name]
+
+        return string.Template(self.body).substitute(
+            {**values, **{k: phrase(k) for k in quotes(self.body) if k in chosen}}
+        )
+
+
+def load_template(path: str | Path) -> ReportTemplate:
+    """Read a report template file (UTF-8); see :meth:`ReportTemplate.parse`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The template, say ``analysis/templates/<report>.md``.
+
+    Returns
+    -------
+    ReportTemplate
+        Its body and phrases.
+    """
+    return ReportTemplate.parse(Path(path).read_text(encoding="utf-8"))
 
 
 # ------------------------------------------------------------------------------ manifest
