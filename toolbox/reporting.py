@@ -313,8 +313,8 @@ class ReportTemplate:
     A driver computes its numbers, formats the values the text quotes and decides, from the
     numbers, which variant of each phrase applies (a finding that holds or does not); the
     template holds the words. :meth:`fill` refuses a placeholder left unfilled, a value that
-    nothing quotes, a phrase left unchosen and a variant that does not exist, so a template and
-    its driver cannot drift apart silently.
+    the template quotes nowhere, a phrase left unchosen and a variant that does not exist, so
+    a template and its driver cannot drift apart silently.
 
     Attributes
     ----------
@@ -395,7 +395,8 @@ class ReportTemplate:
             When a placeholder has no value, or a phrase is not chosen, or a chosen variant
             does not exist.
         ValueError
-            When a value or a choice is given that nothing quotes.
+            When a value is given that the template quotes nowhere, or a choice of a phrase
+            it lacks.
 
         Examples
         --------
@@ -426,10 +427,14 @@ class ReportTemplate:
         clash = set(values) & set(chosen)
         if clash:
             raise ValueError(f"values named like phrases: {sorted(clash)}")
-        quoted = quotes(self.body).union(*(quotes(t) for t in chosen.values()))
+        # A value only the variants not chosen quote is allowed: a driver need not know which
+        # values its choices leave out.
+        quoted = quotes(self.body).union(
+            *(quotes(t) for variants in self.phrases.values() for t in variants.values())
+        )
         unused = set(values) - quoted
         if unused:
-            raise ValueError(f"values the text does not quote: {sorted(unused)}")
+            raise ValueError(f"values the template does not quote: {sorted(unused)}")
         # Phrases may quote phrases: fill them in the order they are needed.
         filled: dict[str, str] = {}
 
