@@ -1,4 +1,5 @@
-"""The figures of the bode and figure-eight reports, as library functions: what they draw."""
+"""The figures of the bode, figure-eight and stability reports, as library functions: what they
+draw."""
 
 from __future__ import annotations
 
@@ -16,8 +17,11 @@ from toolbox.plotting import (
     plot_dt_convergence,
     plot_loci,
     plot_nyquist_channels,
+    plot_slices,
+    plot_stability_grid,
     plot_tracking_along,
     plot_tracking_grid,
+    plot_validation_grid,
 )
 from toolbox.simulate import simulate
 from toolbox.stability import dt_convergence, frequency_data, parameter_loci
@@ -140,3 +144,44 @@ def test_the_dt_convergence_draws_the_study_with_units():
         line.get_ydata(), [study["discrete"][d]["phase_margin_deg"] for d in (0.05, 0.02, 0.01)]
     )
     assert level.get_ydata()[0] == study["continuous"]["phase_margin_deg"]
+
+
+def test_the_stability_grid_draws_each_map_with_its_labels():
+    from toolbox.stability import pid_map
+
+    maps = [pid_map("linear", "kp_lin", y, n=6) for y in ("ki_lin", "kd_lin")]
+    fig = plot_stability_grid(maps, cols=3, title="maps")
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert [ax.get_visible() for ax in panels] == [True, True, False]
+    for ax, m in zip(panels, maps, strict=False):
+        assert (ax.get_xlabel(), ax.get_ylabel()) == (m.x_label, m.y_label)
+        mesh = ax.collections[0]
+        np.testing.assert_array_equal(mesh.get_array().reshape(m.measure.shape), m.measure)
+    assert fig.get_suptitle() == "maps"
+
+
+def test_the_slices_draw_continuous_and_discrete_along_each_gain():
+    from toolbox.stability import pid_slices
+
+    slices = pid_slices("angular", n=7)
+    fig = plot_slices(slices, cols=2)
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == len(slices) and len(fig.axes) == 4
+    for ax, s in zip(visible, slices, strict=True):
+        cont, disc = ax.get_lines()[:2]
+        np.testing.assert_array_equal(cont.get_xdata(), s.values)
+        np.testing.assert_array_equal(cont.get_ydata(), s.continuous)
+        np.testing.assert_array_equal(disc.get_ydata(), s.discrete)
+        assert ax.get_xlabel() == s.label and ax.get_ylabel() == "slowest mode Re λ [1/s]"
+
+
+def test_the_validation_grid_puts_each_panel_on_its_gains():
+    from toolbox.stability import validate
+
+    v = validate("sm", n_spread=4, n_boundary=4, t_max=20.0)
+    fig = plot_validation_grid([(v, None, "tol", "tol"), (v, None, "tol", "tol")], cols=3)
+    assert [ax.get_visible() for ax in fig.axes] == [True, True, False]
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "run index [-]" and ax.get_title().startswith("sm: nonlinear runs")
+    x = np.concatenate([c.get_offsets()[:, 0] for c in ax.collections])
+    np.testing.assert_array_equal(np.sort(x), np.sort(v.points["tol"]))

@@ -23,8 +23,11 @@ from toolbox.plotting.linear import (
     plot_nyquist,
     plot_nyquist_channels,
     plot_slice,
+    plot_slices,
+    plot_stability_grid,
     plot_stability_map,
     plot_validation,
+    plot_validation_grid,
 )
 from toolbox.plotting.runs import plot_obstacles, plot_run, plot_runs_grid
 from toolbox.plotting.tracking import (
@@ -54,9 +57,12 @@ __all__ = [
     "plot_run",
     "plot_runs_grid",
     "plot_slice",
+    "plot_slices",
+    "plot_stability_grid",
     "plot_stability_map",
     "plot_tracking_along",
     "plot_tracking_grid",
     "plot_validation",
+    "plot_validation_grid",
     "plot_vfh_internals",
 ]

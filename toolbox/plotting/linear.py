@@ -27,8 +27,11 @@ __all__ = [
     "plot_nyquist",
     "plot_nyquist_channels",
     "plot_slice",
+    "plot_slices",
+    "plot_stability_grid",
     "plot_stability_map",
     "plot_validation",
+    "plot_validation_grid",
 ]
 
 #: Colours of the run classes.
@@ -491,13 +494,9 @@ def plot_loci(data: Sequence[Locus], title: str = "", cols: int = 3) -> Figure:
     >>> sum(ax.get_visible() and ax.get_xlabel() == "Re λ [1/s]" for ax in fig.axes)
     2
     """
-    rows = max(-(-len(data) // cols), 1)
-    fig = Figure(figsize=(16.0 / 3.0 * cols, 4.5 * rows), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    for ax, locus in zip(axes, data, strict=False):
+    fig, axes = _grid(len(data), cols, (16.0 / 3.0, 4.5))
+    for ax, locus in zip(axes, data, strict=True):
         plot_locus(locus, ax=ax)
-    for ax in axes[len(data) :]:
-        ax.set_visible(False)
     if title:
         fig.suptitle(title)
     return fig
@@ -555,6 +554,119 @@ def plot_dt_convergence(
         ax.set_ylabel(label)
         ax.grid(True, which="both", linewidth=0.3, alpha=0.6)
         ax.legend(fontsize="small")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def _grid(n: int, cols: int, cell: tuple[float, float]) -> tuple[Figure, list[Axes]]:
+    """A new figure of ``n`` axes on ``cols`` columns, each ``cell`` inches; the rest hidden."""
+    rows = max(-(-n // cols), 1)
+    fig = Figure(figsize=(cell[0] * cols, cell[1] * rows), layout="constrained")
+    axes = list(fig.subplots(rows, cols, squeeze=False).flat)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes[:n]
+
+
+def plot_stability_grid(data: Sequence[StabilityMap], cols: int = 3, title: str = "") -> Figure:
+    """Several stability maps on a grid of ``cols`` columns (see :func:`plot_stability_map`).
+
+    Parameters
+    ----------
+    data : sequence of StabilityMap
+        The maps, row by row.
+    cols : int
+        Columns of the grid; the unused cells of the last row are hidden.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure, one visible axes (with its colour bar) per map.
+
+    Examples
+    --------
+    >>> from toolbox.stability import pid_map
+    >>> maps = [pid_map("linear", "kp_lin", y, n=5) for y in ("ki_lin", "kd_lin")]
+    >>> fig = plot_stability_grid(maps, cols=3)
+    >>> [ax.get_xlabel() for ax in fig.axes if ax.get_visible() and ax.get_title()]
+    ['Kp_lin [1/s]', 'Kp_lin [1/s]']
+    """
+    fig, axes = _grid(len(data), cols, (5.2, 4.2))
+    for ax, m in zip(axes, data, strict=True):
+        plot_stability_map(m, ax=ax)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_slices(data: Sequence[Slice], cols: int = 3, title: str = "") -> Figure:
+    """Several slices through the defaults on a grid of ``cols`` columns (see :func:`plot_slice`).
+
+    Parameters
+    ----------
+    data : sequence of Slice
+        From :func:`toolbox.stability.pid_slices`, row by row.
+    cols : int
+        Columns of the grid; the unused cells of the last row are hidden.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure, one visible axes per slice, the slowest mode Re λ [1/s] against the gain.
+
+    Examples
+    --------
+    >>> from toolbox.stability import pid_slices
+    >>> fig = plot_slices(pid_slices("angular", n=5))
+    >>> [ax.get_ylabel() for ax in fig.axes]
+    ['slowest mode Re λ [1/s]', 'slowest mode Re λ [1/s]', 'slowest mode Re λ [1/s]']
+    """
+    fig, axes = _grid(len(data), cols, (14.0 / 3.0, 3.5))
+    for ax, s in zip(axes, data, strict=True):
+        plot_slice(s, ax=ax)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_validation_grid(
+    data: Sequence[tuple[Validation, StabilityMap | None, str | None, str | None]],
+    cols: int = 3,
+    title: str = "",
+) -> Figure:
+    """Several validations over their linear maps on a grid (see :func:`plot_validation`).
+
+    Parameters
+    ----------
+    data : sequence of (Validation, StabilityMap or None, str or None, str or None)
+        Per panel, row by row: the validation, the map drawn underneath and the gains on the
+        x and y axes (None: the first two of the box).
+    cols : int
+        Columns of the grid; the unused cells of the last row are hidden.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure, one visible axes per panel.
+
+    Examples
+    --------
+    >>> from toolbox.stability import validate
+    >>> v = validate("sm", n_spread=4, n_boundary=4, t_max=20.0)
+    >>> fig = plot_validation_grid([(v, None, "tol", "tol")], cols=2)
+    >>> [ax.get_visible() for ax in fig.axes], fig.axes[0].get_ylabel()
+    ([True, False], 'run index [-]')
+    """
+    fig, axes = _grid(len(data), cols, (17.0 / 3.0, 4.75))
+    for ax, (validation, background, x, y) in zip(axes, data, strict=True):
+        plot_validation(validation, background, ax=ax, x=x, y=y)
     if title:
         fig.suptitle(title)
     return fig
