@@ -11,6 +11,7 @@ import argparse
 import os
 from collections import Counter
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,8 +28,8 @@ from toolbox.params import (
     StateMachineParams,
     gain_box,
 )
-from toolbox.plotting import plot_slice, plot_stability_map, plot_validation
-from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.plotting import plot_slices, plot_stability_grid, plot_validation_grid
+from toolbox.reporting import Report, Tolerance, format_number, load_template
 from toolbox.stability import (
     COUNTERFACTUAL,
     EXPLANATIONS,
@@ -97,18 +98,6 @@ def _fr(est: FractionEstimate) -> dict[str, Any]:
 def _eig(values: Any) -> dict[str, list[float]]:
     v = np.sort_complex(np.asarray(values).reshape(-1))
     return {"real": [float(x) for x in v.real], "imag": [float(x) for x in v.imag]}
-
-
-def _grid(maps: list[tuple[str, Any]], cols: int, title: str) -> Figure:
-    rows = -(-len(maps) // cols)
-    fig = Figure(figsize=(5.2 * cols, 4.2 * rows), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False)
-    for ax, (_, m) in zip(axes.flat, maps, strict=False):
-        plot_stability_map(m, ax=ax)
-    for ax in list(axes.flat)[len(maps) :]:
-        ax.set_visible(False)
-    fig.suptitle(title)
-    return fig
 
 
 def _validate(controller: str) -> Any:
@@ -185,15 +174,15 @@ def build(args: argparse.Namespace) -> Report:
                 m = pid_map(ch, f"{x}_{suffix}", f"{y}_{suffix}", dt=dt)  # type: ignore[arg-type]
                 panel.append((f"{x}{y}", m))
                 maps[(ch, dt, x, y)] = m
-        figures[f"maps_{ch}_pid"] = _grid(
-            panel, 3, f"PID {ch} channel: top continuous, bottom discrete (dt = {DT:g} s)"
+        figures[f"maps_{ch}_pid"] = plot_stability_grid(
+            [m for _, m in panel],
+            3,
+            f"PID {ch} channel: top continuous, bottom discrete (dt = {DT:g} s)",
         )
     slices = pid_slices("linear", dt=DT) + pid_slices("angular", dt=DT)
-    fig = Figure(figsize=(14.0, 7.0), layout="constrained")
-    for ax, s in zip(fig.subplots(2, 3).flat, slices, strict=True):
-        plot_slice(s, ax=ax)
-    fig.suptitle("Slices through the SPEC defaults: slowest closed-loop mode along each gain")
-    figures["slices"] = fig
+    figures["slices"] = plot_slices(
+        slices, 3, "Slices through the SPEC defaults: slowest closed-loop mode along each gain"
+    )
     numbers["slices"] = {}
     for s in slices:
         cont, disc = s.at_default()
@@ -256,7 +245,9 @@ def build(args: argparse.Namespace) -> Report:
         "distance_time_constant_s": 1.0 / float(res.s),
     }
     numbers["coupled"] = coupled
-    figures["coupled"] = _grid(amaps, 3, "Approach phase in s = v/d (at the goal)")
+    figures["coupled"] = plot_stability_grid(
+        [m for _, m in amaps], 3, "Approach phase in s = v/d (at the goal)"
+    )
 
     # ---- robustness to the guessed plant --------------------------------------------------
     robust: dict[str, Any] = {}
@@ -275,8 +266,10 @@ def build(args: argparse.Namespace) -> Report:
             robust[key]["no_equilibrium_share"] = m.no_equilibrium_share
         rmaps.append((key, m))
     numbers["robustness"] = robust
-    figures["robustness"] = _grid(
-        rmaps, 3, "Default gains over the guessed plant: k_act in [1, 20] 1/s, drag in [0, 1] 1/s"
+    figures["robustness"] = plot_stability_grid(
+        [m for _, m in rmaps],
+        3,
+        "Default gains over the guessed plant: k_act in [1, 20] 1/s, drag in [0, 1] 1/s",
     )
 
     # ---- nonlinear validation -------------------------------------------------------------
@@ -294,18 +287,18 @@ def build(args: argparse.Namespace) -> Report:
             "crosscheck_points": CROSSCHECK_POINTS,
         },
     }
-    fig = Figure(figsize=(17.0, 9.5), layout="constrained")
-    axes = fig.subplots(2, 3)
-    plot_validation(vals["p"], amaps[0][1], ax=axes[0, 0])
-    plot_validation(vals["pp_seed"], amaps[1][1], ax=axes[0, 1])
-    plot_validation(vals["pp_curvature"], amaps[2][1], ax=axes[0, 2])
-    plot_validation(vals["pid"], maps[("linear", DT, "kp", "ki")], ax=axes[1, 0])
-    plot_validation(
-        vals["pid"], maps[("angular", DT, "kp", "ki")], ax=axes[1, 1], x="kp_ang", y="ki_ang"
+    figures["validation"] = plot_validation_grid(
+        [
+            (vals["p"], amaps[0][1], None, None),
+            (vals["pp_seed"], amaps[1][1], None, None),
+            (vals["pp_curvature"], amaps[2][1], None, None),
+            (vals["pid"], maps[("linear", DT, "kp", "ki")], None, None),
+            (vals["pid"], maps[("angular", DT, "kp", "ki")], "kp_ang", "ki_ang"),
+            (vals["sm"], None, "tol", "tol"),
+        ],
+        3,
+        "Nonlinear runs over the linear maps (standard start: goal 3 m away, 60° off)",
     )
-    plot_validation(vals["sm"], None, ax=axes[1, 2], x="tol", y="tol")
-    fig.suptitle("Nonlinear runs over the linear maps (standard start: goal 3 m away, 60° off)")
-    figures["validation"] = fig
     table = [
         "# Every disagreement of the nonlinear validation, with its explanation",
         "",
@@ -364,8 +357,8 @@ def build(args: argparse.Namespace) -> Report:
             "runs": NONLINEAR_N * NONLINEAR_N * len(HEADINGS) * len(NONLINEAR_MAPS),
         },
     }
-    figures["nonlinear_maps"] = _grid(
-        panels + linear_panels,
+    figures["nonlinear_maps"] = plot_stability_grid(
+        [m for _, m in panels + linear_panels],
         len(NONLINEAR_MAPS),
         f"Top: the nonlinear loop ({NONLINEAR_N} x {NONLINEAR_N} gains, goal reached from "
         f"{len(HEADINGS)} headings); bottom: the linear verdict on the same grid",
@@ -383,7 +376,7 @@ def build(args: argparse.Namespace) -> Report:
                 if k in ("gain_margin_db", "phase_margin_deg", "crossover_rad_s", "delay_margin_s")
             }
 
-    text = _text(numbers, vals)
+    text = _text(numbers)
     return Report(
         name=NAME,
         text=text,
@@ -416,7 +409,48 @@ def _cplx(eig: dict[str, list[float]]) -> str:
     return ", ".join(out)
 
 
-def _text(n: dict[str, Any], vals: dict[str, Any]) -> str:
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+#: The laws of the approach tables, with their labels.
+APPROACH_LAWS = (
+    ("p", "P"),
+    ("pp_seed", "pure pursuit, seed"),
+    ("pp_curvature", "pure pursuit, curvature"),
+)
+
+
+def _damped_pair(eig: dict[str, list[float]], zeta: float = 0.5) -> bool:
+    """Whether the eigenvalues hold a complex pair with a damping ratio above ``zeta``."""
+    return any(
+        im != 0 and -re / abs(complex(re, im)) > zeta
+        for re, im in zip(eig["real"], eig["imag"], strict=True)
+    )
+
+
+def _map_line(key: str, m: dict[str, Any]) -> str:
+    """One line of the nonlinear maps' disagreements, from its template."""
+    f = format_number
+    heading, share = min(m["reached_share_by_heading"].items(), key=lambda kv: kv[1])
+    return (
+        load_template(TEMPLATES / "stability_map.md")
+        .fill(
+            {
+                "map": key,
+                "linear_only": f(m["linear_only"]),
+                "nonlinear_only": f(m["nonlinear_only"]),
+                "heading": heading,
+                "share": f(share),
+            },
+            {
+                "side": "optimistic" if m["linear_only"] >= m["nonlinear_only"] else "pessimistic",
+                "why": "approach" if m["linear_verdict"] == "approach equilibrium" else "jury",
+            },
+        )
+        .rstrip("\n")
+    )
+
+
+def _text(n: dict[str, Any]) -> str:
+    """``report.md``: the template's words, the values and phrases chosen from ``n``."""
     f = format_number
     prm = n["parameters"]
     lp, ap = n["linear"]["pid"], n["angular"]["pid"]
@@ -426,363 +460,178 @@ def _text(n: dict[str, Any], vals: dict[str, Any]) -> str:
     vs = v["settings"]
     sm = c["sm_drive"]
     pc = n["plant"]["linear"]["continuous"]
-    lines = [
-        "# Stability over SPEC's gain ranges, and what the nonlinear loop makes of it",
-        "",
-        "Generated by `arbiter report stability` (driver `analysis/stability.py`). Every "
-        "number quoted is in `numbers.json`; every loop is derived from the CasADi model and "
-        "the controllers' CasADi laws (`toolbox/linear/`): the plants from the Jacobian of the "
-        "very RK4 step the simulator takes, the controllers' gains from the Jacobians of the "
-        f"laws their code runs, at dt = {f(prm['dt'])} s.",
-        "",
-        "## The plant",
-        "",
-        "Both channels, linearised at rest with the goal straight ahead and far from obstacles, "
-        f"have the plant k_act/(s(s + k_act + β)): for SPEC's k_act = {f(prm['k_act'])} 1/s "
-        f"and β = {f(prm['beta_lin'])} 1/s the derived denominator is s² + {f(pc['den'][1], 4)} s "
-        f"and the numerator {f(pc['num'][-1], 4)}, an integrator (position from speed) in "
-        "series with the first-order actuator. The LiDAR's 10 Hz hold is left out of every "
-        "loop analysed here, and this is why: far from obstacles every avoidance filter "
-        "passes the command through, so the loop closes through the pose, sampled every tick, "
-        "and never through the scan. Near obstacles a filter's obstacle terms see a "
-        "sample-and-hold of five ticks; that loop would be analysed lifted to the scan "
-        "period, which is beyond these maps.",
-        "",
-        "## PID: where the decoupled channels are unstable",
-        "",
-        "| channel | unstable share, continuous | unstable share, discrete (as implemented) |",
-        "|---|---|---|",
-        f"| linear (v → d) | {f(lp['unstable_fraction']['continuous'])} | "
-        f"{f(lp['unstable_fraction']['discrete'])} |",
-        f"| angular (ω → α) | {f(ap['unstable_fraction']['continuous'])} | "
-        f"{f(ap['unstable_fraction']['discrete'])} |",
-        "",
-        "Each share is the volume of the Kp × Ki × Kd box where the loop is unstable. It is "
-        "integrated line by line along Kp: on each line the Routh-Hurwitz (continuous) or "
-        "Schur-Cohn-Jury (discrete) verdict is located by bisection to 2⁻⁴⁰ of the line, and "
-        "the lines sit on a midpoint grid over (Ki, Kd), doubled until two grids agree to half "
-        "a unit of the third significant digit. For the linear channel the final grid has "
-        f"{lfe['continuous']['outer_midpoints_per_axis']}² lines, with an error estimate of "
-        f"{f(lfe['continuous']['error_estimate'], 2)} (continuous) and "
-        f"{f(lfe['discrete']['error_estimate'], 2)} (discrete). Ki = 0 is the reduced loop "
-        "without the integrator, not a pole at the origin. On "
-        f"{vs['crosscheck_points']} random points per map, the closed-form verdicts and the "
-        "eigenvalues of stacked companion matrices disagree on "
-        f"{sum(x['disagreements'] for x in n['crosscheck'].values())} points in all. The "
-        "closed loops as implemented are also the Jacobian of the simulator's one-tick map "
-        "(law, clamp and RK4 in one CasADi Function): on "
-        f"{TICK_MAP_POINTS} random gain points for each of {len(n['tick_map'])} loops, its "
-        "eigenvalues and the roots of 1 + C(z) P(z) lie within "
-        f"{f(max(x['max_pole_distance'] for x in n['tick_map'].values()), 2)} of each other.",
-        "",
-        "The unstable corner of the linear channel is small Kp with large Ki: the continuous "
-        "cubic s³ + (k + β + k Kd) s² + k Kp s + k Ki is stable iff Ki < Kp (k + β + k Kd). "
-        "Without derivative action the integral gain may be at most "
-        f"{f(lp['critical_ki_over_kp_at_kd0'])} times the proportional one (read off the "
-        "classifier), and only the lowest Kp of the range come near that. Sampling as "
-        "implemented makes the corner "
-        f"{f(lp['unstable_fraction']['discrete'] / lp['unstable_fraction']['continuous'])} "
-        "times larger: the hold's half-sample delay costs phase. The angular channel's Kp "
-        "range starts at 0.5 1/s, which "
-        + (
-            "keeps every Ki of its box below that bound: no point is unstable, continuous or "
-            "discrete."
-            if ap["unstable_fraction"]["continuous"] == 0
-            and ap["unstable_fraction"]["discrete"] == 0
-            else "does not keep every Ki of its box below that bound: a share "
-            f"{f(ap['unstable_fraction']['continuous'])} (continuous) and "
-            f"{f(ap['unstable_fraction']['discrete'])} (discrete) is unstable."
-        )
-        + " P, pure pursuit and the state machine put static gains on these second-order "
-        "loops: "
-        + (
-            "none of their decoupled loops is unstable anywhere in their boxes"
-            if all(
-                n["decoupled"][c]["discrete"]["value"] == 0
-                for c in ("p", "pp_seed", "pp_curvature")
-            )
-            else "their decoupled loops are unstable on part of their boxes"
-        )
-        + " (shares "
-        f"{f(n['decoupled']['p']['discrete']['value'])}, "
-        f"{f(n['decoupled']['pp_seed']['discrete']['value'])} and "
-        f"{f(n['decoupled']['pp_curvature']['discrete']['value'])} as implemented, for P and "
-        "pure pursuit with seed and curvature steering). Their trouble lies in the coupling "
-        "near the goal, below.",
-        "",
-        "![linear PID maps](fig_maps_linear_pid.png)",
-        "",
-        "![angular PID maps](fig_maps_angular_pid.png)",
-        "",
-        "![slices](fig_slices.png)",
-        "",
-        "In the maps the colour is the slowest closed-loop mode. Any Ki > 0 adds a slow pole "
-        "near -Ki/Kp, which is why the maps turn pale just above Ki = 0: at the defaults the "
-        f"slowest linear-channel mode decays at only "
-        f"{f(-n['slices']['linear.kp_lin']['default_discrete'])} 1/s, the integrator "
-        "slowly removing what the proportional part left.",
-        "",
-        "## The approach phase: the heading loop must beat the closing rate",
-        "",
-        "Near the goal the heading error obeys α̇ = -ω + v sin(α)/d: the distance loop "
-        "drives the term v/d, so the two loops interact. In s = v/d the closed loop near the "
-        "goal is autonomous in (s, α, ω) (derived by the chain rule from the CasADi model). "
-        "With α = 0, ṡ = s² - (k + β) s + k Kp_lin for P control: an approach rate exists only "
-        "when (k + β)² >= 4 k Kp_lin, i.e. when the distance loop is not underdamped; "
-        "otherwise the robot overshoots the goal. At the equilibrium the heading sub-loop "
-        "is stable iff k Kp_ang > s* (k + β): the heading must turn faster than the distance "
-        "closes.",
-        "",
-        "| controller | no approach equilibrium (share of box) | equilibrium unstable (share) |",
-        "|---|---|---|",
-    ]
-    for law, label in (
-        ("p", "P"),
-        ("pp_seed", "pure pursuit, seed"),
-        ("pp_curvature", "pure pursuit, curvature"),
-    ):
-        lines.append(
-            f"| {label} | {f(c[law]['no_equilibrium_fraction'])} | "
-            f"{f(c[law]['unstable_fraction'])} |"
-        )
-    lines += [
-        "",
-        "![approach maps](fig_coupled.png)",
-        "",
-        f"{f(c['p']['no_equilibrium_fraction'])} of P's box has no approach equilibrium: "
-        f"every Kp_lin above {f(c['p']['kp_lin_limit'])} 1/s makes the distance loop "
-        "underdamped. Pure pursuit halves its speed gain inside L_d, which moves that limit "
-        f"to Kp = {f(c['pp_seed']['kp_limit'])} 1/s and leaves only the top of its range "
-        "without one. With seed steering (ω = 2 sin α / L_d) the heading gain 2/L_d is fixed, "
-        "so long look-ahead distances with fast approaches lose the race to the closing rate. "
-        "With curvature steering (ω = v κ) the heading gain is proportional to v, hence to d, "
-        "and vanishes at the goal: "
-        + (
-            "wherever an equilibrium exists it is unstable at the goal. "
-            if abs(
-                c["pp_curvature"]["unstable_fraction"]
-                + c["pp_curvature"]["no_equilibrium_fraction"]
-                - 1.0
-            )
-            < 1e-9
-            else "its equilibrium is unstable at the goal on "
-            f"{f(c['pp_curvature']['unstable_fraction'])} of the box. "
-        )
-        + "At the default gains its heading loop is lost inside "
-        f"{f(c['pp_curvature']['default']['critical_distance_m'])} m of the goal.",
-        "",
-        "Eigenvalues of the approach phase at the defaults [1/s]:",
-        "",
-        "| controller | s* = v/d [1/s] | eigenvalues [1/s] |",
-        "|---|---|---|",
-        f"| P | {f(c['p']['default']['s'])} | {_cplx(c['p']['default']['eigenvalues'])} |",
-        f"| pure pursuit, seed | {f(c['pp_seed']['default']['s'])} | "
-        f"{_cplx(c['pp_seed']['default']['eigenvalues'])} |",
-        f"| pure pursuit, curvature | {f(c['pp_curvature']['default']['s'])} | "
-        f"{_cplx(c['pp_curvature']['default']['eigenvalues'])} |",
-        f"| state machine, DRIVE | {f(sm['s'])} | {_cplx(sm['eigenvalues'])} |",
-        "",
-        "In each row one real eigenvalue, -√((k + β)² - 4 k K_v) with K_v the speed gain near "
-        "the goal (Kp/2 for pure pursuit), is the distance mode; the other two are the "
-        "heading loop. At the P and pure-pursuit (seed) defaults the "
-        "heading pair is complex and well damped. The state machine's DRIVE mode is the "
-        "telling one: its heading gain of "
-        f"{f(prm['sm_k_drive_ang'])} 1/s only just beats the closing rate s* = {f(sm['s'])} "
-        "1/s (k · k_drive_ang against s* (k + β)), so its slow heading eigenvalue is "
-        f"{f(max(sm['eigenvalues']['real']))} 1/s, a time constant of "
-        f"{f(sm['slow_time_constant_s'])} s against {f(sm['distance_time_constant_s'])} s for "
-        "the distance. For a user: a heading error present when DRIVE starts hardly decays "
-        "before the robot arrives, so the robot curves into the goal with the heading error "
-        f"it had (up to tol = {f(prm['sm_tol_rad'])} rad) rather than straightening up. Pure "
-        "pursuit with curvature steering has a positive eigenvalue equal to s*: at the goal "
-        "its steering does nothing, a lateral offset is never removed, and the robot passes "
-        "the goal beside it.",
-        "",
-        "## Robustness to the guessed plant",
-        "",
-        "k_act and the drag are SPEC choices, not measurements. Over k_act in [1, 20] 1/s and "
-        "drag in [0, 1] 1/s (both drags equal), at the default gains:",
-        "",
-        "| loop | share with an unstable equilibrium / loop | share without approach equilibrium |",
-        "|---|---|---|",
-    ]
-    for key, r in n["robustness"].items():
-        lines.append(
-            f"| {key} | {f(r['unstable_share'])} | {f(r.get('no_equilibrium_share', 0.0))} |"
-        )
     rob = n["robustness"]
-    lines += [
-        "",
-        "![robustness](fig_robustness.png)",
-        "",
-        f"(Shares of the {rob['p']['grid'][0]} × {rob['p']['grid'][1]} grid over the "
-        "rectangle.) "
-        + (
-            "The decoupled PID loops stay stable over the whole rectangle."
-            if rob["pid_linear_discrete"]["unstable_share"] == 0
-            and rob["pid_angular_discrete"]["unstable_share"] == 0
-            else "The decoupled PID loops lose stability on "
-            f"{f(rob['pid_linear_discrete']['unstable_share'])} (linear) and "
-            f"{f(rob['pid_angular_discrete']['unstable_share'])} (angular) of the rectangle."
-        )
-        + " The approach phase is where the guess matters: a slower actuator (small k_act) "
-        "makes the distance loop underdamped at the default Kp_lin, and the state machine's "
-        "DRIVE mode, whose heading loop barely wins at SPEC's plant, loses it on "
-        f"{f(rob['sm_drive']['unstable_share'])} of the rectangle, right next to SPEC's "
-        f"values: if the real actuator is slower than about {f(prm['k_act'])} 1/s, DRIVE's "
-        "heading error grows near the goal.",
-        "",
-        "## Validation against the nonlinear closed loop",
-        "",
-        f"{v['points']} gain points ("
-        + " / ".join(str(vc["points"]) for vc in v["per_controller"].values())
-        + " for "
-        + ", ".join(v["per_controller"])
-        + "), half of each box spread by a scrambled Sobol sequence and half where the "
-        "predicted class changes within "
-        f"{f(100 * vs['boundary_neighbourhood_share'])} % of the box, were simulated with the "
-        "full nonlinear loop (clamps, anti-windup, the controllers' own code), one batch per "
-        f"controller, from the standard start: at rest, goal {f(vs['goal_distance_m'])} m "
-        f"away, {f(vs['initial_heading_error_deg'])}° off the heading. The state machine has no "
-        "SPEC gain range; all its points spread over its switching threshold tol. Nothing "
-        f"ends a run early (simulator goal tolerance {f(vs['simulator_goal_tolerance_m'])} m, "
-        f"no stall detection, {f(vs['t_max_s'])} s), so that an overshoot or an orbit is seen "
-        "rather than cut off when the robot first nears the goal. Over the final "
-        f"{f(vs['final_window_s'])} s a run is converged when it stays within "
-        f"{f(prm['goal_tolerance_m'])} m (SPEC's goal tolerance) and never passed the goal by "
-        "more, overshooting when it passed it and then stayed, oscillating when it never "
-        "stays, diverged when it ends farther than it started. The prediction: diverged when a "
-        "decoupled loop is unstable as implemented, overshooting when the linear distance loop "
-        "(the code's controller on the RK4 plant, no clamps, from rest) passes the goal by "
-        "more than the tolerance, oscillating when the approach equilibrium exists but is "
-        "unstable, converged otherwise.",
-        "",
-        f"Agreement: {f(v['agreement'])} of all points ({v['disagreements']} disagreements, "
-        f"{v['unexplained']} unexplained). Where the linear analysis predicts convergence the "
-        f"nonlinear loop converges in {v['predicted_converged_confirmed']} of "
-        f"{v['predicted_converged']} points.",
-        "",
-        "| controller | points | agreement | reached the tolerance at some time | "
-        "predicted → observed |",
-        "|---|---|---|---|---|",
-    ]
-    for c_, vc in v["per_controller"].items():
-        pairs = ", ".join(f"{k}: {m}" for k, m in vc["predicted_vs_observed"].items())
-        lines.append(
-            f"| {c_} | {vc['points']} | {f(vc['agreement'])} | "
-            f"{f(vc['reached_goal_tolerance'])} | {pairs} |"
-        )
-    lines += [
-        "",
-        "(The fourth column is the share of runs that came within the goal tolerance at some "
-        "time: there a run with SPEC's settings would have stopped and reported the goal.)",
-        "",
-        "![validation](fig_validation.png)",
-        "",
-        "Every disagreement carries an explanation, listed point by point with its evidence "
-        "in `disagreements.md`. Those marked re-run are established by re-running the "
-        "disagreeing points (one batch each) with that nonlinearity removed (no clamps, or "
-        "started facing the goal, or both, or no anti-windup) and seeing the predicted class "
-        "appear; the others by the diagnostics their text names:",
-        "",
-        "| explanation | established by | count | meaning |",
-        "|---|---|---|---|",
-    ]
+    nl = n["nonlinear_maps"]
+    st = nl["settings"]
+    dec = {k: n["decoupled"][k]["discrete"]["value"] for k in ("p", "pp_seed", "pp_curvature")}
+    pid = v["per_controller"]["pid"]
     counts: Counter[str] = Counter()
     for vc in v["per_controller"].values():
         counts.update(vc["explanations"])
-    for key, text in EXPLANATIONS.items():
-        if counts.get(key):
-            how = "re-run" if key in COUNTERFACTUAL else "diagnostics"
-            lines.append(f"| {key} | {how} | {counts[key]} | {text} |")
-    lines += [
-        "",
-        "What this means for a user. Where the linear analysis predicts a clean approach, "
-        "the robot gets one, except where the clamps or the initial heading error carry it "
-        "elsewhere. The predicted overshoot is real, but the robot cannot drive through the "
-        "goal and back as the signed linear channel does: it only drives forward "
-        "(v = Kp d >= 0), so an overshoot becomes a U-turn, and with the clamps the U-turn "
-        "ends in an orbit of the goal near the turning radius v_max/ω_max = "
-        f"{f(prm['turning_radius_at_clamps_m'])} m. The PID fares worst: it integrates the "
-        "distance d, which is never negative, so its integral only winds up and leaves a "
-        "residual speed Ki ∫d dt at the goal; it stops only by passing within the goal "
-        "tolerance, which it does on the first pass in most runs (fourth column). A heading "
-        "loop predicted to lose at the goal mostly still gets there: the heading error grows "
-        "but settles at a finite offset and the robot spirals in (or grows too slowly to "
-        "matter); with curvature steering it does not, and the robot passes the goal. "
-        f"Keep Kp_lin below {f(c['p']['kp_lin_limit'])} "
-        f"1/s (P and the state machine) or Kp below {f(c['pp_seed']['kp_limit'])} 1/s (pure "
-        "pursuit) and the approach is overdamped; keep k Kp_ang above s* (k + β) and the "
-        "heading converges.",
-        "",
-    ]
-    lines += _nonlinear_text(n["nonlinear_maps"])
-    return "\n".join(lines)
-
-
-def _nonlinear_text(nl: dict[str, Any]) -> list[str]:
-    f = format_number
-    st = nl["settings"]
-    lines = [
-        "## Nonlinear gain maps",
-        "",
-        f"The question the linear maps stand for, asked of the simulator over the same boxes: "
-        f"{st['grid']} x {st['grid']} gain points per map, each run from rest with the goal "
-        f"{f(st['goal_distance_m'])} m away at "
-        + ", ".join(f"{f(h)}°" for h in st["headings_deg"])
-        + f" from the initial heading ({st['runs']:,} runs in all, through `toolbox.sweep` with "
-        f"metrics only). A cell reaches when every run came within SPEC's goal tolerance "
-        f"within {f(st['t_max_s'])} s. The linear verdict beside it is the one the maps above "
-        "draw: the discrete PID channel (Jury) and, for P and pure pursuit, a stable approach "
-        "equilibrium in s = v/d.",
-        "",
-        "| map | linear verdict | stable (linear) | reaches (nonlinear) | agree | linear only "
-        "| nonlinear only | reached by heading |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for key, m in nl["maps"].items():
-        by = ", ".join(f"{h}°: {f(v)}" for h, v in m["reached_share_by_heading"].items())
-        lines.append(
+    best = max(nl["maps"].items(), key=lambda kv: kv[1]["agree"])
+    corner = lp["unstable_fraction"]["discrete"] / lp["unstable_fraction"]["continuous"]
+    values = {
+        "dt": f(prm["dt"]),
+        "k_act": f(prm["k_act"]),
+        "beta_lin": f(prm["beta_lin"]),
+        "den_s": f(pc["den"][1], 4),
+        "num": f(pc["num"][-1], 4),
+        "lin_unstable_c": f(lp["unstable_fraction"]["continuous"]),
+        "lin_unstable_d": f(lp["unstable_fraction"]["discrete"]),
+        "ang_unstable_c": f(ap["unstable_fraction"]["continuous"]),
+        "ang_unstable_d": f(ap["unstable_fraction"]["discrete"]),
+        "lines": str(lfe["continuous"]["outer_midpoints_per_axis"]),
+        "error_c": f(lfe["continuous"]["error_estimate"], 2),
+        "error_d": f(lfe["discrete"]["error_estimate"], 2),
+        "crosscheck_points": str(vs["crosscheck_points"]),
+        "crosscheck_disagreements": str(sum(x["disagreements"] for x in n["crosscheck"].values())),
+        "tick_map_points": str(TICK_MAP_POINTS),
+        "tick_map_loops": str(len(n["tick_map"])),
+        "tick_map_distance": f(max(x["max_pole_distance"] for x in n["tick_map"].values()), 2),
+        "ki_over_kp": f(lp["critical_ki_over_kp_at_kd0"]),
+        "corner_ratio": f(corner),
+        "static_p": f(dec["p"]),
+        "static_pp_seed": f(dec["pp_seed"]),
+        "static_pp_curvature": f(dec["pp_curvature"]),
+        "slowest_linear": f(-n["slices"]["linear.kp_lin"]["default_discrete"]),
+        "coupled_rows": "\n".join(
+            f"| {label} | {f(c[law]['no_equilibrium_fraction'])} | "
+            f"{f(c[law]['unstable_fraction'])} |"
+            for law, label in APPROACH_LAWS
+        ),
+        "p_no_equilibrium": f(c["p"]["no_equilibrium_fraction"]),
+        "kp_lin_limit": f(c["p"]["kp_lin_limit"]),
+        "kp_limit": f(c["pp_seed"]["kp_limit"]),
+        "pp_seed_no_equilibrium": f(c["pp_seed"]["no_equilibrium_fraction"]),
+        "pp_curvature_unstable": f(c["pp_curvature"]["unstable_fraction"]),
+        "critical_distance": f(c["pp_curvature"]["default"]["critical_distance_m"]),
+        "eigenvalue_rows": "\n".join(
+            [
+                f"| {label} | {f(c[law]['default']['s'])} | "
+                f"{_cplx(c[law]['default']['eigenvalues'])} |"
+                for law, label in APPROACH_LAWS
+            ]
+            + [f"| state machine, DRIVE | {f(sm['s'])} | {_cplx(sm['eigenvalues'])} |"]
+        ),
+        "k_drive_ang": f(prm["sm_k_drive_ang"]),
+        "sm_s": f(sm["s"]),
+        "sm_slow": f(max(sm["eigenvalues"]["real"])),
+        "sm_slow_tc": f(sm["slow_time_constant_s"]),
+        "sm_distance_tc": f(sm["distance_time_constant_s"]),
+        "sm_tol": f(prm["sm_tol_rad"]),
+        "robustness_rows": "\n".join(
+            f"| {key} | {f(r['unstable_share'])} | {f(r.get('no_equilibrium_share', 0.0))} |"
+            for key, r in rob.items()
+        ),
+        "grid_x": str(rob["p"]["grid"][0]),
+        "grid_y": str(rob["p"]["grid"][1]),
+        "pid_lin_robust": f(rob["pid_linear_discrete"]["unstable_share"]),
+        "pid_ang_robust": f(rob["pid_angular_discrete"]["unstable_share"]),
+        "sm_drive_robust": f(rob["sm_drive"]["unstable_share"]),
+        "points": str(v["points"]),
+        "points_per_controller": " / ".join(
+            str(vc["points"]) for vc in v["per_controller"].values()
+        ),
+        "controllers": ", ".join(v["per_controller"]),
+        "boundary_share": f(100 * vs["boundary_neighbourhood_share"]),
+        "goal_distance": f(vs["goal_distance_m"]),
+        "heading_error": f(vs["initial_heading_error_deg"]),
+        "simulator_tolerance": f(vs["simulator_goal_tolerance_m"]),
+        "t_max": f(vs["t_max_s"]),
+        "final_window": f(vs["final_window_s"]),
+        "goal_tolerance": f(prm["goal_tolerance_m"]),
+        "agreement": f(v["agreement"]),
+        "disagreements": str(v["disagreements"]),
+        "unexplained": str(v["unexplained"]),
+        "confirmed": str(v["predicted_converged_confirmed"]),
+        "predicted_converged": str(v["predicted_converged"]),
+        "validation_rows": "\n".join(
+            f"| {name} | {vc['points']} | {f(vc['agreement'])} | "
+            f"{f(vc['reached_goal_tolerance'])} | "
+            + ", ".join(f"{k}: {m}" for k, m in vc["predicted_vs_observed"].items())
+            + " |"
+            for name, vc in v["per_controller"].items()
+        ),
+        "explanation_rows": "\n".join(
+            f"| {key} | {'re-run' if key in COUNTERFACTUAL else 'diagnostics'} | "
+            f"{counts[key]} | {text} |"
+            for key, text in EXPLANATIONS.items()
+            if counts.get(key)
+        ),
+        "turning_radius": f(prm["turning_radius_at_clamps_m"]),
+        "pid_reached": f(pid["reached_goal_tolerance"]),
+        "grid": str(st["grid"]),
+        "nl_goal_distance": f(st["goal_distance_m"]),
+        "headings": ", ".join(f"{f(h)}°" for h in st["headings_deg"]),
+        "runs": f"{st['runs']:,}",
+        "nl_t_max": f(st["t_max_s"]),
+        "nonlinear_rows": "\n".join(
             f"| {key} | {m['linear_verdict']} | {f(m['stable_linear'])} | "
             f"{f(m['stable_nonlinear'])} | {f(m['agree'])} | {f(m['linear_only'])} | "
-            f"{f(m['nonlinear_only'])} | {by} |"
-        )
-    best = max(nl["maps"].items(), key=lambda kv: kv[1]["agree"])
-    lines += [
-        "",
-        f"The maps agree best for {best[0]} ({f(best[1]['agree'])} of the cells). Where they "
-        "disagree:",
-        "",
-    ]
-    for key, m in nl["maps"].items():
-        if m["agree"] == 1.0:
-            continue
-        heading, share = min(m["reached_share_by_heading"].items(), key=lambda kv: kv[1])
-        if m["linear_only"] >= m["nonlinear_only"]:
-            lines.append(
-                f"- {key}: the linear verdict is the optimistic one, {f(m['linear_only'])} of "
-                f"the cells stable that fail in the nonlinear loop; the runs fail most with the "
-                f"goal {heading}° off the heading (reached in {f(share)} of the cells), a start "
-                "the linearisation about the approach does not describe."
+            f"{f(m['nonlinear_only'])} | "
+            + ", ".join(f"{h}°: {f(x)}" for h, x in m["reached_share_by_heading"].items())
+            + " |"
+            for key, m in nl["maps"].items()
+        ),
+        "best_map": best[0],
+        "best_agree": f(best[1]["agree"]),
+        "map_disagreements": "\n".join(
+            _map_line(key, m) for key, m in nl["maps"].items() if m["agree"] != 1.0
+        ),
+    }
+    pp_curv = c["pp_curvature"]
+    choices: dict[str, str | bool] = {
+        "sampling": "larger" if corner > 1 else "not_larger",
+        "angular": (
+            "stable"
+            if ap["unstable_fraction"]["continuous"] == 0
+            and ap["unstable_fraction"]["discrete"] == 0
+            else "unstable"
+        ),
+        "static": "stable" if all(x == 0 for x in dec.values()) else "unstable",
+        "pp_seed_limit": (
+            "top"
+            if c["pp_seed"]["no_equilibrium_fraction"] < c["p"]["no_equilibrium_fraction"]
+            else "more"
+        ),
+        "curvature": (
+            "all"
+            if abs(pp_curv["unstable_fraction"] + pp_curv["no_equilibrium_fraction"] - 1.0) < 1e-9
+            else "part"
+        ),
+        "heading_pair": (
+            "damped"
+            if all(_damped_pair(c[law]["default"]["eigenvalues"]) for law in ("p", "pp_seed"))
+            else "other"
+        ),
+        # "Only just beats": stable, but the heading decays ten times slower than the distance.
+        "sm_drive": (
+            "loses"
+            if not sm["stable"]
+            else "slow"
+            if sm["slow_time_constant_s"] > 10 * sm["distance_time_constant_s"]
+            else "fast"
+        ),
+        "pp_curvature_pole": (
+            "at_s"
+            if any(
+                abs(re - pp_curv["default"]["s"]) < 1e-6 * pp_curv["default"]["s"]
+                for re in pp_curv["default"]["eigenvalues"]["real"]
             )
-        else:
-            why = (
-                "without a stable approach equilibrium in s = v/d the robot still arrives, "
-                "overshooting into the tolerance"
-                if m["linear_verdict"] == "approach equilibrium"
-                else "the clamps and the anti-windup bound the linearly unstable mode, and the "
-                "run reaches the tolerance before it grows"
-            )
-            lines.append(
-                f"- {key}: the linear verdict is the pessimistic one, {f(m['nonlinear_only'])} "
-                f"of the cells unstable that reach the goal: {why}."
-            )
-    lines += [
-        "",
-        "![nonlinear maps](fig_nonlinear_maps.png)",
-        "",
-    ]
-    return lines
+            else "other"
+        ),
+        "pid_robust": (
+            "stable"
+            if rob["pid_linear_discrete"]["unstable_share"] == 0
+            and rob["pid_angular_discrete"]["unstable_share"] == 0
+            else "unstable"
+        ),
+        "sm_robust": "loses" if rob["sm_drive"]["unstable_share"] > 0 else "keeps",
+        "pid_worst": pid["agreement"]
+        == min(vc["agreement"] for vc in v["per_controller"].values()),
+        "pid_reaches": "most" if pid["reached_goal_tolerance"] > 0.5 else "few",
+    }
+    return load_template(TEMPLATES / "stability.md").fill(values, choices)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -91,3 +91,56 @@ def test_the_bode_findings_follow_the_numbers(margins):
     assert "does not show here" in out and "of them here, between" not in out
     assert "some loops are poorly damped." in out
     assert "Not every continuous loop here has an infinite gain margin" in out
+
+
+@pytest.fixture
+def stab() -> tuple[dict, str]:
+    from analysis import stability
+
+    n, text = _load("stability")
+    robust = ("pid_linear_discrete", "pid_angular_discrete", "p", "pp_seed", "sm_drive")
+    n["robustness"] = {k: n["robustness"][k] for k in robust}
+    per = n["validation"]["per_controller"]
+    n["validation"]["per_controller"] = {
+        k: per[k] for k in ("p", "pid", "pp_seed", "pp_curvature", "sm")
+    }
+    maps = n["nonlinear_maps"]["maps"]
+    n["nonlinear_maps"]["maps"] = {
+        key: maps[key]
+        | {
+            "reached_share_by_heading": dict(
+                sorted(maps[key]["reached_share_by_heading"].items(), key=lambda kv: float(kv[0]))
+            )
+        }
+        for key in (".".join(m) for m in stability.NONLINEAR_MAPS)
+    }
+    return n, text
+
+
+def test_the_stability_text_is_its_numbers_in_the_template(stab):
+    from analysis import stability
+
+    n, text = stab
+    assert stability._text(n) == text
+
+
+def test_the_stability_findings_follow_the_numbers(stab):
+    from analysis import stability
+
+    n, text = stab
+    assert "The state machine's DRIVE mode is the telling one" in text
+    assert "has a positive eigenvalue equal to s*" in text
+    m = copy.deepcopy(n)
+    m["coupled"]["sm_drive"]["slow_time_constant_s"] = 2.0
+    m["coupled"]["pp_curvature"]["default"]["eigenvalues"]["real"][-1] = 0.2
+    m["robustness"]["sm_drive"]["unstable_share"] = 0.0
+    m["robustness"]["pid_linear_discrete"]["unstable_share"] = 0.01
+    m["validation"]["per_controller"]["pid"]["agreement"] = 0.9
+    m["linear"]["pid"]["unstable_fraction"]["discrete"] = 0.001
+    out = stability._text(m)
+    assert "is the telling one" not in out and "beats the closing rate s* = 0.968 1/s" in out
+    assert "has no eigenvalue equal to s* at its defaults" in out
+    assert "DRIVE mode keeps its heading loop over the whole rectangle" in out
+    assert "The decoupled PID loops lose stability on 0.01 (linear)" in out
+    assert "The PID fares worst" not in out
+    assert "does not make the corner larger" in out
