@@ -185,3 +185,22 @@ def test_the_validation_grid_puts_each_panel_on_its_gains():
     assert ax.get_ylabel() == "run index [-]" and ax.get_title().startswith("sm: nonlinear runs")
     x = np.concatenate([c.get_offsets()[:, 0] for c in ax.collections])
     np.testing.assert_array_equal(np.sort(x), np.sort(v.points["tol"]))
+
+
+def test_the_tracking_errors_have_a_line_per_run_in_units(runs):
+    from toolbox.geometry import tracking_errors
+    from toolbox.plotting import plot_tracking_errors
+
+    _, results = runs
+    fig = plot_tracking_errors(results, "errors")
+    ax_d, ax_a = fig.axes
+    assert [ln.get_label() for ln in ax_d.get_lines()] == list(results)
+    assert (ax_d.get_ylabel(), ax_a.get_ylabel()) == (
+        "distance to goal d [m]",
+        "heading error α [deg]",
+    )
+    assert ax_a.get_xlabel() == "time t [s]"
+    one = results["pid"].robot(0)
+    d, alpha = tracking_errors(one.states[:, 0], one.goals)
+    np.testing.assert_array_equal(ax_d.get_lines()[1].get_ydata(), d)
+    np.testing.assert_allclose(ax_a.get_lines()[1].get_ydata(), np.degrees(alpha))

@@ -29,7 +29,7 @@ from toolbox.plotting.linear import (
     plot_validation,
     plot_validation_grid,
 )
-from toolbox.plotting.runs import plot_obstacles, plot_run, plot_runs_grid
+from toolbox.plotting.runs import plot_obstacles, plot_run, plot_runs_grid, plot_tracking_errors
 from toolbox.plotting.tracking import (
     plot_curvature_profile,
     plot_tracking_along,
@@ -61,6 +61,7 @@ __all__ = [
     "plot_stability_grid",
     "plot_stability_map",
     "plot_tracking_along",
+    "plot_tracking_errors",
     "plot_tracking_grid",
     "plot_validation",
     "plot_validation_grid",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -9,10 +10,11 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from toolbox.geometry import tracking_errors
 from toolbox.plotting.base import figure_axes
 from toolbox.simulate import RunResult
 
-__all__ = ["plot_obstacles", "plot_run", "plot_runs_grid"]
+__all__ = ["plot_obstacles", "plot_run", "plot_runs_grid", "plot_tracking_errors"]
 
 
 def plot_obstacles(obstacles: np.ndarray, ax: Axes, **style: Any) -> None:
@@ -120,6 +122,39 @@ def plot_runs_grid(
                 ax.set_xlabel("")
             if j:
                 ax.set_ylabel("")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_tracking_errors(results: Mapping[str, RunResult], title: str = "") -> Figure:
+    """Distance to the goal and heading error against time, one line per run (robot 0).
+
+    Parameters
+    ----------
+    results : mapping of str to RunResult
+        Runs by label (the legend's entries, in order).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure: distance d [m] on top, heading error α [deg] below, against t [s].
+    """
+    fig = Figure(figsize=(9.0, 5.0), layout="constrained")
+    ax_d, ax_a = fig.subplots(2, 1, sharex=True)
+    for name, res in results.items():
+        one = res.robot(0)
+        d, alpha = tracking_errors(one.states[:, 0], one.goals)
+        ax_d.plot(one.t, d, label=name)
+        ax_a.plot(one.t, np.degrees(alpha), label=name)
+    ax_d.set_ylabel("distance to goal d [m]")
+    ax_a.set_ylabel("heading error α [deg]")
+    ax_a.set_xlabel("time t [s]")
+    for ax in (ax_d, ax_a):
+        ax.grid(True, linewidth=0.4, alpha=0.6)
+    ax_d.legend(title="controller", fontsize="small")
     if title:
         fig.suptitle(title)
     return fig
