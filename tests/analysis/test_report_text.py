@@ -144,3 +144,21 @@ def test_the_stability_findings_follow_the_numbers(stab):
     assert "The decoupled PID loops lose stability on 0.01 (linear)" in out
     assert "The PID fares worst" not in out
     assert "does not make the corner larger" in out
+
+
+def test_the_simulation_text_and_its_findings_follow_the_numbers():
+    from analysis import simulation
+
+    n, text = _load("simulation")
+    n["runs"] = {
+        s: {c: n["runs"][s][c] for c in simulation.CONTROLLERS} for s in simulation.SCENARIOS
+    }
+    assert simulation._text(n) == text
+    m = copy.deepcopy(n)
+    m["integrator"]["euler_over_rk4_arc"] = 1e6
+    m["runs"]["open_field"]["sm"]["time_s"] = 20.0
+    m["runs"]["goal_behind"]["sm"]["path_length_m"] = 6.0
+    out = simulation._text(m)
+    assert "does not hold, in order of magnitude, on the smooth arc alone" in out
+    assert "Pure pursuit is not the slowest to arrive in every scenario." in out
+    assert "turns in place before it drives" not in out
