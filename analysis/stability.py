@@ -589,6 +589,14 @@ def _text(n: dict[str, Any]) -> str:
             else "unstable"
         ),
         "static": "stable" if all(x == 0 for x in dec.values()) else "unstable",
+        "coupling": (
+            "trouble"
+            if any(
+                c[law]["no_equilibrium_fraction"] + c[law]["unstable_fraction"] > 0
+                for law, _ in APPROACH_LAWS
+            )
+            else "none"
+        ),
         "pp_seed_limit": (
             "top"
             if c["pp_seed"]["no_equilibrium_fraction"] < c["p"]["no_equilibrium_fraction"]

@@ -144,6 +144,10 @@ def test_the_stability_findings_follow_the_numbers(stab):
     assert "The decoupled PID loops lose stability on 0.01 (linear)" in out
     assert "The PID fares worst" not in out
     assert "does not make the corner larger" in out
+    for law in ("p", "pp_seed", "pp_curvature"):
+        m["coupled"][law] |= {"no_equilibrium_fraction": 0.0, "unstable_fraction": 0.0}
+    assert "Their trouble lies in the coupling" in text
+    assert "Nor does the coupling near the goal trouble them" in stability._text(m)
 
 
 def test_the_simulation_text_and_its_findings_follow_the_numbers():
