@@ -9,18 +9,24 @@ discrete margins' approach to the continuous ones as dt shrinks, and root loci a
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
-import numpy as np
 from matplotlib.figure import Figure
 
 from toolbox.harness import report_main
 from toolbox.linear import CHANNELS, loop_tf
 from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, StateMachineParams
-from toolbox.plotting import plot_bode, plot_locus, plot_nyquist
-from toolbox.reporting import Report, Tolerance, format_number
+from toolbox.plotting import (
+    plot_bode_channels,
+    plot_dt_convergence,
+    plot_loci,
+    plot_nyquist_channels,
+)
+from toolbox.reporting import Report, Tolerance, format_number, load_template
 from toolbox.stability import (
     MarginCheck,
     check_margins,
@@ -70,24 +76,6 @@ def _loop(params: Any, channel: str, mode: str | None, dt: float | None) -> Any:
     return loop_tf(params, channel, dt=dt, mode=mode)  # type: ignore[arg-type]
 
 
-def _pc_small_dt_text(conv: dict[str, Any]) -> str:
-    """One paragraph on where python-control's phase margin leaves the sweep's as dt shrinks."""
-    gap, ch, dt = python_control_drift(conv)
-    if gap < 0.01:
-        return (
-            "python-control's polynomial method agrees with the sweep's phase margin to "
-            f"within {format_number(gap)}° at every dt here."
-        )
-    return (
-        "python-control's polynomial method drifts from the sweep as dt shrinks: at "
-        f"dt = {dt} s its phase margin of the {ch} loop is off by {format_number(gap)}°. Its "
-        "crossovers are the unit-circle roots of a polynomial with a multiple root at z = 1, "
-        "which the root finder resolves ever worse as the poles crowd toward z = 1; the "
-        "sweep, which evaluates L on the unit circle directly, does not degrade. Use the "
-        "sweep (`toolbox.stability.margins_sweep`) for fast-sampled loops."
-    )
-
-
 def build(args: argparse.Namespace) -> Report:
     """Compute the Bode report."""
     numbers: dict[str, Any] = {"linear": {}, "angular": {}}
@@ -132,39 +120,15 @@ def build(args: argparse.Namespace) -> Report:
     )
 
     conv: dict[str, Any] = {}
-    for ch in CHANNELS:
-        study = dt_convergence(PIDParams(), ch, DTS)
+    studies: dict[str, Any] = {ch: dt_convergence(PIDParams(), ch, DTS) for ch in CHANNELS}
+    for ch, study in studies.items():
         conv[ch] = {
             "continuous": study["continuous"],
             "discrete": {f"{dt:g}": row for dt, row in study["discrete"].items()},
         }
     numbers["dt_convergence"] = conv
 
-    # ---- figures -------------------------------------------------------------------------
-    for key, _, _, channels in LOOPS:
-        fig = Figure(figsize=(6.5 * len(channels), 6.0), layout="constrained")
-        axes = fig.subplots(2, len(channels), squeeze=False, sharex="col")
-        for j, ch in enumerate(channels):
-            plot_bode(freq[(key, ch)], ax=(axes[0, j], axes[1, j]))
-        fig.suptitle(f"{key}: loop L, sensitivity S and complementary sensitivity T")
-        figures[f"bode_{key}"] = fig
-    fig = Figure(figsize=(12.0, 6.0), layout="constrained")
-    ax_l, ax_a = fig.subplots(1, 2)
-    plot_nyquist([fd for (k, ch), v in freq.items() if ch == "linear" for fd in v], ax=ax_l)
-    plot_nyquist([fd for (k, ch), v in freq.items() if ch == "angular" for fd in v], ax=ax_a)
-    ax_l.set_title("linear channel", fontsize="medium")
-    ax_a.set_title("angular channel", fontsize="medium")
-    fig.suptitle("Nyquist plots at the default gains (dotted: negative frequencies)")
-    figures["nyquist"] = fig
     loci = parameter_loci()
-    fig = Figure(figsize=(16.0, 9.0), layout="constrained")
-    axes = fig.subplots(2, 3)
-    for ax, locus in zip(axes.flat, loci, strict=False):
-        plot_locus(locus, ax=ax)
-    for ax in list(axes.flat)[len(loci) :]:
-        ax.set_visible(False)
-    fig.suptitle("Root loci against parameters other than a loop gain")
-    figures["root_loci"] = fig
     numbers["root_loci"] = {
         f"{lc.name} vs {lc.parameter}": {
             "max_real_part": lc.max_real_part,
@@ -172,27 +136,19 @@ def build(args: argparse.Namespace) -> Report:
         }
         for lc in loci
     }
-    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
-    axes = fig.subplots(1, 2)
-    for ax, key, unit in zip(
-        axes, ("phase_margin_deg", "delay_margin_s"), ("deg", "s"), strict=True
-    ):
-        for ch in ("linear", "angular"):
-            dts = np.array(DTS)
-            vals = [conv[ch]["discrete"][f"{d:g}"][key] for d in DTS]
-            line = ax.semilogx(dts, vals, "o-", label=f"{ch}, discrete")[0]
-            ax.axhline(
-                conv[ch]["continuous"][key],
-                color=line.get_color(),
-                linestyle=":",
-                label=f"{ch}, continuous",
-            )
-        ax.set_xlabel("sample time dt [s]")
-        ax.set_ylabel(f"{key.replace('_', ' ').rsplit(' ', 1)[0]} [{unit}]")
-        ax.grid(True, which="both", linewidth=0.3, alpha=0.6)
-        ax.legend(fontsize="small")
-    fig.suptitle("PID at the defaults: discrete margins approach the continuous ones")
-    figures["dt_convergence"] = fig
+    for key, _, _, channels in LOOPS:
+        figures[f"bode_{key}"] = plot_bode_channels(
+            {ch: freq[(key, ch)] for ch in channels},
+            f"{key}: loop L, sensitivity S and complementary sensitivity T",
+        )
+    figures["nyquist"] = plot_nyquist_channels(
+        {ch: [fd for (_, c), v in freq.items() if c == ch for fd in v] for ch in CHANNELS},
+        "Nyquist plots at the default gains (dotted: negative frequencies)",
+    )
+    figures["root_loci"] = plot_loci(loci, "Root loci against parameters other than a loop gain")
+    figures["dt_convergence"] = plot_dt_convergence(
+        studies, "PID at the defaults: discrete margins approach the continuous ones"
+    )
     return Report(
         name=NAME,
         text=_text(numbers, notes),
@@ -207,7 +163,33 @@ def build(args: argparse.Namespace) -> Report:
     )
 
 
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+
+
+def _loops() -> list[tuple[str, str]]:
+    """(controller, channel) of every loop of the report, in the table's order."""
+    return [(key, ch) for key, _, _, channels in LOOPS for ch in channels]
+
+
+def _converges_linearly(study: dict[str, Any]) -> bool:
+    """Whether a study's margins approach the continuous ones linearly in dt, and GM grows.
+
+    Each error to the continuous value, divided by dt, changes by less than 25 % from one dt
+    of the study to the next; the gain margin grows at every step as dt shrinks.
+    """
+    rows = sorted(study["discrete"].items(), key=lambda kv: -float(kv[0]))
+    dts = [float(dt) for dt, _ in rows]
+    for key in ("phase_margin_deg", "crossover_rad_s", "delay_margin_s"):
+        cont = study["continuous"][key]
+        slope = [abs(r[key] - cont) / dt for dt, (_, r) in zip(dts, rows, strict=True)]
+        if not all(0.8 < b / a < 1.25 for a, b in itertools.pairwise(slope) if a > 0):
+            return False
+    gm = [float(r["gain_margin_db"]) for _, r in rows]
+    return all(b > a for a, b in itertools.pairwise(gm))
+
+
 def _text(n: dict[str, Any], notes: list[str]) -> str:
+    """``report.md``: the template's words, the values and phrases chosen from ``n``."""
     f = format_number
 
     def row(ch: str, key: str, domain: str) -> str:
@@ -219,176 +201,149 @@ def _text(n: dict[str, Any], notes: list[str]) -> str:
             f"{f(d['delay_margin_s'])} | {f(d['stability_margin'])} |"
         )
 
-    lp = n["linear"]["pid"]["default"]
-    ap = n["angular"]["pid"]["default"]
-    lines = [
-        "# Margins and frequency responses at the default gains",
-        "",
-        "Generated by `arbiter report bode` (driver `analysis/bode.py`); every number quoted is "
-        "in `numbers.json`. Loops come from the CasADi model's linearisation "
-        "(`toolbox/linear.py`): continuous L(s) = C(s) P(s), and the discrete L(z) of the RK4 "
-        f"step at dt = {DT:g} s with the controller as its code runs. Unity negative feedback; "
-        "the linear channel is v_cmd → d, the angular one ω_cmd → α, both far from obstacles "
-        "(no avoidance filter, hence no LiDAR, in the loop). Pure pursuit is taken inside the "
-        "look-ahead distance (v halved); with curvature steering its heading gain Kp d/L_d is "
-        "taken at d = L_d, its largest value.",
-        "",
-        "| controller | channel | time | GM [dB] | PM [deg] | ω_c [rad/s] | ω_180 [rad/s] | "
-        "delay margin [s] | min abs(1 + L) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for key, _, _, channels in LOOPS:
-        for ch in channels:
-            for domain in ("continuous", "discrete"):
-                lines.append(row(ch, key, domain))
-    lines += [
-        "",
-        "GM is the factor by which the loop gain may grow, from the phase crossovers where "
-        "|L| < 1; ∞ when the phase never reaches -180° there. Every continuous loop here is "
-        "a second- or third-order loop of relative degree one or two, so its phase never "
-        "crosses -180° and its gain margin is infinite: only delay, not gain, can destabilise "
-        "it. Sampling changes that: the zero-order hold and the RK4 step add phase lag, and "
-        "every discrete loop has a finite gain margin from a phase crossover below the Nyquist "
-        f"frequency π/dt = {f(n['nyquist_rad_s'])} rad/s (the PID linear loop "
-        f"{f(lp['discrete']['gain_margin_db'])} dB at "
-        f"{f(lp['discrete']['phase_crossover_rad_s'])} rad/s). The derivative term's "
-        "backward difference is what puts the PID's phase crossover so high; the static-gain "
-        f"loops cross at {f(n['linear']['p']['default']['discrete']['phase_crossover_rad_s'])} "
-        "rad/s, where the hold's lag meets the plant's -180° asymptote. "
-        "Phase margins drop by about ω_c dt/2 (the hold's half-sample delay): for the PID linear "
-        f"loop from {f(lp['continuous']['phase_margin_deg'])}° to "
-        f"{f(lp['discrete']['phase_margin_deg'])}°, for the angular one from "
-        f"{f(ap['continuous']['phase_margin_deg'])}° to {f(ap['discrete']['phase_margin_deg'])}°.",
-        "",
-        "For a user: at the defaults every loop tolerates a large gain error and, as "
-        f"implemented, a pure delay of at least {f(n['min_delay_margin']['delay_margin_s'])} s "
-        f"(the weakest loop is {n['min_delay_margin']['loop']}). A sensor or communication "
-        "delay well below that is harmless; one approaching it makes the loop ring.",
-        "",
-        "## Two computations of the margins",
-        "",
-        "Each margin is computed by python-control's `stability_margins` (polynomial method, "
-        "every crossing) and by a dense sweep (20001 log-spaced frequencies, each crossing "
-        "refined with Brent's method). The largest relative difference over all loops and "
-        f"quantities is {f(n['max_relative_difference'], 2)}, on a discrete loop: "
-        "python-control's discrete crossovers are roots of polynomials with multiple roots at "
-        "z = 1, which costs it digits; on the continuous loops the largest difference is "
-        f"{f(n['max_relative_difference_continuous'], 2)}.",
-        "",
-        "python-control's known trouble with discrete loops near zero frequency shows here. "
-        "The loops have poles at z = 1 (the plant's integrator, and the PID's): the polynomial "
-        "whose unit-circle roots are the phase crossovers then has a multiple root at z = 1, "
-        "which the root finder returns as a cluster of nearby roots, and some are accepted as "
-        f"crossovers: {n['python_control_spurious']['count']} of them here, between "
-        f"{f(n['python_control_spurious']['lowest_omega_rad_s'])} and "
-        f"{f(n['python_control_spurious']['highest_omega_rad_s'])} rad/s, where |L| is at "
-        f"least {f(n['python_control_spurious']['smallest_abs_L'])} (meaningless gain margins "
-        "far below 1); evaluating L at z = 1 itself divides by zero. The default "
-        "`method='best'` detects the risk and silently changes method with a warning (it "
-        "then interpolates a coarse frequency response). The toolbox calls the polynomial "
-        "method, records the warnings, and keeps only phase crossovers with |L| < 1 for the "
-        "gain margin, the same rule the sweep uses:",
-        "",
-    ]
-    lines += [f"- {note}" for note in notes] or ["- none"]
-    dflt = n["linear"]["pid"]["default"]["discrete"]["python_control_default"]
-    lines += [
-        "",
-        "Called as a user would (`stability_margins(L)`), python-control warns "
-        f"{dflt['warnings']} time(s) on the discrete PID linear loop and returns "
-        f"GM = {f(dflt['gain_margin_db'])} dB and PM = {f(dflt['phase_margin_deg'])}°, which "
-        "here happen to agree with the sweep: the fallback saved it.",
-        "",
-        "## Bode and Nyquist",
-        "",
-        "![PID](fig_bode_pid.png)",
-        "",
-        "The sensitivity S is small at low frequency (integral action and the plant's "
-        "integrator) and peaks just above the crossover; its largest peak over all loops is "
-        f"{f(n['max_sensitivity_peak']['db'])} dB ({n['max_sensitivity_peak']['loop']}), the "
-        "inverse of the smallest min |1 + L| in the table: the loops are well damped. T "
-        "rolls off above about ω_c, the closed loop's bandwidth. The discrete curves leave "
-        "the continuous ones only toward the Nyquist frequency.",
-        "",
-        "![P](fig_bode_p.png)",
-        "",
-        "![pure pursuit, seed](fig_bode_pp_seed.png)",
-        "",
-        "![pure pursuit, curvature](fig_bode_pp_curvature.png)",
-        "",
-        "![state machine, DRIVE](fig_bode_sm_drive.png)",
-        "",
-        "![state machine, TURN](fig_bode_sm_turn.png)",
-        "",
-        "![Nyquist](fig_nyquist.png)",
-        "",
-        "Every Nyquist curve starts at infinity (the integrators) and passes well to the "
-        "right of -1; none encircles it, consistent with the closed loops' stability.",
-        "",
-        "## Discrete margins in the limit dt → 0",
-        "",
-        "The sweep's margins, with python-control's phase margin beside them:",
-        "",
-        "| channel | dt [s] | GM [dB] | PM [deg] | PM, python-control [deg] | ω_c [rad/s] "
-        "| delay margin [s] |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for ch in ("linear", "angular"):
+    def convergence_rows(ch: str) -> list[str]:
         c = n["dt_convergence"][ch]
-        for dt, r in c["discrete"].items():
-            lines.append(
-                f"| {ch} | {dt} | {f(r['gain_margin_db'])} | {f(r['phase_margin_deg'], 5)} | "
-                f"{f(r['python_control_phase_margin_deg'], 5)} | "
-                f"{f(r['crossover_rad_s'], 5)} | {f(r['delay_margin_s'], 5)} |"
-            )
+        out = [
+            f"| {ch} | {dt} | {f(r['gain_margin_db'])} | {f(r['phase_margin_deg'], 5)} | "
+            f"{f(r['python_control_phase_margin_deg'], 5)} | "
+            f"{f(r['crossover_rad_s'], 5)} | {f(r['delay_margin_s'], 5)} |"
+            for dt, r in c["discrete"].items()
+        ]
         cc = c["continuous"]
-        lines.append(
+        out.append(
             f"| {ch} | continuous | {f(cc['gain_margin_db'])} | "
             f"{f(cc['phase_margin_deg'], 5)} | — | {f(cc['crossover_rad_s'], 5)} | "
             f"{f(cc['delay_margin_s'], 5)} |"
         )
-    lines += [
-        "",
-        "![dt convergence](fig_dt_convergence.png)",
-        "",
-        "Phase margin, crossover and delay margin converge to the continuous values linearly "
-        "in dt (the half-sample delay of the hold); the gain margin grows without bound, as "
-        "the phase crossover moves out with the Nyquist frequency.",
-        "",
-        _pc_small_dt_text(n["dt_convergence"]),
-        "",
-        "## Root loci against parameters",
-        "",
-        "![root loci](fig_root_loci.png)",
-        "",
-    ]
+        return out
+
+    loops = _loops()
+    entry = {(k, ch): n[ch][k]["default"] for k, ch in loops}
+    lp, ap = entry[("pid", "linear")], entry[("pid", "angular")]
+    discrete = [e["discrete"] for e in entry.values()]
+    min_gm = min(float(d["gain_margin_db"]) for d in discrete)
+    spur = n["python_control_spurious"]
+    dflt = lp["discrete"]["python_control_default"]
+    gap, pc_ch, pc_dt = python_control_drift(n["dt_convergence"])
     rl = n["root_loci"]
-    for name, r in rl.items():
-        where = "crosses into the right half-plane" if r["max_real_part"] > 0 else "stays stable"
-        lines.append(
-            f"- {name}: {where}; the rightmost pole reaches Re λ = {f(r['max_real_part'])} 1/s "
-            f"at {f(r['parameter_at_max'])}."
-        )
-    lines += [
-        "",
-        "In the angular PID loop the three closed-loop poles sum to -(k + β + k Kd), "
-        "whatever Kp_ang: raising Kp_ang moves the complex pair parallel to the imaginary "
-        "axis (same decay rate, more oscillatory), while the integrator's pole stays near "
-        "the origin. In the approach phase Kp_ang is the heading loop's gain against the "
-        "closing rate s*: the locus shows where the heading eigenvalue leaves the left "
-        "half-plane when Kp_ang is too small. Against L_d the pure-pursuit (seed) heading "
-        "gain 2/L_d falls; at the default speed gain the heading eigenvalues approach the "
-        "origin as L_d grows. A slower actuator (small k_act) pulls the poles of both PID "
-        "loops toward the origin and, at the small end, turns real poles into complex pairs: "
-        "the loops slow down and ring more, "
-        + (
-            "but stay stable over the whole range."
-            if all(r["max_real_part"] < 0 for k, r in rl.items() if k.endswith("k_act"))
-            else "and some lose stability within the range."
+    locus = load_template(TEMPLATES / "bode_locus.md")
+    values = {
+        "dt": f"{DT:g}",
+        "margin_rows": "\n".join(
+            row(ch, key, domain) for key, ch in loops for domain in ("continuous", "discrete")
         ),
-        "",
-    ]
-    return "\n".join(lines)
+        "nyquist_rad_s": f(n["nyquist_rad_s"]),
+        "pid_gm": f(lp["discrete"]["gain_margin_db"]),
+        "pid_phase_crossover": f(lp["discrete"]["phase_crossover_rad_s"]),
+        "p_phase_crossover": f(n["linear"]["p"]["default"]["discrete"]["phase_crossover_rad_s"]),
+        "pid_pm_lin_c": f(lp["continuous"]["phase_margin_deg"]),
+        "pid_pm_lin_d": f(lp["discrete"]["phase_margin_deg"]),
+        "pid_pm_ang_c": f(ap["continuous"]["phase_margin_deg"]),
+        "pid_pm_ang_d": f(ap["discrete"]["phase_margin_deg"]),
+        "min_gm": f(min_gm),
+        "min_delay": f(n["min_delay_margin"]["delay_margin_s"]),
+        "weakest_loop": n["min_delay_margin"]["loop"],
+        "max_difference": f(n["max_relative_difference"], 2),
+        "max_difference_continuous": f(n["max_relative_difference_continuous"], 2),
+        "max_difference_discrete": f(n["max_relative_difference_discrete"], 2),
+        "notes": "\n".join([f"- {note}" for note in notes] or ["- none"]),
+        "default_warnings": str(dflt["warnings"]),
+        "default_gm": f(dflt["gain_margin_db"]),
+        "default_pm": f(dflt["phase_margin_deg"]),
+        "peak_db": f(n["max_sensitivity_peak"]["db"]),
+        "peak_loop": n["max_sensitivity_peak"]["loop"],
+        "min_stability_margin": f(min(e[d]["stability_margin"] for e in entry.values() for d in e)),
+        "convergence_rows": "\n".join(r for ch in CHANNELS for r in convergence_rows(ch)),
+        "pc_gap": f(gap),
+        "pc_channel": str(pc_ch),
+        "pc_dt": str(pc_dt),
+        "loci": "\n".join(
+            locus.fill(
+                {
+                    "locus": name,
+                    "max_real_part": f(r["max_real_part"]),
+                    "parameter_at_max": f(r["parameter_at_max"]),
+                },
+                {"where": "crosses" if r["max_real_part"] > 0 else "stable"},
+            ).rstrip("\n")
+            for name, r in rl.items()
+        ),
+    }
+    if spur["count"]:
+        values |= {
+            "spurious_count": str(spur["count"]),
+            "spurious_low": f(spur["lowest_omega_rad_s"]),
+            "spurious_high": f(spur["highest_omega_rad_s"]),
+            "spurious_abs_L": f(spur["smallest_abs_L"]),
+        }
+
+    def half_sample(e: dict[str, Any]) -> bool:
+        """The PM lost to sampling is within a factor 2 of the hold's ω_c dt/2."""
+        drop = e["continuous"]["phase_margin_deg"] - e["discrete"]["phase_margin_deg"]
+        expected = math.degrees(e["discrete"]["crossover_rad_s"] * DT / 2)
+        return 0.5 < drop / expected < 2.0
+
+    sweep = lp["discrete"]
+    choices: dict[str, str | bool] = {
+        "continuous_gm": (
+            "infinite"
+            if all(math.isinf(float(e["continuous"]["gain_margin_db"])) for e in entry.values())
+            else "finite"
+        ),
+        "discrete_gm": (
+            "finite"
+            if all(
+                math.isfinite(float(d["gain_margin_db"]))
+                and float(d["phase_crossover_rad_s"]) < n["nyquist_rad_s"]
+                for d in discrete
+            )
+            else "mixed"
+        ),
+        "pid_crossover": (
+            "higher"
+            if float(lp["discrete"]["phase_crossover_rad_s"])
+            > float(n["linear"]["p"]["default"]["discrete"]["phase_crossover_rad_s"])
+            else "lower"
+        ),
+        "pm_drop": "half_sample" if half_sample(lp) and half_sample(ap) else "other",
+        # A gain error of a factor 4 (12 dB) or more tolerated by every loop is a large one.
+        "user_gain": "large"
+        if min(float(d["gain_margin_db"]) for d in discrete) >= 12
+        else "small",
+        "worst_difference": (
+            "discrete"
+            if n["max_relative_difference_discrete"] >= n["max_relative_difference_continuous"]
+            else "continuous"
+        ),
+        "spurious": spur["count"] > 0,
+        "fallback": (
+            "agrees"
+            if all(
+                math.isclose(float(dflt[k]), float(sweep[k]), rel_tol=1e-6)
+                for k in ("gain_margin_db", "phase_margin_deg")
+            )
+            else "differs"
+        ),
+        # A sensitivity peak below 6 dB (|S| < 2) is the usual bound of a well-damped loop.
+        "damping": "well" if n["max_sensitivity_peak"]["db"] < 6.0 else "poorly",
+        "nyquist": (
+            "clear"
+            if min(e[d]["stability_margin"] for e in entry.values() for d in e) > 0.5
+            else "close"
+        ),
+        "convergence": (
+            "linear"
+            if all(_converges_linearly(n["dt_convergence"][ch]) for ch in CHANNELS)
+            else "other"
+        ),
+        "pc_drift": "agrees" if gap < 0.01 else "drifts",
+        "k_act": (
+            "stable"
+            if all(r["max_real_part"] < 0 for k, r in rl.items() if k.endswith("k_act"))
+            else "unstable"
+        ),
+    }
+    return load_template(TEMPLATES / "bode.md").fill(values, choices)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from toolbox.avoidance import make_filter
 from toolbox.controllers import (
@@ -25,9 +25,9 @@ from toolbox.controllers import (
 )
 from toolbox.harness import Progress, report_main
 from toolbox.params import DT, PurePursuitParams, SimParams
-from toolbox.plotting import plot_obstacles
+from toolbox.plotting import plot_curvature_profile, plot_tracking_along, plot_tracking_grid
 from toolbox.replay import replay_html
-from toolbox.reporting import Replay, Report, Tolerance, format_number
+from toolbox.reporting import Replay, Report, Tolerance, format_number, load_template
 from toolbox.simulate import RunResult, simulate
 from toolbox.trajectories import curvature, figure_eight, nearest_on_curve, speed_profile
 from toolbox.world import Scenario
@@ -206,87 +206,6 @@ def _solve_times(r: RunResult) -> dict[str, float]:
     return {"median_s": float(np.median(solve)), "p99_s": float(np.percentile(solve, 99))}
 
 
-def _curvature_figure(numbers: dict[str, Any]) -> Figure:
-    fig = Figure(figsize=(8.0, 3.6), layout="constrained")
-    ax = fig.add_subplot()
-    t = np.linspace(0.0, 2.0 * np.pi, 2001)
-    kappa = curvature(t, A, B)
-    ax.plot(t, kappa, color="C0", label="κ(t)")
-    ax2 = ax.twinx()
-    ax2.plot(t, speed_profile(kappa), color="C1", linestyle="--", label="v_ref(t)")
-    ax2.set_ylabel("reference speed v_ref [m/s]")
-    c = numbers["curve"]
-    for tp in c["peak_t_rad"]:
-        ax.axvline(tp, color="C3", linewidth=0.8)
-    ax.plot(
-        c["peak_t_rad"],
-        [c["peak_kappa_per_m"]] * len(c["peak_t_rad"]),
-        "v",
-        color="C3",
-        label=f"peaks, κ = {c['peak_kappa_per_m']:.2f} 1/m",
-    )
-    ax.plot([0.0, np.pi, 2 * np.pi], [0.0, 0.0, 0.0], "o", color="k", label="crossover, κ = 0")
-    ax.set_xlabel("curve parameter t [rad]")
-    ax.set_ylabel("curvature κ [1/m]")
-    ax.grid(True, linewidth=0.4, alpha=0.6)
-    lines = ax.get_legend_handles_labels()
-    lines2 = ax2.get_legend_handles_labels()
-    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize="small", loc="upper right")
-    ax.set_title("The figure-eight: curvature and the reference speed along one lap")
-    return fig
-
-
-def _paths_figure(runs: dict[str, RunResult], path: np.ndarray, title: str) -> Figure:
-    names = list(runs)
-    cols = 3
-    rows = math.ceil(len(names) / cols)
-    fig = Figure(figsize=(4.0 * cols, 2.4 * rows + 0.5), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True).ravel()
-    for ax, name in zip(axes, names, strict=False):
-        r = runs[name]
-        end = int(r.end_tick[0])
-        plot_obstacles(r.obstacles, ax)
-        ax.plot(path[:, 0], path[:, 1], color="0.6", linestyle="--", linewidth=1.0, label="path")
-        ax.plot(r.states[: end + 1, 0, 0], r.states[: end + 1, 0, 1], color="C0", linewidth=1.2)
-        ax.set_title(f"{name}: {r.outcome[0]} at {r.end_time[0]:.1f} s", fontsize="small")
-        ax.set_aspect("equal", adjustable="box")
-        ax.grid(True, linewidth=0.4, alpha=0.5)
-    for ax in axes[len(names) :]:
-        ax.set_visible(False)
-    for ax in axes[::cols]:
-        ax.set_ylabel("y [m]")
-    for ax in axes[-cols:]:
-        ax.set_xlabel("x [m]")
-    fig.suptitle(title)
-    return fig
-
-
-def _along_figure(runs: dict[str, RunResult]) -> Figure:
-    fig = Figure(figsize=(9.0, 6.0), layout="constrained")
-    ax_v, ax_e = fig.subplots(2, 1, sharex=True)
-    for i, (name, r) in enumerate(runs.items()):
-        end = int(r.end_tick[0])
-        xy = r.states[1 : end + 1, 0, :2]
-        error, _ = nearest_on_curve(xy, A, B)
-        # Progress in laps: the look-ahead waypoint's index (the curve parameter alone is
-        # ambiguous at the crossover, where both branches meet).
-        progress = r.target_index[:end, 0] / WAYPOINTS
-        ax_v.plot(progress, r.states[1 : end + 1, 0, 3], color=f"C{i}", linewidth=1.0, label=name)
-        ax_e.semilogy(progress, np.maximum(error, 1e-6), color=f"C{i}", linewidth=1.0, label=name)
-    s = np.linspace(0.0, LAPS, 4001)
-    ax_v.plot(
-        s, speed_profile(curvature(2 * np.pi * s, A, B)), color="k", linestyle="--", label="v_ref"
-    )
-    ax_v.set_ylabel("speed v [m/s]")
-    ax_e.set_ylabel("cross-track error [m]")
-    ax_e.set_xlabel("laps (index of the look-ahead waypoint / 200)")
-    for ax in (ax_v, ax_e):
-        ax.grid(True, linewidth=0.4, alpha=0.6)
-    ax_v.legend(fontsize="small", ncol=4)
-    fig.suptitle("Speed against the reference profile, and the error to the curve, along the laps")
-    return fig
-
-
 def build(args: argparse.Namespace) -> Report:
     """Compute the figure-eight report."""
     path = _path()
@@ -339,223 +258,20 @@ def build(args: argparse.Namespace) -> Report:
         "stall_progress_m": SIM.stall_progress,
         "stall_window_s": SIM.stall_window,
     }
-    tr = numbers["tracking"]
-    numbers["ranking"] = rank_runs(tr)
-    f = format_number
-    c = numbers["curve"]
-    rk = numbers["ranking"]
-    st = numbers["settings"]
-    ranking = rk["completed_by_rms"] + rk["unfinished_by_progress"]
-    lines = [
-        "# Tracking the figure-eight",
-        "",
-        "Generated by `arbiter report figure-eight` (driver `analysis/figure_eight.py`); every "
-        "number quoted is in `numbers.json`. Two laps of SPEC §6's lemniscate of Gerono "
-        f"(a = {f(A)} m, b = {f(B)} m, 200 waypoints a lap) from its crossover, along its "
-        f"tangent, at dt = {DT:g} s. The cross-track error is the distance to the continuous "
-        "curve (the foot of the perpendicular, by Newton's method), not to the nearest "
-        "waypoint.",
-        "",
-        "Terms. *SPEC* is the toolbox's mathematical specification, `shared/spec/SPEC.md` "
-        "beside the repository; the documentation includes it on its SPEC page "
-        "([docs/spec.rst](../../docs/spec.rst), `spec.html` in the built site). *SPEC §6* is "
-        "its section 6, *(10)* its equation (10). *The seed* is the document SPEC restates "
-        "(`shared/spec/000_fa7d1a3582350016.txt`, keeping its equation numbers (1)–(19)); its "
-        "controllers are P, PID, pure pursuit and the state machine (SPEC §3); the MPC is not "
-        "the seed's. The "
-        "controllers: `p`, `pid` and `sm` (the state machine) are SPEC §3's with its default "
-        "gains; `pp_seed` is pure pursuit with the seed's steering (10) as written, "
-        "ω = 2 sin α / L_d, and `pp_curvature` pure pursuit steering on the arc (10) is "
-        f"derived from, ω = v κ with κ = 2 sin α / L_d (L_d = {f(st['pp_lookahead_m'])} m, the "
-        "look-ahead distance; "
-        "α the heading error to the look-ahead point); `mpc` is SPEC §6's model-predictive "
-        "tracker with the path and its speed profile v_ref = v_nom / (1 + κ). The others aim "
-        f"at the look-ahead point, the first waypoint at least {f(st['lookahead_m'])} m ahead "
-        "(pure pursuit's own L_d for `pp_seed` and `pp_curvature`). A run *completes* when it "
-        "reaches the end of both laps; it *stalls* when it gets less than "
-        f"{f(st['stall_progress_m'])} m closer to the end over {f(st['stall_window_s'])} s "
-        "(`SimParams.stall_progress`, `stall_window`).",
-        "",
-        "## Where the curve bends",
-        "",
-        "![curvature](fig_curvature.png)",
-        "",
-        'The seed says the robot slows "at high-curvature crossover points". That is wrong: '
-        f"at the crossover (t = 0, π) the curvature is {f(c['kappa_at_crossover_per_m'])} 1/m "
-        "(an inflection point: the curve changes the side it bends to), and the reference "
-        f"speed there is the full {f(c['v_ref_at_crossover_m_s'])} m/s. The curvature peaks "
-        f"at κ = {f(c['peak_kappa_per_m'])} 1/m at t = "
-        + ", ".join(f(p) for p in c["peak_t_rad"])
-        + " rad (x = "
-        + ", ".join(f(x) for x in c["peak_x_m"])
-        + f" m), near the lobe tips (κ = {f(c['kappa_at_lobe_tip_per_m'])} 1/m at the tip "
-        f"itself); that is where v_ref = v_nom / (1 + κ) falls to {f(c['v_ref_min_m_s'])} m/s "
-        "and where a tracker really has to slow down.",
-        "",
-        "## Without obstacles",
-        "",
-        "Completed laps first, by RMS cross-track error; a run that ends early comes after "
-        "every completed one, and its error, over the stretch it drove only, is not shown.",
-        "",
-        "| rank | controller | laps | lap [s] | cross-track RMS / p95 / max [m] | speed error "
-        f"RMS [m/s] | share of the bends (κ > {f(KAPPA_HIGH)} 1/m) above v_ref |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    total = numbers["path_length_m"]
-    for i, name in enumerate(ranking, start=1):
-        m = tr[name]
-        error = (
-            f"{f(m['cross_track_rms_m'])} / {f(m['cross_track_p95_m'])} / "
-            f"{f(m['cross_track_max_m'])}"
-            if m["completed"]
-            else f"— ({m['outcome']})"
-        )
-        lap = f(m["lap_time_s"]) if m["completed"] else "—"
-        lines.append(
-            f"| {i} | {name} | {_lap_label(m, total)} | {lap} | {error} | "
-            f"{f(m['speed_rms_error_m_s'])} | {f(100 * m['bend_share_above_reference'])} % |"
-        )
-    mpc = tr["mpc"]
-    done = rk["completed_by_rms"]
-    best = rk["best_tracker"]
-    second = done[1] if len(done) > 1 else None
-    laps = [tr[n]["lap_time_s"] for n in done[1:]]
-    if best is None:
-        headline = "No controller completes both laps, so none is ranked as a tracker. "
-    else:
-        headline = (
-            f"Ranked by RMS cross-track error over the completed laps: {', '.join(done)}"
-            + (
-                f"; {', '.join(rk['unfinished_by_progress'])} did not complete both laps and "
-                "rank after them, farthest first"
-                if rk["unfinished_by_progress"]
-                else ""
-            )
-            + f". {best} tracks the curve closest"
-            + (
-                f", {f(tr[second]['cross_track_rms_m'] / tr[best]['cross_track_rms_m'])} times "
-                f"closer than {second}, the next best, at a lap of "
-                f"{f(tr[best]['lap_time_s'])} s against {f(min(laps))}–{f(max(laps))} s for the "
-                "others that completed. "
-                if second is not None
-                else f", at a lap of {f(tr[best]['lap_time_s'])} s. "
-            )
-        )
-    lines += [
-        "",
-        "![paths](fig_paths.png)",
-        "",
-        "![speed and error along the laps](fig_along.png)",
-        "",
-        headline
-        + (
-            "The MPC's preview is why: it plans 0.4 s of the curve ahead, through the model, "
-            "so it starts each bend on time and follows the speed profile (speed error RMS "
-            f"{f(mpc['speed_rms_error_m_s'])} m/s), where the others react to the error they "
-            "already have and drive at the speed their own law gives."
-            if best == "mpc"
-            else "The MPC is not the closest here."
-        )
-        + " Pure pursuit aims at a point L_d ahead on the path and so cuts the bends: "
-        + (
-            "its error is largest in the lobes"
-            if min(tr[k]["cross_track_max_abs_x_m"] for k in ("pp_seed", "pp_curvature")) > 1.2
-            else "its largest error"
-        )
-        + f" ({f(tr['pp_seed']['cross_track_max_m'])} m with seed steering at |x| = "
-        f"{f(tr['pp_seed']['cross_track_max_abs_x_m'])} m, "
-        f"{f(tr['pp_curvature']['cross_track_max_m'])} m with curvature steering). "
-        + (
-            "The state machine stops to turn whenever the heading error to its target exceeds "
-            f"tol: it spends {f(100 * tr['sm']['turn_share'])} % of the run in TURN, which "
-            "commands v = 0, in short bursts in the bends (the actuator's lag keeps the speed "
-            f"above {f(tr['sm']['min_speed_in_bends_m_s'])} m/s there). "
-            if tr["sm"]["turn_share"] > 0
-            else "The state machine never needs to stop and turn on this curve. "
-        )
-        + "None of the seed's "
-        "controllers knows the speed profile, so in the bends they drive above v_ref on "
-        + ", ".join(
-            f"{name} {f(100 * tr[name]['bend_share_above_reference'])} %"
-            for name in ranking
-            if name != "mpc"
-        )
-        + " of the time.",
-        "",
-        f"The MPC's QP: {mpc['status']['solved']} ticks solved, {mpc['status']['fallback']} on "
-        f"the fallback plan, {mpc['status']['stop']} stopped. Its OSQP update and solve times "
-        "are wall time on the machine that ran the report, so they stand apart in "
-        "[timing.md](timing.md), which `--check` does not compare.",
-        "",
-        "## With obstacles on the path",
-        "",
-        f"Three circles of radius {f(OBSTACLE_RADIUS)} m sit on the curve (at t = "
-        + ", ".join(f(x) for x in OBSTACLE_T)
-        + " rad); each controller runs both laps under each filter. A completed run shows its "
-        "cross-track RMS [m]; a run that ends early shows where it ended along the "
-        f"{f(numbers['path_length_m'])} m of the two laps, and no error: its error covers only "
-        "the stretch it drove (it stays in `numbers.json`), and a stall just past the start "
-        "would otherwise read as the closest tracking of the table.",
-        "",
-        "| filter | " + " | ".join(makers) + " |",
-        "|---|" + "---|" * len(makers),
-    ]
+    numbers["ranking"] = rank_runs(numbers["tracking"])
     ob = numbers["obstacles"]
-    for filt in FILTERS:
-        lines.append(
-            f"| {filt} | "
-            + " | ".join(
-                (
-                    f"completed, {f(ob[filt][n]['cross_track_rms_m'])}"
-                    if ob[filt][n]["completed"]
-                    else f"{ob[filt][n]['outcome']} at {f(ob[filt][n]['progress_m'])} m"
-                )
-                for n in makers
-            )
-            + " |"
-        )
-    collisions = sum(ob[filt][n]["outcome"] == "collision" for filt in FILTERS for n in makers)
-    goals = sum(ob[filt][n]["outcome"] == "goal" for filt in FILTERS for n in makers)
     numbers["obstacle_summary"] = {
         "runs": len(FILTERS) * len(makers),
-        "collisions": collisions,
-        "goals": goals,
-    }
-    lines += [
-        "",
-        "![paths with obstacles under qp](fig_obstacles_qp.png)",
-        "",
-        f"Of the {len(FILTERS) * len(makers)} runs, {goals} complete both laps and {collisions} "
-        "collide. Completed: "
-        + (
-            ", ".join(
-                f"{n} under {', '.join(x for x in FILTERS if ob[x][n]['outcome'] == 'goal')}"
-                for n in makers
-                if any(ob[x][n]["outcome"] == "goal" for x in FILTERS)
-            )
-            or "none"
-        )
-        + ". "
-        + (
-            "The MPC and the state machine complete no run with obstacles: each of their runs "
-            "stalls. The MPC knows the path, not the world: its reference runs through the "
-            "obstacles and its plan pulls back toward them while the filter holds it off "
-            "(obstacle-aware references are not part of this MPC). The state machine's TURN "
-            "stops the robot whenever a filter's detour swings its heading error past tol, as "
-            "in the comparison report."
-            if all(ob[x][n]["outcome"] != "goal" for x in FILTERS for n in ("mpc", "sm"))
-            else ""
+        "collisions": sum(
+            m["outcome"] == "collision" for runs in ob.values() for m in runs.values()
         ),
-        "",
-        "Regenerate with `arbiter report figure-eight`; check with "
-        "`arbiter report figure-eight --check`.",
-        "",
-    ]
+        "goals": sum(m["outcome"] == "goal" for runs in ob.values() for m in runs.values()),
+    }
     figures = {
-        "curvature": _curvature_figure(numbers),
-        "paths": _paths_figure(free, path, "Two laps of the figure-eight, no obstacles"),
-        "along": _along_figure(free),
-        "obstacles_qp": _paths_figure(
+        "curvature": plot_curvature_profile(A, B, numbers["curve"]["peak_t_rad"]),
+        "paths": plot_tracking_grid(free, path, "Two laps of the figure-eight, no obstacles"),
+        "along": plot_tracking_along(free, A, B, LAPS, WAYPOINTS),
+        "obstacles_qp": plot_tracking_grid(
             blocked["qp"], path, "Two laps with three obstacles on the path, under qp"
         ),
     }
@@ -564,28 +280,6 @@ def build(args: argparse.Namespace) -> Report:
         "obstacles": {filt: _solve_times(blocked[filt]["mpc"]) for filt in FILTERS},
     }
     timing = {"mpc_solve": solve}
-    timing_text = "\n".join(
-        [
-            "# Wall times of the figure-eight report",
-            "",
-            "Measured on the machine that ran the report (`manifest.json` names it and holds "
-            "these values under `timing`); not compared by `--check`. "
-            "[Back to the report](report.md).",
-            "",
-            "The MPC's OSQP update and solve per tick, two laps:",
-            "",
-            "| obstacles, filter | median [ms] | p99 [ms] |",
-            "|---|---|---|",
-            *(
-                f"| {label} | {f(1e3 * t['median_s'])} | {f(1e3 * t['p99_s'])} |"
-                for label, t in [
-                    ("none", solve["free"]),
-                    *((f"three, {x}", solve["obstacles"][x]) for x in FILTERS),
-                ]
-            ),
-            "",
-        ]
-    )
     replays: dict[str, Replay] = {}
     if not args.check:  # the replays hold no number of the report
         for fname, caption, runs in (
@@ -596,12 +290,12 @@ def build(args: argparse.Namespace) -> Report:
             replays[fname] = Replay(caption, page)
     return Report(
         name=NAME,
-        text="\n".join(lines),
+        text=_text(numbers),
         numbers=numbers,
         figures=figures,
         replays=replays,
         timing=timing,
-        timing_text=timing_text,
+        timing_text=_timing_text(solve),
         parameters={
             "laps": LAPS,
             "a_m": A,
@@ -613,6 +307,142 @@ def build(args: argparse.Namespace) -> Report:
             "t_max_s": T_MAX,
             "dt": DT,
         },
+    )
+
+
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+
+
+def _tracking_row(rank: int, name: str, m: dict[str, Any], total: float) -> str:
+    f = format_number
+    error = (
+        f"{f(m['cross_track_rms_m'])} / {f(m['cross_track_p95_m'])} / {f(m['cross_track_max_m'])}"
+        if m["completed"]
+        else f"— ({m['outcome']})"
+    )
+    lap = f(m["lap_time_s"]) if m["completed"] else "—"
+    return (
+        f"| {rank} | {name} | {_lap_label(m, total)} | {lap} | {error} | "
+        f"{f(m['speed_rms_error_m_s'])} | {f(100 * m['bend_share_above_reference'])} % |"
+    )
+
+
+def _obstacle_table(ob: dict[str, dict[str, Any]], names: list[str]) -> str:
+    f = format_number
+    rows = ["| filter | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for filt, runs in ob.items():
+        cells = (
+            f"completed, {f(runs[n]['cross_track_rms_m'])}"
+            if runs[n]["completed"]
+            else f"{runs[n]['outcome']} at {f(runs[n]['progress_m'])} m"
+            for n in names
+        )
+        rows.append(f"| {filt} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def _text(n: dict[str, Any]) -> str:
+    """``report.md``: the template's words, the values and phrases chosen from ``n``."""
+    f = format_number
+    c, st, tr, rk, ob = n["curve"], n["settings"], n["tracking"], n["ranking"], n["obstacles"]
+    names = list(tr)
+    done, best = rk["completed_by_rms"], rk["best_tracker"]
+    ranking = done + rk["unfinished_by_progress"]
+    second = done[1] if len(done) > 1 else None
+    seed = [k for k in ranking if k != "mpc"]
+    pp = ("pp_seed", "pp_curvature")
+    mpc, sm = tr["mpc"], tr["sm"]
+    values = {
+        "a": f(A),
+        "b": f(B),
+        "dt": f"{DT:g}",
+        "pp_lookahead": f(st["pp_lookahead_m"]),
+        "lookahead": f(st["lookahead_m"]),
+        "stall_progress": f(st["stall_progress_m"]),
+        "stall_window": f(st["stall_window_s"]),
+        "kappa_crossover": f(c["kappa_at_crossover_per_m"]),
+        "v_ref_crossover": f(c["v_ref_at_crossover_m_s"]),
+        "kappa_high": f(c["kappa_high_per_m"]),
+        "peak_kappa": f(c["peak_kappa_per_m"]),
+        "peak_t": ", ".join(f(p) for p in c["peak_t_rad"]),
+        "peak_x": ", ".join(f(x) for x in c["peak_x_m"]),
+        "kappa_tip": f(c["kappa_at_lobe_tip_per_m"]),
+        "v_ref_min": f(c["v_ref_min_m_s"]),
+        "tracking_rows": "\n".join(
+            _tracking_row(i, k, tr[k], n["path_length_m"]) for i, k in enumerate(ranking, 1)
+        ),
+        "completed_order": ", ".join(done),
+        "unfinished_order": ", ".join(rk["unfinished_by_progress"]),
+        "mpc_speed_error": f(mpc["speed_rms_error_m_s"]),
+        "pp_seed_max": f(tr["pp_seed"]["cross_track_max_m"]),
+        "pp_seed_max_x": f(tr["pp_seed"]["cross_track_max_abs_x_m"]),
+        "pp_curvature_max": f(tr["pp_curvature"]["cross_track_max_m"]),
+        "sm_turn_share": f(100 * sm["turn_share"]),
+        "sm_min_speed": f(sm["min_speed_in_bends_m_s"]),
+        "bend_shares": ", ".join(
+            f"{k} {f(100 * tr[k]['bend_share_above_reference'])} %" for k in seed
+        ),
+        "mpc_solved": str(mpc["status"]["solved"]),
+        "mpc_fallback": str(mpc["status"]["fallback"]),
+        "mpc_stop": str(mpc["status"]["stop"]),
+        "obstacle_radius": f(OBSTACLE_RADIUS),
+        "obstacle_t": ", ".join(f(x) for x in OBSTACLE_T),
+        "path_length": f(n["path_length_m"]),
+        "obstacle_table": _obstacle_table(ob, names),
+        "runs": str(n["obstacle_summary"]["runs"]),
+        "goals": str(n["obstacle_summary"]["goals"]),
+        "collisions": str(n["obstacle_summary"]["collisions"]),
+        "completed_under": ", ".join(
+            f"{k} under {', '.join(x for x in ob if ob[x][k]['outcome'] == 'goal')}"
+            for k in names
+            if any(ob[x][k]["outcome"] == "goal" for x in ob)
+        )
+        or "none",
+    }
+    if best is not None:
+        values |= {"best": best, "best_lap": f(tr[best]["lap_time_s"])}
+    if best is not None and second is not None:
+        laps = [tr[k]["lap_time_s"] for k in done[1:]]
+        values |= {
+            "second": second,
+            "ratio": f(tr[second]["cross_track_rms_m"] / tr[best]["cross_track_rms_m"]),
+            "lap_min": f(min(laps)),
+            "lap_max": f(max(laps)),
+        }
+    kappa_0 = c["kappa_at_crossover_per_m"]
+    choices: dict[str, str | bool] = {
+        "seed_crossover": (
+            "inflection" if kappa_0 == 0 else "low" if kappa_0 < c["kappa_high_per_m"] else "high"
+        ),
+        "peak_where": "tips" if min(abs(x) for x in c["peak_x_m"]) >= 0.9 * A else "inside",
+        "headline": "ranked" if best is not None else "none",
+        "unfinished": best is not None and bool(rk["unfinished_by_progress"]),
+        "closest": "none" if best is None else "second" if second is not None else "alone",
+        "mpc_why": best == "mpc",
+        "pp_where": (
+            "lobes" if min(tr[k]["cross_track_max_abs_x_m"] for k in pp) > 0.6 * A else "elsewhere"
+        ),
+        "sm_turn": sm["turn_share"] > 0,
+        "bends_above": (
+            "all" if all(tr[k]["bend_share_above_reference"] > 0 for k in seed) else "some"
+        ),
+        "mpc_sm_stall": all(ob[x][k]["outcome"] == "stalled" for x in ob for k in ("mpc", "sm")),
+    }
+    return load_template(TEMPLATES / "figure_eight.md").fill(values, choices)
+
+
+def _timing_text(solve: dict[str, Any]) -> str:
+    """``timing.md``: the MPC's solve times, wall time."""
+    f = format_number
+    rows = [("none", solve["free"])]
+    rows += [(f"three, {x}", t) for x, t in solve["obstacles"].items()]
+    return load_template(TEMPLATES / "figure_eight_timing.md").fill(
+        {
+            "rows": "\n".join(
+                f"| {label} | {f(1e3 * t['median_s'])} | {f(1e3 * t['p99_s'])} |"
+                for label, t in rows
+            )
+        }
     )
 
 
