@@ -15,6 +15,8 @@ Examples
 
 from __future__ import annotations
 
+import functools
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -32,9 +34,12 @@ __all__ = [
     "MappedFunction",
     "Model",
     "build_model",
+    "check_model",
+    "default_model",
     "euler",
     "linearize",
     "linearize_discrete",
+    "model_key",
     "rk4",
     "step_size",
 ]
@@ -44,7 +49,7 @@ INPUT_NAMES = ("v_cmd", "omega_cmd")
 PARAM_NAMES = ("k_act", "beta_lin", "beta_ang")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Model:
     """The continuous-time model ``ẋ = f(x, u, p)`` of SPEC (1)-(5).
 
@@ -73,15 +78,111 @@ class Model:
 def _check_model(model: object, who: str) -> Model:
     """``model`` itself, or a TypeError naming ``who``'s parameter, the value and what fits.
 
-    A name such as ``"unicycle"`` is the usual slip: there is one model, from
-    :func:`build_model`, and no registry of them.
+    A name such as ``"unicycle"`` is the usual slip: a model is a :class:`Model` object, from
+    :func:`build_model` or built alike, and there is no registry of them by name.
     """
     if not isinstance(model, Model):
         raise TypeError(
-            f"{who}: model must be a toolbox.model.Model from build_model(), got "
-            f"{type(model).__name__} {model!r:.60}"
+            f"{who}: model must be a toolbox.model.Model (from build_model() or built alike), "
+            f"got {type(model).__name__} {model!r:.60}"
         )
     return model
+
+
+def check_model(model: object, who: str) -> Model:
+    """The model an entry point runs on: ``model`` checked, or :func:`default_model` for None.
+
+    The toolbox's laws, filters and analyses assume the state ``[x, y, θ, v, ω]``, the input
+    ``[v_cmd, ω_cmd]`` and the parameters ``[k_act, β_lin, β_ang]``; a model of other sizes
+    is refused here, before anything is built from it. The right-hand side itself may be any
+    (another drag law, an extra lag folded into the same states, ...).
+
+    Parameters
+    ----------
+    model : Model or None
+        A user's model, or None for SPEC's (:func:`default_model`).
+    who : str
+        The entry point, named in the error (``"simulate"``, ...).
+
+    Returns
+    -------
+    Model
+        ``model``, or the default one.
+
+    Raises
+    ------
+    TypeError
+        When ``model`` is neither None nor a :class:`Model`.
+    ValueError
+        When its state, input or parameter sizes are not 5, 2 and 3, or its ``f`` does not
+        map ``(x, u, p)`` to a 5-vector.
+
+    Examples
+    --------
+    >>> check_model(None, "doc") is default_model()
+    True
+    """
+    if model is None:
+        return default_model()
+    checked = _check_model(model, who)
+    sizes = (checked.x.numel(), checked.u.numel(), checked.p.numel())
+    expected = (len(STATE_NAMES), len(INPUT_NAMES), len(PARAM_NAMES))
+    f = checked.f
+    f_sizes = tuple(f.numel_in(i) for i in range(f.n_in())) if isinstance(f, ca.Function) else None
+    f_out = f.numel_out(0) if isinstance(f, ca.Function) and f.n_out() >= 1 else None
+    if sizes != expected or f_sizes != expected or f_out != expected[0]:
+        raise ValueError(
+            f"{who}: model must have 5 states [x, y, theta, v, omega], 2 inputs "
+            f"[v_cmd, omega_cmd] and 3 parameters [k_act, beta_lin, beta_ang] (f(x, u, p) -> "
+            f"xdot[5]), got x[{sizes[0]}], u[{sizes[1]}], p[{sizes[2]}], f inputs {f_sizes} "
+            f"and output {f_out}"
+        )
+    return checked
+
+
+@functools.lru_cache(maxsize=1)
+def default_model() -> Model:
+    """SPEC's model, :func:`build_model`, built once per process.
+
+    The default of every entry point that takes a ``model``: a call without one runs on this
+    very object, so its cached Functions are shared by every default caller.
+
+    Returns
+    -------
+    Model
+        The same object on every call.
+
+    Examples
+    --------
+    >>> default_model() is default_model()
+    True
+    """
+    return build_model()
+
+
+@functools.lru_cache(maxsize=64)
+def _digest(model: Model) -> str:
+    return hashlib.sha256(model.f.serialize().encode()).hexdigest()
+
+
+def model_key(model: Model) -> str:
+    """A key for caches of Functions built from ``model``: the digest of its ``f``.
+
+    Two models with the same right-hand side (two calls of :func:`build_model`) share a key,
+    two that differ in any operation of ``f`` never do, so a compiled step of one is never
+    handed to the other.
+
+    Parameters
+    ----------
+    model : Model
+        Checked by :func:`check_model`.
+
+    Returns
+    -------
+    str
+        SHA-256 of ``model.f``'s serialisation, hexadecimal.
+    """
+    return _digest(model)
 
 
 def _check_function(
