@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from toolbox.cache import cached
 from toolbox.controllers.law import error_expressions
 from toolbox.geometry import Input
-from toolbox.model import Model, build_model, linearize, linearize_discrete, rk4
+from toolbox.model import Model, check_model, linearize, linearize_discrete, model_key, rk4
 from toolbox.params import RobotParams, check_dt
 
 __all__ = [
@@ -149,10 +149,10 @@ def _jacobian_function(model: Model, dt: float | None) -> ca.Function:
 
 
 def _batched_jacobians(
-    p: NDArray[np.float64], dt: float | None
+    p: NDArray[np.float64], dt: float | None, model: Model
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """A and B at the channel operating point for each parameter row ``p`` (N, 3)."""
-    jac = cached(("plant_jacobians", dt), lambda: _jacobian_function(build_model(), dt))
+    jac = cached(("plant_jacobians", dt, model_key(model)), lambda: _jacobian_function(model, dt))
     n = p.shape[0]
     fun = jac.map(n)
     a, b = fun(np.zeros((5, n)), np.zeros((2, n)), p.T)
@@ -180,6 +180,7 @@ def plant_polynomials(
     beta_ang: ArrayLike = 0.1,
     *,
     dt: float | None = None,
+    model: Model | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Numerator and denominator of a channel's plant for many model parameters at once.
 
@@ -197,6 +198,9 @@ def plant_polynomials(
         Model parameters [1/s], broadcast together to the batch shape.
     dt : float, optional
         Sample time [s] of the RK4 step; continuous time when omitted.
+    model : Model, optional
+        The dynamics linearised (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -213,6 +217,7 @@ def plant_polynomials(
     (array([[ 0.,  5.], [ 0., 10.]]), array([[ 1. ,  5.1,  0. ], [ 1. , 10.1,  0. ]]))
     """
     ch = _check_channel(channel)
+    checked = check_model(model, "plant_polynomials")
     h = None if dt is None else check_dt(dt)
     k = _check_array("k_act", k_act, 0.0, True)
     bl = _check_array("beta_lin", beta_lin, 0.0, False)
@@ -220,7 +225,7 @@ def plant_polynomials(
     k, bl, ba = np.broadcast_arrays(k, bl, ba)
     shape = k.shape
     p = np.stack([k.reshape(-1), bl.reshape(-1), ba.reshape(-1)], axis=1)
-    a, b = _batched_jacobians(p, h)
+    a, b = _batched_jacobians(p, h, checked)
     b = b[:, :, _INPUT[ch]]
     c = -_output_row(ch, np.zeros(5))
     keep = _reduced_states(a, b, c)
@@ -244,7 +249,11 @@ def _clean(coeffs: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def channel_state_space(
-    channel: Channel, robot: RobotParams | None = None, dt: float | None = None
+    channel: Channel,
+    robot: RobotParams | None = None,
+    dt: float | None = None,
+    *,
+    model: Model | None = None,
 ) -> control.StateSpace:
     """The plant of a channel as a reduced state space ``(A, B, C, 0)``, from the Jacobians.
 
@@ -260,6 +269,9 @@ def channel_state_space(
         Model parameters; SPEC defaults when omitted.
     dt : float, optional
         Sample time [s]; continuous time when omitted.
+    model : Model, optional
+        The dynamics linearised (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -273,7 +285,7 @@ def channel_state_space(
     """
     ch = _check_channel(channel)
     robot = robot or RobotParams()
-    model = build_model()
+    model = check_model(model, "channel_state_space")
     x0, u0 = np.zeros(5), np.zeros(2)
     if dt is None:
         sys = linearize(model, x0, u0, robot)
@@ -297,7 +309,11 @@ def channel_state_space(
 
 
 def channel_plant(
-    channel: Channel, robot: RobotParams | None = None, dt: float | None = None
+    channel: Channel,
+    robot: RobotParams | None = None,
+    dt: float | None = None,
+    *,
+    model: Model | None = None,
 ) -> control.TransferFunction:
     """The plant of a channel, from the model's linearisation, as a python-control system.
 
@@ -314,6 +330,9 @@ def channel_plant(
         Model parameters; SPEC defaults when omitted.
     dt : float, optional
         Sample time [s]; continuous time when omitted.
+    model : Model, optional
+        The dynamics linearised (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -327,7 +346,7 @@ def channel_plant(
     (0.02, [1.0, -1.90303, 0.90303])
     """
     ch = _check_channel(channel)
-    red = channel_state_space(ch, robot, dt)
+    red = channel_state_space(ch, robot, dt, model=check_model(model, "channel_plant"))
     tf = control.ss2tf(red)
     num, den = _clean(tf.num[0][0]), _clean(tf.den[0][0])
     lead = den[0]

@@ -27,6 +27,7 @@ import numpy as np
 
 from toolbox.avoidance.base import PassThrough
 from toolbox.faults import fault_streams
+from toolbox.model import Model, check_model
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams, ZoneParams
 from toolbox.simulate.batch import _Batch, _stack_obstacles
 from toolbox.simulate.checks import (
@@ -64,6 +65,7 @@ def simulate(
     n: int | None = None,
     noise_seeds: Sequence[np.random.SeedSequence | int] | None = None,
     faults: FaultParams | None = None,
+    model: Model | None = None,
 ) -> RunResult:
     """Simulate the closed loop of SPEC §7 for a batch of robots in lockstep.
 
@@ -96,6 +98,13 @@ def simulate(
         Sensor faults between the LiDAR and the filter (SPEC §8); none when omitted. Every
         filter that reads scans is handed them stamped, and a scan older than
         ``sim.max_scan_age`` stops the robot (:func:`toolbox.avoidance.stale_stop`).
+    model : Model, optional
+        The dynamics the robots are stepped with (RK4 of its ``f``, SPEC (6)): a user's
+        model, for example an identified robot, with the state ``[x, y, θ, v, ω]``, the
+        input ``[v_cmd, ω_cmd]`` and the parameters ``[k_act, β_lin, β_ang]`` (filled from
+        ``robot``); SPEC's :func:`toolbox.model.build_model` when omitted. The controller
+        and the filter keep their own models (a filter that predicts, such as the qp
+        filter, takes its own ``model``).
 
     Returns
     -------
@@ -114,8 +123,10 @@ def simulate(
         ``sim.position_bound``, a heading beyond ``MAX_HEADING``, or logs larger than this
         machine's memory.
     TypeError
-        When ``controller``, ``avoidance`` or ``scenario`` is not what it must be.
+        When ``controller``, ``avoidance``, ``scenario`` or ``model`` is not what it must
+        be; a model of other sizes is a ValueError.
     """
+    model = check_model(model, "simulate")
     sim = sim or SimParams()
     lidar = lidar or LidarParams()
     avoidance = PassThrough() if avoidance is None else avoidance
@@ -187,7 +198,7 @@ def simulate(
 
     symbolic = hasattr(controller, "law_key")  # a law written in CasADi (every built-in)
     tick_fns = _tick_functions(
-        controller if symbolic else None, sim.dt, sim.clamp_before_filter, sim.backend
+        controller if symbolic else None, sim.dt, sim.clamp_before_filter, sim.backend, model
     )
     start = np.zeros((size, 5))
     start[:, :3] = [s.start for s in scenarios]

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from toolbox.codegen import compile_function, find_compiler
 from toolbox.controllers.law import clamp_expression
-from toolbox.model import MappedFunction, build_model, rk4
+from toolbox.model import MappedFunction, Model, default_model, model_key, rk4
 
 #: Each tick Function's inputs, in order.
 INPUTS: dict[str, tuple[str, ...]] = {
@@ -77,9 +77,15 @@ class _TickFunctions:
     """
 
     def __init__(
-        self, law: ca.Function | None, memory_size: int, dt: float, clamp_first: bool, backend: str
+        self,
+        law: ca.Function | None,
+        memory_size: int,
+        dt: float,
+        clamp_first: bool,
+        backend: str,
+        model: Model,
     ) -> None:
-        step = rk4(build_model(), dt)
+        step = rk4(model, dt)
         x, target = ca.SX.sym("x", 5), ca.SX.sym("target", 2)
         limits, p, goal = ca.SX.sym("limits", 2), ca.SX.sym("p", 3), ca.SX.sym("goal", 2)
         filtered = ca.SX.sym("filtered", 2)
@@ -144,18 +150,24 @@ class _TickFunctions:
 _TICKS: dict[tuple[Any, ...], _TickFunctions] = {}
 
 
-def _tick_functions(controller: Any, dt: float, clamp_first: bool, backend: str) -> _TickFunctions:
+def _tick_functions(
+    controller: Any, dt: float, clamp_first: bool, backend: str, model: Model | None = None
+) -> _TickFunctions:
     # Building and compiling the Functions costs milliseconds to a second; sweeps reuse them.
-    # Nothing of the world is in them: one build serves every world.
+    # Nothing of the world is in them: one build serves every world. The model's digest is in
+    # the key: two models never share a compiled step.
+    model = default_model() if model is None else model
     law_key = None if controller is None else controller.law_key
-    key = (law_key, dt, clamp_first, backend)
+    key = (law_key, dt, clamp_first, backend, model_key(model))
     if key not in _TICKS:
         if len(_TICKS) > 32:
             _TICKS.clear()
         _TICKS[key] = (
-            _TickFunctions(None, 0, dt, clamp_first, backend)
+            _TickFunctions(None, 0, dt, clamp_first, backend, model)
             if controller is None
-            else _TickFunctions(controller.law, controller.memory_size, dt, clamp_first, backend)
+            else _TickFunctions(
+                controller.law, controller.memory_size, dt, clamp_first, backend, model
+            )
         )
     return _TICKS[key]
 

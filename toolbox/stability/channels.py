@@ -21,6 +21,7 @@ from toolbox.linear import (
     pid_polynomials,
     plant_polynomials,
 )
+from toolbox.model import Model, check_model, model_key
 from toolbox.params import RobotParams, check_dt
 from toolbox.stability.fraction import Indicator
 from toolbox.stability.polynomials import hurwitz_stable, schur_stable, stability_measure
@@ -36,16 +37,20 @@ __all__ = [
 Array = NDArray[np.float64]
 
 
-def _plant(channel: Channel, robot: RobotParams, dt: float | None) -> tuple[Array, Array]:
+def _plant(
+    channel: Channel, robot: RobotParams, dt: float | None, model: Model
+) -> tuple[Array, Array]:
     """The channel plant's polynomials, read-only, kept in :mod:`toolbox.cache`."""
 
     def build() -> tuple[Array, Array]:
-        num, den = plant_polynomials(channel, robot.k_act, robot.beta_lin, robot.beta_ang, dt=dt)
+        num, den = plant_polynomials(
+            channel, robot.k_act, robot.beta_lin, robot.beta_ang, dt=dt, model=model
+        )
         num.setflags(write=False)
         den.setflags(write=False)
         return num, den
 
-    return cached(("plant_polynomials", channel, robot, dt), build)
+    return cached(("plant_polynomials", channel, robot, dt, model_key(model)), build)
 
 
 def pid_characteristic(
@@ -57,6 +62,7 @@ def pid_characteristic(
     dt: float | None = None,
     robot: RobotParams | None = None,
     integral: bool = True,
+    model: Model | None = None,
 ) -> Array:
     """Characteristic polynomials of a channel's loop under PID-form gains.
 
@@ -72,6 +78,9 @@ def pid_characteristic(
         Model parameters; SPEC defaults when omitted.
     integral : bool
         With the integrator; False gives the reduced loop of ``Ki = 0``.
+    model : Model, optional
+        The plant's dynamics (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -85,7 +94,7 @@ def pid_characteristic(
     """
     robot = robot or RobotParams()
     h = None if dt is None else check_dt(dt)
-    num_p, den_p = _plant(channel, robot, h)
+    num_p, den_p = _plant(channel, robot, h, check_model(model, "pid_characteristic"))
     num_c, den_c = pid_polynomials(kp, ki, kd, dt=h, integral=integral)
     return closed_loop_polynomial(num_c, den_c, num_p, den_p)
 
@@ -105,6 +114,7 @@ def pid_stable(
     *,
     dt: float | None = None,
     robot: RobotParams | None = None,
+    model: Model | None = None,
 ) -> NDArray[np.bool_]:
     """Stability of a channel's loop, point by point; ``Ki = 0`` is the reduced loop.
 
@@ -121,6 +131,9 @@ def pid_stable(
         Sample time [s]; continuous when omitted.
     robot : RobotParams, optional
         Model parameters.
+    model : Model, optional
+        The plant's dynamics (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -134,9 +147,10 @@ def pid_stable(
     """
     kp, ki, kd = np.broadcast_arrays(*(np.asarray(g, dtype=float) for g in (kp, ki, kd)))
     test = hurwitz_stable if dt is None else schur_stable
-    full = _leading_nonzero(pid_characteristic(channel, kp, ki, kd, dt=dt, robot=robot))
+    m = check_model(model, "pid_stable")
+    full = _leading_nonzero(pid_characteristic(channel, kp, ki, kd, dt=dt, robot=robot, model=m))
     reduced = _leading_nonzero(
-        pid_characteristic(channel, kp, ki, kd, dt=dt, robot=robot, integral=False)
+        pid_characteristic(channel, kp, ki, kd, dt=dt, robot=robot, integral=False, model=m)
     )
     return np.asarray(np.where(ki == 0.0, test(reduced), test(full)))
 
@@ -150,6 +164,7 @@ def pid_measure(
     dt: float | None = None,
     robot: RobotParams | None = None,
     parameters: ArrayLike | None = None,
+    model: Model | None = None,
 ) -> Array:
     """Spectral abscissa [1/s] of a channel's loop (:func:`stability_measure`), ``Ki = 0`` reduced.
 
@@ -165,6 +180,9 @@ def pid_measure(
         Model parameters.
     parameters : array_like, shape (..., 3), optional
         Model parameters ``[k_act, β_lin, β_ang]`` per point instead of ``robot``'s.
+    model : Model, optional
+        The plant's dynamics (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -178,15 +196,16 @@ def pid_measure(
     """
     h = None if dt is None else check_dt(dt)
     robot = robot or RobotParams()
+    m = check_model(model, "pid_measure")
     if parameters is None:
-        num_p, den_p = _plant(channel, robot, h)
+        num_p, den_p = _plant(channel, robot, h, m)
         kp, ki, kd = np.broadcast_arrays(*(np.asarray(g, dtype=float) for g in (kp, ki, kd)))
     else:
         pm = np.asarray(parameters, dtype=float)
         kp, ki, kd, k, bl, ba = np.broadcast_arrays(
             *(np.asarray(g, dtype=float) for g in (kp, ki, kd)), pm[..., 0], pm[..., 1], pm[..., 2]
         )
-        num_p, den_p = plant_polynomials(channel, k, bl, ba, dt=h)
+        num_p, den_p = plant_polynomials(channel, k, bl, ba, dt=h, model=m)
     out = np.zeros(kp.shape)
     for integral, sel in ((True, ki != 0.0), (False, ki == 0.0)):
         if not np.any(sel):

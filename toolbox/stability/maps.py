@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from toolbox.controllers import analysed_law
 from toolbox.linear import APPROACH_LAWS, CHANNELS, Channel, approach_model, channel_gain_arrays
+from toolbox.model import Model, check_model
 from toolbox.params import DT, RobotParams, gain_box
 from toolbox.stability.approach import approach_equilibrium
 from toolbox.stability.channels import pid_measure, pid_stable
@@ -114,6 +115,7 @@ def pid_map(
     dt: float | None = None,
     n: int = 121,
     robot: RobotParams | None = None,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Stability of a PID channel over two of its gains, the third at its SPEC default.
 
@@ -131,6 +133,9 @@ def pid_map(
         Grid points per axis.
     robot : RobotParams, optional
         Model parameters; SPEC defaults when omitted.
+    model : Model, optional
+        The plant's dynamics (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -157,8 +162,9 @@ def pid_map(
     g = {k: np.full(xx.shape, getattr(defaults, k)) for k in names}
     g[x_name], g[y_name] = xx, yy
     args = (g[names[0]], g[names[1]], g[names[2]])
-    measure = pid_measure(channel, *args, dt=dt, robot=robot)
-    stable = pid_stable(channel, *args, dt=dt, robot=robot)
+    checked = check_model(model, "pid_map")
+    measure = pid_measure(channel, *args, dt=dt, robot=robot, model=checked)
+    stable = pid_stable(channel, *args, dt=dt, robot=robot, model=checked)
     domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
     third = next(k for k in names if k not in (x_name, y_name))
     return StabilityMap(
