@@ -176,10 +176,10 @@ def braking_distance(robot: RobotParams | None = None, dt: float = DT) -> float:
     >>> round(braking_distance(), 4)  # v_max / (k_act + beta_lin) = 1 / 5.1
     0.1961
     """
-    from toolbox.model import build_model, rk4
+    from toolbox.model import default_model, rk4
 
     robot = robot or RobotParams()
-    step = rk4(build_model(), dt)
+    step = rk4(default_model(), dt)
     x = np.array([0.0, 0.0, 0.0, robot.v_max, 0.0])
     u, p = np.zeros(2), robot.model_parameters
     for _ in range(100_000):

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from toolbox.model import Model, build_model, euler, rk4
+from toolbox.model import Model, default_model, euler, rk4
 from toolbox.params import DT, RobotParams
 
 __all__ = ["arc_solution", "integrator_errors", "measured_order", "rollout", "steady_input"]
@@ -207,7 +207,7 @@ def integrator_errors(
         ``euler_over_rk4_transient``; the settings.
     """
     robot = robot or RobotParams()
-    model = build_model()
+    model = default_model()
     out: dict[str, Any] = {
         "arc": {"v": v, "omega": omega, "duration_s": duration, "dts": list(dts)},
         "transient": {"duration_s": duration, "v_cmd": 1.0, "omega_cmd": 1.0},

@@ -289,8 +289,9 @@ def test_params_are_validated():
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
 def test_compiled_rows_equal_the_virtual_machine_s():
     from toolbox.avoidance.safety_filter import _row_functions, _rows_for
+    from toolbox.model import default_model
 
-    vm, fast = _row_functions(P.dt), _rows_for(P.dt)
+    vm, fast = _row_functions(P.dt, default_model()), _rows_for(P.dt, default_model())
     assert fast.pair_rows is not vm.pair_rows
     rng = np.random.default_rng(11)
 

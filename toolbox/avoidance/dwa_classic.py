@@ -113,7 +113,7 @@ from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots, wrap_angle
 from toolbox.kernels import kernels, rollout_distances
-from toolbox.model import MappedFunction, build_model, linearize, rk4
+from toolbox.model import MappedFunction, default_model, linearize, rk4
 from toolbox.params import DWAClassicParams
 from toolbox.sensors import Scan
 
@@ -265,7 +265,7 @@ def rollout_function(rollout_dt: float, n_hold: int, n_tail: int) -> ca.Function
     >>> traj[0]  # x after 0, 1, 2 steps at 1 m/s, then one step coasting
     array([0.    , 0.0996, 0.1985, 0.2758])
     """
-    step = rk4(build_model(), rollout_dt)
+    step = rk4(default_model(), rollout_dt)
     x0, u, p = ca.SX.sym("x0", 5), ca.SX.sym("u", 2), ca.SX.sym("p", 3)
     zero = ca.SX.zeros(2)
     states = [x0]
@@ -418,7 +418,7 @@ class DWAClassic(ScanFilter[DWAClassicMemory]):
 
     def __init__(self, params: DWAClassicParams | None = None) -> None:
         self.params = p = filter_params(params, DWAClassicParams, "DWAClassic")
-        model = build_model()
+        model = default_model()
         self.plan_every = round(p.window_time / p.dt)
         self.n_hold = round(p.horizon / p.rollout_dt)
         jac = linearize(model, np.zeros(5), np.zeros(2), p.robot).A

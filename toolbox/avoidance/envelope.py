@@ -49,7 +49,7 @@ from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, barrier_rows
 from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.geometry import State, wrap_angle
-from toolbox.model import BatchStep, build_model, rk4
+from toolbox.model import BatchStep, default_model, rk4
 from toolbox.params import DT, FaultParams, LidarParams, QPParams, RobotParams, SimParams, check_dt
 from toolbox.sensors import Scan, check_obstacles, lidar_scan
 from toolbox.world import Scenario, clearance
@@ -525,7 +525,7 @@ def _batch_step(dt: float, size: int) -> BatchStep:
     """The model's RK4 step mapped over ``size`` robots (compiled to C where it can be)."""
 
     def build_step() -> Any:
-        step = rk4(build_model(), dt)
+        step = rk4(default_model(), dt)
         return compile_function(step) or step
 
     step = cached(("envelope_step", dt), build_step)

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, barrier_rows
 from toolbox.geometry import State
-from toolbox.model import BatchStep, build_model, rk4
+from toolbox.model import BatchStep, rk4
 from toolbox.params import LidarParams, QPParams
 from toolbox.sensors import lidar_scan
 
@@ -131,7 +131,7 @@ def invariance_check(
         scan = lidar_scan(state[:, :3], obstacles, lidar)
         use = ~scan.no_return & (scan.ranges < p.zones.r_det)
         points = scan.points
-        h0, _, _ = barrier_rows(state, points, p)
+        h0, _, _ = barrier_rows(state, points, p, model=filt.model)
         ok = np.all(~use | (h0 >= 0), axis=1)
         sel = np.flatnonzero(ok)[: n - kept]
         m = sel.size
@@ -140,9 +140,9 @@ def invariance_check(
         sub_scan = type(scan)(scan.ranges[sel], scan.no_return[sel], scan.angles, scan.poses[sel])
         out, mem = filt.step(command[sel], sub_scan, state[sel], np.zeros((m, 2)), filt.init(m))
         if m not in steps:
-            steps[m] = BatchStep(rk4(build_model(), p.dt), m)
+            steps[m] = BatchStep(rk4(filt.model, p.dt), m)
         nxt = steps[m](state[sel], np.clip(out, -box, box), p.robot.model_parameters)
-        h1, _, _ = barrier_rows(nxt, points[sel], p)
+        h1, _, _ = barrier_rows(nxt, points[sel], p, model=filt.model)
         h1 = np.where(use[sel], h1, np.inf)
         worst = h1.min(axis=1)
         bad = worst < 0

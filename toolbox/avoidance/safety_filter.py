@@ -192,7 +192,7 @@ from toolbox.kernels import (
     qp_symmetry,
     qp_tail,
 )
-from toolbox.model import MappedFunction, build_model, rk4
+from toolbox.model import MappedFunction, Model, check_model, model_key, rk4
 from toolbox.params import QPParams
 from toolbox.sensors import Scan
 from toolbox.warm_qp import WarmQP
@@ -413,8 +413,7 @@ class _RowFunctions:
     clearance: ca.Function  # (q, sweep, c) -> [h_path, h_capsule]
 
 
-def _row_functions(dt: float) -> _RowFunctions:
-    model = build_model()
+def _row_functions(dt: float, model: Model) -> _RowFunctions:
     step = rk4(model, dt)
     sweep, clearance = sweep_function(), clearance_function(split=True)
     x, u, p = model.x, model.u, model.p
@@ -443,33 +442,35 @@ def _row_functions(dt: float) -> _RowFunctions:
     return _RowFunctions(robot_sweeps, pair_rows, sweeps_after, clear)
 
 
-_ROW_CACHE: dict[float, _RowFunctions] = {}
+#: The row Functions per (dt, model digest): two models never share a compiled row.
+_ROW_CACHE: dict[tuple[float, str], _RowFunctions] = {}
 
 
-def _rows_for(dt: float) -> _RowFunctions:
-    if dt not in _ROW_CACHE:
-        fns = _row_functions(dt)
+def _rows_for(dt: float, model: Model) -> _RowFunctions:
+    key = (dt, model_key(model))
+    if key not in _ROW_CACHE:
+        fns = _row_functions(dt, model)
         # Compiled to C where a compiler is found (the same expressions: their results agree
         # with the virtual machine's to round-off, tested), else CasADi's virtual machine.
         compiled = [compile_function(getattr(fns, name)) for name in _RowFunctions.__annotations__]
         built = [c for c in compiled if c is not None]
         if len(built) == len(compiled):
             fns = _RowFunctions(*built)
-        _ROW_CACHE[dt] = fns
-    return _ROW_CACHE[dt]
+        _ROW_CACHE[key] = fns
+    return _ROW_CACHE[key]
 
 
-_MAPPED_CACHE: dict[tuple[str, float, int], MappedFunction] = {}
+_MAPPED_CACHE: dict[tuple[str, float, int, str], MappedFunction] = {}
 
 
-def _mapped(kind: str, dt: float, n: int) -> MappedFunction:
+def _mapped(kind: str, dt: float, n: int, model: Model) -> MappedFunction:
     # Mapping a CasADi function over a batch costs milliseconds (tens for large ones); one
-    # mapped function per (kind, dt, size) serves every tick, sweep and check.
-    key = (kind, dt, n)
+    # mapped function per (kind, dt, size, model) serves every tick, sweep and check.
+    key = (kind, dt, n, model_key(model))
     if key not in _MAPPED_CACHE:
         if len(_MAPPED_CACHE) > 128:
             _MAPPED_CACHE.clear()
-        fns = _rows_for(dt)
+        fns = _rows_for(dt, model)
         _MAPPED_CACHE[key] = MappedFunction(getattr(fns, kind), n)
     return _MAPPED_CACHE[key]
 
@@ -493,6 +494,7 @@ def _pairs(
     robot: NDArray[np.int_],
     c: NDArray[np.float64],
     dt: float,
+    model: Model,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """``h(x)``, ``h(x⁺(0))`` and ``g`` of the (robot, return) pairs, shapes (m, 2), (m, 2, 2).
 
@@ -503,10 +505,10 @@ def _pairs(
     m = robot.size
     if m == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2))
-    (caps,) = _evaluate(_mapped("robot_sweeps", dt, state.shape[0]), state, p, c)
+    (caps,) = _evaluate(_mapped("robot_sweeps", dt, state.shape[0], model), state, p, c)
     # Straight into the mapped function's own buffers; the padding rows keep whatever the
     # last call left there (finite, and never read).
-    rows = _mapped("pair_rows", dt, _padded(m))
+    rows = _mapped("pair_rows", dt, _padded(m), model)
     q, sweeps, constants = rows.inputs
     q[:m] = points
     sweeps[:m] = caps[0] if caps.shape[0] == 1 else caps[robot]
@@ -641,6 +643,7 @@ def barrier_rows(
     params: QPParams | None = None,
     *,
     parts: bool = False,
+    model: Model | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The barrier and its linearised one-tick rows for a batch of robots and returns.
 
@@ -657,6 +660,10 @@ def barrier_rows(
         the filter holds per return), on a last axis of length 2; otherwise ``h`` and
         ``h_stop`` are their minimum and ``g`` the gradient of the part that is lower after
         the stop.
+    model : Model, optional
+        The dynamics of the one-tick RK4 step the rows are linearised through (a user's
+        model of the same state and input layout); SPEC's
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -674,6 +681,7 @@ def barrier_rows(
     (True, True)
     """
     p = filter_params(params, QPParams, "barrier_rows")
+    checked = check_model(model, "barrier_rows")
     st = np.asarray(state, dtype=float)
     pts = np.asarray(points, dtype=float)
     if st.ndim != 2 or st.shape[1] < 5 or pts.ndim != 3 or pts.shape[::2] != (st.shape[0], 2):
@@ -690,6 +698,7 @@ def barrier_rows(
         robot,
         _barrier_constants(p),
         p.dt,
+        checked,
     )
     if parts:
         return h0.reshape(n, k, 2), h1.reshape(n, k, 2), g.reshape(n, k, 2, 2)
@@ -1134,6 +1143,10 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
     ----------
     params : QPParams, optional
         Robot, barrier, rule and solver settings; SPEC defaults when omitted.
+    model : Model, optional
+        The dynamics of the one-tick RK4 step the barrier rows are linearised through (a
+        user's model of the same state and input layout, its parameters from
+        ``params.robot``); SPEC's :func:`toolbox.model.build_model` when omitted.
     """
 
     name = "qp"
@@ -1144,8 +1157,9 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
     #: memory's ``robot`` ids, so the simulator may drop the rows of robots that have ended.
     compactable = True
 
-    def __init__(self, params: QPParams | None = None) -> None:
+    def __init__(self, params: QPParams | None = None, *, model: Model | None = None) -> None:
         self.params = filter_params(params, QPParams, "QP safety filter")
+        self.model = check_model(model, "SafetyFilter")
         p = self.params
         self.dt = p.dt
         self._c = _barrier_constants(p)
@@ -1311,14 +1325,16 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         x[:ns] = np.tile(states, (k, 1))
         u = np.zeros((cap_r, 2))
         u[:ns] = (scales[:, None, None] * commands[None]).reshape(-1, 2)
-        (caps,) = _evaluate(_mapped("sweeps_after", p.dt, cap_r), x, u, self._model_p, c)
+        (caps,) = _evaluate(
+            _mapped("sweeps_after", p.dt, cap_r, self.model), x, u, self._model_p, c
+        )
         mm = m * k
         cap = _padded(mm)
         take = np.zeros(cap, dtype=int)
         take[:mm] = (np.arange(k)[:, None] * s + local[None]).ravel()
         q = np.zeros((cap, 2))
         q[:mm] = np.tile(points, (k, 1))
-        (h_after,) = _evaluate(_mapped("clearance", p.dt, cap), q, caps[take], c)
+        (h_after,) = _evaluate(_mapped("clearance", p.dt, cap, self.model), q, caps[take], c)
         below = (h_after[:mm] < np.tile(bound, (k, 1))) & np.tile(part, (k, 1))
         fails = below.any(axis=1).reshape(k, -1)
         broken = np.zeros((k, s), dtype=bool)
@@ -1410,7 +1426,7 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         if scan.noise_std > 0:
             c = c.copy()
             c[0] += p.noise_margin * scan.noise_std
-        h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt)
+        h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt, self.model)
         # Rows below zero of returns outside the disc (one inside it, as a range read at
         # range_min, is no surface the disc could move off: its capsule's h is flat there).
         binding = None
@@ -1437,7 +1453,9 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
             who = robot[inside]
             flanks = _flanks(st, scan.poses, points[inside], who, k, p.robot.robot_radius)
             extra = np.repeat(who, 2)
-            f0, f1, fg = _pairs(st, self._model_p, flanks.reshape(-1, 2), extra, c, p.dt)
+            f0, f1, fg = _pairs(
+                st, self._model_p, flanks.reshape(-1, 2), extra, c, p.dt, self.model
+            )
             # A flank keeps the centre's motion off the surface: its stopping path's row only.
             f_part = np.zeros((extra.size, 2), dtype=bool)
             f_part[:, 0] = True

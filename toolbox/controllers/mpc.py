@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 from toolbox.cache import cached
 from toolbox.controllers.base import batch_gains, check_batch
 from toolbox.geometry import check_robots
-from toolbox.model import MappedFunction, build_model, rk4
+from toolbox.model import MappedFunction, Model, check_model, model_key, rk4
 from toolbox.params import DT, MPCParams, RobotParams, check_dt
 from toolbox.warm_qp import WarmQP
 
@@ -171,11 +171,11 @@ class _Path:
         return xy, self.heading[i], kappa
 
 
-def _prediction(horizon: int, dt: float) -> ca.Function:
+def _prediction(horizon: int, dt: float, model: Model) -> ca.Function:
     """``(x0[5], U[2N], p[3]) -> (X[5N], S[5N x 2N])``: the RK4 rollout and its Jacobian."""
 
     def build() -> ca.Function:
-        step = rk4(build_model(), dt)
+        step = rk4(model, dt)
         x0, u, p = ca.SX.sym("x0", 5), ca.SX.sym("U", 2 * horizon), ca.SX.sym("p", 3)
         x, states = x0, []
         for k in range(horizon):
@@ -188,7 +188,7 @@ def _prediction(horizon: int, dt: float) -> ca.Function:
             [big, ca.densify(ca.reshape(ca.jacobian(big, u), -1, 1))],
         )
 
-    return cached(("mpc_prediction", horizon, dt), build)
+    return cached(("mpc_prediction", horizon, dt, model_key(model)), build)
 
 
 class MPCController:
@@ -209,6 +209,10 @@ class MPCController:
         :meth:`with_path`: ``make_controller("mpc")`` on a scenario with a path tracks that
         path with its speed profile, as ``MPCController(path=scenario.path)`` does. A path
         given here is the one tracked, whatever the scenario's.
+    model : Model, optional
+        The prediction model, rolled out by RK4 at ``dt`` (a user's model of the same state
+        and input layout, the parameters from ``robot``); SPEC's
+        :func:`toolbox.model.build_model` when omitted.
 
     Examples
     --------
@@ -231,7 +235,9 @@ class MPCController:
         *,
         robot: RobotParams | None = None,
         path: Array | None = None,
+        model: Model | None = None,
     ) -> None:
+        self.model = check_model(model, "MPCController")
         if robot is not None and not isinstance(robot, RobotParams):
             raise ValueError(f"robot must be a RobotParams, got {type(robot).__name__}")
         self.params, self.batch_size, self.gains = batch_gains(
@@ -285,7 +291,7 @@ class MPCController:
         cached = self._on_path
         if cached is None or cached[0] != key:
             params = self.params if self.batch_size is not None else self.params[0]
-            made = MPCController(params, self.dt, robot=self.robot, path=pts)
+            made = MPCController(params, self.dt, robot=self.robot, path=pts, model=self.model)
             self._on_path = cached = (key, made)
         return cached[1]
 
@@ -397,7 +403,7 @@ class MPCController:
         plan = np.stack([memory.plan_v, memory.plan_omega], axis=2)  # (n, N, 2)
         guess = np.concatenate([plan[:, 1:], plan[:, -1:]], axis=1)  # shifted by one tick
         if n not in self._mapped:
-            self._mapped[n] = MappedFunction(_prediction(h, self.dt), n)
+            self._mapped[n] = MappedFunction(_prediction(h, self.dt, self.model), n)
         fn = self._mapped[n]
         model_p = np.tile(self.robot.model_parameters, (n, 1))
         x_bar, s_flat = fn(state, guess.reshape(n, 2 * h), model_p)
