@@ -18,7 +18,7 @@ from toolbox.controllers import AnalysedLaw, analysed_law, analysed_laws
 from toolbox.controllers.law import error_expressions
 from toolbox.geometry import State
 from toolbox.linear.controllers import law_name
-from toolbox.model import PARAM_NAMES, build_model
+from toolbox.model import PARAM_NAMES, Model, check_model, model_key
 from toolbox.params import DT, ControllerParams, StateMachineParams
 
 #: The parameter set of the example in :func:`approach_gains`.
@@ -108,13 +108,17 @@ class ApproachModel:
     jacobian: ca.Function
 
 
-def approach_model(law: str) -> ApproachModel:
+def approach_model(law: str, model: Model | None = None) -> ApproachModel:
     """The scaled approach-phase dynamics of one controller, from the CasADi model.
 
     Parameters
     ----------
     law : {"p", "pp_seed", "pp_curvature", "sm_drive"}
         The controller near the goal (pure pursuit inside ``L_d``; the state machine in DRIVE).
+    model : Model, optional
+        The robot's dynamics (a user's model of the same state and input layout, affine in
+        ``v`` so that ``ṡ`` stays quadratic in ``s``); :func:`toolbox.model.build_model`
+        when omitted.
 
     Returns
     -------
@@ -129,18 +133,18 @@ def approach_model(law: str) -> ApproachModel:
     >>> np.asarray(zdot).ravel().round(6)  # ṡ = k Kp - (k + β) s + s² at α = 0
     array([-0.1,  0. ,  0. ])
     """
+    checked = check_model(model, "approach_model")
     analysed = _approach_law(law)
     assert analysed.approach is not None
     ctrl = analysed.instance(DT)
-    key = ("approach_model", law, *ctrl.law_key, analysed.approach)
-    return cached(key, lambda: _build_approach_model(law, analysed))
+    key = ("approach_model", law, *ctrl.law_key, analysed.approach, model_key(checked))
+    return cached(key, lambda: _build_approach_model(law, analysed, checked))
 
 
-def _build_approach_model(law: str, analysed: AnalysedLaw) -> ApproachModel:
+def _build_approach_model(law: str, analysed: AnalysedLaw, model: Model) -> ApproachModel:
     assert analysed.approach is not None
     memory, names = analysed.approach.memory, analysed.approach.gains
     ctrl = analysed.instance(DT)
-    model = build_model()
     z = ca.SX.sym("z", 3)
     g = ca.SX.sym("g", len(names))
     d = ca.SX.sym("d")

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from toolbox.linear import approach_model
+from toolbox.model import Model
 from toolbox.params import RobotParams
 from toolbox.stability.fraction import Indicator
 from toolbox.stability.polynomials import hurwitz_stable
@@ -80,6 +81,7 @@ def approach_equilibrium(
     distance: float | None = None,
     *,
     parameters: ArrayLike | None = None,
+    model: Model | None = None,
 ) -> ApproachResult:
     """Find the approach equilibrium of a near-goal law over arrays of gains, and classify it.
 
@@ -103,6 +105,10 @@ def approach_equilibrium(
     parameters : array_like, shape (..., 3), optional
         Model parameters ``[k_act, β_lin, β_ang]`` per point, broadcast with the gains (for
         robustness maps); ``robot``'s when omitted.
+    model : Model, optional
+        The robot's dynamics (a user's model of the same state and input layout, affine in
+        ``v`` so that ``ṡ`` stays quadratic in ``s``); :func:`toolbox.model.build_model`
+        when omitted.
 
     Returns
     -------
@@ -116,8 +122,8 @@ def approach_equilibrium(
     >>> bool(r.exists), round(float(r.s), 4), np.sort(r.eigenvalues.real).round(4)
     (True, 0.9681, array([-4.1167, -3.1639, -0.0153]))
     """
-    model = approach_model(law)
-    names = model.gain_names
+    scaled = approach_model(law, model)
+    names = scaled.gain_names
     missing = [n for n in names if n not in gains]
     extra = [n for n in gains if n not in names]
     if missing or extra:
@@ -157,7 +163,7 @@ def approach_equilibrium(
     for s_val in (0.0, 1.0, 2.0, 3.0):
         z = np.zeros((3, n))
         z[0] = s_val
-        out = _mapped(model.rhs, [z, g, p, d])
+        out = _mapped(scaled.rhs, [z, g, p, d])
         if s_val == 0.0 and not np.allclose(out[1:], 0.0, atol=1e-12):
             raise ValueError(f"law {law!r}: α = ω = 0 is not an equilibrium of the heading")
         f.append(out[0])
@@ -174,7 +180,7 @@ def approach_equilibrium(
     s_star = np.where(exists, 2.0 * c0 / np.where(exists, -c1 + root, 1.0), 0.0)
     z = np.zeros((3, n))
     z[0] = s_star
-    jac = _mapped(model.jacobian, [z, g, p, d]).reshape(3, n, 3).transpose(1, 0, 2)
+    jac = _mapped(scaled.jacobian, [z, g, p, d]).reshape(3, n, 3).transpose(1, 0, 2)
     jac = np.where(exists[:, None, None], jac, 0.0)
     tr = np.trace(jac, axis1=1, axis2=2)
     minors = (

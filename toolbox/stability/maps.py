@@ -187,6 +187,7 @@ def approach_map(
     n: int = 121,
     robot: RobotParams | None = None,
     distance: float | None = None,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Approach equilibrium and its stability over a controller's 2-D SPEC gain box.
 
@@ -203,6 +204,10 @@ def approach_map(
     distance : float, optional
         Distance to the goal [m] for laws whose scaled model depends on it (pure pursuit
         with curvature steering); the limit at the goal when omitted.
+    model : Model, optional
+        The robot's dynamics (a user's model of the same state and input layout, affine in
+        ``v`` so that ``ṡ`` stays quadratic in ``s``); :func:`toolbox.model.build_model`
+        when omitted.
 
     Returns
     -------
@@ -216,7 +221,8 @@ def approach_map(
     >>> bool(m.exists[0, 0]), bool(m.exists[0, -1])  # Kp_lin = 0.1 yes, 5.0 no (underdamped)
     (True, False)
     """
-    names = approach_model(law).gain_names  # refuses a law that declares no approach
+    checked = check_model(model, "approach_map")
+    names = approach_model(law, checked).gain_names  # refuses a law with no approach
     analysed = analysed_law(APPROACH_LAWS[law][0])
     params_type: Any = analysed.cls.params_type
     ranged = gain_box(params_type)
@@ -229,7 +235,7 @@ def approach_map(
     x = np.linspace(*box[names[0]], n)
     y = np.linspace(*box[names[1]], n)
     xx, yy = np.meshgrid(x, y)
-    res = approach_equilibrium(law, {names[0]: xx, names[1]: yy}, robot, distance)
+    res = approach_equilibrium(law, {names[0]: xx, names[1]: yy}, robot, distance, model=checked)
     measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
     defaults = analysed.params()
     where = "at the goal" if distance is None else f"at d = {distance:g} m"
