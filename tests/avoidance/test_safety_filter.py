@@ -314,8 +314,9 @@ def test_the_per_robot_and_per_pair_pieces_compose_to_the_barrier():
     # The rows split h(x⁺(u)) into the capsule of the robot's step and the clearance of each
     # return to it; composed, they must be the barrier of the stepped state itself.
     from toolbox.avoidance.safety_filter import _row_functions
+    from toolbox.model import default_model
 
-    fns = _row_functions(P.dt)
+    fns = _row_functions(P.dt, default_model())
     rng = np.random.default_rng(12)
     for _ in range(20):
         x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 1), rng.uniform(-2, 2, 1)])
