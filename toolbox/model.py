@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -160,9 +161,8 @@ def default_model() -> Model:
     return build_model()
 
 
-@functools.lru_cache(maxsize=64)
-def _digest(model: Model) -> str:
-    return hashlib.sha256(model.f.serialize().encode()).hexdigest()
+#: Each model's digest, computed once and dropped with the model (a Model hashes by identity).
+_DIGESTS: weakref.WeakKeyDictionary[Model, str] = weakref.WeakKeyDictionary()
 
 
 def model_key(model: Model) -> str:
@@ -181,8 +181,16 @@ def model_key(model: Model) -> str:
     -------
     str
         SHA-256 of ``model.f``'s serialisation, hexadecimal.
+
+    Examples
+    --------
+    >>> model_key(build_model()) == model_key(default_model())
+    True
     """
-    return _digest(model)
+    digest = _DIGESTS.get(model)
+    if digest is None:
+        digest = _DIGESTS[model] = hashlib.sha256(model.f.serialize().encode()).hexdigest()
+    return digest
 
 
 def _check_function(
