@@ -25,7 +25,7 @@ from toolbox.params import PParams, QPParams, RobotParams
 from toolbox.simulate import simulate, tick
 from toolbox.stability.approach import approach_equilibrium
 from toolbox.stability.channels import pid_measure
-from toolbox.stability.maps import pid_map
+from toolbox.stability.maps import law_map, pid_map, robustness_map
 from toolbox.world import load_scenario
 
 OPEN = load_scenario("open_field")
@@ -170,6 +170,22 @@ def test_a_users_model_moves_the_stability_measure():
     assert not np.allclose(base.measure, user.measure)
 
 
+def test_law_and_robustness_maps_take_the_users_model():
+    # A user model with drags f β is SPEC's model with drags f β: the robustness map of the
+    # user's model over (k, β) is SPEC's over (k, f β), point by point.
+    factor = 2.0
+    user = robustness_map("pid_angular", n=6, drag=(0.0, 0.5), model=drag_model(factor))
+    spec = robustness_map("pid_angular", n=6, drag=(0.0, 0.5 * factor))
+    np.testing.assert_allclose(user.measure, spec.measure, rtol=1e-9, atol=1e-12)
+    # law_map: the explicit default changes nothing, the user's drags move the map.
+    explicit = law_map("p", "kp_lin", "kp_ang", n=4, dt=None, model=build_model())
+    np.testing.assert_array_equal(
+        explicit.measure, law_map("p", "kp_lin", "kp_ang", n=4, dt=None).measure
+    )
+    moved = law_map("p", "kp_lin", "kp_ang", n=4, dt=None, model=drag_model(factor))
+    assert not np.allclose(moved.measure, explicit.measure)
+
+
 def test_the_approach_equilibrium_follows_the_users_drag():
     # P near the goal: ṡ = s² - (k + f β) s + k Kp_lin, its smaller root the equilibrium.
     kp = 0.8
@@ -269,6 +285,8 @@ def test_two_models_never_share_a_cached_function():
         lambda m: MPCController(model=m),
         lambda m: SafetyFilter(model=m),
         lambda m: approach_equilibrium("p", {"kp_lin": 0.8, "kp_ang": 2.5}, model=m),
+        lambda m: law_map("p", "kp_lin", "kp_ang", n=2, model=m),
+        lambda m: robustness_map("p", n=2, model=m),
     ],
 )
 def test_a_wrong_model_is_refused(call):

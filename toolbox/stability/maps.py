@@ -262,6 +262,7 @@ def law_map(
     dt: float | None = DT,
     n: int = 121,
     robot: RobotParams | None = None,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Stability of a law's decoupled channel loops over two of its gains, the rest at SPEC's.
 
@@ -283,6 +284,9 @@ def law_map(
         Grid points per axis, >= 2.
     robot : RobotParams, optional
         Model parameters; SPEC defaults when omitted.
+    model : Model, optional
+        The plant's dynamics (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -302,6 +306,7 @@ def law_map(
     >>> m.measure.shape, bool(m.stable.all())
     ((5, 5), True)
     """
+    checked = check_model(model, "law_map")
     law = analysed_law(controller)
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise ValueError(f"law_map: n must be an integer >= 2, got {n!r}")
@@ -319,8 +324,10 @@ def law_map(
         if channel not in law.cls.channels:
             continue
         kp, ki, kd = channel_gain_arrays(controller, points, channel, mode=law.mode, dt=h)
-        measure = np.maximum(measure, pid_measure(channel, kp, ki, kd, dt=dt, robot=robot))
-        stable &= pid_stable(channel, kp, ki, kd, dt=dt, robot=robot)
+        measure = np.maximum(
+            measure, pid_measure(channel, kp, ki, kd, dt=dt, robot=robot, model=checked)
+        )
+        stable &= pid_stable(channel, kp, ki, kd, dt=dt, robot=robot, model=checked)
     defaults = law.params()
     domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
     return StabilityMap(
@@ -350,6 +357,7 @@ def robustness_map(
     n: int = 81,
     k_act: tuple[float, float] = K_ACT_RANGE,
     drag: tuple[float, float] = DRAG_RANGE,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Stability at the default gains over the actuator gain and drag of the plant.
 
@@ -367,6 +375,9 @@ def robustness_map(
         Grid points per axis.
     k_act, drag : tuple of float
         Ranges [1/s].
+    model : Model, optional
+        The plant's dynamics, its parameters swept over the map (a user's model of the same
+        state and input layout); :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -381,6 +392,7 @@ def robustness_map(
     """
     from toolbox.params import PIDParams
 
+    checked = check_model(model, "robustness_map")
     x = np.linspace(*k_act, n)
     y = np.linspace(*drag, n)
     if x[0] <= 0 or y[0] < 0:
@@ -393,7 +405,7 @@ def robustness_map(
         pid = PIDParams()
         suffix = "lin" if ch == "linear" else "ang"
         g = [getattr(pid, f"{k}_{suffix}") for k in ("kp", "ki", "kd")]
-        measure = pid_measure(ch, *g, dt=dt, parameters=pm)
+        measure = pid_measure(ch, *g, dt=dt, parameters=pm, model=checked)
         stable = measure < 0
         domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
         title = f"PID {ch} channel at default gains ({domain})"
@@ -401,7 +413,7 @@ def robustness_map(
         law, _, names = APPROACH_LAWS[loop]
         defaults = analysed_law(law).params()
         gains = {k: getattr(defaults, k) for k in names}
-        res = approach_equilibrium(loop, gains, parameters=pm)
+        res = approach_equilibrium(loop, gains, parameters=pm, model=checked)
         measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
         stable = res.stable
         exists = res.exists
