@@ -20,6 +20,7 @@ from toolbox.cache import clear_cache
 from toolbox.controllers import PController
 from toolbox.controllers.mpc import MPCController, _prediction
 from toolbox.linear import channel_plant, channel_state_space, plant_polynomials
+from toolbox.linear.closed_loop import tick_poles
 from toolbox.model import Model, build_model, check_model, default_model, model_key
 from toolbox.params import PParams, QPParams, RobotParams
 from toolbox.simulate import simulate, tick
@@ -159,6 +160,21 @@ def test_the_linear_plants_pole_moves_with_the_users_drag(factor):
         np.testing.assert_allclose(num, [0.0, k], atol=1e-12)
 
 
+@pytest.mark.parametrize("factor", [1.0, 2.0])
+def test_the_tick_poles_follow_the_users_drag(factor):
+    # P on the angular channel at rest, goal ahead: z = (θ, ω), ω_cmd = -Kp θ held over the
+    # tick; RK4 of the linear ODE ż = A z + B u is z⁺ = M z + N u with M, N its Taylor sums.
+    kp, h = 2.5, DT
+    a = ROBOT.k_act + factor * ROBOT.beta_ang
+    ha = h * np.array([[0.0, 1.0], [0.0, -a]])
+    eye = np.eye(2)
+    m = eye + ha + ha @ ha / 2 + ha @ ha @ ha / 6 + ha @ ha @ ha @ ha / 24
+    n = h * (eye + ha / 2 + ha @ ha / 6 + ha @ ha @ ha / 24) @ np.array([[0.0], [ROBOT.k_act]])
+    expected = np.sort_complex(np.linalg.eigvals(m - n @ np.array([[kp, 0.0]])))
+    poles = tick_poles("p", {"kp_ang": kp}, "angular", model=drag_model(factor))[0]
+    np.testing.assert_allclose(poles, expected, rtol=0, atol=1e-12)
+
+
 def test_a_users_model_moves_the_stability_measure():
     # P on the angular channel: s² + (k + f β) s + k Kp; underdamped at Kp = 2.5, so the
     # spectral abscissa is -(k + f β) / 2.
@@ -287,6 +303,7 @@ def test_two_models_never_share_a_cached_function():
         lambda m: approach_equilibrium("p", {"kp_lin": 0.8, "kp_ang": 2.5}, model=m),
         lambda m: law_map("p", "kp_lin", "kp_ang", n=2, model=m),
         lambda m: robustness_map("p", n=2, model=m),
+        lambda m: tick_poles("p", {"kp_ang": 2.5}, "angular", model=m),
     ],
 )
 def test_a_wrong_model_is_refused(call):

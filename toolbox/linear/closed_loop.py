@@ -24,6 +24,7 @@ from toolbox.cache import cached
 from toolbox.geometry import State
 from toolbox.linear.controllers import Mode, _gain_matrix, _instance, _operating_point
 from toolbox.linear.plants import Channel, _check_channel
+from toolbox.model import Model, check_model, model_key
 from toolbox.params import DT, RobotParams, check_dt
 
 __all__ = ["tick_jacobian", "tick_poles"]
@@ -31,14 +32,14 @@ __all__ = ["tick_jacobian", "tick_poles"]
 Array = NDArray[np.float64]
 
 
-def _tick_jacobian_function(law: str, dt: float) -> ca.Function:
+def _tick_jacobian_function(law: str, dt: float, model: Model) -> ca.Function:
     """``(x, target, memory, gains, limits, p) -> (memory⁺, ∂(x⁺, m⁺)/∂(x, m))``."""
     ctrl = _instance(law, dt)
 
     def build() -> ca.Function:
         from toolbox.simulate.tick import _tick_functions
 
-        tick = _tick_functions(ctrl, dt, True, "vm").function("fused")
+        tick = _tick_functions(ctrl, dt, True, "vm", model).function("fused")
         x, t = ca.SX.sym("x", 5), ca.SX.sym("t", 2)
         m, g = ca.SX.sym("m", ctrl.memory_size), ca.SX.sym("g", len(ctrl.gain_names))
         limits, p = ca.SX.sym("limits", 2), ca.SX.sym("p", 3)
@@ -51,7 +52,7 @@ def _tick_jacobian_function(law: str, dt: float) -> ca.Function:
             [ca.densify(out["memory_next"]), ca.densify(ca.jacobian(nxt, z))],
         )
 
-    return cached(("tick_jacobian", *ctrl.law_key), build)
+    return cached(("tick_jacobian", *ctrl.law_key, model_key(model)), build)
 
 
 def _cycle(pattern: NDArray[np.bool_], start: int) -> list[int]:
@@ -79,6 +80,7 @@ def tick_jacobian(
     dt: float = DT,
     mode: Mode | None = None,
     distance: float | None = None,
+    model: Model | None = None,
 ) -> tuple[Array, list[list[int]]]:
     """The Jacobian of the simulator's one-tick map at a channel's operating point.
 
@@ -96,6 +98,9 @@ def tick_jacobian(
         Tick [s].
     mode, distance
         As for :func:`toolbox.linear.channel_realization`.
+    model : Model, optional
+        The dynamics the tick steps (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -105,6 +110,7 @@ def tick_jacobian(
         Per point, the states on the cycle through the channel's error (``x`` or ``θ``).
     """
     ch = _check_channel(channel)
+    checked = check_model(model, "tick_jacobian")
     h = check_dt(dt)
     robot = robot or RobotParams()
     ctrl = _instance(controller, h)
@@ -112,7 +118,7 @@ def tick_jacobian(
     n, m = g.shape[0], ctrl.memory_size
     x, target = _operating_point(controller, ctrl, g, mode, distance)
     limits = np.array([math.inf, 0.0] if ch == "linear" else [0.0, math.inf])
-    fn = _tick_jacobian_function(controller, h).map(n)
+    fn = _tick_jacobian_function(controller, h, checked).map(n)
     memory = np.tile(ctrl.pack(ctrl.init(1), 1), (n, 1))
     lim = np.tile(limits[:, None], (1, n))
     p = np.tile(np.asarray(robot.model_parameters, dtype=float)[:, None], (1, n))
