@@ -166,7 +166,7 @@ _DIGESTS: weakref.WeakKeyDictionary[Model, str] = weakref.WeakKeyDictionary()
 
 
 def model_key(model: Model) -> str:
-    """A key for caches of Functions built from ``model``: the digest of its ``f``.
+    """A key for caches of Functions built from ``model``: the digest of its ``f`` and ``xdot``.
 
     Two models with the same right-hand side (two calls of :func:`build_model`) share a key,
     two that differ in any operation of ``f`` never do, so a compiled step of one is never
@@ -180,7 +180,7 @@ def model_key(model: Model) -> str:
     Returns
     -------
     str
-        SHA-256 of ``model.f``'s serialisation, hexadecimal.
+        SHA-256 of the serialisations of ``model.f`` and of ``(x, u, p) -> xdot``, hexadecimal.
 
     Examples
     --------
@@ -189,7 +189,11 @@ def model_key(model: Model) -> str:
     """
     digest = _DIGESTS.get(model)
     if digest is None:
-        digest = _DIGESTS[model] = hashlib.sha256(model.f.serialize().encode()).hexdigest()
+        # f and the symbolic right-hand side both: the steps integrate f, the continuous
+        # linearisation differentiates xdot.
+        rhs = ca.Function("xdot", [model.x, model.u, model.p], [model.xdot])
+        text = model.f.serialize() + "\n" + rhs.serialize()
+        digest = _DIGESTS[model] = hashlib.sha256(text.encode()).hexdigest()
     return digest
 
 
