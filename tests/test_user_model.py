@@ -8,6 +8,7 @@ computed independently of the toolbox: the ODE integrated by SciPy, poles in clo
 from __future__ import annotations
 
 import math
+import pickle
 
 import casadi as ca
 import numpy as np
@@ -318,3 +319,16 @@ def test_check_model_names_the_entry_point_in_one_line():
         check_model(42, "simulate")
     assert "\n" not in str(err.value) and str(err.value).startswith("simulate: model must be")
     assert check_model(None, "simulate") is default_model()
+
+
+def test_a_model_crosses_to_worker_processes():
+    # Controllers and filters holding a model are pickled to workers (CasADi's SX symbols do
+    # not pickle by themselves): the default comes back as the default, a user's as itself.
+    assert pickle.loads(pickle.dumps(build_model())) is default_model()
+    user = pickle.loads(pickle.dumps(MPCController(model=drag_model(2.0)))).model
+    assert user is not default_model() and model_key(user) == model_key(drag_model(2.0))
+    x, u = [0.0, 0.0, 0.3, 0.5, 0.2], [0.4, -0.1]
+    np.testing.assert_array_equal(
+        np.asarray(user.f(x, u, ROBOT.model_parameters)),
+        np.asarray(drag_model(2.0).f(x, u, ROBOT.model_parameters)),
+    )

@@ -75,6 +75,37 @@ class Model:
     input_names: tuple[str, ...] = INPUT_NAMES
     param_names: tuple[str, ...] = PARAM_NAMES
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickle through CasADi's serialisation (SX symbols do not pickle by themselves).
+
+        A controller or a filter that holds its model crosses to worker processes; there
+        the default model comes back as that process's :func:`default_model`.
+        """
+        return _restore_model, (
+            self.f.serialize(),
+            self.state_names,
+            self.input_names,
+            self.param_names,
+        )
+
+
+def _restore_model(
+    f_text: str,
+    state_names: tuple[str, ...],
+    input_names: tuple[str, ...],
+    param_names: tuple[str, ...],
+) -> Model:
+    """The model :meth:`Model.__reduce__` pickled: ``f`` deserialised, its symbols its own."""
+    f = ca.Function.deserialize(f_text)
+    names = (state_names, input_names, param_names)
+    x, u, p = (ca.SX.sym(n, f.numel_in(i)) for i, n in enumerate(("x", "u", "p")))
+    model = Model(x, u, p, f(x, u, p), f, *names)
+    default = default_model()
+    same_names = names == (default.state_names, default.input_names, default.param_names)
+    if same_names and model_key(model) == model_key(default):
+        return default
+    return model
+
 
 def _check_model(model: object, who: str) -> Model:
     """``model`` itself, or a TypeError naming ``who``'s parameter, the value and what fits.
@@ -84,8 +115,8 @@ def _check_model(model: object, who: str) -> Model:
     """
     if not isinstance(model, Model):
         raise TypeError(
-            f"{who}: model must be a toolbox.model.Model (from build_model() or built alike), "
-            f"got {type(model).__name__} {model!r:.60}"
+            f"{who}: model must be a toolbox.model.Model from build_model(), got "
+            f"{type(model).__name__} {model!r:.60}"
         )
     return model
 
