@@ -15,6 +15,9 @@ Examples
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -32,9 +35,12 @@ __all__ = [
     "MappedFunction",
     "Model",
     "build_model",
+    "check_model",
+    "default_model",
     "euler",
     "linearize",
     "linearize_discrete",
+    "model_key",
     "rk4",
     "step_size",
 ]
@@ -44,7 +50,7 @@ INPUT_NAMES = ("v_cmd", "omega_cmd")
 PARAM_NAMES = ("k_act", "beta_lin", "beta_ang")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Model:
     """The continuous-time model ``ẋ = f(x, u, p)`` of SPEC (1)-(5).
 
@@ -69,12 +75,43 @@ class Model:
     input_names: tuple[str, ...] = INPUT_NAMES
     param_names: tuple[str, ...] = PARAM_NAMES
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickle through CasADi's serialisation (SX symbols do not pickle by themselves).
+
+        A controller or a filter that holds its model crosses to worker processes; there
+        the default model comes back as that process's :func:`default_model`.
+        """
+        return _restore_model, (
+            self.f.serialize(),
+            self.state_names,
+            self.input_names,
+            self.param_names,
+        )
+
+
+def _restore_model(
+    f_text: str,
+    state_names: tuple[str, ...],
+    input_names: tuple[str, ...],
+    param_names: tuple[str, ...],
+) -> Model:
+    """The model :meth:`Model.__reduce__` pickled: ``f`` deserialised, its symbols its own."""
+    f = ca.Function.deserialize(f_text)
+    names = (state_names, input_names, param_names)
+    x, u, p = (ca.SX.sym(n, f.numel_in(i)) for i, n in enumerate(("x", "u", "p")))
+    model = Model(x, u, p, f(x, u, p), f, *names)
+    default = default_model()
+    same_names = names == (default.state_names, default.input_names, default.param_names)
+    if same_names and model_key(model) == model_key(default):
+        return default
+    return model
+
 
 def _check_model(model: object, who: str) -> Model:
     """``model`` itself, or a TypeError naming ``who``'s parameter, the value and what fits.
 
-    A name such as ``"unicycle"`` is the usual slip: there is one model, from
-    :func:`build_model`, and no registry of them.
+    A name such as ``"unicycle"`` is the usual slip: a model is a :class:`Model` object, from
+    :func:`build_model` or built alike, and there is no registry of them by name.
     """
     if not isinstance(model, Model):
         raise TypeError(
@@ -82,6 +119,113 @@ def _check_model(model: object, who: str) -> Model:
             f"{type(model).__name__} {model!r:.60}"
         )
     return model
+
+
+def check_model(model: object, who: str) -> Model:
+    """The model an entry point runs on: ``model`` checked, or :func:`default_model` for None.
+
+    The toolbox's laws, filters and analyses assume the state ``[x, y, θ, v, ω]``, the input
+    ``[v_cmd, ω_cmd]`` and the parameters ``[k_act, β_lin, β_ang]``; a model of other sizes
+    is refused here, before anything is built from it. The right-hand side itself may be any
+    (another drag law, an extra lag folded into the same states, ...).
+
+    Parameters
+    ----------
+    model : Model or None
+        A user's model, or None for SPEC's (:func:`default_model`).
+    who : str
+        The entry point, named in the error (``"simulate"``, ...).
+
+    Returns
+    -------
+    Model
+        ``model``, or the default one.
+
+    Raises
+    ------
+    TypeError
+        When ``model`` is neither None nor a :class:`Model`.
+    ValueError
+        When its state, input or parameter sizes are not 5, 2 and 3, or its ``f`` does not
+        map ``(x, u, p)`` to a 5-vector.
+
+    Examples
+    --------
+    >>> check_model(None, "doc") is default_model()
+    True
+    """
+    if model is None:
+        return default_model()
+    checked = _check_model(model, who)
+    sizes = (checked.x.numel(), checked.u.numel(), checked.p.numel())
+    expected = (len(STATE_NAMES), len(INPUT_NAMES), len(PARAM_NAMES))
+    f = checked.f
+    f_sizes = tuple(f.numel_in(i) for i in range(f.n_in())) if isinstance(f, ca.Function) else None
+    f_out = f.numel_out(0) if isinstance(f, ca.Function) and f.n_out() >= 1 else None
+    if sizes != expected or f_sizes != expected or f_out != expected[0]:
+        raise ValueError(
+            f"{who}: model must have 5 states [x, y, theta, v, omega], 2 inputs "
+            f"[v_cmd, omega_cmd] and 3 parameters [k_act, beta_lin, beta_ang] (f(x, u, p) -> "
+            f"xdot[5]), got x[{sizes[0]}], u[{sizes[1]}], p[{sizes[2]}], f inputs {f_sizes} "
+            f"and output {f_out}"
+        )
+    return checked
+
+
+@functools.lru_cache(maxsize=1)
+def default_model() -> Model:
+    """SPEC's model, :func:`build_model`, built once per process.
+
+    The default of every entry point that takes a ``model``: a call without one runs on this
+    very object, so its cached Functions are shared by every default caller.
+
+    Returns
+    -------
+    Model
+        The same object on every call.
+
+    Examples
+    --------
+    >>> default_model() is default_model()
+    True
+    """
+    return build_model()
+
+
+#: Each model's digest, computed once and dropped with the model (a Model hashes by identity).
+_DIGESTS: weakref.WeakKeyDictionary[Model, str] = weakref.WeakKeyDictionary()
+
+
+def model_key(model: Model) -> str:
+    """A key for caches of Functions built from ``model``: the digest of its ``f`` and ``xdot``.
+
+    Two models with the same right-hand side (two calls of :func:`build_model`) share a key,
+    two that differ in any operation of ``f`` never do, so a compiled step of one is never
+    handed to the other.
+
+    Parameters
+    ----------
+    model : Model
+        Checked by :func:`check_model`.
+
+    Returns
+    -------
+    str
+        SHA-256 of the serialisations of ``model.f`` and of ``(x, u, p) -> xdot``, hexadecimal.
+
+    Examples
+    --------
+    >>> model_key(build_model()) == model_key(default_model())
+    True
+    """
+    digest = _DIGESTS.get(model)
+    if digest is None:
+        # f and the symbolic right-hand side both: the steps integrate f, the continuous
+        # linearisation differentiates xdot.
+        rhs = ca.Function("xdot", [model.x, model.u, model.p], [model.xdot])
+        text = model.f.serialize() + "\n" + rhs.serialize()
+        digest = _DIGESTS[model] = hashlib.sha256(text.encode()).hexdigest()
+    return digest
 
 
 def _check_function(

@@ -289,8 +289,9 @@ def test_params_are_validated():
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
 def test_compiled_rows_equal_the_virtual_machine_s():
     from toolbox.avoidance.safety_filter import _row_functions, _rows_for
+    from toolbox.model import default_model
 
-    vm, fast = _row_functions(P.dt), _rows_for(P.dt)
+    vm, fast = _row_functions(P.dt, default_model()), _rows_for(P.dt, default_model())
     assert fast.pair_rows is not vm.pair_rows
     rng = np.random.default_rng(11)
 
@@ -313,8 +314,9 @@ def test_the_per_robot_and_per_pair_pieces_compose_to_the_barrier():
     # The rows split h(x⁺(u)) into the capsule of the robot's step and the clearance of each
     # return to it; composed, they must be the barrier of the stepped state itself.
     from toolbox.avoidance.safety_filter import _row_functions
+    from toolbox.model import default_model
 
-    fns = _row_functions(P.dt)
+    fns = _row_functions(P.dt, default_model())
     rng = np.random.default_rng(12)
     for _ in range(20):
         x = np.concatenate([rng.normal(size=3), rng.uniform(-1, 1, 1), rng.uniform(-2, 2, 1)])

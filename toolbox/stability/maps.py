@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from toolbox.controllers import analysed_law
 from toolbox.linear import APPROACH_LAWS, CHANNELS, Channel, approach_model, channel_gain_arrays
+from toolbox.model import Model, check_model
 from toolbox.params import DT, RobotParams, gain_box
 from toolbox.stability.approach import approach_equilibrium
 from toolbox.stability.channels import pid_measure, pid_stable
@@ -114,6 +115,7 @@ def pid_map(
     dt: float | None = None,
     n: int = 121,
     robot: RobotParams | None = None,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Stability of a PID channel over two of its gains, the third at its SPEC default.
 
@@ -131,6 +133,9 @@ def pid_map(
         Grid points per axis.
     robot : RobotParams, optional
         Model parameters; SPEC defaults when omitted.
+    model : Model, optional
+        The plant's dynamics (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -157,8 +162,9 @@ def pid_map(
     g = {k: np.full(xx.shape, getattr(defaults, k)) for k in names}
     g[x_name], g[y_name] = xx, yy
     args = (g[names[0]], g[names[1]], g[names[2]])
-    measure = pid_measure(channel, *args, dt=dt, robot=robot)
-    stable = pid_stable(channel, *args, dt=dt, robot=robot)
+    checked = check_model(model, "pid_map")
+    measure = pid_measure(channel, *args, dt=dt, robot=robot, model=checked)
+    stable = pid_stable(channel, *args, dt=dt, robot=robot, model=checked)
     domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
     third = next(k for k in names if k not in (x_name, y_name))
     return StabilityMap(
@@ -181,6 +187,7 @@ def approach_map(
     n: int = 121,
     robot: RobotParams | None = None,
     distance: float | None = None,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Approach equilibrium and its stability over a controller's 2-D SPEC gain box.
 
@@ -197,6 +204,10 @@ def approach_map(
     distance : float, optional
         Distance to the goal [m] for laws whose scaled model depends on it (pure pursuit
         with curvature steering); the limit at the goal when omitted.
+    model : Model, optional
+        The robot's dynamics (a user's model of the same state and input layout, affine in
+        ``v`` so that ``ṡ`` stays quadratic in ``s``); :func:`toolbox.model.build_model`
+        when omitted.
 
     Returns
     -------
@@ -210,7 +221,8 @@ def approach_map(
     >>> bool(m.exists[0, 0]), bool(m.exists[0, -1])  # Kp_lin = 0.1 yes, 5.0 no (underdamped)
     (True, False)
     """
-    names = approach_model(law).gain_names  # refuses a law that declares no approach
+    checked = check_model(model, "approach_map")
+    names = approach_model(law, checked).gain_names  # refuses a law with no approach
     analysed = analysed_law(APPROACH_LAWS[law][0])
     params_type: Any = analysed.cls.params_type
     ranged = gain_box(params_type)
@@ -223,7 +235,7 @@ def approach_map(
     x = np.linspace(*box[names[0]], n)
     y = np.linspace(*box[names[1]], n)
     xx, yy = np.meshgrid(x, y)
-    res = approach_equilibrium(law, {names[0]: xx, names[1]: yy}, robot, distance)
+    res = approach_equilibrium(law, {names[0]: xx, names[1]: yy}, robot, distance, model=checked)
     measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
     defaults = analysed.params()
     where = "at the goal" if distance is None else f"at d = {distance:g} m"
@@ -250,6 +262,7 @@ def law_map(
     dt: float | None = DT,
     n: int = 121,
     robot: RobotParams | None = None,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Stability of a law's decoupled channel loops over two of its gains, the rest at SPEC's.
 
@@ -271,6 +284,9 @@ def law_map(
         Grid points per axis, >= 2.
     robot : RobotParams, optional
         Model parameters; SPEC defaults when omitted.
+    model : Model, optional
+        The plant's dynamics (a user's model of the same state and input layout);
+        :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -290,6 +306,7 @@ def law_map(
     >>> m.measure.shape, bool(m.stable.all())
     ((5, 5), True)
     """
+    checked = check_model(model, "law_map")
     law = analysed_law(controller)
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise ValueError(f"law_map: n must be an integer >= 2, got {n!r}")
@@ -307,8 +324,10 @@ def law_map(
         if channel not in law.cls.channels:
             continue
         kp, ki, kd = channel_gain_arrays(controller, points, channel, mode=law.mode, dt=h)
-        measure = np.maximum(measure, pid_measure(channel, kp, ki, kd, dt=dt, robot=robot))
-        stable &= pid_stable(channel, kp, ki, kd, dt=dt, robot=robot)
+        measure = np.maximum(
+            measure, pid_measure(channel, kp, ki, kd, dt=dt, robot=robot, model=checked)
+        )
+        stable &= pid_stable(channel, kp, ki, kd, dt=dt, robot=robot, model=checked)
     defaults = law.params()
     domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
     return StabilityMap(
@@ -338,6 +357,7 @@ def robustness_map(
     n: int = 81,
     k_act: tuple[float, float] = K_ACT_RANGE,
     drag: tuple[float, float] = DRAG_RANGE,
+    model: Model | None = None,
 ) -> StabilityMap:
     """Stability at the default gains over the actuator gain and drag of the plant.
 
@@ -355,6 +375,9 @@ def robustness_map(
         Grid points per axis.
     k_act, drag : tuple of float
         Ranges [1/s].
+    model : Model, optional
+        The plant's dynamics, its parameters swept over the map (a user's model of the same
+        state and input layout); :func:`toolbox.model.build_model` when omitted.
 
     Returns
     -------
@@ -369,6 +392,7 @@ def robustness_map(
     """
     from toolbox.params import PIDParams
 
+    checked = check_model(model, "robustness_map")
     x = np.linspace(*k_act, n)
     y = np.linspace(*drag, n)
     if x[0] <= 0 or y[0] < 0:
@@ -381,7 +405,7 @@ def robustness_map(
         pid = PIDParams()
         suffix = "lin" if ch == "linear" else "ang"
         g = [getattr(pid, f"{k}_{suffix}") for k in ("kp", "ki", "kd")]
-        measure = pid_measure(ch, *g, dt=dt, parameters=pm)
+        measure = pid_measure(ch, *g, dt=dt, parameters=pm, model=checked)
         stable = measure < 0
         domain = "continuous" if dt is None else f"discrete, dt = {dt:g} s"
         title = f"PID {ch} channel at default gains ({domain})"
@@ -389,7 +413,7 @@ def robustness_map(
         law, _, names = APPROACH_LAWS[loop]
         defaults = analysed_law(law).params()
         gains = {k: getattr(defaults, k) for k in names}
-        res = approach_equilibrium(loop, gains, parameters=pm)
+        res = approach_equilibrium(loop, gains, parameters=pm, model=checked)
         measure = np.where(res.exists, np.max(res.eigenvalues.real, axis=-1), np.nan)
         stable = res.stable
         exists = res.exists
