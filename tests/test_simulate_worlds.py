@@ -14,6 +14,7 @@ import pytest
 from tests import references
 from toolbox import kernels
 from toolbox.avoidance import VFH
+from toolbox.cache import cache_keys
 from toolbox.controllers import PIDController
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.sensors import lidar_scan
@@ -129,7 +130,7 @@ def test_a_new_obstacle_count_compiles_nothing(monkeypatch):
     monkeypatch.setattr(tick, "compile_function", counting)
     sim = SimParams(record_scans=False)
     simulate(_straight_into(3.0), PIDController(), VFH(), sim=sim)  # builds what it needs
-    keys = set(tick._TICKS)
+    keys = set(cache_keys("tick"))
     signatures = len(kernels._clearances.signatures)
     compiled.clear()
     one_more = Scenario(
@@ -150,7 +151,7 @@ def test_a_new_obstacle_count_compiles_nothing(monkeypatch):
         r = simulate(world, PIDController(), VFH(), sim=sim)
         assert r.tick_seconds.size >= 1  # its first tick ran
     assert compiled == []
-    assert set(tick._TICKS) == keys  # no new tick Functions for a new world
+    assert set(cache_keys("tick")) == keys  # no new tick Functions for a new world
     assert len(kernels._clearances.signatures) == signatures  # nor a new kernel type
 
 

@@ -91,7 +91,7 @@ def test_an_explicit_default_model_simulates_bit_identically(monkeypatch):
     ctrl = PController(PParams())
     default = simulate(OPEN, ctrl)
     # A fresh tick cache: the explicit model's Functions are built anew, not looked up.
-    monkeypatch.setattr(tick, "_TICKS", {})
+    clear_cache("tick")
     explicit = simulate(OPEN, ctrl, model=build_model())
     assert default.outcome.tolist() == explicit.outcome.tolist() == ["goal"]
     np.testing.assert_array_equal(default.states, explicit.states)

@@ -37,7 +37,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any, TypeVar
 
-__all__ = ["MAX_ENTRIES", "cache_info", "cached", "clear_cache"]
+__all__ = ["MAX_ENTRIES", "cache_info", "cache_keys", "cached", "clear_cache"]
 
 T = TypeVar("T")
 
@@ -110,6 +110,29 @@ def clear_cache(tag: str | None = None) -> None:
         else:
             for key in [k for k in _ENTRIES if k[0] == tag]:  # type: ignore[index]
                 del _ENTRIES[key]
+
+
+def cache_keys(tag: str) -> list[tuple[Hashable, ...]]:
+    """The keys held under ``tag``, least recently used first (what is built, for a test).
+
+    Parameters
+    ----------
+    tag : str
+        The builder's tag (``"tick"``, ``"law"``, ...).
+
+    Returns
+    -------
+    list of tuple
+        The keys whose first element is ``tag``.
+
+    Examples
+    --------
+    >>> _ = cached(("doc-keys", 2), lambda: 0)
+    >>> cache_keys("doc-keys")
+    [('doc-keys', 2)]
+    """
+    with _LOCK:
+        return [k for k in _ENTRIES if isinstance(k, tuple) and k[0] == tag]
 
 
 def cache_info() -> dict[str, int]:

@@ -182,6 +182,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from toolbox.avoidance.base import ScanFilter, Tick, emergency_stop, filter_params
+from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots
 from toolbox.kernels import (
@@ -441,37 +442,24 @@ def _row_functions(dt: float, model: Model) -> _RowFunctions:
     return _RowFunctions(robot_sweeps, pair_rows, sweeps_after, clear)
 
 
-#: The row Functions per (dt, model digest): two models never share a compiled row.
-_ROW_CACHE: dict[tuple[float, str], _RowFunctions] = {}
-
-
 def _rows_for(dt: float, model: Model) -> _RowFunctions:
-    key = (dt, model_key(model))
-    if key not in _ROW_CACHE:
+    # Per (dt, model digest) in toolbox.cache: two models never share a compiled row.
+    def build() -> _RowFunctions:
         fns = _row_functions(dt, model)
         # Compiled to C where a compiler is found (the same expressions: their results agree
         # with the virtual machine's to round-off, tested), else CasADi's virtual machine.
         compiled = [compile_function(getattr(fns, name)) for name in _RowFunctions.__annotations__]
         built = [c for c in compiled if c is not None]
-        if len(built) == len(compiled):
-            fns = _RowFunctions(*built)
-        _ROW_CACHE[key] = fns
-    return _ROW_CACHE[key]
+        return _RowFunctions(*built) if len(built) == len(compiled) else fns
 
-
-_MAPPED_CACHE: dict[tuple[str, float, int, str], MappedFunction] = {}
+    return cached(("qp_rows", dt, model_key(model)), build)
 
 
 def _mapped(kind: str, dt: float, n: int, model: Model) -> MappedFunction:
     # Mapping a CasADi function over a batch costs milliseconds (tens for large ones); one
     # mapped function per (kind, dt, size, model) serves every tick, sweep and check.
-    key = (kind, dt, n, model_key(model))
-    if key not in _MAPPED_CACHE:
-        if len(_MAPPED_CACHE) > 128:
-            _MAPPED_CACHE.clear()
-        fns = _rows_for(dt, model)
-        _MAPPED_CACHE[key] = MappedFunction(getattr(fns, kind), n)
-    return _MAPPED_CACHE[key]
+    key = ("qp_mapped", kind, dt, n, model_key(model))
+    return cached(key, lambda: MappedFunction(getattr(_rows_for(dt, model), kind), n))
 
 
 def _evaluate(function: MappedFunction, *args: Any) -> list[NDArray[np.float64]]:

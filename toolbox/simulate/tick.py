@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.cache import cached
 from toolbox.codegen import compile_function, find_compiler
 from toolbox.controllers.law import clamp_expression
 from toolbox.model import MappedFunction, Model, default_model, model_key, rk4
@@ -147,9 +148,6 @@ class _TickFunctions:
         return self._mapped[key]
 
 
-_TICKS: dict[tuple[Any, ...], _TickFunctions] = {}
-
-
 def _tick_functions(
     controller: Any, dt: float, clamp_first: bool, backend: str, model: Model | None = None
 ) -> _TickFunctions:
@@ -158,18 +156,11 @@ def _tick_functions(
     # the key: two models never share a compiled step.
     model = default_model() if model is None else model
     law_key = None if controller is None else controller.law_key
-    key = (law_key, dt, clamp_first, backend, model_key(model))
-    if key not in _TICKS:
-        if len(_TICKS) > 32:
-            _TICKS.clear()
-        _TICKS[key] = (
-            _TickFunctions(None, 0, dt, clamp_first, backend, model)
-            if controller is None
-            else _TickFunctions(
-                controller.law, controller.memory_size, dt, clamp_first, backend, model
-            )
-        )
-    return _TICKS[key]
+    key = ("tick", law_key, dt, clamp_first, backend, model_key(model))
+    if controller is None:
+        return cached(key, lambda: _TickFunctions(None, 0, dt, clamp_first, backend, model))
+    law, size = controller.law, controller.memory_size
+    return cached(key, lambda: _TickFunctions(law, size, dt, clamp_first, backend, model))
 
 
 def _bucket(n: int, size: int) -> int:
