@@ -45,7 +45,7 @@ def rollout(
 
     Examples
     --------
-    >>> model = build_model()
+    >>> model = default_model()
     >>> xs = rollout(rk4(model, 0.1), [0, 0, 0, 0, 0], [0, 1.0], [5.0, 0.1, 0.1], 3)
     >>> xs.shape
     (4, 5)
@@ -139,7 +139,7 @@ def steady_input(model: Model, v: float, omega: float, robot: RobotParams) -> ND
 
     Examples
     --------
-    >>> steady_input(build_model(), 0.5, 0.0, RobotParams()).tolist()
+    >>> steady_input(default_model(), 0.5, 0.0, RobotParams()).tolist()
     [0.51, 0.0]
     """
     x = np.array([0.0, 0.0, 0.0, v, omega])
