@@ -6,6 +6,7 @@ zone, in the direction of travel, the linear command is zeroed while the angular
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Generic, NamedTuple, Protocol, TypeVar
 
 import numpy as np
@@ -194,7 +195,7 @@ class Tick(NamedTuple):
     memory: Any
 
 
-class ScanFilter(Generic[M]):
+class ScanFilter(ABC, Generic[M]):
     """The base of the filters that read the LiDAR: what each does around its own rule.
 
     :meth:`step` is written once here. It checks the inputs' shapes
@@ -273,9 +274,9 @@ class ScanFilter(Generic[M]):
             after = kept._replace(stopped=kept.stopped | stopped)
         return out, self._close(tick, out, after)
 
+    @abstractmethod
     def _rule(self, tick: Tick) -> tuple[NDArray[np.float64], M]:
         """The filter's own rule: the command before the emergency stop, and the memory."""
-        raise NotImplementedError(f"{type(self).__name__} must define _rule(tick)")
 
     def _close(self, tick: Tick, out: NDArray[np.float64], memory: M) -> M:
         """The memory's entries that depend on the command as it leaves (none by default)."""
