@@ -9,6 +9,7 @@ compared with the run the library makes.
 
 from __future__ import annotations
 
+import ctypes
 from typing import Any
 
 import numpy as np
@@ -39,7 +40,7 @@ def install(monkeypatch: Any) -> None:
         ("toolbox.avoidance.vfh", ["vfh_step"]),
         (
             "toolbox.avoidance.safety_filter",
-            ["qp_pairs", "qp_rows", "qp_binding", "qp_symmetry", "qp_tail"],
+            ["qp_pairs", "qp_rows", "qp_compiled_rows", "qp_binding", "qp_symmetry", "qp_tail"],
         ),
     ):
         loaded = importlib.import_module(module)
@@ -314,6 +315,43 @@ def qp_rows(
         h0.ravel(), h1.ravel(), g.reshape(-1, 2), part.ravel(), robot, ref, gamma, relief, box
     )
     return h_low, min_h, inside, binding
+
+
+def _call_entry(entry: Any, inputs: list[Any], outputs: list[Any]) -> None:
+    """One call of a compiled CasADi function through its C entry point, from Python."""
+    arg = (ctypes.c_void_p * max(entry.sz_arg, 1))(*[a.ctypes.data for a in inputs])
+    res = (ctypes.c_void_p * max(entry.sz_res, 1))(*[r.ctypes.data for r in outputs])
+    iw = np.zeros(max(entry.sz_iw, 1), dtype=np.int64)
+    w = np.zeros(max(entry.sz_w, 1))
+    status = entry.function(
+        ctypes.addressof(arg), ctypes.addressof(res), iw.ctypes.data, w.ctypes.data, 0
+    )
+    assert status == 0, status
+
+
+def qp_compiled_rows(
+    sweeps: Any, rows: Any, width: int, state: Any, p: Any, c: Any, points: Any, robot: Any,
+    part: Any, radius: float, ref: Any, gamma: float, relief: float, box: Any,
+) -> tuple[Any, ...]:  # fmt: skip
+    """:func:`toolbox.kernels.qp_compiled_rows`: the two functions called from Python, then
+    :func:`qp_rows`."""
+    n, m = state.shape[0], robot.size
+    state = np.ascontiguousarray(state, dtype=float)
+    p = np.ascontiguousarray(np.broadcast_to(p, (n, 3)), dtype=float)
+    c = np.ascontiguousarray(c, dtype=float)
+    caps = np.zeros((n, width))
+    for i in range(n):
+        _call_entry(sweeps, [state[i], p[i], c], [caps[i]])
+    h0, h1, g = np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2, 2))
+    points = np.ascontiguousarray(points, dtype=float)
+    for j in range(m):
+        _call_entry(rows, [points[j], caps[robot[j]], c], [h0[j], h1[j], g[j]])
+    return (
+        h0,
+        h1,
+        g,
+        *qp_rows(h0, h1, g, part, robot, points, state, radius, ref, gamma, relief, box),
+    )
 
 
 def qp_symmetry(

@@ -17,6 +17,9 @@ from typing import Any
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from toolbox.codegen import cache_dir
@@ -32,6 +35,7 @@ __all__ = [
     "emergency_stop_kernel",
     "nearest_hits",
     "qp_binding",
+    "qp_compiled_rows",
     "qp_pairs",
     "qp_rows",
     "qp_symmetry",
@@ -1148,6 +1152,173 @@ def _qp_rows(
         bounds,
     )
     return 0, count
+
+
+def _call_c_typing(typingctx: Any, address: Any, arg: Any, res: Any, iw: Any, w: Any) -> Any:
+    """Call a CasADi function's C entry point at ``address`` from compiled code.
+
+    ``int f(const double** arg, double** res, casadi_int* iw, double* w, int mem)``, every
+    argument given as an integer address (``array.ctypes.data``), ``mem`` 0; returns ``f``'s
+    status. The address is a run-time value, so a kernel that calls it stays cacheable.
+    """
+    sig = types.int32(address, arg, res, iw, w)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        pointer = ir.IntType(8).as_pointer()
+        fn_type = ir.FunctionType(ir.IntType(32), [pointer] * 4 + [ir.IntType(32)])
+        fn = builder.inttoptr(args[0], fn_type.as_pointer())
+        pointers = [builder.inttoptr(a, pointer) for a in args[1:]]
+        return builder.call(fn, [*pointers, ir.Constant(ir.IntType(32), 0)])
+
+    return sig, codegen
+
+
+_call_c: Any = intrinsic(_call_c_typing)
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_compiled_rows(
+    sweeps_fn: int,
+    rows_fn: int,
+    sizes: NDArray[np.int64],
+    state: NDArray[np.float64],
+    p: NDArray[np.float64],
+    c: NDArray[np.float64],
+    points: NDArray[np.float64],
+    robot: NDArray[np.int64],
+    part: NDArray[np.bool_],
+    radius: float,
+    ref: NDArray[np.float64],
+    decay: float,
+    relief: float,
+    box: NDArray[np.float64],
+) -> tuple[Any, ...]:
+    n, m, width = state.shape[0], robot.size, sizes[2]
+    # CasADi's calling convention: arrays of input and output pointers, and work arrays.
+    arg, res = np.zeros(sizes[0], dtype=np.intp), np.zeros(sizes[1], dtype=np.intp)
+    iw, w = np.zeros(max(sizes[3], 1), dtype=np.int64), np.zeros(max(sizes[4], 1))
+    caps = np.empty((n, width))
+    swept = np.zeros(n, dtype=np.bool_)
+    for j in range(m):
+        i = robot[j]
+        if not swept[i]:  # a robot's sweeps once, for its first pair
+            swept[i] = True
+            pi = p[i] if p.shape[0] == n else p[0]  # per robot, or shared
+            arg[0], arg[1], arg[2] = state[i].ctypes.data, pi.ctypes.data, c.ctypes.data
+            res[0] = caps[i].ctypes.data
+            _call_c(sweeps_fn, arg.ctypes.data, res.ctypes.data, iw.ctypes.data, w.ctypes.data)
+    h0, h1, g = np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2, 2))
+    for j in range(m):
+        arg[0], arg[1], arg[2] = points[j].ctypes.data, caps[robot[j]].ctypes.data, c.ctypes.data
+        res[0], res[1], res[2] = h0[j].ctypes.data, h1[j].ctypes.data, g[j].ctypes.data
+        _call_c(rows_fn, arg.ctypes.data, res.ctypes.data, iw.ctypes.data, w.ctypes.data)
+    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.int64)
+    rb, g_n = np.empty(2 * m, dtype=np.int64), np.empty((2 * m, 2))
+    b_n, violation = np.empty(2 * m), np.empty(2 * m)
+    broken, bounds = np.empty(n, dtype=np.bool_), np.empty(n + 1, dtype=np.int64)
+    n_inside = _qp_low(h0, part, robot, points, state, radius, h_low, min_h, inside)
+    count = 0
+    if not n_inside:
+        count = _qp_binding(
+            h0.reshape(2 * m),
+            h1.reshape(2 * m),
+            g.reshape(2 * m, 2),
+            part.reshape(2 * m),
+            robot,
+            ref,
+            decay,
+            relief,
+            box,
+            rb,
+            g_n,
+            b_n,
+            violation,
+            broken,
+            bounds,
+        )
+    return (
+        h0, h1, g, h_low, min_h, inside[:n_inside], n_inside,
+        rb[:count], g_n[:count], b_n[:count], violation[:count], broken, bounds,
+    )  # fmt: skip
+
+
+def qp_compiled_rows(
+    sweeps: Any,
+    rows: Any,
+    width: int,
+    state: NDArray[np.float64],
+    p: NDArray[np.float64],
+    c: NDArray[np.float64],
+    points: NDArray[np.float64],
+    robot: NDArray[np.int64],
+    part: NDArray[np.bool_],
+    radius: float,
+    ref: NDArray[np.float64],
+    gamma: float,
+    relief: float,
+    box: NDArray[np.float64],
+) -> tuple[Any, ...]:
+    """The ``qp`` filter's pair rows and :func:`qp_rows` in one compiled call.
+
+    The filter's CasADi functions of the sweeps and of the pair rows, compiled to C
+    (:func:`toolbox.codegen.c_entry`), are called from the loop itself, robot by robot and
+    pair by pair: the same C code as the mapped calls of the filter's other path (so the same
+    numbers, bit for bit), without the Python between the three steps.
+
+    Parameters
+    ----------
+    sweeps, rows : toolbox.codegen.CEntry
+        The entries of the filter's ``robot_sweeps`` ``(x, p, c) -> sweeps`` and
+        ``pair_rows`` ``(q, sweeps, c) -> (h0, h1, g)``.
+    width : int
+        The length of one robot's sweeps (the first function's output).
+    state : ndarray, shape (n, 5)
+        States.
+    p : ndarray, shape (n, 3) or (3,)
+        The model's parameters, per robot or shared.
+    c : ndarray, shape (4,)
+        The barrier's constants.
+    points, robot, part : ndarray
+        The pairs of :func:`qp_pairs`: points (m, 2), robots (m,), row parts (m, 2).
+    radius : float
+        The robot's radius [m].
+    ref : ndarray, shape (n, 2)
+        The nominal commands.
+    gamma, relief : float
+        As :class:`toolbox.params.QPParams`.
+    box : ndarray, shape (2,)
+        ``[v_max, ω_max]``.
+
+    Returns
+    -------
+    tuple
+        ``h0``, ``h1`` (m, 2) and ``g`` (m, 2, 2) of :func:`qp_rows`'s inputs, then its
+        results: ``h_low``, ``min_h``, ``inside`` and the six arrays of :func:`qp_binding`
+        (None where some pair lies inside the margin).
+    """
+    sizes = np.array(
+        [max(sweeps.sz_arg, rows.sz_arg), max(sweeps.sz_res, rows.sz_res), int(width),
+         max(sweeps.sz_iw, rows.sz_iw), max(sweeps.sz_w, rows.sz_w)],
+        dtype=np.int64,
+    )  # fmt: skip
+    out = _qp_compiled_rows(
+        sweeps.address,
+        rows.address,
+        sizes,
+        np.ascontiguousarray(state, dtype=np.float64),
+        np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 3),
+        np.ascontiguousarray(c, dtype=np.float64),
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(robot, dtype=np.int64),
+        np.ascontiguousarray(part, dtype=np.bool_),
+        float(radius),
+        np.ascontiguousarray(ref, dtype=np.float64),
+        1.0 - float(gamma),
+        float(relief),
+        np.ascontiguousarray(box, dtype=np.float64),
+    )
+    h0, h1, g, h_low, min_h, inside, n_inside = out[:7]
+    return h0, h1, g, h_low, min_h, inside, None if n_inside else out[7:]
 
 
 def qp_rows(

@@ -310,6 +310,36 @@ def test_compiled_rows_equal_the_virtual_machine_s():
         close([vm.clearance(q, cap, C)], [fast.clearance(q, cap, C)])
 
 
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+def test_the_rows_called_from_the_compiled_loop_equal_the_mapped_functions_bit_for_bit(
+    monkeypatch,
+):
+    # The filter calls its compiled sweeps and pair rows from one compiled loop; without a
+    # C compiler it maps them through CasADi. The same C code either way: every decision
+    # and every logged number of a mixed batch in clutter must be the same, bit for bit.
+    from toolbox.avoidance import safety_filter
+    from toolbox.compare import clutter_worlds
+
+    worlds = clutter_worlds(range(6))
+
+    def run():
+        f = SafetyFilter()
+        r = simulate(worlds, make_controller("pp"), f, sim=SimParams(record_scans=False))
+        return f._entries, r
+
+    entries, fused = run()
+    assert entries  # the compiled loop ran
+    with monkeypatch.context() as m:
+        m.setattr(safety_filter, "_entries_for", lambda dt, model: None)
+        entries, mapped = run()
+    assert entries == ()
+    np.testing.assert_array_equal(fused.commands_filtered, mapped.commands_filtered)
+    np.testing.assert_array_equal(fused.states, mapped.states)
+    for name in ("status", "min_h", "n_rows", "n_active", "held", "side", "back_ticks"):
+        np.testing.assert_array_equal(fused.filter_memory[name], mapped.filter_memory[name])
+    assert (fused.filter_memory["n_active"] > 0).any()  # rows bound: the QP was solved
+
+
 def test_the_per_robot_and_per_pair_pieces_compose_to_the_barrier():
     # The rows split h(x⁺(u)) into the capsule of the robot's step and the clearance of each
     # return to it; composed, they must be the barrier of the stepped state itself.

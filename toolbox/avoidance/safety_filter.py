@@ -183,10 +183,11 @@ from numpy.typing import NDArray
 
 from toolbox.avoidance.base import ScanFilter, Tick, emergency_stop, filter_params
 from toolbox.cache import cached
-from toolbox.codegen import compile_function
+from toolbox.codegen import CEntry, c_entry, compile_function
 from toolbox.geometry import Input, State, check_robots
 from toolbox.kernels import (
     qp_binding,
+    qp_compiled_rows,
     qp_pairs,
     qp_rows,
     qp_symmetry,
@@ -442,10 +443,30 @@ def _row_functions(dt: float, model: Model) -> _RowFunctions:
     return _RowFunctions(robot_sweeps, pair_rows, sweeps_after, clear)
 
 
+def _row_expressions(dt: float, model: Model) -> _RowFunctions:
+    # The virtual machine's functions, built once per (dt, model digest): compiled below.
+    return cached(("qp_row_expressions", dt, model_key(model)), lambda: _row_functions(dt, model))
+
+
+def _entries_for(dt: float, model: Model) -> tuple[CEntry, CEntry] | None:
+    """The C entry points of ``robot_sweeps`` and ``pair_rows``, or None without a compiler.
+
+    The libraries :func:`_rows_for` loads (the same generated C), for the loop of
+    :func:`toolbox.kernels.qp_compiled_rows` to call.
+    """
+
+    def build() -> tuple[CEntry, CEntry] | None:
+        fns = _row_expressions(dt, model)
+        sweeps, rows = c_entry(fns.robot_sweeps), c_entry(fns.pair_rows)
+        return None if sweeps is None or rows is None else (sweeps, rows)
+
+    return cached(("qp_entries", dt, model_key(model)), build)
+
+
 def _rows_for(dt: float, model: Model) -> _RowFunctions:
     # Per (dt, model digest) in toolbox.cache: two models never share a compiled row.
     def build() -> _RowFunctions:
-        fns = _row_functions(dt, model)
+        fns = _row_expressions(dt, model)
         # Compiled to C where a compiler is found (the same expressions: their results agree
         # with the virtual machine's to round-off, tested), else CasADi's virtual machine.
         compiled = [compile_function(getattr(fns, name)) for name in _RowFunctions.__annotations__]
@@ -1156,6 +1177,9 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         ticks = lambda s: round(s / p.dt)  # noqa: E731
         self._side_ticks, self._stuck_ticks = ticks(p.side_memory), max(ticks(p.stuck_time), 1)
         self._back_ticks = ticks(p.back_off_time)
+        #: The compiled rows' C entry points, looked up on the first step (``()`` without a
+        #: compiler).
+        self._entries: tuple[CEntry, ...] | None = None
 
     def init(self, n: int) -> SafetyFilterMemory:
         """Memory of ``n`` robots before their first tick.
@@ -1377,23 +1401,23 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         if scan.noise_std > 0:
             c = c.copy()
             c[0] += p.noise_margin * scan.noise_std
-        h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt, self.model)
         # Rows below zero of returns outside the disc (one inside it, as a range read at
         # range_min, is no surface the disc could move off: its capsule's h is flat there).
-        _, min_h, inside, binding = qp_rows(
-            h0,
-            h1,
-            g,
-            part,
-            robot,
-            points,
-            st,
-            p.robot.robot_radius,
-            ref,
-            p.gamma,
-            p.relief,
-            self._box,
-        )
+        radius = p.robot.robot_radius
+        entries = self._entries
+        if entries is None:
+            entries = self._entries = _entries_for(p.dt, self.model) or ()
+        if entries:  # the pairs' rows and the lowest and binding rows in one compiled call
+            sweeps_c, rows_c = entries
+            h0, h1, g, _, min_h, inside, binding = qp_compiled_rows(
+                sweeps_c, rows_c, 4 * SWEEP_SIZE, st, self._model_p, c, points, robot, part, radius,
+                ref, p.gamma, p.relief, self._box,
+            )  # fmt: skip
+        else:  # no C compiler: the virtual machine's mapped functions
+            h0, h1, g = _pairs(st, self._model_p, points, robot, c, p.dt, self.model)
+            _, min_h, inside, binding = qp_rows(
+                h0, h1, g, part, robot, points, st, radius, ref, p.gamma, p.relief, self._box
+            )
         if inside.size:
             # The recovery rule on a return's flanks too (:func:`_flanks`): a robot inside its
             # margin moves out of the surface's nearest point, wherever between two rays it
