@@ -114,3 +114,34 @@ def test_a_worker_that_dies_is_one_error_naming_its_job():
     labels = [f"run-{i}" for i in range(6)]
     with pytest.raises(WorkerDiedError, match=r"a worker process died while running run-\d"):
         execute(_suicide, list(range(6)), workers=2, labels=labels)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_no_dask_worker_outlives_its_command(sig):
+    # A local Dask cluster's workers are the command's children; killed outright, the
+    # command cannot close them, and they must still end within seconds.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        command = [*SWEEP, "--dask", "local"]
+        proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    deadline = time.monotonic() + 90
+    workers: list[int] = []
+    while time.monotonic() < deadline and len(workers) < 2:
+        time.sleep(0.2)
+        workers = _children(proc.pid)
+    assert len(workers) >= 2, "the sweep started no cluster"
+    time.sleep(3.0)  # let the workers take their first runs
+    assert proc.poll() is None, "the sweep ended before it could be killed"
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    assert proc.stderr is not None
+    proc.stderr.close()
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    left = [w for w in workers if _alive(w)]
+    for w in left:
+        os.kill(w, signal.SIGKILL)
+    assert not left, f"Dask workers {left} still ran 5 s after the command got {sig.name}"
