@@ -61,22 +61,25 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _start_and_wait_for_workers() -> tuple[subprocess.Popen[bytes], list[int]]:
+def _start_and_wait_for_workers(
+    *extra: str, settle: float = 1.0
+) -> tuple[subprocess.Popen[bytes], list[int]]:
     # As from a terminal: a suite run as a background job of a non-interactive shell has
     # SIGINT ignored, which an exec keeps; a Python handler is reset to the default instead.
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        proc = subprocess.Popen(SWEEP, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = subprocess.Popen([*SWEEP, *extra], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     finally:
         signal.signal(signal.SIGINT, previous)
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 90
     workers: list[int] = []
     while time.monotonic() < deadline and len(workers) < 2:
         time.sleep(0.2)
         # The pool's workers (and its resource tracker, if any): every child process.
         workers = _children(proc.pid)
     assert len(workers) >= 2, "the sweep started no pool"
-    time.sleep(1.0)  # let them take their first batches
+    time.sleep(settle)  # let them take their first batches
+    assert proc.poll() is None, "the sweep ended before it could be stopped"
     return proc, workers
 
 
@@ -120,20 +123,7 @@ def test_a_worker_that_dies_is_one_error_naming_its_job():
 def test_no_dask_worker_outlives_its_command(sig):
     # A local Dask cluster's workers are the command's children; killed outright, the
     # command cannot close them, and they must still end within seconds.
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        command = [*SWEEP, "--dask", "local"]
-        proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    deadline = time.monotonic() + 90
-    workers: list[int] = []
-    while time.monotonic() < deadline and len(workers) < 2:
-        time.sleep(0.2)
-        workers = _children(proc.pid)
-    assert len(workers) >= 2, "the sweep started no cluster"
-    time.sleep(3.0)  # let the workers take their first runs
-    assert proc.poll() is None, "the sweep ended before it could be killed"
+    proc, workers = _start_and_wait_for_workers("--dask", "local", settle=3.0)
     proc.send_signal(sig)
     proc.wait(timeout=30)
     assert proc.stderr is not None

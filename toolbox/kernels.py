@@ -1107,6 +1107,16 @@ def qp_pairs(
 
 
 @numba.njit(cache=True, nogil=True)
+def _qp_rows_arrays(m: int, n: int) -> tuple[Any, ...]:
+    """The output arrays of :func:`_qp_rows` for ``m`` pairs of ``n`` robots."""
+    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.int64)
+    rb, g_n = np.empty(2 * m, dtype=np.int64), np.empty((2 * m, 2))
+    b_n, violation = np.empty(2 * m), np.empty(2 * m)
+    broken, bounds = np.empty(n, dtype=np.bool_), np.empty(n + 1, dtype=np.int64)
+    return h_low, min_h, inside, rb, g_n, b_n, violation, broken, bounds
+
+
+@numba.njit(cache=True, nogil=True)
 def _qp_rows(
     h0: NDArray[np.float64],
     h1: NDArray[np.float64],
@@ -1212,30 +1222,11 @@ def _qp_compiled_rows(
         arg[0], arg[1], arg[2] = points[j].ctypes.data, caps[robot[j]].ctypes.data, c.ctypes.data
         res[0], res[1], res[2] = h0[j].ctypes.data, h1[j].ctypes.data, g[j].ctypes.data
         _call_c(rows_fn, arg.ctypes.data, res.ctypes.data, iw.ctypes.data, w.ctypes.data)
-    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.int64)
-    rb, g_n = np.empty(2 * m, dtype=np.int64), np.empty((2 * m, 2))
-    b_n, violation = np.empty(2 * m), np.empty(2 * m)
-    broken, bounds = np.empty(n, dtype=np.bool_), np.empty(n + 1, dtype=np.int64)
-    n_inside = _qp_low(h0, part, robot, points, state, radius, h_low, min_h, inside)
-    count = 0
-    if not n_inside:
-        count = _qp_binding(
-            h0.reshape(2 * m),
-            h1.reshape(2 * m),
-            g.reshape(2 * m, 2),
-            part.reshape(2 * m),
-            robot,
-            ref,
-            decay,
-            relief,
-            box,
-            rb,
-            g_n,
-            b_n,
-            violation,
-            broken,
-            bounds,
-        )
+    h_low, min_h, inside, rb, g_n, b_n, violation, broken, bounds = _qp_rows_arrays(m, n)
+    n_inside, count = _qp_rows(
+        h0, h1, g, part, robot, points, state, radius, ref, decay, relief, box,
+        h_low, min_h, inside, rb, g_n, b_n, violation, broken, bounds,
+    )  # fmt: skip
     return (
         h0, h1, g, h_low, min_h, inside[:n_inside], n_inside,
         rb[:count], g_n[:count], b_n[:count], violation[:count], broken, bounds,
@@ -1373,11 +1364,9 @@ def qp_rows(
         :func:`qp_binding`, or None for them where some pair lies inside the margin (the
         caller adds its flanks first).
     """
-    m, n = robot.size, ref.shape[0]
-    h_low, min_h, inside = np.empty(m), np.empty(n), np.empty(m, dtype=np.int64)
-    rb, g_n = np.empty(2 * m, dtype=np.int64), np.empty((2 * m, 2))
-    b_n, violation = np.empty(2 * m), np.empty(2 * m)
-    broken, bounds = np.empty(n, dtype=np.bool_), np.empty(n + 1, dtype=np.int64)
+    h_low, min_h, inside, rb, g_n, b_n, violation, broken, bounds = _qp_rows_arrays(
+        robot.size, ref.shape[0]
+    )
     n_inside, count = _qp_rows(
         np.ascontiguousarray(h0, dtype=np.float64),
         np.ascontiguousarray(h1, dtype=np.float64),
