@@ -862,6 +862,9 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
+    from toolbox.identify import _cli_parser as identify_parser
+
+    identify_parser(sub)
     return parser
 
 
@@ -903,6 +906,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "compare": lambda: _cmd_compare(args),
             "sweep": lambda: _cmd_sweep(args),
             "scenarios": _cmd_scenarios,
+            "identify": lambda: _cmd_identify(args),
         }
         if args.command not in commands:
             parser.error(f"unknown command {args.command!r}")
@@ -969,6 +973,12 @@ def _one_line(exc: BaseException) -> str:
     else:
         text = str(exc) or type(exc).__name__
     return " ".join(text.split())
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from toolbox.identify import _cli_run
+
+    return _cli_run(args)
 
 
 def _cmd_scenarios() -> int:

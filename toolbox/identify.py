@@ -96,9 +96,10 @@ _REQUIRED = ("t", "v_cmd", "omega_cmd", "x", "y", "theta")
 #: Largest log file read [bytes]: 1 GiB, a size bound on untrusted input (a day at 50 Hz is
 #: about 400 MB of CSV).
 MAX_LOG_BYTES = 1 << 30
-#: Scaled information matrix: a parameter whose share of it falls below this is not
-#: identified by the data (its 95 % interval would span orders of magnitude).
-_MIN_EIGENVALUE = 1e-6
+#: Reference sizes of k_act, beta_lin, beta_ang [1/s] for the excitation check: a standard
+#: error above half of ``max(|estimate|, reference)`` is not an estimate (SPEC's drags are
+#: 0.1 1/s, so an error of 0.1 1/s on a drag near 0 already says nothing).
+_REFERENCE = np.array([1.0, 0.2, 0.2])
 #: χ²₁ quantile at 0.95: the profile-likelihood threshold of the delay's interval.
 _CHI2_95 = 3.841458820694124
 #: Floor of a channel's noise standard deviation [m, rad, m/s, rad/s]: noise-free logs
@@ -179,8 +180,8 @@ class Log:
             if bad.size:
                 i = int(bad[0])
                 raise ValueError(
-                    f"{self.name}: Log.{key} must be strictly increasing, got {a[i + 1]!r} "
-                    f"after {a[i]!r} (index {i + 1})"
+                    f"{self.name}: Log.{key} must be strictly increasing, got "
+                    f"{float(a[i + 1])!r} after {float(a[i])!r} (index {i + 1})"
                 )
         for key, a in arrays.items():
             if a is not None:
@@ -311,7 +312,7 @@ def _log_from_rows(data: NDArray[np.float64], has_speeds: bool, name: str) -> Lo
         equal = np.all((a == b) | (np.isnan(a) & np.isnan(b)))
         if not equal:
             raise ValueError(
-                f"{name}: rows {i + 2} and {i + 3} have the same stamp t={t[i]!r} with "
+                f"{name}: rows {i + 2} and {i + 3} have the same stamp t={float(t[i])!r} with "
                 "different values; stamps must be strictly increasing"
             )
         drop[i + 1] = True
@@ -322,8 +323,8 @@ def _log_from_rows(data: NDArray[np.float64], has_speeds: bool, name: str) -> Lo
     if back.size:
         i = int(back[0])
         raise ValueError(
-            f"{name}: t must be strictly increasing (SPEC §10), got {t[i + 1]!r} after "
-            f"{t[i]!r} (data row {i + 2}): unsorted rows or a clock that jumped back"
+            f"{name}: t must be strictly increasing (SPEC §10), got {float(t[i + 1])!r} after "
+            f"{float(t[i])!r} (data row {i + 2}): unsorted rows or a clock that jumped back"
         )
     odo = data[:, 3:]
     good = np.all(np.isfinite(odo), axis=1)
@@ -1096,33 +1097,54 @@ def _check_positive(value: object, name: str, *, zero: bool = False) -> float:
     return float(value)  # type: ignore[arg-type]
 
 
-def _excitation(info: NDArray[np.float64], estimates: NDArray[np.float64]) -> None:
-    """Refuse an estimate the data do not determine, naming the parameter and the remedy."""
+def _excitation(info: NDArray[np.float64], estimates: NDArray[np.float64], s2: float) -> None:
+    """Refuse an estimate the data do not determine, naming the parameter and the remedy.
+
+    A parameter is not identified when its standard error exceeds half its reference size
+    (:data:`_REFERENCE`: its 95 % interval would span about ±100 % of it), or when the data
+    carry no information about it at all. The parameters it is confounded with are those of
+    the information matrix's weakest direction (scaled to unit diagonal), named with its
+    condition number.
+    """
     diag = np.diag(info).copy()
-    scale_ref = np.maximum(np.abs(estimates), 0.1)  # relative to the value, drags near 0 to 0.1
-    rel_info = diag * scale_ref**2  # information about the relative value
-    weak = [PARAMETERS[i] for i in range(3) if not rel_info[i] > 1e-8 * max(rel_info.max(), 1e-300)]
-    if rel_info.max() <= 0 or weak:
-        names = weak or list(PARAMETERS)
+    names: list[str] = []
+    detail = ""
+    if not np.all(diag > 0):
+        names = [PARAMETERS[i] for i in range(3) if not diag[i] > 0]
+        detail = "the data carry no information about " + ", ".join(names)
+    else:
+        d = 1.0 / np.sqrt(diag)
+        scaled = info * d[:, None] * d[None, :]
+        values, vectors = np.linalg.eigh(scaled)
+        cond = values[-1] / max(values[0], 1e-300)
+        try:
+            cov = np.linalg.inv(info) * s2
+        except np.linalg.LinAlgError:
+            cov = np.full((3, 3), np.inf)
+        se = np.sqrt(np.abs(np.diag(cov)))
+        ref = np.maximum(np.abs(estimates), _REFERENCE)
+        weak = [PARAMETERS[i] for i in range(3) if not se[i] <= 0.5 * ref[i]]
+        if weak:
+            v = np.abs(vectors[:, 0])
+            tied = [PARAMETERS[i] for i in np.argsort(-v) if v[i] > 0.3]
+            names = list(dict.fromkeys(weak + (tied if set(tied) & set(weak) else [])))
+            detail = (
+                "standard errors "
+                + ", ".join(f"{PARAMETERS[i]} {se[i]:.3g}" for i in range(3))
+                + f"; the information matrix (scaled to unit diagonal) has condition number "
+                f"{cond:.3g} and its weakest direction ties " + " to ".join(tied)
+            )
+    if names:
         raise ValueError(
-            "identify: too little excitation: the data carry no information about "
+            f"identify: too little excitation: {detail}; "
             + ", ".join(names)
-            + "; drive "
+            + " not identified; drive "
             + "; and ".join(_MANOEUVRE[n] for n in names)
         )
-    d = 1.0 / np.sqrt(diag)
-    scaled = info * d[:, None] * d[None, :]
-    values, vectors = np.linalg.eigh(scaled)
-    if values[0] < _MIN_EIGENVALUE:
-        v = np.abs(vectors[:, 0])
-        names = [PARAMETERS[i] for i in np.argsort(-v) if v[i] > 0.3]
-        cond = values[-1] / max(values[0], 1e-300)
+    if estimates[0] <= 0:
         raise ValueError(
-            f"identify: too little excitation: the information matrix (scaled to unit "
-            f"diagonal) has condition number {cond:.3g}; the data cannot separate "
-            + " from ".join(names)
-            + "; drive "
-            + "; and ".join(_MANOEUVRE[n] for n in names)
+            f"identify: the fit gives k_act = {estimates[0]:.4g} <= 0, not a robot that "
+            "follows its commands; check the commands' signs and units (m/s, rad/s)"
         )
 
 
@@ -1202,12 +1224,15 @@ def identify(
     if gap < median:
         raise ValueError(f"identify: gap must be >= the median step {median:g} s, got {gap!r}")
     step = median if delay_step is None else _check_positive(delay_step, "delay_step")
-    delays = np.arange(0.0, max_delay + 0.5 * step, step) if max_delay > 0 else np.zeros(1)
-    if delays.size > 200:
+    # Whole nanoseconds (ROS stamps' resolution): a median step of 0.019999999999999574 s
+    # gives a grid of 0.02 s multiples, not of its rounding error.
+    n_delays = math.floor(max_delay / step + 1e-9) + 1 if max_delay > 0 else 1
+    if n_delays > 200:
         raise ValueError(
-            f"identify: the delay grid has {delays.size} points (at most 200); a larger "
+            f"identify: the delay grid has {n_delays} points (at most 200); a larger "
             "delay_step or a smaller max_delay"
         )
+    delays = np.round(step * np.arange(n_delays), 9)
     base = RobotParams() if initial is None else initial
     train, valid = _hold_out(logs, validation)
     parts, notes = _split(train, gap, float(delays[-1]))
@@ -1248,17 +1273,7 @@ def identify(
     if not np.all(np.isfinite(final.p)):
         raise ValueError("identify: the fit diverged (non-finite parameters); check the log")
     dof = n_data - n_free
-    _excitation(final.info, final.p)
-    cov = np.linalg.inv(final.info) * (final.cost / dof)
-    from scipy import stats
-
-    tq = float(stats.t.ppf(0.975, dof))
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    estimates = {n: float(final.p[i]) for i, n in enumerate(PARAMETERS)}
-    intervals = {
-        n: (float(final.p[i] - tq * se[i]), float(final.p[i] + tq * se[i]))
-        for i, n in enumerate(PARAMETERS)
-    }
+    # The delay first: a flat profile is the clearer message when nothing moves.
     if max_delay > 0:
         scale = best.cost / dof
         inside = costs[costs[:, 1] - best.cost <= _CHI2_95 * scale, 0]
@@ -1277,6 +1292,17 @@ def identify(
     else:
         delay_interval = (0.0, 0.0)
         costs = np.empty((0, 2))
+    _excitation(final.info, final.p, final.cost / dof)
+    cov = np.linalg.inv(final.info) * (final.cost / dof)
+    from scipy import stats
+
+    tq = float(stats.t.ppf(0.975, dof))
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    estimates = {n: float(final.p[i]) for i, n in enumerate(PARAMETERS)}
+    intervals = {
+        n: (float(final.p[i] - tq * se[i]), float(final.p[i] + tq * se[i]))
+        for i, n in enumerate(PARAMETERS)
+    }
     for name in ("beta_lin", "beta_ang"):
         if estimates[name] < 0:
             notes.append(f"{name} estimated {estimates[name]:.4g} < 0: the robot gets 0")
@@ -1545,3 +1571,100 @@ def plot_identification(result: Identification, *, fig: Any = None) -> Any:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize="small")
     return fig
+
+
+# ------------------------------------------------------------------------------------------
+# ``arbiter identify`` (toolbox/cli.py registers it; the command's code lives here)
+
+
+def _cli_parser(sub: Any) -> None:
+    """Add the ``identify`` subcommand to the ``arbiter`` parser's subparsers ``sub``."""
+    from toolbox.cli import _positive_float  # the CLI's own option type
+
+    cmd = sub.add_parser(
+        "identify",
+        help="estimate the robot's k_act, beta_lin, beta_ang (and a delay) from its logs; "
+        "write a robot TOML",
+        description="Estimate the parameters of SPEC (4)-(5), k_act, beta_lin and beta_ang, "
+        "optionally an input delay, from logs of commands and odometry (SPEC §10: CSV with a "
+        "header, or ROS 2 bags in sqlite3 or MCAP storage, several pooled), by least squares "
+        "through the model's RK4 step. Prints the estimates with 95 %% intervals, the noise, "
+        "and the fit %% (NRMSE, as MATLAB compare) on the held-out end of each log; writes "
+        "[robot] to --out. Data that cannot identify a parameter (a log at one constant "
+        "speed) are refused, naming the manoeuvre that would.",
+    )
+    cmd.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="CSV files or bags")
+    cmd.add_argument(
+        "--out", type=Path, required=True, metavar="FILE.toml", help="the robot TOML to write"
+    )
+    cmd.add_argument("--cmd-topic", default="/cmd_vel", help="a bag's command topic")
+    cmd.add_argument("--odom-topic", default="/odom", help="a bag's odometry topic")
+    cmd.add_argument(
+        "--max-delay",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="search an input delay up to S seconds, in steps of the logs' median odometry "
+        "step (default: no delay)",
+    )
+    cmd.add_argument(
+        "--validation",
+        type=float,
+        default=0.25,
+        metavar="SHARE",
+        help="share of each log, at its end, held out for validation (default: %(default)s)",
+    )
+    cmd.add_argument(
+        "--segment",
+        type=_positive_float(),
+        default=3.0,
+        metavar="S",
+        help="duration of a shooting segment in seconds (default: %(default)s)",
+    )
+    cmd.add_argument(
+        "--figure",
+        type=Path,
+        default=None,
+        metavar="FILE.png",
+        help="write the residuals and, on the held-out data, measured against simulated "
+        "path and speeds",
+    )
+
+
+def _cli_run(args: Any) -> int:
+    """Run ``arbiter identify``: read, identify, print the report, write the TOML."""
+    out = Path(args.out)
+    for path, option in ((out, "--out"), (args.figure, "--figure")):
+        if path is not None and (path.is_dir() or not path.parent.is_dir()):
+            raise ValueError(f"{option} must be a file in an existing folder, got {str(path)!r}")
+    logs = [read_log(p, cmd_topic=args.cmd_topic, odom_topic=args.odom_topic) for p in args.logs]
+    result = identify(
+        logs, max_delay=args.max_delay, validation=args.validation, segment=args.segment
+    )
+    print(result.report())
+    robot = result.robot()
+    header = (
+        "Robot identified by `arbiter identify` (toolbox.identify) from:\n"
+        + "".join(f"  {p}\n" for p in args.logs)
+        + "\n".join(
+            f"{n} = {result.estimates[n]:.6g}, 95 % [{lo:.6g}, {hi:.6g}]"
+            for n, (lo, hi) in result.intervals.items()
+        )
+        + f"\ninput delay {result.delay:.6g} s (not a field of the robot; the simulator has "
+        "none)\nv_max and omega_max are the largest commands in the logs (the range the model "
+        "was\nidentified on); wheel_base, robot_radius and goal_tolerance are SPEC's defaults."
+    )
+    _write_robot_toml(out, robot, header)
+    print(f"wrote {out}")
+    if args.figure is not None:
+        from matplotlib.figure import Figure
+
+        from toolbox.reporting import FIGURE_DPI, FIGURE_METADATA
+
+        fig = plot_identification(result, fig=Figure(figsize=(10, 7), layout="constrained"))
+        write_atomically(
+            args.figure,
+            lambda f: fig.savefig(f, format="png", dpi=FIGURE_DPI, metadata=FIGURE_METADATA),
+        )
+        print(f"wrote {args.figure}")
+    return 0
