@@ -53,6 +53,7 @@ PUBLIC_MODULES = (
     "toolbox.cache",
     "toolbox.kernels",
     "toolbox.avoidance.envelope",
+    "toolbox.identify",
 )
 
 
