@@ -532,3 +532,43 @@ def test_arbiter_identify_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
     done = run_cli(str(tmp_path / "flat.csv"), "--out", str(tmp_path / "r.toml"))
     assert done.returncode == 2 and "too little excitation" in done.stderr
     assert not (tmp_path / "r.toml").exists()
+
+
+# ------------------------------------------------------------------------------------------
+# Speed limits
+
+
+def saturated_log(seed: int, vmax: float, wmax: float) -> Log:
+    """Commands up to 1.28 m/s and 2.4 rad/s; the robot clamps them to vmax, wmax first."""
+    rng = np.random.default_rng(seed)
+    n = round(30.0 / ODOM)
+    cmd = 1.6 * step_commands(rng, n, hold=round(1.2 / ODOM))
+    acting = np.clip(cmd, [-vmax, -wmax], [vmax, wmax])
+    states = truth_run(6.0, 0.2, 0.4, np.repeat(acting, 10, axis=0))[::10][:n]
+    pose = states[:, :3] + SIGMA * rng.standard_normal((n, 3))
+    t = np.arange(n) * ODOM
+    return Log(t=t, pose=pose, t_cmd=t, cmd=cmd)
+
+
+def test_speed_limits_are_estimated_where_the_commands_exceed_them() -> None:
+    log = saturated_log(119, vmax=0.9, wmax=1.8)
+    result = identify(log, limits=True, validation=0.0)
+    truth = {"k_act": 6.0, "beta_lin": 0.2, "beta_ang": 0.4, "v_max": 0.9, "omega_max": 1.8}
+    assert result.parameters == (*PARAMETERS, "v_max", "omega_max")
+    assert result.covariance.shape == (5, 5)
+    z = [(result.estimates[n] - v) / result.stderr[n] for n, v in truth.items()]
+    assert np.all(np.abs(z) < 4)
+    robot = result.robot()
+    assert robot.v_max == result.estimates["v_max"] and robot.omega_max < 1.81
+    # Without the clamp in the model the same log gives a biased lag: k_act off by > 10 %.
+    plain = identify(log, validation=0.0)
+    assert abs(plain.estimates["k_act"] - 6.0) > 0.6
+
+
+def test_limits_not_reached_are_not_seen() -> None:
+    log = make_log(6.0, 0.2, 0.4, seed=120)
+    result = identify(log, limits=True, validation=0.0)
+    assert result.parameters == PARAMETERS
+    assert sum("the limit is not seen in the data" in n for n in result.notes) == 2
+    assert result.limits["v_max"] == pytest.approx(np.abs(log.cmd[:, 0]).max())
+    assert np.all(np.abs(z_scores(result, {"k_act": 6.0, "beta_lin": 0.2, "beta_ang": 0.4})) < 4)

@@ -114,6 +114,8 @@ _MANOEUVRE = {
     "the settled speed against the command separates beta_lin from k_act",
     "beta_ang": "steps in omega_cmd between distinct turn rates, each held until the turn "
     "rate settles: the settled rate against the command separates beta_ang from k_act",
+    "v_max": "v_cmd beyond the robot's limit, held until the speed settles",
+    "omega_max": "omega_cmd beyond the robot's limit, held until the turn rate settles",
 }
 
 
@@ -695,12 +697,16 @@ def _pieces(
 
 
 @functools.lru_cache(maxsize=16)
-def _segment_function(key: str, model: Model, n_int: int, n_pieces: int, n_sub: int) -> Any:
+def _segment_function(
+    key: str, model: Model, n_int: int, n_pieces: int, n_sub: int, limits: bool
+) -> Any:
     """``seg(x0, p, U, D) -> (X, dX/dx0, dX/dp)`` over ``n_int`` intervals of ``n_pieces``.
 
     Each piece of duration ``d`` is ``n_sub`` RK4 steps of ``d / n_sub``: the model's own
     :func:`~toolbox.model.rk4` applied to the time-scaled model ``dx/ds = d f(x, u, p)``
-    over ``s ∈ [0, 1]`` (a zero duration is the identity, the padding). The sensitivities
+    over ``s ∈ [0, 1]`` (a zero duration is the identity, the padding). With ``limits`` the
+    parameter vector ends in ``[v_lim, omega_lim]``, and each command is clamped to them
+    before it acts (the robot's own saturation). The sensitivities
     to ``x0`` and ``p`` are propagated with the state (forward, exact: each interval's
     Jacobians are CasADi's), which keeps every evaluation in CasADi's SX machine. ``key`` is
     the model's digest (the cache key; ``model`` itself hashes by identity).
@@ -719,14 +725,19 @@ def _segment_function(key: str, model: Model, n_int: int, n_pieces: int, n_sub: 
     )
     sub = rk4(scaled, 1.0 / n_sub)
     xs = ca.SX.sym("x", 5)
-    ps = ca.SX.sym("p", n_p)
+    n_all = n_p + (2 if limits else 0)
+    ps = ca.SX.sym("p", n_all)
     us = ca.SX.sym("u", 2 * n_pieces)
     ds = ca.SX.sym("d", n_pieces)
-    sens = ca.SX.sym("S", 5, 5 + n_p)  # d x / d [x0, p]
+    sens = ca.SX.sym("S", 5, 5 + n_all)  # d x / d [x0, p]
     xk = xs
     for j in range(n_pieces):
+        uj = us[2 * j : 2 * j + 2]
+        if limits:
+            lim = ps[n_p:]
+            uj = ca.fmin(ca.fmax(uj, -lim), lim)
         for _ in range(n_sub):
-            xk = sub(xk, us[2 * j : 2 * j + 2], ca.vertcat(ps, ds[j]))
+            xk = sub(xk, uj, ca.vertcat(ps[:n_p], ds[j]))
     jx, jp = ca.jacobian(xk, xs), ca.jacobian(xk, ps)
     sens_next = jx @ sens + ca.horzcat(ca.SX.zeros(5, 5), jp)
     step = ca.Function(
@@ -741,18 +752,24 @@ class _Problem:
     """The weighted prediction-error least squares over the segments, for one delay."""
 
     def __init__(
-        self, model: Model, segs: _Segments, delay: float, n_pieces: int, n_sub: int
+        self,
+        model: Model,
+        segs: _Segments,
+        delay: float,
+        n_pieces: int,
+        n_sub: int,
+        limits: bool = False,
     ) -> None:
         self.segs = segs
         u, d, _ = _pieces(segs, delay, n_pieces)
         s, n_int = d.shape[:2]
         self.s, self.n_int = s, n_int
-        seg = _segment_function(model_key(model), model, n_int, n_pieces, n_sub)
+        seg = _segment_function(model_key(model), model, n_int, n_pieces, n_sub, limits)
         self.fun = seg.map(s)
         # Columns ordered segment-major for the mapped call: (2K, L*S) and (K, L*S).
         self.u = np.concatenate([u[k].reshape(n_int, -1).T for k in range(s)], axis=1)
         self.d = np.concatenate([d[k].T for k in range(s)], axis=1)
-        self.n_p = model.p.numel()
+        self.n_p = model.p.numel() + (2 if limits else 0)
 
     def evaluate(
         self, p: NDArray[np.float64], x0: NDArray[np.float64]
@@ -797,13 +814,18 @@ def _solve(
     p0: NDArray[np.float64],
     x0: NDArray[np.float64],
     sigma: NDArray[np.float64],
-    free_p: bool = True,
+    free: NDArray[np.bool_] | None = None,
     max_iter: int = 60,
 ) -> _Fit:
-    """Levenberg-Marquardt on ``(p, x0 per segment)``; exact Jacobians, block elimination."""
+    """Levenberg-Marquardt on ``(p, x0 per segment)``; exact Jacobians, block elimination.
+
+    ``free`` marks the entries of ``p`` that are fitted (all by default); the others stay.
+    """
     segs = problem.segs
     wmask = segs.mask / sigma  # (S, n, 5)
     n_p = p0.size
+    free = np.ones(n_p, dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    fixed = ~free
     p, x = p0.astype(float).copy(), x0.astype(float).copy()
     lam = 1e-3
 
@@ -828,10 +850,14 @@ def _solve(
         for _ in range(30):
             dxx = axx + lam * (np.einsum("sii->si", axx)[..., None] * np.eye(5) + 1e-12 * np.eye(5))
             inv = np.linalg.inv(dxx)
-            if free_p:
+            if free.any():
                 schur = app + lam * np.diag(np.diag(app)) + 1e-12 * np.eye(n_p)
                 schur = schur - np.einsum("sji,sjk,skl->il", axp, inv, axp)
                 rhs = gp - np.einsum("sji,sjk,sk->i", axp, inv, gx)
+                schur[fixed, :] = 0.0
+                schur[:, fixed] = 0.0
+                schur[fixed, fixed] = 1.0
+                rhs[fixed] = 0.0
                 try:
                     dp = -np.linalg.solve(schur, rhs)
                 except np.linalg.LinAlgError:
@@ -904,12 +930,15 @@ class Identification:
     ----------
     estimates : dict of str to float
         ``k_act``, ``beta_lin``, ``beta_ang`` [1/s] (a drag may come out negative: it is
-        reported as estimated, and :attr:`robot` clips it to 0).
-    covariance : ndarray, shape (3, 3)
-        Covariance of the three estimates, ``(JᵀWJ)⁻¹`` at the optimum (segment initial
-        states eliminated), in the order of :data:`PARAMETERS`.
+        reported as estimated, and :meth:`robot` clips it to 0), and ``v_max`` [m/s],
+        ``omega_max`` [rad/s] where the limits were estimated and seen.
+    covariance : ndarray, shape (p, p)
+        Covariance of the estimates, ``(JᵀWJ)⁻¹`` at the optimum (segment initial states
+        eliminated), in the order of :attr:`parameters`.
     intervals : dict of str to (float, float)
         95 % intervals, Student-t on ``N - p`` degrees of freedom (conditional on ``delay``).
+    parameters : tuple of str
+        The names of the estimates, in the order of ``covariance``.
     delay : float
         The input delay [s] (0 when not searched).
     delay_interval : (float, float)
@@ -922,9 +951,11 @@ class Identification:
         Fit % per channel on the held-out data (MATLAB ``compare``'s NRMSE fit); empty
         without held-out data.
     limits : dict of str to float
-        The speed limits seen in the data: ``v_max`` and ``omega_max`` are the largest
-        ``|v_cmd|`` and ``|omega_cmd|`` the model was identified on, ``v_seen`` and
-        ``omega_seen`` the largest measured (or fitted) ``|v|`` and ``|omega|``.
+        The speed limits seen in the data: ``v_max`` and ``omega_max`` the robot's (the
+        estimated clamp where ``limits=True`` saw one, else the largest command, the range
+        the model was identified on), ``v_cmd_max`` and ``omega_cmd_max`` the largest
+        ``|v_cmd|`` and ``|omega_cmd|``, ``v_seen`` and ``omega_seen`` the largest measured
+        (or fitted) ``|v|`` and ``|omega|``.
     n_samples : int
         Odometry samples fitted.
     dof : int
@@ -951,6 +982,7 @@ class Identification:
     sigma: dict[str, float]
     fit: dict[str, float]
     limits: dict[str, float]
+    parameters: tuple[str, ...]
     n_samples: int
     dof: int
     notes: tuple[str, ...]
@@ -961,9 +993,8 @@ class Identification:
     @property
     def stderr(self) -> dict[str, float]:
         """Standard error of each estimate, the square root of the covariance's diagonal."""
-        return {
-            n: float(math.sqrt(max(self.covariance[i, i], 0.0))) for i, n in enumerate(PARAMETERS)
-        }
+        diag = np.diag(self.covariance)
+        return {n: float(math.sqrt(max(diag[i], 0.0))) for i, n in enumerate(self.parameters)}
 
     def robot(self, base: RobotParams | None = None) -> RobotParams:
         """The identified robot: the estimates and the limits seen, the rest from ``base``.
@@ -978,7 +1009,7 @@ class Identification:
         RobotParams
             ``k_act``, ``beta_lin`` and ``beta_ang`` estimated (a negative drag clipped to
             0, the bound of :class:`~toolbox.params.RobotParams`), ``v_max`` and
-            ``omega_max`` the largest commands in the data.
+            ``omega_max`` from :attr:`limits`.
         """
         base = RobotParams() if base is None else base
         return replace(
@@ -1000,10 +1031,12 @@ class Identification:
         """
         lines = [f"identified from {self.n_samples} odometry samples ({self.dof} dof)"]
         se = self.stderr
-        for name in PARAMETERS:
+        units = {"v_max": "m/s", "omega_max": "rad/s"}
+        for name in self.parameters:
             lo, hi = self.intervals[name]
+            unit = units.get(name, "1/s")
             lines.append(
-                f"  {name:9s} = {self.estimates[name]:9.4f} 1/s   95 % [{lo:.4f}, {hi:.4f}]"
+                f"  {name:9s} = {self.estimates[name]:9.4f} {unit:5s} 95 % [{lo:.4f}, {hi:.4f}]"
                 f"   (s.e. {se[name]:.4f})"
             )
         if self.delay_profile.size:
@@ -1011,9 +1044,9 @@ class Identification:
             lines.append(f"  delay     = {self.delay:9.4f} s     95 % [{lo:.4f}, {hi:.4f}] (grid)")
         lim = self.limits
         lines.append(
-            f"  limits seen: |v_cmd| <= {lim['v_max']:.3f} m/s, |omega_cmd| <= "
-            f"{lim['omega_max']:.3f} rad/s; |v| <= {lim['v_seen']:.3f}, |omega| <= "
-            f"{lim['omega_seen']:.3f}"
+            f"  limits: v_max {lim['v_max']:.3f} m/s, omega_max {lim['omega_max']:.3f} rad/s; "
+            f"seen |v_cmd| <= {lim['v_cmd_max']:.3f}, |omega_cmd| <= {lim['omega_cmd_max']:.3f}"
+            f", |v| <= {lim['v_seen']:.3f}, |omega| <= {lim['omega_seen']:.3f}"
         )
         lines.append("  noise sigma: " + ", ".join(f"{k} {v:.3g}" for k, v in self.sigma.items()))
         if self.fit:
@@ -1097,20 +1130,27 @@ def _check_positive(value: object, name: str, *, zero: bool = False) -> float:
     return float(value)  # type: ignore[arg-type]
 
 
-def _excitation(info: NDArray[np.float64], estimates: NDArray[np.float64], s2: float) -> None:
+def _excitation(
+    info: NDArray[np.float64],
+    estimates: NDArray[np.float64],
+    s2: float,
+    names_all: Sequence[str] = PARAMETERS,
+) -> None:
     """Refuse an estimate the data do not determine, naming the parameter and the remedy.
 
     A parameter is not identified when its standard error exceeds half its reference size
-    (:data:`_REFERENCE`: its 95 % interval would span about ±100 % of it), or when the data
+    (:data:`_REFERENCE`, a speed limit its own value: its 95 % interval would span about
+    ±100 % of it), or when the data
     carry no information about it at all. The parameters it is confounded with are those of
     the information matrix's weakest direction (scaled to unit diagonal), named with its
     condition number.
     """
+    n = len(names_all)
     diag = np.diag(info).copy()
     names: list[str] = []
     detail = ""
     if not np.all(diag > 0):
-        names = [PARAMETERS[i] for i in range(3) if not diag[i] > 0]
+        names = [names_all[i] for i in range(n) if not diag[i] > 0]
         detail = "the data carry no information about " + ", ".join(names)
     else:
         d = 1.0 / np.sqrt(diag)
@@ -1120,17 +1160,18 @@ def _excitation(info: NDArray[np.float64], estimates: NDArray[np.float64], s2: f
         try:
             cov = np.linalg.inv(info) * s2
         except np.linalg.LinAlgError:
-            cov = np.full((3, 3), np.inf)
+            cov = np.full((n, n), np.inf)
         se = np.sqrt(np.abs(np.diag(cov)))
-        ref = np.maximum(np.abs(estimates), _REFERENCE)
-        weak = [PARAMETERS[i] for i in range(3) if not se[i] <= 0.5 * ref[i]]
+        floor = np.concatenate([_REFERENCE, np.zeros(n - 3)])
+        ref = np.maximum(np.abs(estimates), floor)
+        weak = [names_all[i] for i in range(n) if not se[i] <= 0.5 * ref[i]]
         if weak:
             v = np.abs(vectors[:, 0])
-            tied = [PARAMETERS[i] for i in np.argsort(-v) if v[i] > 0.3]
+            tied = [names_all[i] for i in np.argsort(-v) if v[i] > 0.3]
             names = list(dict.fromkeys(weak + (tied if set(tied) & set(weak) else [])))
             detail = (
                 "standard errors "
-                + ", ".join(f"{PARAMETERS[i]} {se[i]:.3g}" for i in range(3))
+                + ", ".join(f"{names_all[i]} {se[i]:.3g}" for i in range(n))
                 + f"; the information matrix (scaled to unit diagonal) has condition number "
                 f"{cond:.3g} and its weakest direction ties " + " to ".join(tied)
             )
@@ -1159,6 +1200,7 @@ def identify(
     gap: float | None = None,
     substep: float = 0.01,
     initial: RobotParams | None = None,
+    limits: bool = False,
 ) -> Identification:
     """Estimate ``k_act``, ``beta_lin``, ``beta_ang`` (and a delay) from logs, SPEC §10.
 
@@ -1185,6 +1227,10 @@ def identify(
         Longest RK4 step [s] of the integration between two odometry samples.
     initial : RobotParams, optional
         Where the search starts; SPEC's defaults when omitted.
+    limits : bool, optional
+        Also estimate the robot's speed limits ``v_max`` and ``omega_max``: each command is
+        clamped to them before it acts, as the simulator clamps. A limit the commands never
+        exceed is not seen: it is dropped, with a note, and the largest command stands in.
 
     Returns
     -------
@@ -1242,37 +1288,66 @@ def identify(
     longest = float(np.max(np.diff(segs.t, axis=1)))
     n_sub = max(1, math.ceil(longest / substep - 1e-9))
     n_pieces = max(_pieces(segs, float(tau))[2] for tau in delays)
+    biggest = np.array([max(float(np.abs(g.cmd[:, c]).max()) for g in logs) for c in (0, 1)])
     p0 = np.array([base.k_act, base.beta_lin, base.beta_ang], dtype=float)
+    if limits:
+        if not np.all(biggest > 0):
+            raise ValueError("identify: limits=True needs nonzero v_cmd and omega_cmd in the logs")
+        # Just inside the largest commands, so that the clamp acts and has a gradient.
+        p0 = np.concatenate([p0, 0.9 * biggest])
+    names = PARAMETERS + (("v_max", "omega_max") if limits else ())
     x0 = _initial_states(segs)
     sigma = np.array([0.01, 0.01, 0.01, 0.01, 0.01])
     n_data = int(segs.mask.sum())
-    n_free = 3 + 5 * segs.t.shape[0]
+    n_free = len(names) + 5 * segs.t.shape[0]
     if n_data <= n_free:
         raise ValueError(
             f"identify: too few samples ({n_data} data for {n_free} unknowns); longer logs"
         )
 
-    def fit_at(tau: float, p: NDArray[np.float64], x: NDArray[np.float64], sig: Any) -> _Fit:
-        return _solve(_Problem(model, segs, tau, n_pieces, n_sub), p, x, sig)
+    def fit_at(
+        tau: float,
+        p: NDArray[np.float64],
+        x: NDArray[np.float64],
+        sig: Any,
+        free: NDArray[np.bool_] | None = None,
+    ) -> _Fit:
+        problem = _Problem(model, segs, tau, n_pieces, n_sub, limits=limits)
+        return _solve(problem, p, x, sig, free=free)
 
     # Weights: a first fit at no delay, its channels' noise re-estimated, fitted again.
     first = fit_at(0.0, p0, x0, sigma)
     sigma = _channel_sigma(first, segs, n_free)
     best, profile = fit_at(0.0, first.p, first.x0, sigma), []
-    start = best
+    start, tau_best = best, 0.0
     for tau in delays:
         f = best if tau == 0 else fit_at(float(tau), start.p, start.x0, sigma)
         profile.append((float(tau), f.cost))
         start = f
-        if f.cost < best.cost or tau == 0:
+        if f.cost < best.cost:
             best, tau_best = f, float(tau)
     costs = np.array(profile)
     # The final fit at the chosen delay, reweighted by its own residuals.
     sigma = _channel_sigma(best, segs, n_free)
+    free = np.ones(len(names), dtype=bool)
     final = fit_at(tau_best, best.p, best.x0, sigma)
+    if limits:
+        # A limit the commands never exceed at the optimum is not seen: it is dropped (fixed
+        # at the largest command, where it does nothing) and the rest fitted again.
+        unseen = [c for c in (0, 1) if not final.p[3 + c] < biggest[c]]
+        for c in unseen:
+            free[3 + c] = False
+            notes.append(
+                f"{names[3 + c]}: no command beyond the fitted limit, the limit is not seen in "
+                f"the data (the largest command {biggest[c]:g} is used)"
+            )
+        if unseen:
+            p_fix = final.p.copy()
+            p_fix[3:][~free[3:]] = biggest[~free[3:]]
+            final = fit_at(tau_best, p_fix, final.x0, sigma, free)
     if not np.all(np.isfinite(final.p)):
         raise ValueError("identify: the fit diverged (non-finite parameters); check the log")
-    dof = n_data - n_free
+    dof = n_data - n_free + int((~free).sum())
     # The delay first: a flat profile is the clearer message when nothing moves.
     if max_delay > 0:
         scale = best.cost / dof
@@ -1292,16 +1367,19 @@ def identify(
     else:
         delay_interval = (0.0, 0.0)
         costs = np.empty((0, 2))
-    _excitation(final.info, final.p, final.cost / dof)
-    cov = np.linalg.inv(final.info) * (final.cost / dof)
+    kept = tuple(n for n, f in zip(names, free, strict=True) if f)
+    info = final.info[np.ix_(free, free)]
+    _excitation(info, final.p[free], final.cost / dof, kept)
+    cov = np.linalg.inv(info) * (final.cost / dof)
     from scipy import stats
 
     tq = float(stats.t.ppf(0.975, dof))
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    estimates = {n: float(final.p[i]) for i, n in enumerate(PARAMETERS)}
+    values = final.p[free]
+    estimates = {n: float(values[i]) for i, n in enumerate(kept)}
     intervals = {
-        n: (float(final.p[i] - tq * se[i]), float(final.p[i] + tq * se[i]))
-        for i, n in enumerate(PARAMETERS)
+        n: (float(values[i] - tq * se[i]), float(values[i] + tq * se[i]))
+        for i, n in enumerate(kept)
     }
     for name in ("beta_lin", "beta_ang"):
         if estimates[name] < 0:
@@ -1309,17 +1387,19 @@ def identify(
     logged = segs.mask[..., 3]
     sampled = segs.mask[..., 0]
     seen = np.abs(segs.y[logged][:, 3:] if logged.any() else final.states[sampled][:, 3:])
-    limits = {
-        "v_max": float(max(np.abs(g.cmd[:, 0]).max() for g in logs)),
-        "omega_max": float(max(np.abs(g.cmd[:, 1]).max() for g in logs)),
+    limits_seen = {
+        "v_max": estimates.get("v_max", float(biggest[0])),
+        "omega_max": estimates.get("omega_max", float(biggest[1])),
+        "v_cmd_max": float(biggest[0]),
+        "omega_cmd_max": float(biggest[1]),
         "v_seen": float(seen[:, 0].max()) if seen.size else 0.0,
         "omega_seen": float(seen[:, 1].max()) if seen.size else 0.0,
     }
     for key, default in (("v_max", base.v_max), ("omega_max", base.omega_max)):
-        if limits[key] <= 0:
-            limits[key] = default
+        if not limits_seen[key] > 0:
+            limits_seen[key] = default
             notes.append(f"no nonzero command in the data for {key}: the default {default:g}")
-    fit, validation_data = _validate(model, valid, final.p, tau_best, gap, sigma, substep)
+    fit, validation_data = _validate(model, valid, final.p, tau_best, gap, sigma, substep, limits)
     res_t, res = _flatten_residuals(segs, final.raw)
     return Identification(
         estimates=estimates,
@@ -1330,7 +1410,8 @@ def identify(
         delay_profile=costs,
         sigma={c: float(sigma[i]) for i, c in enumerate(CHANNELS) if segs.mask[..., i].any()},
         fit=fit,
-        limits=limits,
+        limits=limits_seen,
+        parameters=kept,
         n_samples=int(segs.mask[..., 0].sum()),
         dof=int(dof),
         notes=tuple(notes),
@@ -1356,6 +1437,7 @@ def _validate(
     gap: float,
     sigma: NDArray[np.float64],
     substep: float,
+    limits: bool,
 ) -> tuple[dict[str, float], list[dict[str, NDArray[Any]]]]:
     """Simulate each held-out part from a fitted initial state; fit % per channel."""
     if not logs:
@@ -1367,8 +1449,8 @@ def _validate(
     segs = _segments(parts, longest)
     n_sub = max(1, math.ceil(float(np.max(np.diff(segs.t, axis=1))) / substep - 1e-9))
     _, _, n_pieces = _pieces(segs, delay)
-    problem = _Problem(model, segs, delay, n_pieces, n_sub)
-    fit = _solve(problem, p, _initial_states(segs), sigma, free_p=False)
+    problem = _Problem(model, segs, delay, n_pieces, n_sub, limits=limits)
+    fit = _solve(problem, p, _initial_states(segs), sigma, free=np.zeros(p.size, dtype=bool))
     data = []
     ys, yh, ms = [], [], []
     for k in range(segs.t.shape[0]):
@@ -1622,6 +1704,12 @@ def _cli_parser(sub: Any) -> None:
         help="duration of a shooting segment in seconds (default: %(default)s)",
     )
     cmd.add_argument(
+        "--limits",
+        action="store_true",
+        help="also estimate the robot's speed limits v_max and omega_max (the commands "
+        "clamped before they act); default: the largest commands in the logs",
+    )
+    cmd.add_argument(
         "--figure",
         type=Path,
         default=None,
@@ -1639,7 +1727,11 @@ def _cli_run(args: Any) -> int:
             raise ValueError(f"{option} must be a file in an existing folder, got {str(path)!r}")
     logs = [read_log(p, cmd_topic=args.cmd_topic, odom_topic=args.odom_topic) for p in args.logs]
     result = identify(
-        logs, max_delay=args.max_delay, validation=args.validation, segment=args.segment
+        logs,
+        max_delay=args.max_delay,
+        validation=args.validation,
+        segment=args.segment,
+        limits=args.limits,
     )
     print(result.report())
     robot = result.robot()
@@ -1651,8 +1743,13 @@ def _cli_run(args: Any) -> int:
             for n, (lo, hi) in result.intervals.items()
         )
         + f"\ninput delay {result.delay:.6g} s (not a field of the robot; the simulator has "
-        "none)\nv_max and omega_max are the largest commands in the logs (the range the model "
-        "was\nidentified on); wheel_base, robot_radius and goal_tolerance are SPEC's defaults."
+        "none)\n"
+        + "".join(
+            f"{k}: {'estimated' if k in result.estimates else 'the largest command in the logs'}"
+            "\n"
+            for k in ("v_max", "omega_max")
+        )
+        + "wheel_base, robot_radius and goal_tolerance are SPEC's defaults (not identified)."
     )
     _write_robot_toml(out, robot, header)
     print(f"wrote {out}")
