@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from toolbox import identify as ti
 from toolbox.identify import (
     PARAMETERS,
     Log,
@@ -572,3 +573,24 @@ def test_limits_not_reached_are_not_seen() -> None:
     assert sum("the limit is not seen in the data" in n for n in result.notes) == 2
     assert result.limits["v_max"] == pytest.approx(np.abs(log.cmd[:, 0]).max())
     assert np.all(np.abs(z_scores(result, {"k_act": 6.0, "beta_lin": 0.2, "beta_ang": 0.4})) < 4)
+
+
+# ------------------------------------------------------------------------------------------
+# Writing logs
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_write_bag_and_write_csv_round_trip(tmp_path: Path, storage: str) -> None:
+    log = make_log(5.0, 0.3, 0.3, seed=121, duration=3.0, speed_sigma=0.02)
+    ti.write_bag(log, tmp_path / "bag", storage=storage, start=1.7e9)
+    back = read_bag(tmp_path / "bag")
+    assert back.t == pytest.approx(log.t, abs=1e-9)
+    assert np.array_equal(back.cmd, log.cmd) and np.array_equal(back.speeds, log.speeds)
+    assert back.pose == pytest.approx(log.pose, abs=1e-12)
+    ti.write_csv(log, tmp_path / "log.csv")
+    again = read_csv(tmp_path / "log.csv")
+    assert np.array_equal(again.pose, log.pose) and np.array_equal(again.cmd, log.cmd)
+    with pytest.raises(ValueError, match=r"exists"):
+        ti.write_bag(log, tmp_path / "bag")
+    with pytest.raises(ValueError, match=r"storage must be 'sqlite3' or 'mcap', got 'zip'"):
+        ti.write_bag(log, tmp_path / "other", storage="zip")

@@ -84,6 +84,8 @@ __all__ = [
     "read_csv",
     "read_log",
     "simulate_log",
+    "write_bag",
+    "write_csv",
 ]
 
 #: The estimated parameters of SPEC (4)-(5), in the model's order.
@@ -1570,6 +1572,137 @@ def simulate_log(
     return Log(t=t, pose=pose, t_cmd=t, cmd=u, speeds=speeds, name=name)
 
 
+def write_csv(log: Log, path: str | os.PathLike[str]) -> None:
+    """Write ``log`` as a CSV log of SPEC §10 (commands on the odometry's stamps).
+
+    Each row is an odometry sample with the command in force at its stamp (the last one
+    stamped at or before it); a log whose commands change between odometry stamps loses
+    those changes, as any CSV of that layout would. Values are written exactly (``repr``).
+
+    Parameters
+    ----------
+    log : Log
+        The log; its odometry stamps must not precede its first command.
+    path : path
+        The file to write (whole or not at all).
+
+    Raises
+    ------
+    ValueError
+        When an odometry stamp precedes the first command, or the file cannot be written.
+    """
+    j = np.searchsorted(log.t_cmd, log.t, side="right") - 1
+    if j[0] < 0:
+        raise ValueError(f"write_csv: {log.name} has odometry before its first command")
+    cols = ["t", "v_cmd", "omega_cmd", "x", "y", "theta"]
+    data = np.column_stack([log.t, log.cmd[j], log.pose])
+    if log.speeds is not None:
+        cols += ["v", "omega"]
+        data = np.column_stack([data, log.speeds])
+    lines = [",".join(cols)] + [",".join(repr(float(v)) for v in row) for row in data]
+    text = "\n".join(lines) + "\n"
+    write_atomically(path, lambda stream: stream.write(text.encode()))
+
+
+def write_bag(
+    log: Log,
+    path: str | os.PathLike[str],
+    *,
+    storage: str = "sqlite3",
+    cmd_topic: str = "/cmd_vel",
+    odom_topic: str = "/odom",
+    start: float = 0.0,
+) -> None:
+    """Write ``log`` as a ROS 2 bag: ``Twist`` on ``cmd_topic``, ``Odometry`` on ``odom_topic``.
+
+    Written with the ``rosbags`` library (rosbag2 version 9); the odometry's header stamps
+    and the record times of both topics are ``start + t`` in nanoseconds; the measured
+    speeds, where the log has them, fill the odometry's twist (zeros otherwise).
+
+    Parameters
+    ----------
+    log : Log
+        The log.
+    path : path
+        The bag's folder; it must not exist.
+    storage : {"sqlite3", "mcap"}, optional
+        The storage plugin.
+    cmd_topic, odom_topic : str, optional
+        Topic names.
+    start : float, optional
+        ROS time of ``t = 0`` [s].
+
+    Raises
+    ------
+    ValueError
+        When ``storage`` is not one of the two, or the bag exists or cannot be written.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    plugins = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
+    if storage not in plugins:
+        raise ValueError(f"write_bag: storage must be 'sqlite3' or 'mcap', got {storage!r}")
+    path = Path(path)
+    if path.exists():
+        raise ValueError(f"write_bag: {path} exists; a bag is written into a new folder")
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types: Any = store.types
+    zero = round(start * 1e9)
+
+    def ns(t: float) -> int:
+        return zero + round(t * 1e9)
+
+    def vec(x: float, y: float, z: float) -> Any:
+        return types["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
+
+    def twist(v: float, w: float) -> Any:
+        return types["geometry_msgs/msg/Twist"](linear=vec(v, 0, 0), angular=vec(0, 0, w))
+
+    speeds = np.zeros((log.n, 2)) if log.speeds is None else log.speeds
+    events = sorted(
+        [(ns(float(t)), 0, i) for i, t in enumerate(log.t_cmd)]
+        + [(ns(float(t)), 1, i) for i, t in enumerate(log.t)]
+    )
+    try:
+        with Writer(path, version=9, storage_plugin=plugins[storage]) as writer:
+            twist_type, odom_type = "geometry_msgs/msg/Twist", "nav_msgs/msg/Odometry"
+            c_conn = writer.add_connection(cmd_topic, twist_type, typestore=store)
+            o_conn = writer.add_connection(odom_topic, odom_type, typestore=store)
+            for stamp, kind, i in events:
+                if kind == 0:
+                    msg = twist(float(log.cmd[i, 0]), float(log.cmd[i, 1]))
+                    writer.write(c_conn, stamp, store.serialize_cdr(msg, twist_type))
+                    continue
+                x, y, th = (float(v) for v in log.pose[i])
+                header = types["std_msgs/msg/Header"](
+                    stamp=types["builtin_interfaces/msg/Time"](
+                        sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000
+                    ),
+                    frame_id="odom",
+                )
+                pose = types["geometry_msgs/msg/Pose"](
+                    position=types["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                    orientation=types["geometry_msgs/msg/Quaternion"](
+                        x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2)
+                    ),
+                )
+                msg = types[odom_type](
+                    header=header,
+                    child_frame_id="base_link",
+                    pose=types["geometry_msgs/msg/PoseWithCovariance"](
+                        pose=pose, covariance=np.zeros(36)
+                    ),
+                    twist=types["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=twist(float(speeds[i, 0]), float(speeds[i, 1])),
+                        covariance=np.zeros(36),
+                    ),
+                )
+                writer.write(o_conn, stamp, store.serialize_cdr(msg, odom_type))
+    except OSError as exc:
+        raise ValueError(f"write_bag: cannot write {path}: {exc.strerror or exc}") from exc
+
+
 def _toml_value(value: float) -> str:
     return repr(float(value))
 
@@ -1745,8 +1878,7 @@ def _cli_run(args: Any) -> int:
         + f"\ninput delay {result.delay:.6g} s (not a field of the robot; the simulator has "
         "none)\n"
         + "".join(
-            f"{k}: {'estimated' if k in result.estimates else 'the largest command in the logs'}"
-            "\n"
+            f"{k}: {'estimated' if k in result.estimates else 'the largest command in the logs'}\n"
             for k in ("v_max", "omega_max")
         )
         + "wheel_base, robot_radius and goal_tolerance are SPEC's defaults (not identified)."
