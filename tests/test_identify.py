@@ -9,7 +9,6 @@ The reference values are the simulation's inputs.
 from __future__ import annotations
 
 import math
-import subprocess
 import sys
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import pytest
 from scipy import stats
 
 from toolbox import identify as ti
+from toolbox.cli import main
 from toolbox.identify import (
     PARAMETERS,
     Log,
@@ -36,7 +36,6 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-ROOT = Path(__file__).resolve().parent.parent
 FINE = 0.002  # the simulation's RK4 step [s]
 ODOM = 0.02  # the odometry's step [s]: every 10 fine steps
 SIGMA = 0.005  # odometry noise [m] on x, y and [rad] on theta
@@ -493,46 +492,38 @@ def test_bad_arguments_are_named() -> None:
 # The command line
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "toolbox.cli", "identify", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        env={"PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"},
-        check=False,
-    )
-
-
-def test_arbiter_identify_writes_a_robot_toml(tmp_path: Path) -> None:
+def test_arbiter_identify_writes_a_robot_toml(tmp_path: Path, capsys) -> None:
     log = make_log(8.0, 0.2, 0.5, delay_steps=2, seed=118, speed_sigma=0.02)
     csv_path = tmp_path / "robot log.csv"
     write_csv(csv_path, log)
     out, fig = tmp_path / "robot.toml", tmp_path / "fit.png"
-    done = run_cli(str(csv_path), "--out", str(out), "--max-delay", "0.1", "--figure", str(fig))
-    assert done.returncode == 0, done.stderr
-    assert "k_act" in done.stdout and "fit % on held-out data" in done.stdout
-    assert "delay     =    0.0400 s" in done.stdout
+    argv = ["identify", str(csv_path), "--out", str(out), "--max-delay", "0.1"]
+    assert main([*argv, "--figure", str(fig)]) == 0
+    stdout = capsys.readouterr().out
+    assert "k_act" in stdout and "fit % on held-out data" in stdout
+    assert "delay     =    0.0400 s" in stdout
     table = tomllib.loads(out.read_text())["robot"]
     robot = RobotParams(**table)  # every field, each valid
     assert set(table) == set(RobotParams.__dataclass_fields__)
-    assert abs(robot.k_act - 8.0) < 0.5 and robot.v_max == pytest.approx(
-        np.abs(log.cmd[:, 0]).max()
-    )
+    assert abs(robot.k_act - 8.0) < 0.5
+    assert robot.v_max == pytest.approx(np.abs(log.cmd[:, 0]).max())
     assert out.read_text().startswith("# Robot identified by `arbiter identify`")
-    assert fig.stat().st_size > 10_000
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 10_000
 
 
-def test_arbiter_identify_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
-    done = run_cli(str(tmp_path / "missing.csv"), "--out", str(tmp_path / "r.toml"))
-    assert done.returncode == 2
-    assert done.stderr.count("\n") == 1 and "no such log" in done.stderr
-    (tmp_path / "flat.csv").write_text(
-        csv_text([f"{i * 0.02},0.5,0,{i * 0.01},0,0" for i in range(300)])
-    )
-    done = run_cli(str(tmp_path / "flat.csv"), "--out", str(tmp_path / "r.toml"))
-    assert done.returncode == 2 and "too little excitation" in done.stderr
-    assert not (tmp_path / "r.toml").exists()
+def test_arbiter_identify_bad_input_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "r.toml"
+    assert main(["identify", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no such log" in err
+    flat = tmp_path / "flat.csv"
+    flat.write_text(csv_text([f"{i * 0.02},0.5,0,{i * 0.01},0,0" for i in range(300)]))
+    assert main(["identify", str(flat), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "too little excitation" in err
+    assert not out.exists()
+    assert main(["identify", str(flat), "--out", str(tmp_path / "no" / "r.toml")]) == 2
+    assert "--out must be a file in an existing folder" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------------------
