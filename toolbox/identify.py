@@ -1803,8 +1803,8 @@ def _cli_parser(sub: Any) -> None:
         description="Estimate the parameters of SPEC (4)-(5), k_act, beta_lin and beta_ang, "
         "optionally an input delay, from logs of commands and odometry (SPEC §10: CSV with a "
         "header, or ROS 2 bags in sqlite3 or MCAP storage, several pooled), by least squares "
-        "through the model's RK4 step. Prints the estimates with 95 %% intervals, the noise, "
-        "and the fit %% (NRMSE, as MATLAB compare) on the held-out end of each log; writes "
+        "through the model's RK4 step. Prints the estimates with 95 % intervals, the noise, "
+        "and the fit % (NRMSE, as MATLAB compare) on the held-out end of each log; writes "
         "[robot] to --out. Data that cannot identify a parameter (a log at one constant "
         "speed) are refused, naming the manoeuvre that would.",
     )
@@ -1812,8 +1812,18 @@ def _cli_parser(sub: Any) -> None:
     cmd.add_argument(
         "--out", type=Path, required=True, metavar="FILE.toml", help="the robot TOML to write"
     )
-    cmd.add_argument("--cmd-topic", default="/cmd_vel", help="a bag's command topic")
-    cmd.add_argument("--odom-topic", default="/odom", help="a bag's odometry topic")
+    cmd.add_argument(
+        "--cmd-topic",
+        default="/cmd_vel",
+        metavar="TOPIC",
+        help="a bag's command topic, Twist or TwistStamped (default: %(default)s)",
+    )
+    cmd.add_argument(
+        "--odom-topic",
+        default="/odom",
+        metavar="TOPIC",
+        help="a bag's odometry topic, nav_msgs/msg/Odometry (default: %(default)s)",
+    )
     cmd.add_argument(
         "--max-delay",
         type=float,
