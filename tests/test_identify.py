@@ -129,13 +129,13 @@ def test_95_percent_intervals_cover_the_true_parameters() -> None:
 
     If each interval covers with probability 0.95, the number covering is Binomial(60,
     0.95) (the fits are independent: their own seeds and data): mean 57, and fewer than 51
-    has probability ``stats.binom.cdf(50, 60, 0.95)`` = 0.0033 (asserted below). A
+    has probability ``stats.binom.cdf(50, 60, 0.95)`` = 0.0007 (asserted below). A
     covariance too small by a factor 2 (intervals 0.71 times too short: coverage 83 %)
-    would fail with probability ~0.6, by a factor 4 (coverage 68 %) almost surely. Bias is
+    would fail with probability 0.55, by a factor 4 (coverage 68 %) almost surely. Bias is
     checked separately: the mean z-score of each parameter over the 20 fits lies within
     ±3/sqrt(20) of 0 (3 standard errors of the mean of standard normal z-scores).
     """
-    assert stats.binom.cdf(50, 60, 0.95) < 0.005
+    assert stats.binom.cdf(50, 60, 0.95) < 0.001
     covered, zs, widths = 0, [], []
     for k, bl, ba, delay, seed in CASES:
         speed_sigma = 0.02 if seed % 3 == 0 else None
