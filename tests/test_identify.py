@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -484,6 +485,10 @@ def test_bad_arguments_are_named() -> None:
         identify(log, max_delay=-1)
     with pytest.raises(ValueError, match=r"too few odometry samples"):
         identify(Log(t=[0.0, 0.02], pose=np.zeros((2, 3)), t_cmd=[0.0], cmd=[[0.0, 0.0]]))
+    n = ti.MAX_SAMPLES + 1
+    huge = Log(t=np.arange(n) * 0.02, pose=np.zeros((n, 3)), t_cmd=[0.0], cmd=[[0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"1000001 odometry samples, at most 1000000"):
+        identify(huge)
     with pytest.raises(ValueError, match=r"Log.t must be strictly increasing"):
         Log(t=[0.0, 0.0], pose=np.zeros((2, 3)), t_cmd=[0.0], cmd=[[0.0, 0.0]])
 
@@ -583,5 +588,9 @@ def test_write_bag_and_write_csv_round_trip(tmp_path: Path, storage: str) -> Non
     assert np.array_equal(again.pose, log.pose) and np.array_equal(again.cmd, log.cmd)
     with pytest.raises(ValueError, match=r"exists"):
         ti.write_bag(log, tmp_path / "bag")
+    # A driver that leaves the odometry's twist at zero: not taken as measured speeds.
+    ti.write_bag(replace(log, speeds=None), tmp_path / "no_twist", storage=storage)
+    blank = read_bag(tmp_path / "no_twist")
+    assert blank.speeds is None and any("twist is zero throughout" in n for n in blank.notes)
     with pytest.raises(ValueError, match=r"storage must be 'sqlite3' or 'mcap', got 'zip'"):
         ti.write_bag(log, tmp_path / "other", storage="zip")

@@ -102,6 +102,10 @@ MAX_LOG_BYTES = 1 << 30
 #: error above half of ``max(|estimate|, reference)`` is not an estimate (SPEC's drags are
 #: 0.1 1/s, so an error of 0.1 1/s on a drag near 0 already says nothing).
 _REFERENCE = np.array([1.0, 0.2, 0.2])
+#: Most odometry samples fitted at once: 1e6 (5.5 hours at 50 Hz), a size bound; the fit
+#: holds about 400 bytes of Jacobians per sample. Minutes of varied driving identify the
+#: model; hours add nothing but memory.
+MAX_SAMPLES = 1_000_000
 #: χ²₁ quantile at 0.95: the profile-likelihood threshold of the delay's interval.
 _CHI2_95 = 3.841458820694124
 #: Floor of a channel's noise standard deviation [m, rad, m/s, rad/s]: noise-free logs
@@ -1261,6 +1265,13 @@ def identify(
         raise ValueError(
             f"identify: too few odometry samples ({sum(g.n for g in logs)}); at least a few "
             "seconds of a moving robot are needed"
+        )
+    total = sum(g.n for g in logs)
+    if total > MAX_SAMPLES:
+        raise ValueError(
+            f"identify: the logs have {total} odometry samples, at most {MAX_SAMPLES} are "
+            "fitted at once (a size bound); identify from a part (minutes of steps in v_cmd "
+            "and omega_cmd are enough)"
         )
     median = float(np.median(steps))
     cmd_steps = np.concatenate([np.diff(g.t_cmd) for g in logs if g.t_cmd.size > 1] or [steps])
