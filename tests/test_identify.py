@@ -487,7 +487,7 @@ def test_bad_arguments_are_named() -> None:
         identify(Log(t=[0.0, 0.02], pose=np.zeros((2, 3)), t_cmd=[0.0], cmd=[[0.0, 0.0]]))
     n = ti.MAX_SAMPLES + 1
     huge = Log(t=np.arange(n) * 0.02, pose=np.zeros((n, 3)), t_cmd=[0.0], cmd=[[0.0, 0.0]])
-    with pytest.raises(ValueError, match=r"1000001 odometry samples, at most 1000000"):
+    with pytest.raises(ValueError, match=rf"{n} odometry samples, at most {n - 1} are"):
         identify(huge)
     with pytest.raises(ValueError, match=r"Log.t must be strictly increasing"):
         Log(t=[0.0, 0.0], pose=np.zeros((2, 3)), t_cmd=[0.0], cmd=[[0.0, 0.0]])
