@@ -102,11 +102,11 @@ MAX_LOG_BYTES = 1 << 30
 #: error above half of ``max(|estimate|, reference)`` is not an estimate (SPEC's drags are
 #: 0.1 1/s, so an error of 0.1 1/s on a drag near 0 already says nothing).
 _REFERENCE = np.array([1.0, 0.2, 0.2])
-#: Most odometry samples fitted at once: 5e5 (2.8 hours at 50 Hz), a size bound; the fit
-#: holds about 2 kB of states, sensitivities and weighted Jacobians per sample (their copies
-#: included), 1 GB at the bound. Minutes of varied driving identify the model; hours add
-#: nothing but memory.
-MAX_SAMPLES = 500_000
+#: Most odometry samples fitted at once: 2.5e5 (83 minutes at 50 Hz), a size bound; the fit
+#: peaks at about 4 kB of arrays per sample (states, sensitivities, weighted Jacobians and
+#: their copies: 3.9 kB measured with tracemalloc on a 3000-sample log), 1 GB at the bound.
+#: Minutes of varied driving identify the model; hours add nothing but memory.
+MAX_SAMPLES = 250_000
 #: χ²₁ quantile at 0.95: the profile-likelihood threshold of the delay's interval.
 _CHI2_95 = 3.841458820694124
 #: Floor of a channel's noise standard deviation [m, rad, m/s, rad/s]: noise-free logs
