@@ -416,6 +416,14 @@ def test_a_gap_splits_the_log_and_the_fit_holds() -> None:
     result = identify(gapped, validation=0.0)
     assert any("split at 1 gaps" in n for n in result.notes)
     assert np.all(np.abs(z_scores(result, {"k_act": 5.0, "beta_lin": 0.3, "beta_ang": 0.3})) < 4)
+    # A clock that jumps 2 s forward (rows continuous, stamps not): the same split. Without
+    # it the 2 s step would be integrated under one command and bias the estimate.
+    t = log.t.copy()
+    t[600:] += 2.0
+    jumped = Log(t=t, pose=log.pose, t_cmd=t, cmd=log.cmd)
+    result = identify(jumped, validation=0.0)
+    assert any("split at 1 gaps" in n for n in result.notes)
+    assert np.all(np.abs(z_scores(result, {"k_act": 5.0, "beta_lin": 0.3, "beta_ang": 0.3})) < 4)
 
 
 def test_a_clock_that_jumps_back_in_a_bag_is_an_error(tmp_path: Path) -> None:
