@@ -52,6 +52,7 @@ PUBLIC_MODULES = (
     "toolbox.codegen",
     "toolbox.cache",
     "toolbox.kernels",
+    "toolbox.shapes",
     "toolbox.avoidance.envelope",
 )
 

@@ -31,10 +31,11 @@ def install(monkeypatch: Any) -> None:
 
     this = globals()
     for module, names in (
-        ("toolbox.sensors", ["nearest_hits"]),
+        ("toolbox.sensors", ["nearest_hits", "shape_hits"]),
         ("toolbox.avoidance.dwa_classic", ["rollout_distances"]),
         ("toolbox.simulate.batch", ["clearances"]),
         ("toolbox.metrics", ["accumulate_tick"]),
+        ("toolbox.world", ["shape_clearances"]),
         ("toolbox.avoidance.base", ["emergency_stop_kernel"]),
         ("toolbox.avoidance.vfh", ["vfh_step"]),
         (
@@ -348,3 +349,175 @@ def qp_tail(
     back_after = np.maximum(back_ticks - 1, 0)
     intervention = np.hypot(*(out - given).T)
     return held, new_held, back_after, intervention
+
+
+def _world_parts(shapes: Any, w: int) -> tuple[Any, list[Any], Any, Any]:
+    """World ``w`` of packed shapes: its segments, polygon rings, solid cells and frame."""
+    p0, p1 = shapes.world_polygons[w]
+    w0, w1 = shapes.world_walls[w]
+    rings = [shapes.segments[a:b] for a, b in shapes.polygons[p0:p1]]
+    segs = np.concatenate([*rings, shapes.segments[w0:w1]]).reshape(-1, 5)
+    off, cols, rows = shapes.grids[w]
+    solid = shapes.cells[off : off + cols * rows].reshape(rows, cols).astype(bool)
+    return segs, rings, solid, shapes.grid_frames[w]
+
+
+def _to_grid(frame: Any, x: Any, y: Any) -> tuple[Any, Any]:
+    c, s = np.cos(frame[2]), np.sin(frame[2])
+    rx, ry = x - frame[0], y - frame[1]
+    return (c * rx + s * ry) / frame[3], (-s * rx + c * ry) / frame[3]
+
+
+def _segment_distance(px: Any, py: Any, segs: Any) -> Any:
+    """Distance from points (q,) to segments (s, 5), shape (q, s)."""
+    ax, ay, bx, by = (segs[None, :, c] for c in range(4))
+    ex, ey = bx - ax, by - ay
+    s = np.clip(((px[:, None] - ax) * ex + (py[:, None] - ay) * ey) / (ex * ex + ey * ey), 0, 1)
+    return np.hypot(ax + s * ex - px[:, None], ay + s * ey - py[:, None])
+
+
+def _inside_rings(px: Any, py: Any, rings: list[Any]) -> Any:
+    """(q, P) whether each point is inside each ring (crossing number)."""
+    out = np.zeros((px.size, len(rings)), dtype=bool)
+    for k, ring in enumerate(rings):
+        ax, ay, bx, by = (ring[None, :, c] for c in range(4))
+        straddle = (ay > py[:, None]) != (by > py[:, None])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = (bx - ax) * (py[:, None] - ay) / (by - ay) + ax
+        out[:, k] = np.sum(straddle & (px[:, None] < x_cross), axis=1) % 2 == 1
+    return out
+
+
+def _grid_lines_hit(u0: float, v0: float, du: float, dv: float, solid: Any) -> float:
+    """First t [cells] at which the ray meets a solid cell: every grid line it crosses."""
+    rows, cols = solid.shape
+    best = np.inf
+    for d, o, n_lines, other_o, other_d, along_axis in (
+        (du, u0, cols, v0, dv, 0),
+        (dv, v0, rows, u0, du, 1),
+    ):
+        if d == 0:
+            continue
+        lines = np.arange(n_lines + 1)
+        t = (lines - o) / d
+        q = other_o + t * other_d  # the other coordinate at each crossing
+        for side in (lines - 1, lines):  # the cells on either side of the line
+            for qq in (np.floor(q), np.ceil(q) - 1):  # both, where q is a cell corner
+                ok = (t >= 0) & (side >= 0) & (side < n_lines) & (qq >= 0)
+                ok &= qq < (rows if along_axis == 0 else cols)
+                i = np.where(ok, side, 0).astype(int)
+                j = np.where(ok, qq, 0).astype(int)
+                hit = ok & (solid[j, i] if along_axis == 0 else solid[i, j])
+                if hit.any():
+                    best = min(best, float(t[hit].min()))
+    return best
+
+
+def shape_hits(
+    pose: Any, world: Any, shapes: Any, angles: Any, range_max: float, nearest: Any
+) -> Any:
+    """:func:`toolbox.kernels.shape_hits`: every ray against every segment and grid line."""
+    for i in range(pose.shape[0]):
+        segs, rings, solid, frame = _world_parts(shapes, int(world[i]))
+        px, py = np.array([pose[i, 0]]), np.array([pose[i, 1]])
+        u, v = _to_grid(frame, px[0], py[0])
+        rows, cols = solid.shape
+        in_cell = bool(cols and 0 <= u < cols and 0 <= v < rows and solid[int(v), int(u)])
+        dist = _segment_distance(px, py, segs)[0] if segs.size else np.zeros(0)
+        on_edge = bool(np.any(dist[: sum(r.shape[0] for r in rings)] == 0))
+        if (
+            in_cell
+            or on_edge
+            or bool(_inside_rings(px, py, rings).any())
+            or bool(np.any(dist <= segs[:, 4]))
+        ):
+            nearest[i] = 0.0
+            continue
+        th = pose[i, 2] + angles
+        ux, uy = np.cos(th), np.sin(th)
+        for r in range(angles.size):
+            best = nearest[i, r]
+            for ax, ay, bx, by, h in segs:
+                best = min(best, _ray_capsule(px[0], py[0], ux[r], uy[r], ax, ay, bx, by, h))
+            if cols:
+                c, s = np.cos(frame[2]), np.sin(frame[2])
+                du, dv = c * ux[r] + s * uy[r], -s * ux[r] + c * uy[r]
+                best = min(best, _grid_lines_hit(u, v, du, dv, solid) * frame[3])
+            nearest[i, r] = best
+    return nearest
+
+
+def _ray_capsule(
+    px: float, py: float, ux: float, uy: float, ax: float, ay: float, bx: float, by: float,
+    h: float,
+) -> float:  # fmt: skip
+    """Ray against a capsule in plain floats: the sides' line crossings and the caps' roots."""
+    best = np.inf
+    e = np.array([bx - ax, by - ay])
+    n = np.array([-e[1], e[0]]) / np.hypot(*e)
+    m = np.array([[ux, -e[0]], [uy, -e[1]]])
+    if np.linalg.det(m) != 0:
+        for off in {h, -h}:
+            t, s = np.linalg.solve(m, np.array([ax, ay]) + off * n - [px, py])
+            if t >= 0 and 0 <= s <= 1:
+                best = min(best, t)
+    for cx, cy in ((ax, ay), (bx, by)):
+        # |p + t u - c|^2 = h^2: t^2 - 2 t (u . w) + |w|^2 - h^2 = 0
+        wx, wy = cx - px, cy - py
+        b = ux * wx + uy * wy
+        disc = b * b - (wx * wx + wy * wy - h * h)
+        if disc >= 0:
+            t = b - np.sqrt(disc)
+            if t >= 0:
+                best = min(best, t)
+    return best
+
+
+def shape_clearances(positions: Any, world: Any, shapes: Any, bound: Any = None) -> Any:
+    """:func:`toolbox.kernels.shape_clearances`: distances to every segment and solid cell."""
+    pos = np.asarray(positions, dtype=float)
+    out = np.full(pos.shape[0], np.inf) if bound is None else np.array(bound, dtype=float)
+    for w in np.unique(world):
+        sel = np.flatnonzero(world == w)
+        px, py = pos[sel, 0], pos[sel, 1]
+        segs, rings, solid, frame = _world_parts(shapes, int(w))
+        n_edges = sum(r.shape[0] for r in rings)
+        best = out[sel]
+        if segs.size:
+            d = _segment_distance(px, py, segs) - segs[None, :, 4]
+            inside = _inside_rings(px, py, rings)
+            start = 0
+            for k, ring in enumerate(rings):
+                dk = d[:, start : start + ring.shape[0]].min(axis=1)
+                best = np.minimum(best, np.where(inside[:, k], -dk, dk))
+                start += ring.shape[0]
+            if segs.shape[0] > n_edges:
+                best = np.minimum(best, d[:, n_edges:].min(axis=1))
+        if solid.size:
+            u, v = _to_grid(frame, px, py)
+            j, i = np.nonzero(solid)
+            dx = np.maximum.reduce(
+                [i[None] - u[:, None], 0 * u[:, None] + 0 * i, u[:, None] - i - 1]
+            )
+            dy = np.maximum.reduce(
+                [j[None] - v[:, None], 0 * v[:, None] + 0 * j, v[:, None] - j - 1]
+            )
+            dg = np.hypot(dx, dy).min(axis=1, initial=np.inf) * frame[3]
+            fu, fv = np.floor(u), np.floor(v)
+            rows, cols = solid.shape
+            ok = (fu >= 0) & (fu < cols) & (fv >= 0) & (fv < rows)
+            cell = np.zeros(u.shape, dtype=bool)
+            cell[ok] = solid[fv[ok].astype(int), fu[ok].astype(int)]
+            # Inside: the distance to the free cells, or to the map's edge.
+            fj, fi = np.nonzero(~solid)
+            fx = np.maximum.reduce(
+                [fi[None] - u[:, None], 0 * u[:, None] + 0 * fi, u[:, None] - fi - 1]
+            )
+            fy = np.maximum.reduce(
+                [fj[None] - v[:, None], 0 * v[:, None] + 0 * fj, v[:, None] - fj - 1]
+            )
+            edge = np.minimum.reduce([u, cols - u, v, rows - v])
+            depth = np.minimum(np.hypot(fx, fy).min(axis=1, initial=np.inf), edge) * frame[3]
+            best = np.minimum(best, np.where(cell, -depth, dg))
+        out[sel] = best
+    return out

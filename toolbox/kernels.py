@@ -37,6 +37,8 @@ __all__ = [
     "qp_symmetry",
     "qp_tail",
     "rollout_distances",
+    "shape_clearances",
+    "shape_hits",
     "vfh_step",
 ]
 
@@ -1234,3 +1236,460 @@ def qp_rows(
         return h_low, min_h, inside[:n_inside], None
     binding = (rb[:count], g_n[:count], b_n[:count], violation[:count], broken, bounds)
     return h_low, min_h, inside[:0], binding
+
+
+# Worlds beyond circles (SPEC §9): polygons, walls and occupancy grids, packed as arrays by
+# toolbox.shapes.pack_shapes. A polygon's edges and a wall are both capsules, the points
+# within a half thickness h >= 0 of a segment (h = 0 for an edge: the segment itself).
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    ex, ey = bx - ax, by - ay
+    length2 = ex * ex + ey * ey
+    s = 0.0 if length2 == 0 else ((px - ax) * ex + (py - ay) * ey) / length2
+    s = min(max(s, 0.0), 1.0)
+    return np.hypot(ax + s * ex - px, ay + s * ey - py)
+
+
+@numba.njit(cache=True, nogil=True)
+def _ray_capsule(
+    px: float,
+    py: float,
+    ux: float,
+    uy: float,
+    ax: float,
+    ay: float,
+    bx: float,
+    by: float,
+    h: float,
+) -> float:
+    # The nearest t >= 0 with p + t u on the capsule's boundary (p outside it): its two sides
+    # (the segment offset by ±h along its normal) and its end caps (discs of radius h about
+    # a and b, whose entry points are the boundary's where they are first met; the flat ends
+    # of the sides' rectangle lie inside the discs). With h = 0 the caps catch a ray along
+    # the segment's line (it meets the nearer end point).
+    best = np.inf
+    ex, ey = bx - ax, by - ay
+    den = ux * ey - uy * ex  # cross(u, e)
+    if den != 0:
+        length = np.hypot(ex, ey)
+        nx, ny = -ey / length, ex / length
+        sides = 2 if h > 0 else 1
+        for k in range(sides):
+            off = h if k == 0 else -h
+            qx, qy = ax + off * nx - px, ay + off * ny - py
+            t = (qx * ey - qy * ex) / den  # cross(q, e) / cross(u, e)
+            s = (qx * uy - qy * ux) / den  # cross(q, u) / cross(u, e)
+            if t >= 0 and 0 <= s <= 1 and t < best:
+                best = t
+    for k in range(2):
+        cx, cy = (ax, ay) if k == 0 else (bx, by)
+        wx, wy = cx - px, cy - py
+        along = wx * ux + wy * uy
+        across = wx * uy - wy * ux
+        disc = h * h - across * across
+        if disc >= 0:
+            t = along - np.sqrt(disc)
+            if t >= 0 and t < best:
+                best = t
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
+def _grid_frame(
+    x: float, y: float, frame: NDArray[np.float64]
+) -> tuple[float, float, float, float]:
+    # World point -> grid coordinates in cells, and the cosine and sine of the map's yaw.
+    c, s = np.cos(frame[2]), np.sin(frame[2])
+    rx, ry = x - frame[0], y - frame[1]
+    return (c * rx + s * ry) / frame[3], (-s * rx + c * ry) / frame[3], c, s
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell_solid(
+    cells: NDArray[np.uint8], off: int, cols: int, rows: int, u: float, v: float
+) -> bool:
+    if not (0.0 <= u < cols and 0.0 <= v < rows):
+        return False
+    return cells[off + int(np.floor(v)) * cols + int(np.floor(u))] != 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _ray_grid(
+    u0: float,
+    v0: float,
+    du: float,
+    dv: float,
+    cells: NDArray[np.uint8],
+    off: int,
+    cols: int,
+    rows: int,
+    t_far: float,
+) -> float:
+    # Amanatides & Woo's traversal from (u0, v0) along the unit (du, dv), in cells: the t of
+    # the first solid cell's boundary (inf for none before t_far). Each crossing's t is
+    # computed from the start, (boundary - u0) / du, not accumulated, so it stays exact.
+    t_lo, t_hi = 0.0, t_far
+    for axis in range(2):
+        o, d, size = (u0, du, cols) if axis == 0 else (v0, dv, rows)
+        if d == 0:
+            if not (0.0 <= o <= size):
+                return np.inf
+        else:
+            t1, t2 = (0.0 - o) / d, (size - o) / d
+            t_lo = max(t_lo, min(t1, t2))
+            t_hi = min(t_hi, max(t1, t2))
+    if t_lo > t_hi:
+        return np.inf
+    i = int(np.floor(u0 + t_lo * du))
+    j = int(np.floor(v0 + t_lo * dv))
+    i, j = min(max(i, 0), cols - 1), min(max(j, 0), rows - 1)
+    step_i = 1 if du > 0 else -1
+    step_j = 1 if dv > 0 else -1
+    tx = ((i + (1 if du > 0 else 0)) - u0) / du if du != 0 else np.inf
+    ty = ((j + (1 if dv > 0 else 0)) - v0) / dv if dv != 0 else np.inf
+    t = t_lo
+    while True:
+        if cells[off + j * cols + i] != 0:
+            return t
+        if tx < ty:
+            t, i = tx, i + step_i
+            if i < 0 or i >= cols:
+                return np.inf
+            tx = ((i + (1 if du > 0 else 0)) - u0) / du
+        else:
+            t, j = ty, j + step_j
+            if j < 0 or j >= rows:
+                return np.inf
+            ty = ((j + (1 if dv > 0 else 0)) - v0) / dv
+        if t > t_hi:
+            return np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _polygon_side(
+    px: float, py: float, segs: NDArray[np.float64], start: int, end: int
+) -> tuple[bool, float]:
+    # Whether p is inside the ring of edges start..end (crossing number), and its distance
+    # to the ring.
+    inside = False
+    best = np.inf
+    for e in range(start, end):
+        ax, ay, bx, by = segs[e, 0], segs[e, 1], segs[e, 2], segs[e, 3]
+        if (ay > py) != (by > py) and px < (bx - ax) * (py - ay) / (by - ay) + ax:
+            inside = not inside
+        d = _segment_distance(px, py, ax, ay, bx, by)
+        if d < best:
+            best = d
+    return inside, best
+
+
+@numba.njit(cache=True, nogil=True)
+def _inside_shapes(
+    px: float,
+    py: float,
+    w: int,
+    segs: NDArray[np.float64],
+    polys: NDArray[np.int64],
+    w_polys: NDArray[np.int64],
+    w_walls: NDArray[np.int64],
+    cells: NDArray[np.uint8],
+    grids: NDArray[np.int64],
+    frames: NDArray[np.float64],
+) -> bool:
+    # Whether p lies in a solid (a polygon, a wall, a solid cell; boundaries included).
+    for q in range(w_polys[w, 0], w_polys[w, 1]):
+        inside, d = _polygon_side(px, py, segs, polys[q, 0], polys[q, 1])
+        if inside or d == 0:
+            return True
+    for e in range(w_walls[w, 0], w_walls[w, 1]):
+        if _segment_distance(px, py, segs[e, 0], segs[e, 1], segs[e, 2], segs[e, 3]) <= segs[e, 4]:
+            return True
+    cols, rows = grids[w, 1], grids[w, 2]
+    if cols > 0:
+        u, v, _, _ = _grid_frame(px, py, frames[w])
+        if _cell_solid(cells, grids[w, 0], cols, rows, u, v):
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _shape_hits(
+    pose: NDArray[np.float64],
+    world: NDArray[np.int64],
+    angles: NDArray[np.float64],
+    range_max: float,
+    segs: NDArray[np.float64],
+    polys: NDArray[np.int64],
+    w_polys: NDArray[np.int64],
+    w_walls: NDArray[np.int64],
+    cells: NDArray[np.uint8],
+    grids: NDArray[np.int64],
+    frames: NDArray[np.float64],
+    nearest: NDArray[np.float64],
+) -> None:
+    n, k = nearest.shape
+    step = 2.0 * np.pi / k
+    cos_phi, sin_phi = np.cos(angles), np.sin(angles)
+    ux = np.empty(k)
+    uy = np.empty(k)
+    for i in range(n):
+        w = world[i]
+        px, py = pose[i, 0], pose[i, 1]
+        if _inside_shapes(px, py, w, segs, polys, w_polys, w_walls, cells, grids, frames):
+            for r in range(k):
+                nearest[i, r] = 0.0  # the solid surrounds the sensor, as inside a circle
+            continue
+        cos_th, sin_th = np.cos(pose[i, 2]), np.sin(pose[i, 2])
+        for r in range(k):
+            # The ray's direction, cos and sin of θ + φ by the sum formulas (as the circles').
+            ux[r] = cos_th * cos_phi[r] - sin_th * sin_phi[r]
+            uy[r] = sin_th * cos_phi[r] + cos_th * sin_phi[r]
+        # Segments: polygon edges (grouped by polygon) and walls, each with a window of rays.
+        # (pack_shapes lays a world's edges and walls out contiguously.)
+        first_seg = polys[w_polys[w, 0], 0] if w_polys[w, 1] > w_polys[w, 0] else w_walls[w, 0]
+        for e in range(first_seg, w_walls[w, 1]):
+            ax, ay, bx, by, h = segs[e, 0], segs[e, 1], segs[e, 2], segs[e, 3], segs[e, 4]
+            dist = _segment_distance(px, py, ax, ay, bx, by)
+            if dist - h > range_max:
+                continue
+            # The rays that can meet it: between the bearings of its ends (the arc below π
+            # that the segment subtends), widened by the caps' angular radius.
+            b_a = np.arctan2(ay - py, ax - px)
+            delta = _wrap(np.arctan2(by - py, bx - px) - b_a)
+            lo = min(b_a, b_a + delta) - pose[i, 2]
+            half = np.arcsin(min(h / dist, 1.0)) if h > 0 else 0.0
+            first = int(np.floor((lo - half + np.pi) / step))
+            last = int(np.ceil((lo + abs(delta) + half + np.pi) / step))
+            count = min(last - first + 1, k)
+            for c in range(count):
+                ray = (first + c) % k
+                t = _ray_capsule(px, py, ux[ray], uy[ray], ax, ay, bx, by, h)
+                if t < nearest[i, ray]:
+                    nearest[i, ray] = t
+        cols, rows = grids[w, 1], grids[w, 2]
+        if cols > 0:
+            u0, v0, cos_yaw, sin_yaw = _grid_frame(px, py, frames[w])
+            res = frames[w, 3]
+            for r in range(k):
+                du = cos_yaw * ux[r] + sin_yaw * uy[r]
+                dv = -sin_yaw * ux[r] + cos_yaw * uy[r]
+                t = _ray_grid(u0, v0, du, dv, cells, grids[w, 0], cols, rows, range_max / res)
+                if t * res < nearest[i, r]:
+                    nearest[i, r] = t * res
+
+
+def shape_hits(
+    pose: NDArray[np.float64],
+    world: NDArray[np.int64],
+    shapes: Any,
+    angles: NDArray[np.float64],
+    range_max: float,
+    nearest: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Lower each ray's nearest hit to the polygons, walls and map of its robot's world.
+
+    Behind :func:`toolbox.sensors.lidar_scan` for the worlds of SPEC §9 (the tests hold it to
+    shapely and a brute-force ray march): every ray is cast exactly against every polygon
+    edge and wall (a capsule: two sides and two round end caps, :mod:`toolbox.shapes`) in a
+    window of rays per segment, as the circles' are, and through the map's cells by
+    Amanatides and Woo's traversal (solid cells: occupied or unknown; the hit is on a cell's
+    boundary). A sensor inside a solid reads 0 on every ray.
+
+    Parameters
+    ----------
+    pose : ndarray, shape (n, 3)
+        Sensor poses.
+    world : ndarray of int, shape (n,)
+        Index of each robot's world in ``shapes``.
+    shapes : toolbox.shapes.ShapeArrays
+        The worlds' geometry.
+    angles : ndarray, shape (n_rays,)
+        Ray angles in the body frame [rad].
+    range_max : float
+        Range limit [m]; segments wholly beyond it are skipped.
+    nearest : ndarray, shape (n, n_rays)
+        The nearest hits so far (the circles', ``inf`` for none) [m], lowered in place.
+
+    Returns
+    -------
+    ndarray, shape (n, n_rays)
+        ``nearest``.
+    """
+    _shape_hits(
+        np.ascontiguousarray(pose, dtype=np.float64),
+        np.ascontiguousarray(world, dtype=np.int64),
+        np.ascontiguousarray(angles, dtype=np.float64),
+        float(range_max),
+        shapes.segments,
+        shapes.polygons,
+        shapes.world_polygons,
+        shapes.world_walls,
+        shapes.cells,
+        shapes.grids,
+        shapes.grid_frames,
+        nearest,
+    )
+    return nearest
+
+
+@numba.njit(cache=True, nogil=True)
+def _grid_distance(
+    u: float,
+    v: float,
+    cells: NDArray[np.uint8],
+    off: int,
+    cols: int,
+    rows: int,
+    bound: float,
+) -> float:
+    # The signed distance [cells] from (u, v) to the solid cells: to the nearest solid cell's
+    # square outside them (inf when none is nearer than bound); inside, minus the distance
+    # to the free space (the nearest free cell, or the edge of the map: beyond it is free).
+    if 0.0 <= u < cols and 0.0 <= v < rows:
+        ci, cj = int(np.floor(u)), int(np.floor(v))
+        if cells[off + cj * cols + ci] != 0:
+            edge = min(u, cols - u, v, rows - v)
+            return -min(edge, _nearest_cell(u, v, cells, off, cols, rows, edge, False))
+    return _nearest_cell(u, v, cells, off, cols, rows, bound, True)
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_cell(
+    u: float,
+    v: float,
+    cells: NDArray[np.uint8],
+    off: int,
+    cols: int,
+    rows: int,
+    bound: float,
+    solid: bool,
+) -> float:
+    # The distance [cells] from (u, v) to the nearest solid (or free) cell's square,
+    # searched in square rings of cells about the point's cell until a ring cannot hold a
+    # nearer one (a cell k rings out is at least k - 1 cells away); inf when none is nearer
+    # than bound.
+    # Clamped: a point far outside is a bounded number of rings from the grid.
+    ci = int(np.floor(min(max(u, -1.0), cols + 0.0)))
+    cj = int(np.floor(min(max(v, -1.0), rows + 0.0)))
+    k_min = max(0, -ci, ci - (cols - 1), -cj, cj - (rows - 1))
+    k_max = max(abs(ci), abs(ci - (cols - 1)), abs(cj), abs(cj - (rows - 1)))
+    gap = max(abs(u - min(max(u, 0.0), cols + 0.0)), abs(v - min(max(v, 0.0), rows + 0.0)))
+    best = bound
+    for k in range(k_min, k_max + 1):
+        # The point clamped next to the grid is no farther from any cell than the point.
+        if max(gap, k - 1.0) >= best:
+            break
+        for side in range(4):
+            # Rows j = cj - k and cj + k in full, then columns i = ci -+ k without corners.
+            if side < 2:
+                j = cj - k if side == 0 else cj + k
+                if (side == 1 and k == 0) or j < 0 or j >= rows:
+                    continue
+                lo, hi, fixed_row = max(ci - k, 0), min(ci + k, cols - 1), True
+            else:
+                if k == 0:
+                    continue
+                i = ci - k if side == 2 else ci + k
+                if i < 0 or i >= cols:
+                    continue
+                lo, hi, fixed_row = max(cj - k + 1, 0), min(cj + k - 1, rows - 1), False
+            for m in range(lo, hi + 1):
+                ii, jj = (m, j) if fixed_row else (i, m)
+                if (cells[off + jj * cols + ii] != 0) != solid:
+                    continue
+                dx = max(ii - u, 0.0, u - (ii + 1))
+                dy = max(jj - v, 0.0, v - (jj + 1))
+                d = np.hypot(dx, dy)
+                if d < best:
+                    best = d
+    return best if best < bound else np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _shape_clearances(
+    pos: NDArray[np.float64],
+    world: NDArray[np.int64],
+    segs: NDArray[np.float64],
+    polys: NDArray[np.int64],
+    w_polys: NDArray[np.int64],
+    w_walls: NDArray[np.int64],
+    cells: NDArray[np.uint8],
+    grids: NDArray[np.int64],
+    frames: NDArray[np.float64],
+    bound: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    for i in range(pos.shape[0]):
+        w = world[i]
+        px, py = pos[i, 0], pos[i, 1]
+        best = bound[i]
+        for q in range(w_polys[w, 0], w_polys[w, 1]):
+            inside, d = _polygon_side(px, py, segs, polys[q, 0], polys[q, 1])
+            d = -d if inside else d
+            if d < best:
+                best = d
+        for e in range(w_walls[w, 0], w_walls[w, 1]):
+            d = _segment_distance(px, py, segs[e, 0], segs[e, 1], segs[e, 2], segs[e, 3])
+            d -= segs[e, 4]
+            if d < best:
+                best = d
+        cols, rows = grids[w, 1], grids[w, 2]
+        if cols > 0:
+            u, v, _, _ = _grid_frame(px, py, frames[w])
+            res = frames[w, 3]
+            d = _grid_distance(u, v, cells, grids[w, 0], cols, rows, best / res) * res
+            if d < best:
+                best = d
+        out[i] = best
+
+
+def shape_clearances(
+    positions: NDArray[np.float64],
+    world: NDArray[np.int64],
+    shapes: Any,
+    bound: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Signed distance from each point to the nearest polygon, wall or solid cell [m], ``(n,)``.
+
+    The collision check's pass for the worlds of SPEC §9 (the tests hold it to a dense
+    distance field): the distance to each polygon's edges (negative inside it, by the
+    crossing number), to each wall's segment less its half thickness, and to the nearest
+    solid cell's square (searched in rings of cells about the point; inside a solid cell,
+    minus the distance to the nearest free cell or the map's edge). A robot disc of radius
+    ``R`` collides where it is below ``R``.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (n, 2) or (n, 5)
+        Points (robot centres) [m].
+    world : ndarray of int, shape (n,)
+        Index of each point's world in ``shapes``.
+    shapes : toolbox.shapes.ShapeArrays
+        The worlds' geometry.
+    bound : ndarray, shape (n,), optional
+        Distances already known (the circles'): a result is never above it, and the map's
+        search stops there.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``inf`` where the world holds nothing nearer than ``bound``.
+    """
+    n = positions.shape[0]
+    out = np.empty(n)
+    _shape_clearances(
+        np.ascontiguousarray(positions, dtype=np.float64),
+        np.ascontiguousarray(world, dtype=np.int64),
+        shapes.segments,
+        shapes.polygons,
+        shapes.world_polygons,
+        shapes.world_walls,
+        shapes.cells,
+        shapes.grids,
+        shapes.grid_frames,
+        np.full(n, np.inf) if bound is None else np.ascontiguousarray(bound, dtype=np.float64),
+        out,
+    )
+    return out

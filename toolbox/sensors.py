@@ -6,13 +6,17 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from toolbox.geometry import State
-from toolbox.kernels import nearest_hits
+from toolbox.kernels import nearest_hits, shape_hits
 from toolbox.params import LidarParams
+
+if TYPE_CHECKING:
+    from toolbox.shapes import ShapeArrays
 
 __all__ = [
     "MAX_EXTENT",
@@ -284,6 +288,9 @@ def lidar_scan(
     params: LidarParams | None = None,
     rng: np.random.Generator | Sequence[np.random.Generator] | None = None,
     time: float | None = None,
+    *,
+    shapes: ShapeArrays | None = None,
+    world: ArrayLike | None = None,
 ) -> Scan:
     """Simulate one LiDAR scan for each robot pose against circular obstacles, SPEC §5.
 
@@ -307,6 +314,12 @@ def lidar_scan(
         noise does not depend on the rest of the batch).
     time : float, optional
         When the scan is taken [s], recorded as every robot's :attr:`Scan.stamp`.
+    shapes : toolbox.shapes.ShapeArrays, optional
+        Polygons, walls and maps beside the circles (SPEC §9), from
+        :func:`toolbox.shapes.pack_shapes`: every ray is cast exactly against them too
+        (:func:`toolbox.kernels.shape_hits`).
+    world : array_like of int, shape (n,), optional
+        Index into ``shapes`` of each robot's world; world 0 for every robot when omitted.
 
     Returns
     -------
@@ -342,6 +355,13 @@ def lidar_scan(
         raise ValueError(f"obstacles per robot must be {n} sets to match poses, got {obs.shape[0]}")
 
     nearest = nearest_hits(pose, obs, angles, params.range_max)
+    if shapes is not None:
+        index = np.zeros(n, dtype=np.int64) if world is None else np.asarray(world, np.int64)
+        if index.shape != (n,) or (n and not 0 <= index.min() <= index.max() < shapes.n_worlds):
+            raise ValueError(
+                f"world must hold {n} indices into the {shapes.n_worlds} worlds of shapes"
+            )
+        shape_hits(pose, index, shapes, angles, params.range_max, nearest)
     no_return = nearest > params.range_max
     ranges = np.where(no_return, params.range_max, np.maximum(nearest, params.range_min))
     if params.noise_std > 0:

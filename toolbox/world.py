@@ -1,6 +1,7 @@
-"""Worlds of circular obstacles, the robot-disc collision test, and scenarios.
+"""Worlds of obstacles, the robot-disc collision test, and scenarios.
 
-A :class:`Scenario` is a start pose, a goal or a path, obstacles, a time limit and a seed. The
+A :class:`Scenario` is a start pose, a goal or a path, obstacles (circles, and the polygons,
+walls and map_server maps of SPEC §9, :mod:`toolbox.shapes`), a time limit and a seed. The
 shipped scenarios live as TOML files in ``toolbox/scenarios/`` and load by name with
 :func:`load_scenario`; ``clutter`` there is a seeded generator of cluttered worlds
 (:func:`clutter`).
@@ -13,8 +14,9 @@ import numbers
 import re
 import stat
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -22,8 +24,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from toolbox.kernels import shape_clearances
 from toolbox.params import RobotParams
 from toolbox.sensors import check_obstacles
+from toolbox.shapes import (
+    OccupancyGrid,
+    ShapeArrays,
+    check_polygon,
+    check_walls,
+    load_map,
+    pack_shapes,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -221,6 +232,9 @@ def _count(value: Any) -> int:
         return 0
 
 
+#: The fields of SPEC §9's geometry beside the circles.
+_SHAPE_FIELDS = ("polygons", "walls", "grid")
+
 #: What a scenario's name may be: it is used in file names, so no separator, no leading dot.
 _NAME = re.compile(r"[A-Za-z0-9_+#][A-Za-z0-9_.+#-]{0,63}")
 
@@ -250,6 +264,15 @@ class Scenario:
         (pure pursuit uses its ``L_d``).
     description : str
         One line for humans.
+    polygons : sequence of array_like, shape (k, 2)
+        Solid polygons, each a ring of ``k >= 3`` points [m], convex or not, not
+        self-intersecting (:func:`toolbox.shapes.check_polygon`), SPEC §9.
+    walls : array_like, shape (m, 5)
+        Walls ``[ax, ay, bx, by, thickness]`` [m]: the points within ``thickness / 2`` of
+        the segment (:func:`toolbox.shapes.check_walls`).
+    grid : OccupancyGrid or mapping, optional
+        A map_server map (:func:`toolbox.shapes.load_map`), or its
+        :meth:`~toolbox.shapes.OccupancyGrid.to_dict`; occupied and unknown cells are solid.
     """
 
     name: str
@@ -261,6 +284,9 @@ class Scenario:
     seed: int = 0
     lookahead: float = 0.5
     description: str = ""
+    polygons: tuple[NDArray[np.float64], ...] = ()
+    walls: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 5)))
+    grid: OccupancyGrid | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
@@ -301,6 +327,77 @@ class Scenario:
             raise ValueError(f"{who}: seed must be an integer >= 0, got {self.seed!r}")
         if not (isinstance(self.lookahead, (int, float)) and 0 < self.lookahead < math.inf):
             raise ValueError(f"{who}: lookahead must be finite and > 0 [m], got {self.lookahead!r}")
+        if isinstance(self.polygons, (str, bytes, np.ndarray)) or not isinstance(
+            self.polygons, Sequence
+        ):
+            raise ValueError(
+                f"{who}: polygons must be a sequence of point lists, got {_typed(self.polygons)}"
+            )
+        set_(
+            self,
+            "polygons",
+            tuple(
+                check_polygon(p, f"{who}: polygons[{i}].points")
+                for i, p in enumerate(self.polygons)
+            ),
+        )
+        set_(self, "walls", check_walls(self.walls, f"{who}: walls"))
+        if isinstance(self.grid, Mapping):
+            try:
+                set_(self, "grid", OccupancyGrid(**self.grid))
+            except TypeError as exc:
+                raise ValueError(f"{who}: grid: {exc}") from None
+        elif self.grid is not None and not isinstance(self.grid, OccupancyGrid):
+            raise ValueError(
+                f"{who}: grid must be an OccupancyGrid or None, got {_typed(self.grid)}"
+            )
+
+    @property
+    def has_shapes(self) -> bool:
+        """Whether the world holds polygons, walls or a map beside its circles."""
+        return bool(self.polygons) or self.walls.shape[0] > 0 or self.grid is not None
+
+    @cached_property
+    def shapes(self) -> ShapeArrays | None:
+        """The polygons, walls and map as arrays for the kernels (one world), or None."""
+        if not self.has_shapes:
+            return None
+        return pack_shapes([(self.polygons, self.walls, self.grid)])
+
+    def clearance(self, positions: ArrayLike, robot_radius: ArrayLike) -> NDArray[np.float64]:
+        """Gap between each robot disc and the nearest surface of every geometry [m].
+
+        :func:`clearance` of the circles, lowered by the polygons, walls and map
+        (:func:`toolbox.kernels.shape_clearances`: inside a polygon or a solid cell the
+        distance is negative).
+
+        Parameters
+        ----------
+        positions : array_like, shape (n, 2) or (n, 5)
+            Robot centres [m].
+        robot_radius : float or array_like, shape (n,)
+            Radius of the robot disc [m].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Negative means overlap, ``inf`` in an empty world.
+
+        Examples
+        --------
+        >>> s = Scenario(name="w", start=[0.0, 0.0, 0.0], goal=[1.0, 0.0],
+        ...              walls=[[2.0, -1.0, 2.0, 1.0, 0.2]])
+        >>> s.clearance([[0.0, 0.0], [1.8, 0.0]], 0.2)
+        array([ 1.7, -0.1])
+        """
+        pos = np.asarray(positions, dtype=float)
+        pos = pos.reshape(-1, pos.shape[-1])[:, :2]
+        radius = np.asarray(robot_radius, dtype=float)
+        circles = clearance(pos, self.obstacles, 0.0)
+        if self.shapes is None:
+            return np.asarray(circles - radius)
+        world = np.zeros(pos.shape[0], dtype=np.int64)
+        return np.asarray(shape_clearances(pos, world, self.shapes, circles) - radius)
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as plain JSON-ready values; ``Scenario(**s.to_dict())`` rebuilds ``s``.
@@ -322,6 +419,15 @@ class Scenario:
         out: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name in _SHAPE_FIELDS:
+                # Written only when present, so a world of circles reads as it always has.
+                if f.name == "grid" and value is not None:
+                    out[f.name] = value.to_dict()
+                elif f.name == "polygons" and value:
+                    out[f.name] = [p.tolist() for p in value]
+                elif f.name == "walls" and value.shape[0]:
+                    out[f.name] = value.tolist()
+                continue
             out[f.name] = value.tolist() if isinstance(value, np.ndarray) else value
         return out
 
@@ -360,6 +466,15 @@ def validate_scenario(scenario: Scenario, robot: RobotParams | None = None) -> S
     checks = (("start", scenario.start[:2]), ("goal", scenario.final_point))
     for what, point in checks:
         gap = clearance(point[None], obs, robot.robot_radius)[0]
+        if (
+            gap >= 0
+            and scenario.has_shapes
+            and scenario.clearance(point[None], robot.robot_radius)[0] < 0
+        ):
+            raise ValueError(
+                f"scenario {scenario.name!r}: the robot disc (radius {robot.robot_radius:g} m) at "
+                f"the {what} ({point[0]:g}, {point[1]:g}) overlaps a polygon, wall or map cell"
+            )
         if gap < 0:
             j = int(np.argmin(np.hypot(*(obs[:, :2] - point).T) - obs[:, 2]))
             x, y, r = obs[j]
@@ -383,6 +498,9 @@ _SCENARIO_KEYS = {
     "seed",
     "lookahead",
     "clutter",
+    "polygons",
+    "walls",
+    "map",
 }
 _CLUTTER_KEYS = {"n_obstacles", "radius_min", "radius_max", "area", "min_gap", "keep_out"}
 #: Most circles :func:`clutter` places. Each draw is checked against every circle placed, and
@@ -554,7 +672,72 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
 
 
-def _from_mapping(data: dict[str, Any], source: str, seed: int | None) -> Scenario:
+def _table_list(
+    data: dict[str, Any], key: str, keys: set[str], source: str
+) -> list[dict[str, Any]]:
+    """The ``[[key]]`` tables of a scenario file, each holding only ``keys``."""
+    tables = data.get(key, [])
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise ValueError(f"{source}: {key!r} must be an array of tables ([[{key}]])")
+    for i, t in enumerate(tables):
+        bad = sorted(set(t) - keys)
+        if bad:
+            raise ValueError(
+                f"{source}: unknown key '{key}[{i}].{bad[0]}'; allowed: {', '.join(sorted(keys))}"
+            )
+    return tables
+
+
+def _shapes_of(data: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
+    """The polygons, walls and map of a scenario file, checked, as Scenario keywords."""
+    out: dict[str, Any] = {}
+    polygons = []
+    for i, t in enumerate(_table_list(data, "polygons", {"points"}, source)):
+        if "points" not in t:
+            raise ValueError(f"{source}: missing key 'polygons[{i}].points'")
+        polygons.append(check_polygon(t["points"], f"{source}: polygons[{i}].points"))
+    if polygons:
+        out["polygons"] = tuple(polygons)
+    walls = []
+    for i, t in enumerate(_table_list(data, "walls", {"a", "b", "thickness"}, source)):
+        for key in ("a", "b"):
+            if key not in t:
+                raise ValueError(f"{source}: missing key 'walls[{i}].{key}'")
+            value = t[key]
+            if not (
+                isinstance(value, list)
+                and len(value) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            ):
+                raise ValueError(f"{source}: walls[{i}].{key} must be [x, y] [m], got {value!r}")
+        thickness = t.get("thickness", 0.0)
+        if isinstance(thickness, bool) or not isinstance(thickness, (int, float)):
+            raise ValueError(
+                f"{source}: walls[{i}].thickness must be a number >= 0 [m], got {thickness!r}"
+            )
+        walls.append([*t["a"], *t["b"], thickness])
+    if walls:
+        out["walls"] = check_walls(walls, f"{source}: walls")
+    if "map" in data:
+        table = data["map"]
+        if not isinstance(table, dict):
+            raise ValueError(f"{source}: 'map' must be a table ([map]) with the key 'yaml'")
+        bad = sorted(set(table) - {"yaml"})
+        if bad:
+            raise ValueError(f"{source}: unknown key 'map.{bad[0]}'; allowed: yaml")
+        yaml_file = table.get("yaml")
+        if not isinstance(yaml_file, str) or not yaml_file:
+            raise ValueError(f"{source}: map.yaml must be a file name, got {yaml_file!r}")
+        try:
+            out["grid"] = load_map(base / yaml_file)  # paths are relative to the file (§9)
+        except ValueError as exc:
+            raise ValueError(f"{source}: map.yaml: {exc}") from None
+    return out
+
+
+def _from_mapping(
+    data: dict[str, Any], source: str, seed: int | None, base: Path | None = None
+) -> Scenario:
     unknown = sorted(set(data) - _SCENARIO_KEYS)
     if unknown:
         raise ValueError(
@@ -577,6 +760,9 @@ def _from_mapping(data: dict[str, Any], source: str, seed: int | None) -> Scenar
             raise ValueError(
                 f"{source}: a clutter scenario generates its obstacles; drop 'obstacles'"
             )
+        for key in ("polygons", "walls", "map"):
+            if key in data:
+                raise ValueError(f"{source}: a clutter scenario holds circles only; drop {key!r}")
         extra = {k: data[k] for k in ("t_max",) if k in data}
         try:
             return clutter(
@@ -589,7 +775,8 @@ def _from_mapping(data: dict[str, Any], source: str, seed: int | None) -> Scenar
             )
         except (TypeError, ValueError) as exc:  # the file's values: name the file
             raise ValueError(f"{source}: {exc}") from None
-    kwargs = {k: v for k, v in data.items() if k != "clutter"}
+    kwargs = {k: v for k, v in data.items() if k not in ("clutter", "polygons", "walls", "map")}
+    kwargs.update(_shapes_of(data, source, base or Path(".")))
     if seed is not None:
         kwargs["seed"] = seed
     try:
@@ -673,7 +860,7 @@ def load_scenario(name_or_file: str | Path, *, seed: int | None = None) -> Scena
     (1, 3)
     """
     data, path = _read(name_or_file)
-    return validate_scenario(_from_mapping(data, f"scenario file {path.name}", seed))
+    return validate_scenario(_from_mapping(data, f"scenario file {path.name}", seed, path.parent))
 
 
 def load_scenarios(name_or_file: str | Path, seeds: Sequence[int]) -> list[Scenario]:
@@ -698,4 +885,4 @@ def load_scenarios(name_or_file: str | Path, seeds: Sequence[int]) -> list[Scena
     """
     data, path = _read(name_or_file)
     source = f"scenario file {path.name}"
-    return [validate_scenario(_from_mapping(data, source, seed)) for seed in seeds]
+    return [validate_scenario(_from_mapping(data, source, seed, path.parent)) for seed in seeds]
