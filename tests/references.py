@@ -33,8 +33,8 @@ def install(monkeypatch: Any) -> None:
     for module, names in (
         ("toolbox.sensors", ["nearest_hits", "shape_hits"]),
         ("toolbox.avoidance.dwa_classic", ["rollout_distances"]),
-        ("toolbox.simulate.batch", ["clearances"]),
-        ("toolbox.metrics", ["accumulate_tick"]),
+        ("toolbox.simulate.batch", ["clearances", "shape_clearances"]),
+        ("toolbox.metrics", ["accumulate_tick", "shape_clearances"]),
         ("toolbox.world", ["shape_clearances"]),
         ("toolbox.avoidance.base", ["emergency_stop_kernel"]),
         ("toolbox.avoidance.vfh", ["vfh_step"]),

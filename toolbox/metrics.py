@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.geometry import Input, State, wheel_speeds
-from toolbox.kernels import accumulate_tick
+from toolbox.kernels import accumulate_tick, shape_clearances
 from toolbox.params import RobotParams
 from toolbox.simulate import RunResult
 from toolbox.world import clearance
@@ -164,7 +164,12 @@ def min_clearance(result: RunResult) -> NDArray[np.float64]:
     flat = result.states.reshape(ticks * n, 5)
     if obs.ndim == 3:
         obs = np.broadcast_to(obs[None], (ticks, *obs.shape)).reshape(ticks * n, *obs.shape[1:])
-    gaps = clearance(flat, obs, 0.0).reshape(ticks, n) - result.robot_radius[None, :]
+    gaps = clearance(flat, obs, 0.0)
+    if result.shapes is not None:  # SPEC §9: polygons, walls and maps too
+        assert result.shape_world is not None
+        world = np.broadcast_to(result.shape_world, (ticks, n)).reshape(-1)
+        gaps = shape_clearances(flat, world, result.shapes, gaps)
+    gaps = gaps.reshape(ticks, n) - result.robot_radius[None, :]
     return np.asarray(np.where(_alive(result), gaps, np.inf).min(axis=0))
 
 

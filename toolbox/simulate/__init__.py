@@ -29,7 +29,7 @@ from toolbox.avoidance.base import PassThrough
 from toolbox.faults import fault_streams
 from toolbox.model import Model, check_model
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams, ZoneParams
-from toolbox.simulate.batch import _Batch, _stack_obstacles
+from toolbox.simulate.batch import _Batch, _stack_obstacles, _stack_shapes
 from toolbox.simulate.checks import (
     MAX_HEADING as MAX_HEADING,
 )
@@ -175,6 +175,7 @@ def simulate(
         controller = controller.with_path(path)
 
     obstacles = _stack_obstacles(scenarios)
+    shapes, shape_world = _stack_shapes(scenarios)
     goals = np.array([s.final_point for s in scenarios])
     p_model = np.array([r.model_parameters for r in robots])
     v_max = np.array([r.v_max for r in robots])
@@ -227,7 +228,11 @@ def simulate(
             sim.dt,
             faults,
             fault_streams(seeds) if faults.per_ray else None,
+            shapes,
+            shape_world,
         ),
+        shapes=shapes,
+        shape_world=shape_world,
     )
     logs = _run(batch, controller, avoidance, tick_fns)
     return RunResult(
@@ -263,4 +268,6 @@ def simulate(
         if logs.accumulator is None
         else logs.accumulator.result(np.array(OUTCOMES)[logs.outcome], logs.end_tick),
         diverged_in=np.array(STAGES)[logs.stage],
+        shapes=shapes,
+        shape_world=None if shapes is None else shape_world,
     )

@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from toolbox.kernels import clearances
+from toolbox.kernels import clearances, shape_clearances
 from toolbox.params import SimParams
+from toolbox.shapes import ShapeArrays, pack_shapes
 from toolbox.simulate.result import _COLLISION, _DIVERGED, _GOAL, _RUNNING, _STALLED, _TIMEOUT
 from toolbox.simulate.scans import _Scanner
 from toolbox.trajectories import remaining_length
@@ -33,6 +34,26 @@ def _stack_obstacles(scenarios: list[Scenario]) -> NDArray[np.float64]:
     return out
 
 
+def _stack_shapes(
+    scenarios: list[Scenario],
+) -> tuple[ShapeArrays | None, NDArray[np.int64]]:
+    """The polygons, walls and maps of the worlds, packed once per distinct scenario.
+
+    None (and zeros) when no world holds any: a world of circles runs as it always has.
+    """
+    index = np.zeros(len(scenarios), dtype=np.int64)
+    if not any(s.has_shapes for s in scenarios):
+        return None, index
+    first: dict[int, int] = {}
+    worlds: list[tuple[Any, Any, Any]] = []
+    for i, s in enumerate(scenarios):
+        if id(s) not in first:
+            first[id(s)] = len(worlds)
+            worlds.append((s.polygons, s.walls, s.grid))
+        index[i] = first[id(s)]
+    return pack_shapes(worlds), index
+
+
 @dataclass(frozen=True, eq=False)
 class _Batch:
     """What every robot of a batch run is: per-robot arrays ``(n, ...)`` and the settings."""
@@ -52,6 +73,13 @@ class _Batch:
     window: int
     sim: SimParams
     scanner: _Scanner
+    shapes: ShapeArrays | None = None
+    shape_world: NDArray[np.int64] | None = None
+
+    @cached_property
+    def has_obstacles(self) -> bool:
+        """Whether any world holds anything to collide with."""
+        return self.obstacles.shape[-2] > 0 or self.shapes is not None
 
     @cached_property
     def state_bounds(self) -> NDArray[np.float64]:
@@ -82,7 +110,14 @@ class _Batch:
         :func:`toolbox.world.clearance` the tests hold it to).
         """
         obs, world = self.worlds
-        return clearances(x, obs, world[rows], self.radius[rows])
+        gap = clearances(x, obs, world[rows], self.radius[rows])
+        if self.shapes is None:
+            return gap
+        # SPEC §9: the disc against every geometry; the circles' distances bound the search.
+        assert self.shape_world is not None
+        bound = gap + self.radius[rows]
+        dist = shape_clearances(x, self.shape_world[rows], self.shapes, bound)
+        return np.asarray(dist - self.radius[rows])
 
     @cached_property
     def first_limit(self) -> int:
@@ -159,7 +194,7 @@ class _Batch:
         if self.path is not None:
             reached &= index == self.path.shape[0] - 1
         # A new array: the flags below are read again for the codes.
-        ended = collided | reached if self.obstacles.shape[-2] else reached.copy()
+        ended = collided | reached if self.has_obstacles else reached.copy()
         if diverged is not None:
             ended |= diverged
         if k >= self.first_limit:

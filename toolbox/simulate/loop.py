@@ -69,9 +69,12 @@ def _accumulator(b: _Batch) -> Any:
         return None
     from toolbox.metrics import MetricAccumulator  # metrics imports this module
 
-    return MetricAccumulator(
+    acc = MetricAccumulator(
         b.start, b.goals, b.obstacles, b.radius, b.limits, b.sim.clamp_before_filter, b.sim.dt
     )
+    if b.shapes is not None:  # the start's gap to every geometry, as each tick's (SPEC §9)
+        acc.totals[:, 1] = b.clearance(b.start, np.arange(b.size))
+    return acc
 
 
 #: Where each logged quantity lies in a log row (the law's memory follows from _MEMORY on).
@@ -142,7 +145,7 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
         or faults.delay > 0
         or (b.scanner.every - 1) * b.sim.dt > b.sim.max_scan_age
     )
-    has_obstacles = b.obstacles.shape[-2] > 0
+    has_obstacles = b.has_obstacles
     # A log row per robot and logged tick: target, raw, filtered and applied command, the
     # state after the tick, the look-ahead index, the law's memory.
     width, mem_slot = _MEMORY + m, slice(_MEMORY, _MEMORY + m)

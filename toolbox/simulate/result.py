@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.sensors import Scan
+from toolbox.shapes import ShapeArrays
 
 __all__ = ["OUTCOMES", "STAGES", "RunResult"]
 
@@ -93,6 +94,10 @@ class RunResult:
         For a ``diverged`` run the stage of its last tick that produced the bad value
         (:data:`STAGES`: ``controller``, ``filter`` or ``step``), else ``""``; its
         ``end_tick`` is that tick (1-based, as every end).
+    shapes : toolbox.shapes.ShapeArrays, optional
+        The worlds' polygons, walls and maps (SPEC §9); None in worlds of circles.
+    shape_world : ndarray of int, shape (n,), optional
+        Each robot's world in ``shapes``.
     """
 
     t: NDArray[np.float64]
@@ -125,6 +130,8 @@ class RunResult:
     metrics: dict[str, NDArray[Any]] | None = None
     diverged_in: NDArray[np.str_] | None = None
     scan_poses: NDArray[np.float64] | None = None
+    shapes: ShapeArrays | None = None
+    shape_world: NDArray[np.int64] | None = None
 
     @property
     def n(self) -> int:
@@ -235,6 +242,8 @@ class RunResult:
             if self.metrics is None
             else {key: v[s].copy() for key, v in self.metrics.items()},
             diverged_in=None if self.diverged_in is None else self.diverged_in[s],
+            shapes=self.shapes,
+            shape_world=None if self.shape_world is None else self.shape_world[s],
         )
 
 

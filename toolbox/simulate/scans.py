@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from toolbox.faults import corrupt, unknown_scan
 from toolbox.params import FaultParams, LidarParams
 from toolbox.sensors import Scan, lidar_scan
+from toolbox.shapes import ShapeArrays
 
 
 class _Scanner:
@@ -36,8 +37,12 @@ class _Scanner:
         dt: float = 0.02,
         faults: FaultParams | None = None,
         fault_rngs: list[np.random.Generator] | None = None,
+        shapes: ShapeArrays | None = None,
+        shape_world: NDArray[np.int64] | None = None,
     ) -> None:
         self.obstacles, self.lidar, self.rngs, self.every = obstacles, lidar, rngs, every
+        # SPEC §9's polygons, walls and maps, and each robot's world among them.
+        self.shapes, self.shape_world = shapes, shape_world
         self.needed, self.record, self.dt = needed, record, dt
         self.faults = faults or FaultParams()
         self.fault_rngs = fault_rngs
@@ -62,11 +67,26 @@ class _Scanner:
             rngs = None if self.rngs is None else [self.rngs[i] for i in rows]
             f_rngs = None if self.fault_rngs is None else [self.fault_rngs[i] for i in rows]
             x = state[rows]
-        new = lidar_scan(x, obs, self.lidar, rngs, time=t)
+        new = self._scan(x, obs, rngs, t, rows)
         if self.faults.per_ray:
             assert f_rngs is not None
             new = corrupt(new, self.faults, f_rngs)
         return new
+
+    def _scan(
+        self,
+        x: NDArray[np.float64],
+        obs: NDArray[np.float64],
+        rngs: Any,
+        t: float | None,
+        rows: Any,
+    ) -> Scan:
+        """The LiDAR of the robots ``rows`` (all when None) at the states ``x``."""
+        if self.shapes is None:
+            return lidar_scan(x, obs, self.lidar, rngs, time=t)
+        assert self.shape_world is not None
+        world = self.shape_world if rows is None else self.shape_world[rows]
+        return lidar_scan(x, obs, self.lidar, rngs, time=t, shapes=self.shapes, world=world)
 
     def _deliver(self, new: Scan, rows: Any) -> None:
         """Merge a new scan into the batch's and hand the filter what has arrived by now."""
@@ -101,7 +121,7 @@ class _Scanner:
         if self.needed:
             new = self._take(0, state, None)
             if new is None:  # frozen from the start: the filter never sees a scan
-                new = lidar_scan(state, self.obstacles, self.lidar, self.rngs, time=0.0)
+                new = self._scan(state, self.obstacles, self.rngs, 0.0, None)
                 self.latest, self.scan = new, unknown_scan(new)
             elif self.faults.delay:
                 # Nothing has reached the filter yet; the scan of tick 0 arrives `delay`
@@ -164,5 +184,5 @@ class _Scanner:
     def final(self, state: NDArray[np.float64]) -> Scan:
         """The last scan of the run; one from the final state if none was needed."""
         if self.scan is None:
-            self.scan = lidar_scan(state, self.obstacles, self.lidar, self.rngs)
+            self.scan = self._scan(state, self.obstacles, self.rngs, None, None)
         return self.scan
