@@ -25,6 +25,7 @@ from toolbox.controllers import MPCController, PIDController
 from toolbox.model import BatchStep, build_model, rk4
 from toolbox.params import DT, DWAClassicParams, MPCParams, PIDParams, RobotParams, SimParams
 from toolbox.sensors import lidar_scan
+from toolbox.shapes import OccupancyGrid, check_polygon, pack_shapes
 from toolbox.simulate import simulate
 from toolbox.trajectories import figure_eight
 from toolbox.world import Scenario, clutter, load_scenario
@@ -227,6 +228,52 @@ def bench_dwa_classic(
     }
 
 
+def bench_shape_scans(world: Scenario, repeats: int) -> dict[str, float]:
+    """Median wall time of one 72-ray scan of one robot: 20 circles, a map, polygons.
+
+    The map is 400 × 400 cells of 5 cm (20 m square) with a border and 40 random blocks;
+    the polygon world is ten non-convex polygons of 20 edges (200 edges) about the robot.
+    Each is a whole ``lidar_scan`` call, as the simulator makes it.
+    """
+    rng = np.random.default_rng(0)
+    cells = np.zeros((400, 400), dtype=np.int8)
+    cells[[0, -1], :] = cells[:, [0, -1]] = 1
+    for _ in range(40):
+        i, j = rng.integers(10, 380, 2)
+        cells[j : j + rng.integers(4, 20), i : i + rng.integers(4, 20)] = 1
+    cells[190:210, 190:210] = 0  # the robot's spot, free
+    grid = OccupancyGrid(cells, 0.05, [-10.0, -10.0, 0.0])
+    polygons = []
+    for k in range(10):
+        centre = 6.0 * np.array([np.cos(0.63 * k), np.sin(0.63 * k)])
+        ang = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+        r = rng.uniform(0.4, 1.2, 20)
+        polygons.append(check_polygon(centre + np.c_[r * np.cos(ang), r * np.sin(ang)]))
+    no_walls = np.zeros((0, 5))
+    map_shapes = pack_shapes([((), no_walls, grid)])
+    poly_shapes = pack_shapes([(polygons, no_walls, None)])
+    pose = np.array([[0.0, 0.0, 0.3]])
+    none = np.zeros((0, 3))
+    cases: dict[str, Callable[[], object]] = {
+        "circles": lambda: lidar_scan(np.array([[*world.start]]), world.obstacles),
+        "map": lambda: lidar_scan(pose, none, shapes=map_shapes),
+        "polygons": lambda: lidar_scan(pose, none, shapes=poly_shapes),
+    }
+    out = {}
+    calls = 2000
+    for name, fn in cases.items():
+        fn()  # compile or load the kernels once
+
+        def timed(fn: Callable[[], object] = fn) -> float:
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            return (time.perf_counter() - t0) / calls
+
+        out[name] = statistics.median(repeat(timed, repeats))
+    return out
+
+
 class Figures:
     """Every figure of one run: printed as it is measured, then written to results.json."""
 
@@ -393,6 +440,19 @@ def main() -> int:
             "us",
             scale=1e6,
             target=150e-6,
+        )
+
+    # Issue 24: worlds beyond circles; a scan of a map or of polygons beside one of circles.
+    scans = bench_shape_scans(world, args.repeats)
+    fig.add("72-ray scan, one robot, 20 circles: median", scans["circles"], "us", scale=1e6)
+    for key, label in (("map", "400 x 400-cell map"), ("polygons", "200-edge polygon world")):
+        fig.add(f"72-ray scan, one robot, {label}: median", scans[key], "us", scale=1e6)
+        fig.add(
+            f"  ratio {label} / 20 circles",
+            scans[key] / scans["circles"],
+            "x",
+            target=3.0,
+            shown=f"{scans[key] / scans['circles']:.2f} x",
         )
 
     # Throughput against batch size, each robot counted while its run lasts.
