@@ -242,7 +242,7 @@ def bench_shape_scans(world: Scenario, repeats: int) -> dict[str, float]:
         i, j = rng.integers(10, 380, 2)
         cells[j : j + rng.integers(4, 20), i : i + rng.integers(4, 20)] = 1
     cells[190:210, 190:210] = 0  # the robot's spot, free
-    grid = OccupancyGrid(cells, 0.05, [-10.0, -10.0, 0.0])
+    grid = OccupancyGrid(cells, 0.05, np.array([-10.0, -10.0, 0.0]))
     polygons = []
     for k in range(10):
         centre = 6.0 * np.array([np.cos(0.63 * k), np.sin(0.63 * k)])
