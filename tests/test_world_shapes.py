@@ -12,6 +12,7 @@ from toolbox import PIDController, simulate
 from toolbox.avoidance import SafetyFilter
 from toolbox.metrics import min_clearance
 from toolbox.params import RobotParams, SimParams
+from toolbox.sensors import lidar_scan
 from toolbox.world import Scenario, load_scenario, scenario_names
 
 R = RobotParams().robot_radius
@@ -161,3 +162,81 @@ def test_a_robot_runs_into_the_occupied_cells_of_a_map(tmp_path):
     assert r.outcome.tolist() == ["collision"]
     x = r.states[: int(r.end_tick[0]) + 1, 0, 0]
     assert x[-1] > 5.0 - R >= x[-2]
+
+
+def test_movers_follow_their_paths_by_hand():
+    from toolbox.shapes import Mover
+
+    # A 3-4-5 right triangle run as a loop: 12 m round; bounce runs 0 -> 7 m and back.
+    tri = [[0.0, 0.0], [3.0, 0.0], [3.0, 4.0]]
+    loop, bounce = Mover(0.2, tri, 2.0, "loop"), Mover(0.2, tri, 2.0, "bounce")
+    np.testing.assert_allclose(loop.circle(0.0), [0.0, 0.0, 0.2])  # the first point at t = 0
+    np.testing.assert_allclose(loop.circle(2.5), [3.0, 2.0, 0.2])  # 5 m: 2 m up the second
+    np.testing.assert_allclose(loop.circle(4.5), [3.0 - 0.6 * 2.0, 4.0 - 0.8 * 2.0, 0.2])
+    np.testing.assert_allclose(loop.circle(6.0 + 2.5), loop.circle(2.5))  # period 6 s
+    np.testing.assert_allclose(bounce.circle(3.5), [3.0, 4.0, 0.2])  # the end at 7 m
+    np.testing.assert_allclose(bounce.circle(5.0), [3.0, 1.0, 0.2])  # 3 m back down
+    np.testing.assert_allclose(bounce.circle(7.0 + 0.5), [1.0, 0.0, 0.2])  # period 7 s
+    for bad, match in (
+        ({"radius": 0.0}, "radius must be finite and > 0"),
+        ({"speed": -1.0}, "speed must be finite and >= 0"),
+        ({"mode": "wrap"}, "mode must be 'loop' or 'bounce'"),
+        ({"path": [[0.0, 0.0]]}, "at least 2 points"),
+        ({"path": [[0.0, 0.0], [float("nan"), 1.0]]}, "finite"),
+    ):
+        kw = {"radius": 0.2, "path": tri, "speed": 1.0, "mode": "loop", **bad}
+        with pytest.raises(ValueError, match=match):
+            Mover(**kw)
+
+
+def test_movers_in_a_file_are_seen_by_the_lidar_and_collided_with(tmp_path):
+    # A mover crossing the robot's line at x = 3: from (3, -4) up to (3, 4) and back at
+    # 1 m/s. At t = 4 s it is at (3, 0).
+    path = write_scenario(
+        tmp_path,
+        "[[movers]]\nradius = 0.5\npath = [[3.0, -4.0], [3.0, 4.0]]\nspeed = 1.0\n"
+        'mode = "bounce"\n',
+    )
+    world = load_scenario(path)
+    assert len(world.movers) == 1 and world.movers[0].mode == "bounce"
+    again = Scenario(**json.loads(json.dumps(world.to_dict())))
+    np.testing.assert_array_equal(again.movers[0].path, world.movers[0].path)
+    from toolbox.simulate.batch import _Movers
+
+    movers = _Movers([world])
+    np.testing.assert_allclose(movers.at(4.0)[0], [[3.0, 0.0, 0.5]])
+    # The PID robot drives along y = 0 into the mover's path; it collides with it, and the
+    # collision lies where the mover was at that tick.
+    r = simulate(world, PIDController(), sim=SimParams(record_scans=True))
+    end = int(r.end_tick[0])
+    assert r.outcome.tolist() == ["collision"]
+    centre = world.movers[0].circle(end * SimParams().dt)
+    gap = math.hypot(*(r.states[end, 0, :2] - centre[:2])) - 0.5 - R
+    assert gap < 0 and gap > -0.05
+    assert min_clearance(r)[0] == pytest.approx(gap, abs=1e-12)
+    # Each recorded scan saw the mover where it was at that scan's time.
+    for k in (0, len(r.scan_ticks) // 2, len(r.scan_ticks) - 1):
+        c = world.movers[0].circle(r.scan_ticks[k] * SimParams().dt)
+        want = lidar_scan(r.scan_poses[k], [c]).ranges
+        np.testing.assert_allclose(r.scans[k], want, rtol=0, atol=1e-12)
+    assert (r.scans[-1, 0] < 10.0).sum() >= 3
+
+
+def test_light_logs_count_shapes_and_movers_as_full_logs_do(tmp_path):
+    from toolbox.shapes import Mover
+
+    world = Scenario(
+        name="mixed", start=[0.0, 0.0, 0.0], goal=[6.0, 0.0], t_max=20.0,
+        walls=[[1.0, 0.6, 5.0, 0.6, 0.1]], polygons=[[[2.0, -1.5], [4.0, -1.5], [3.0, -0.7]]],
+        movers=[Mover(0.3, [[5.0, -3.0], [5.0, 3.0]], 0.5, "bounce")],
+    )  # fmt: skip
+    full = simulate(world, PIDController())
+    light = simulate(world, PIDController(), sim=SimParams(log_every=0, record_scans=False))
+    assert full.outcome.tolist() == light.outcome.tolist()
+    assert light.metrics is not None
+    np.testing.assert_allclose(light.metrics["min_clearance_m"], min_clearance(full), atol=1e-12)
+    with pytest.raises(ValueError, match="overlaps a mover at t = 0"):
+        simulate(
+            Scenario(**{**world.to_dict(), "movers": [Mover(0.3, [[0.1, 0], [1, 0]], 1, "loop")]}),
+            PIDController(),
+        )

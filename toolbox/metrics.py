@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from toolbox.geometry import Input, State, wheel_speeds
 from toolbox.kernels import accumulate_tick, shape_clearances
 from toolbox.params import RobotParams
+from toolbox.shapes import mover_circles
 from toolbox.simulate import RunResult
 from toolbox.world import clearance
 
@@ -169,7 +170,15 @@ def min_clearance(result: RunResult) -> NDArray[np.float64]:
         assert result.shape_world is not None
         world = np.broadcast_to(result.shape_world, (ticks, n)).reshape(-1)
         gaps = shape_clearances(flat, world, result.shapes, gaps)
-    gaps = gaps.reshape(ticks, n) - result.robot_radius[None, :]
+    gaps = gaps.reshape(ticks, n)
+    if result.movers is not None:  # where each robot's movers were at each logged time
+        for i, movers in enumerate(result.movers):
+            if movers:
+                circles = np.stack([mover_circles(movers, t) for t in result.t])
+                pos = result.states[:, i, :2]
+                d = np.hypot(*(circles[..., :2] - pos[:, None, :]).transpose(2, 0, 1))
+                gaps[:, i] = np.minimum(gaps[:, i], (d - circles[..., 2]).min(axis=1))
+    gaps = gaps - result.robot_radius[None, :]
     return np.asarray(np.where(_alive(result), gaps, np.inf).min(axis=0))
 
 

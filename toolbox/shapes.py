@@ -35,12 +35,14 @@ __all__ = [
     "MAX_MAP_CELLS",
     "MAX_POLYGON_POINTS",
     "MAX_SEGMENTS",
+    "Mover",
     "OccupancyGrid",
     "ShapeArrays",
     "check_polygon",
     "check_walls",
     "load_map",
     "map_cells",
+    "mover_circles",
     "pack_shapes",
     "read_pgm",
 ]
@@ -672,3 +674,124 @@ def pack_shapes(
         grids=np.array(grids, dtype=np.int64).reshape(-1, 3),
         grid_frames=np.array(frames, dtype=np.float64).reshape(-1, 4),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class Mover:
+    """A circle moving along a path at a constant speed, SPEC §9's ``[[movers]]``.
+
+    It starts at the path's first point at t = 0. ``loop`` runs the path closed (from the
+    last point back to the first) round and round; ``bounce`` runs it to its end and back.
+
+    Parameters
+    ----------
+    radius : float
+        Radius of the circle [m], > 0.
+    path : array_like, shape (k, 2)
+        Waypoints [m], ``k >= 2``, consecutive ones distinct.
+    speed : float
+        Speed along the path [m/s], >= 0.
+    mode : str
+        ``"loop"`` or ``"bounce"``.
+
+    Examples
+    --------
+    >>> m = Mover(0.3, [[0.0, 0.0], [2.0, 0.0]], 1.0, "bounce")
+    >>> m.circle(3.0).tolist()  # 3 m along a 2 m path and back
+    [1.0, 0.0, 0.3]
+    """
+
+    radius: float
+    path: NDArray[np.float64]
+    speed: float
+    mode: str = "loop"
+
+    def __post_init__(self) -> None:
+        radius = _number(self.radius, "mover radius", "finite and > 0 [m]")
+        if not 0 < radius <= MAX_EXTENT:
+            raise ValueError(f"mover radius must be finite and > 0 [m], got {self.radius!r}")
+        speed = _number(self.speed, "mover speed", "finite and >= 0 [m/s]")
+        if speed < 0:
+            raise ValueError(f"mover speed must be finite and >= 0 [m/s], got {self.speed!r}")
+        if self.mode not in ("loop", "bounce"):
+            raise ValueError(f"mover mode must be 'loop' or 'bounce', got {self.mode!r}")
+        path = _finite_array(self.path, "mover path", "a list of at least 2 points [x, y]", 2)
+        if path.shape[0] < 2:
+            raise ValueError(f"mover path must hold at least 2 points, got {path.shape[0]}")
+        if np.any(np.all(np.diff(path, axis=0) == 0, axis=1)):
+            raise ValueError("mover path must not repeat a point twice in a row")
+        path.setflags(write=False)
+        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "speed", speed)
+        object.__setattr__(self, "path", path)
+
+    def _legs(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The points of the run (closed for a loop) and the arc length at each."""
+        pts = np.vstack([self.path, self.path[:1]]) if self.mode == "loop" else self.path
+        if self.mode == "loop" and np.array_equal(self.path[0], self.path[-1]):
+            pts = self.path  # given closed already
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        return pts, arc
+
+    def circle(self, t: float) -> NDArray[np.float64]:
+        """The circle ``[x, y, radius]`` at time ``t`` [s], shape (3,).
+
+        Parameters
+        ----------
+        t : float
+            Time [s], >= 0.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            Its centre [m] and radius [m].
+        """
+        pts, arc = self._legs()
+        length = arc[-1]
+        s = self.speed * t
+        if self.mode == "loop":
+            s = s % length
+        else:
+            s = s % (2 * length)
+            s = 2 * length - s if s > length else s
+        x = np.interp(s, arc, pts[:, 0])
+        y = np.interp(s, arc, pts[:, 1])
+        return np.array([x, y, self.radius])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values; ``Mover(**m.to_dict())`` rebuilds ``m``.
+
+        Returns
+        -------
+        dict
+            ``radius``, ``path`` as nested lists, ``speed`` and ``mode``.
+        """
+        return {
+            "radius": self.radius,
+            "path": self.path.tolist(),
+            "speed": self.speed,
+            "mode": self.mode,
+        }
+
+
+def mover_circles(movers: Sequence[Mover], t: float) -> NDArray[np.float64]:
+    """The circles of ``movers`` at time ``t`` [s], shape (len(movers), 3).
+
+    Parameters
+    ----------
+    movers : sequence of Mover
+        The moving circles.
+    t : float
+        Time [s].
+
+    Returns
+    -------
+    ndarray, shape (m, 3)
+        ``[x, y, radius]`` per mover.
+
+    Examples
+    --------
+    >>> mover_circles([Mover(0.2, [[0, 0], [1, 0], [1, 1]], 0.5, "loop")], 2.5).round(6).tolist()
+    [[1.0, 0.25, 0.2]]
+    """
+    return np.array([m.circle(t) for m in movers]).reshape(-1, 3)

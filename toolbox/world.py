@@ -28,11 +28,13 @@ from toolbox.kernels import shape_clearances
 from toolbox.params import RobotParams
 from toolbox.sensors import check_obstacles
 from toolbox.shapes import (
+    Mover,
     OccupancyGrid,
     ShapeArrays,
     check_polygon,
     check_walls,
     load_map,
+    mover_circles,
     pack_shapes,
 )
 
@@ -233,7 +235,7 @@ def _count(value: Any) -> int:
 
 
 #: The fields of SPEC §9's geometry beside the circles.
-_SHAPE_FIELDS = ("polygons", "walls", "grid")
+_SHAPE_FIELDS = ("polygons", "walls", "grid", "movers")
 
 #: What a scenario's name may be: it is used in file names, so no separator, no leading dot.
 _NAME = re.compile(r"[A-Za-z0-9_+#][A-Za-z0-9_.+#-]{0,63}")
@@ -273,6 +275,10 @@ class Scenario:
     grid : OccupancyGrid or mapping, optional
         A map_server map (:func:`toolbox.shapes.load_map`), or its
         :meth:`~toolbox.shapes.OccupancyGrid.to_dict`; occupied and unknown cells are solid.
+    movers : sequence of Mover or mapping
+        Circles moving along paths (:class:`toolbox.shapes.Mover`, or its ``to_dict``),
+        each at its path's first point at t = 0; the LiDAR sees them and the robot collides
+        with them where they are at each tick.
     """
 
     name: str
@@ -287,6 +293,7 @@ class Scenario:
     polygons: tuple[NDArray[np.float64], ...] = ()
     walls: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 5)))
     grid: OccupancyGrid | None = None
+    movers: tuple[Mover, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
@@ -351,6 +358,17 @@ class Scenario:
             raise ValueError(
                 f"{who}: grid must be an OccupancyGrid or None, got {_typed(self.grid)}"
             )
+        if isinstance(self.movers, (str, bytes, Mapping)) or not isinstance(self.movers, Sequence):
+            raise ValueError(
+                f"{who}: movers must be a sequence of Mover, got {_typed(self.movers)}"
+            )
+        movers = []
+        for i, m in enumerate(self.movers):
+            try:
+                movers.append(m if isinstance(m, Mover) else Mover(**m))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{who}: movers[{i}]: {exc}") from None
+        set_(self, "movers", tuple(movers))
 
     @property
     def has_shapes(self) -> bool:
@@ -427,6 +445,8 @@ class Scenario:
                     out[f.name] = [p.tolist() for p in value]
                 elif f.name == "walls" and value.shape[0]:
                     out[f.name] = value.tolist()
+                elif f.name == "movers" and value:
+                    out[f.name] = [m.to_dict() for m in value]
                 continue
             out[f.name] = value.tolist() if isinstance(value, np.ndarray) else value
         return out
@@ -459,7 +479,8 @@ def validate_scenario(scenario: Scenario, robot: RobotParams | None = None) -> S
     ------
     ValueError
         When the robot disc at the start, or at the goal (the last waypoint of a path),
-        overlaps an obstacle.
+        overlaps an obstacle (a circle, polygon, wall or solid map cell), or at the start a
+        mover where it is at t = 0.
     """
     robot = robot or RobotParams()
     obs = scenario.obstacles
@@ -483,6 +504,14 @@ def validate_scenario(scenario: Scenario, robot: RobotParams | None = None) -> S
                 f"the {what} ({point[0]:g}, {point[1]:g}) overlaps obstacle {j} at "
                 f"({x:g}, {y:g}) with radius {r:g} m"
             )
+    if scenario.movers:
+        circles = mover_circles(scenario.movers, 0.0)
+        gap = clearance(scenario.start[None, :2], circles, robot.robot_radius)[0]
+        if gap < 0:
+            raise ValueError(
+                f"scenario {scenario.name!r}: the robot disc (radius {robot.robot_radius:g} m) at "
+                f"the start overlaps a mover at t = 0"
+            )
     return scenario
 
 
@@ -501,6 +530,7 @@ _SCENARIO_KEYS = {
     "polygons",
     "walls",
     "map",
+    "movers",
 }
 _CLUTTER_KEYS = {"n_obstacles", "radius_min", "radius_max", "area", "min_gap", "keep_out"}
 #: Most circles :func:`clutter` places. Each draw is checked against every circle placed, and
@@ -718,6 +748,18 @@ def _shapes_of(data: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
         walls.append([*t["a"], *t["b"], thickness])
     if walls:
         out["walls"] = check_walls(walls, f"{source}: walls")
+    movers = []
+    keys = {"radius", "path", "speed", "mode"}
+    for i, t in enumerate(_table_list(data, "movers", keys, source)):
+        for key in sorted(keys):
+            if key not in t:
+                raise ValueError(f"{source}: missing key 'movers[{i}].{key}'")
+        try:
+            movers.append(Mover(**t))
+        except ValueError as exc:
+            raise ValueError(f"{source}: movers[{i}]: {exc}") from None
+    if movers:
+        out["movers"] = tuple(movers)
     if "map" in data:
         table = data["map"]
         if not isinstance(table, dict):
@@ -760,7 +802,7 @@ def _from_mapping(
             raise ValueError(
                 f"{source}: a clutter scenario generates its obstacles; drop 'obstacles'"
             )
-        for key in ("polygons", "walls", "map"):
+        for key in ("polygons", "walls", "map", "movers"):
             if key in data:
                 raise ValueError(f"{source}: a clutter scenario holds circles only; drop {key!r}")
         extra = {k: data[k] for k in ("t_max",) if k in data}
@@ -775,7 +817,8 @@ def _from_mapping(
             )
         except (TypeError, ValueError) as exc:  # the file's values: name the file
             raise ValueError(f"{source}: {exc}") from None
-    kwargs = {k: v for k, v in data.items() if k not in ("clutter", "polygons", "walls", "map")}
+    skip = ("clutter", "polygons", "walls", "map", "movers")
+    kwargs = {k: v for k, v in data.items() if k not in skip}
     kwargs.update(_shapes_of(data, source, base or Path(".")))
     if seed is not None:
         kwargs["seed"] = seed

@@ -29,7 +29,7 @@ from toolbox.avoidance.base import PassThrough
 from toolbox.faults import fault_streams
 from toolbox.model import Model, check_model
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams, ZoneParams
-from toolbox.simulate.batch import _Batch, _stack_obstacles, _stack_shapes
+from toolbox.simulate.batch import _Batch, _stack_movers, _stack_obstacles, _stack_shapes
 from toolbox.simulate.checks import (
     MAX_HEADING as MAX_HEADING,
 )
@@ -176,6 +176,7 @@ def simulate(
 
     obstacles = _stack_obstacles(scenarios)
     shapes, shape_world = _stack_shapes(scenarios)
+    movers = _stack_movers(scenarios)
     goals = np.array([s.final_point for s in scenarios])
     p_model = np.array([r.model_parameters for r in robots])
     v_max = np.array([r.v_max for r in robots])
@@ -230,9 +231,11 @@ def simulate(
             fault_streams(seeds) if faults.per_ray else None,
             shapes,
             shape_world,
+            movers,
         ),
         shapes=shapes,
         shape_world=shape_world,
+        movers=movers,
     )
     logs = _run(batch, controller, avoidance, tick_fns)
     return RunResult(
@@ -270,4 +273,5 @@ def simulate(
         diverged_in=np.array(STAGES)[logs.stage],
         shapes=shapes,
         shape_world=None if shapes is None else shape_world,
+        movers=None if movers is None else tuple(movers.per_robot),
     )

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from toolbox.kernels import clearances, shape_clearances
 from toolbox.params import SimParams
-from toolbox.shapes import ShapeArrays, pack_shapes
+from toolbox.shapes import ShapeArrays, mover_circles, pack_shapes
 from toolbox.simulate.result import _COLLISION, _DIVERGED, _GOAL, _RUNNING, _STALLED, _TIMEOUT
 from toolbox.simulate.scans import _Scanner
 from toolbox.trajectories import remaining_length
@@ -54,6 +54,45 @@ def _stack_shapes(
     return pack_shapes(worlds), index
 
 
+class _Movers:
+    """The movers of each robot's world (SPEC §9): their circles at a time, per robot.
+
+    Circles of radius 0 pad the worlds with fewer movers.
+    """
+
+    def __init__(self, scenarios: list[Scenario]) -> None:
+        self.per_robot = [s.movers for s in scenarios]
+        self.width = max(len(m) for m in self.per_robot)
+        self._cache: tuple[float, NDArray[np.float64]] | None = None
+
+    def at(self, t: float) -> NDArray[np.float64]:
+        """Every robot's movers at ``t`` [s], shape (n, M, 3); the last time's is kept."""
+        if self._cache is not None and self._cache[0] == t:
+            return self._cache[1]
+        out = np.zeros((len(self.per_robot), self.width, 3))
+        seen: dict[int, NDArray[np.float64]] = {}
+        for i, movers in enumerate(self.per_robot):
+            if id(movers) not in seen:
+                seen[id(movers)] = mover_circles(movers, t)
+            out[i, : len(movers)] = seen[id(movers)]
+        self._cache = (t, out)
+        return out
+
+    def with_static(self, static: NDArray[np.float64], t: float, rows: Any) -> NDArray[np.float64]:
+        """The static circles and the movers at ``t`` of the robots ``rows``, (r, m + M, 3)."""
+        moving = self.at(t)[rows]
+        fixed = static if static.ndim == 3 else static[None]
+        fixed = np.broadcast_to(
+            fixed if static.ndim == 2 else fixed[rows], (moving.shape[0], *fixed.shape[1:])
+        )
+        return np.concatenate([fixed, moving], axis=1)
+
+
+def _stack_movers(scenarios: list[Scenario]) -> _Movers | None:
+    """The batch's movers; None when no world holds any."""
+    return _Movers(scenarios) if any(s.movers for s in scenarios) else None
+
+
 @dataclass(frozen=True, eq=False)
 class _Batch:
     """What every robot of a batch run is: per-robot arrays ``(n, ...)`` and the settings."""
@@ -75,11 +114,12 @@ class _Batch:
     scanner: _Scanner
     shapes: ShapeArrays | None = None
     shape_world: NDArray[np.int64] | None = None
+    movers: _Movers | None = None
 
     @cached_property
     def has_obstacles(self) -> bool:
         """Whether any world holds anything to collide with."""
-        return self.obstacles.shape[-2] > 0 or self.shapes is not None
+        return self.obstacles.shape[-2] > 0 or self.shapes is not None or self.movers is not None
 
     @cached_property
     def state_bounds(self) -> NDArray[np.float64]:
@@ -101,7 +141,7 @@ class _Batch:
             return self.obstacles[None], np.zeros(self.size, dtype=np.int64)
         return self.obstacles, np.arange(self.size, dtype=np.int64)
 
-    def clearance(self, x: NDArray[np.float64], rows: Any) -> NDArray[np.float64]:
+    def clearance(self, x: NDArray[np.float64], rows: Any, t: float = 0.0) -> NDArray[np.float64]:
         """SPEC §7's clearance of the robots ``rows`` at the states ``x`` [m], ``(len(x),)``.
 
         The gap between each robot's disc and the nearest circle of its world; negative is a
@@ -110,7 +150,11 @@ class _Batch:
         :func:`toolbox.world.clearance` the tests hold it to).
         """
         obs, world = self.worlds
-        gap = clearances(x, obs, world[rows], self.radius[rows])
+        if self.movers is None:
+            gap = clearances(x, obs, world[rows], self.radius[rows])
+        else:  # the movers where they are at t (SPEC §9), each robot's beside its circles
+            obs = self.movers.with_static(self.obstacles, t, rows)
+            gap = clearances(x, obs, np.arange(x.shape[0]), self.radius[rows])
         if self.shapes is None:
             return gap
         # SPEC §9: the disc against every geometry; the circles' distances bound the search.

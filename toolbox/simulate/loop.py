@@ -72,7 +72,7 @@ def _accumulator(b: _Batch) -> Any:
     acc = MetricAccumulator(
         b.start, b.goals, b.obstacles, b.radius, b.limits, b.sim.clamp_before_filter, b.sim.dt
     )
-    if b.shapes is not None:  # the start's gap to every geometry, as each tick's (SPEC §9)
+    if b.shapes is not None or b.movers is not None:  # every geometry's, as each tick's
         acc.totals[:, 1] = b.clearance(b.start, np.arange(b.size))
     return acc
 
@@ -250,7 +250,7 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
         d_goal = post["d_goal"][:n_live, 0]
         k += 1
         # SPEC §7's collision check, on the new state.
-        gaps = b.clearance(new_x, sel) if has_obstacles else None
+        gaps = b.clearance(new_x, sel, k * b.sim.dt) if has_obstacles else None
         div = b.diverged(raw, None if fused else filtered, new_x, sel)
         if div is not None:
             # A diverged tick is not executed: the robot keeps its state and memory, its

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.sensors import Scan
-from toolbox.shapes import ShapeArrays
+from toolbox.shapes import Mover, ShapeArrays
 
 __all__ = ["OUTCOMES", "STAGES", "RunResult"]
 
@@ -98,6 +98,8 @@ class RunResult:
         The worlds' polygons, walls and maps (SPEC §9); None in worlds of circles.
     shape_world : ndarray of int, shape (n,), optional
         Each robot's world in ``shapes``.
+    movers : tuple of tuple of Mover, optional
+        Each robot's movers (SPEC §9); None when no world holds any.
     """
 
     t: NDArray[np.float64]
@@ -132,6 +134,7 @@ class RunResult:
     scan_poses: NDArray[np.float64] | None = None
     shapes: ShapeArrays | None = None
     shape_world: NDArray[np.int64] | None = None
+    movers: tuple[tuple[Mover, ...], ...] | None = None
 
     @property
     def n(self) -> int:
@@ -244,6 +247,7 @@ class RunResult:
             diverged_in=None if self.diverged_in is None else self.diverged_in[s],
             shapes=self.shapes,
             shape_world=None if self.shape_world is None else self.shape_world[s],
+            movers=None if self.movers is None else (self.movers[i],),
         )
 
 

@@ -39,10 +39,12 @@ class _Scanner:
         fault_rngs: list[np.random.Generator] | None = None,
         shapes: ShapeArrays | None = None,
         shape_world: NDArray[np.int64] | None = None,
+        movers: Any = None,
     ) -> None:
         self.obstacles, self.lidar, self.rngs, self.every = obstacles, lidar, rngs, every
         # SPEC §9's polygons, walls and maps, and each robot's world among them.
         self.shapes, self.shape_world = shapes, shape_world
+        self.movers = movers  # SPEC §9's moving circles (toolbox.simulate.batch._Movers)
         self.needed, self.record, self.dt = needed, record, dt
         self.faults = faults or FaultParams()
         self.fault_rngs = fault_rngs
@@ -82,6 +84,10 @@ class _Scanner:
         rows: Any,
     ) -> Scan:
         """The LiDAR of the robots ``rows`` (all when None) at the states ``x``."""
+        if self.movers is not None:  # the movers where they are at t
+            obs = self.movers.with_static(
+                self.obstacles, 0.0 if t is None else t, slice(None) if rows is None else rows
+            )
         if self.shapes is None:
             return lidar_scan(x, obs, self.lidar, rngs, time=t)
         assert self.shape_world is not None
