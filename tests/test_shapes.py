@@ -307,6 +307,14 @@ def test_pgm_p5_p2_and_16_bit_read_alike(tmp_path):
     assert np.array_equal(a.cells, map_cells(pixels, 255, negate=False, occupied_thresh=0.65,
                                              free_thresh=0.196))  # fmt: skip
     assert read_pgm(b"P5 2 1 255\n\x00\xff")[0].tolist() == [[0, 255]]
+    # A greyscale PNG (through Pillow) reads as the PGM of the same pixels.
+    from PIL import Image
+
+    Image.fromarray(pixels.astype(np.uint8), mode="L").save(tmp_path / "png.png")
+    (tmp_path / "png.yaml").write_text(
+        (tmp_path / "p5.yaml").read_text().replace("image: p5.pgm", "image: png.png")
+    )
+    assert np.array_equal(load_map(tmp_path / "png.yaml").cells, a.cells)
 
 
 @pytest.mark.parametrize(

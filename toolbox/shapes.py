@@ -487,10 +487,12 @@ def _read_image(path: Path, who: str) -> tuple[NDArray[np.int64], int]:
                 if img.width * img.height > MAX_MAP_CELLS:
                     raise ValueError(f"{who} {path.name!r}: at most {MAX_MAP_CELLS} pixels")
                 mode = img.mode
-                if mode == "L":
-                    return np.asarray(img, dtype=np.int64), 255
-                if mode in ("I;16", "I;16B", "I"):
-                    return np.asarray(img, dtype=np.int64), 65535
+                if mode in ("L", "I;16", "I;16B", "I"):
+                    maxval = 255 if mode == "L" else 65535
+                    pixels = np.asarray(img, dtype=np.int64)
+                    if pixels.size and not 0 <= int(pixels.min()) <= int(pixels.max()) <= maxval:
+                        raise ValueError(f"{who} {path.name!r}: pixels must lie in [0, {maxval}]")
+                    return pixels, maxval
         except (OSError, SyntaxError) as exc:
             raise ValueError(f"{who} {path.name!r} cannot be read as PNG: {exc}") from None
         raise ValueError(
