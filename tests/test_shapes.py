@@ -457,3 +457,16 @@ def test_the_kernels_match_their_numpy_references(monkeypatch):
     np.testing.assert_array_equal(got.no_return, want.no_return)
     np.testing.assert_allclose(got.ranges, want.ranges, rtol=0, atol=1e-12)
     np.testing.assert_allclose(dist, want_d, rtol=0, atol=1e-12)
+
+
+def test_collision_distance_far_from_the_walls_of_a_large_room():
+    # A 60 x 60-cell room of 0.1 m with a one-cell border: its free inside is [0.1, 5.9]^2.
+    # Points tens of cells from the border (beyond the rings searched about a point, so the
+    # rim of the solid cells is scanned) and outside the map.
+    cells = np.zeros((60, 60), dtype=np.int8)
+    cells[[0, -1], :] = cells[:, [0, -1]] = 1
+    shapes = pack_shapes([((), np.zeros((0, 5)), OccupancyGrid(cells, 0.1, np.zeros(3)))])
+    pts = np.array([[3.0, 2.0], [3.0, 3.0], [5.0, 4.2], [-2.0, 3.0], [-3.0, -4.0], [3.0, 5.95]])
+    want = [1.9, 2.9, 0.9, 2.0, 5.0, -0.05]
+    got = shape_clearances(pts, np.zeros(len(pts), np.int64), shapes)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)

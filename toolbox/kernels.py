@@ -1543,6 +1543,7 @@ def _grid_distance(
     cols: int,
     rows: int,
     bound: float,
+    rim: NDArray[np.int64],
 ) -> float:
     # The signed distance [cells] from (u, v) to the solid cells: to the nearest solid cell's
     # square outside them (inf when none is nearer than bound); inside, minus the distance
@@ -1551,8 +1552,31 @@ def _grid_distance(
         ci, cj = int(np.floor(u)), int(np.floor(v))
         if cells[off + cj * cols + ci] != 0:
             edge = min(u, cols - u, v, rows - v)
-            return -min(edge, _nearest_cell(u, v, cells, off, cols, rows, edge, False))
-    return _nearest_cell(u, v, cells, off, cols, rows, bound, True)
+            near, _ = _nearest_cell(u, v, cells, off, cols, rows, edge, False, 1 << 62)
+            return -min(edge, near)
+    # The rings near the point first (the common case: an obstacle is near); then, when
+    # they did not settle it, the solid cells on the rim of the solid space (a free
+    # 4-neighbour or the map's edge beside them), where the nearest solid point lies.
+    best, settled = _nearest_cell(u, v, cells, off, cols, rows, bound, True, _RINGS)
+    if settled:
+        return best
+    best = min(best, bound)
+    for idx in rim:
+        jj, ii = idx // cols, idx % cols
+        dx = max(ii - u, 0.0, u - (ii + 1))
+        if dx >= best:
+            continue
+        dy = max(jj - v, 0.0, v - (jj + 1))
+        if dy >= best:
+            continue
+        d = np.hypot(dx, dy)
+        if d < best:
+            best = d
+    return best if best < bound else np.inf
+
+
+#: Rings of cells searched about a point before the map's rim cells are scanned instead.
+_RINGS = 8
 
 
 @numba.njit(cache=True, nogil=True)
@@ -1565,11 +1589,12 @@ def _nearest_cell(
     rows: int,
     bound: float,
     solid: bool,
-) -> float:
+    rings: int,
+) -> tuple[float, bool]:
     # The distance [cells] from (u, v) to the nearest solid (or free) cell's square,
     # searched in square rings of cells about the point's cell until a ring cannot hold a
     # nearer one (a cell k rings out is at least k - 1 cells away); inf when none is nearer
-    # than bound.
+    # than bound. Whether it settled that within ``rings`` rings.
     # Clamped: a point far outside is a bounded number of rings from the grid.
     ci = int(np.floor(min(max(u, -1.0), cols + 0.0)))
     cj = int(np.floor(min(max(v, -1.0), rows + 0.0)))
@@ -1581,6 +1606,8 @@ def _nearest_cell(
         # The point clamped next to the grid is no farther from any cell than the point.
         if max(gap, k - 1.0) >= best:
             break
+        if k - k_min >= rings:
+            return best if best < bound else np.inf, False
         for side in range(4):
             # Rows j = cj - k and cj + k in full, then columns i = ci -+ k without corners.
             if side < 2:
@@ -1604,7 +1631,7 @@ def _nearest_cell(
                 d = np.hypot(dx, dy)
                 if d < best:
                     best = d
-    return best if best < bound else np.inf
+    return (best if best < bound else np.inf), True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -1618,6 +1645,8 @@ def _shape_clearances(
     cells: NDArray[np.uint8],
     grids: NDArray[np.int64],
     frames: NDArray[np.float64],
+    rim: NDArray[np.int64],
+    rims: NDArray[np.int64],
     bound: NDArray[np.float64],
     out: NDArray[np.float64],
 ) -> None:
@@ -1639,7 +1668,8 @@ def _shape_clearances(
         if cols > 0:
             u, v, _, _ = _grid_frame(px, py, frames[w])
             res = frames[w, 3]
-            d = _grid_distance(u, v, cells, grids[w, 0], cols, rows, best / res) * res
+            own = rim[rims[w, 0] : rims[w, 1]]
+            d = _grid_distance(u, v, cells, grids[w, 0], cols, rows, best / res, own) * res
             if d < best:
                 best = d
         out[i] = best
@@ -1656,7 +1686,8 @@ def shape_clearances(
     The collision check's pass for the worlds of SPEC §9 (the tests hold it to a dense
     distance field): the distance to each polygon's edges (negative inside it, by the
     crossing number), to each wall's segment less its half thickness, and to the nearest
-    solid cell's square (searched in rings of cells about the point; inside a solid cell,
+    solid cell's square (searched in rings of cells about the point, then, when they do not
+    settle it, over the cells on the rim of the solid space; inside a solid cell,
     minus the distance to the nearest free cell or the map's edge). A robot disc of radius
     ``R`` collides where it is below ``R``.
 
@@ -1689,6 +1720,8 @@ def shape_clearances(
         shapes.cells,
         shapes.grids,
         shapes.grid_frames,
+        shapes.rim_cells,
+        shapes.world_rims,
         np.full(n, np.inf) if bound is None else np.ascontiguousarray(bound, dtype=np.float64),
         out,
     )

@@ -598,6 +598,11 @@ class ShapeArrays:
         1 where solid (occupied or unknown).
     grids : ndarray of int, shape (w, 3)
     grid_frames : ndarray, shape (w, 4)
+    rim_cells : ndarray of int, shape (E,)
+        The solid cells with a free 4-neighbour or on the map's edge (where the nearest
+        solid point to a point outside lies), as indices into their world's cells; world
+        ``w``'s are ``rim_cells[world_rims[w, 0]:world_rims[w, 1]]``.
+    world_rims : ndarray of int, shape (w, 2)
     """
 
     segments: NDArray[np.float64]
@@ -607,6 +612,8 @@ class ShapeArrays:
     cells: NDArray[np.uint8]
     grids: NDArray[np.int64]
     grid_frames: NDArray[np.float64]
+    rim_cells: NDArray[np.int64]
+    world_rims: NDArray[np.int64]
 
     @property
     def n_worlds(self) -> int:
@@ -639,8 +646,8 @@ def pack_shapes(
     """
     segs: list[NDArray[np.float64]] = []
     polys: list[tuple[int, int]] = []
-    w_polys, w_walls, grids, frames, cells = [], [], [], [], []
-    n_seg = n_cell = 0
+    w_polys, w_walls, grids, frames, cells, rims, w_rims = [], [], [], [], [], [], []
+    n_seg = n_cell = n_rim = 0
     for polygons, walls, grid in worlds:
         p0 = len(polys)
         for ring in polygons:
@@ -661,12 +668,20 @@ def pack_shapes(
         if grid is None:
             grids.append((n_cell, 0, 0))
             frames.append((0.0, 0.0, 0.0, 1.0))
+            w_rims.append((n_rim, n_rim))
         else:
             rows, cols = grid.shape
-            cells.append(grid.blocked.astype(np.uint8).ravel())
+            solid = grid.blocked
+            cells.append(solid.astype(np.uint8).ravel())
             grids.append((n_cell, cols, rows))
             frames.append((*grid.origin.tolist(), grid.resolution))
             n_cell += rows * cols
+            pad = np.pad(solid, 1)  # beyond the map is free
+            inner = pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
+            rim = np.flatnonzero(solid & ~inner)
+            rims.append(rim)
+            w_rims.append((n_rim, n_rim + rim.size))
+            n_rim += rim.size
     return ShapeArrays(
         segments=np.ascontiguousarray(np.concatenate(segs) if segs else np.zeros((0, 5))),
         polygons=np.array(polys, dtype=np.int64).reshape(-1, 2),
@@ -675,6 +690,8 @@ def pack_shapes(
         cells=np.concatenate(cells) if cells else np.zeros(0, dtype=np.uint8),
         grids=np.array(grids, dtype=np.int64).reshape(-1, 3),
         grid_frames=np.array(frames, dtype=np.float64).reshape(-1, 4),
+        rim_cells=np.concatenate(rims).astype(np.int64) if rims else np.zeros(0, np.int64),
+        world_rims=np.array(w_rims, dtype=np.int64).reshape(-1, 2),
     )
 
 
