@@ -19,17 +19,29 @@ Variants come from :func:`dataclasses.replace`.
 from __future__ import annotations
 
 import math
+import os
+import stat
+import sys
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from toolbox.files import write_atomically
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
 
 __all__ = [
     "DT",
     "MARGIN_FIXED",
     "MAX_GRID_STEPS",
     "MAX_RAYS",
+    "MAX_ROBOT_TOML_BYTES",
     "MAX_ROLLOUT_STEPS",
     "MAX_STALL_WINDOW",
     "ControllerParams",
@@ -131,6 +143,39 @@ def check_dt(dt: object, who: str = "dt") -> float:
     return float(dt)
 
 
+#: Largest robot TOML :meth:`RobotParams.from_toml` reads [bytes]: one table of eight numbers
+#: is a few hundred bytes; a larger file is a mistake, refused before it is read.
+MAX_ROBOT_TOML_BYTES = 65536
+
+
+def _read_robot_toml(path: Path) -> str:
+    """The text of a robot TOML: a regular file, not too large, UTF-8."""
+    where = str(path)
+    try:
+        # stat first: opening a FIFO would wait for a writer.
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise ValueError(f"robot file {where!r} cannot be read: it is {kind}")
+        if info.st_size > MAX_ROBOT_TOML_BYTES:
+            raise ValueError(
+                f"robot file {where!r} is {info.st_size:,} bytes, more than the "
+                f"{MAX_ROBOT_TOML_BYTES:,} a robot file may hold"
+            )
+        with path.open("rb") as stream:
+            raw = stream.read(MAX_ROBOT_TOML_BYTES + 1)
+        if len(raw) > MAX_ROBOT_TOML_BYTES:  # it grew since the stat
+            raise ValueError(
+                f"robot file {where!r} is more than the {MAX_ROBOT_TOML_BYTES:,} bytes a "
+                "robot file may hold"
+            )
+        return raw.decode("utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"robot file {where!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"robot file {where!r} cannot be read: {exc}") from None
+
+
 class Validated:
     """Mixin of the frozen parameter dataclasses: check every field against its metadata.
 
@@ -223,6 +268,117 @@ class RobotParams(Validated):
     def model_parameters(self) -> NDArray[np.float64]:
         """The CasADi model's parameter vector ``p = [k_act, beta_lin, beta_ang]``, shape (3,)."""
         return np.array([self.k_act, self.beta_lin, self.beta_ang], dtype=float)
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike[str]) -> RobotParams:
+        """Read a robot TOML (SPEC §10): a ``[robot]`` table of this class's fields.
+
+        The file is read strictly: a regular file of at most :data:`MAX_ROBOT_TOML_BYTES`,
+        valid TOML, one top-level table ``[robot]`` whose keys are fields of this class and
+        whose values are finite numbers in each field's range. A field the table leaves out
+        takes SPEC's default.
+
+        Parameters
+        ----------
+        path : str or path
+            The file, as :meth:`to_toml` writes it or written by hand.
+
+        Returns
+        -------
+        RobotParams
+            The robot the file describes.
+
+        Raises
+        ------
+        ValueError
+            Naming the file, and the key, its value and what is allowed: on a file that does
+            not exist, is not a regular file, is too large or is not TOML; on a missing
+            ``[robot]`` table or another top-level key; on a key that is no field; on a value
+            that is not a number (a string, a boolean), is NaN or infinite, or is out of its
+            field's range.
+
+        Examples
+        --------
+        >>> import pathlib, tempfile
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "robot.toml"
+        >>> _ = path.write_text("[robot]\\nk_act = 2.0\\n")
+        >>> robot = RobotParams.from_toml(path)
+        >>> robot.k_act, robot.v_max  # the rest at SPEC's defaults
+        (2.0, 1.0)
+        """
+        text = _read_robot_toml(Path(path))
+        where = str(path)
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"robot file {where!r} is not valid TOML: {exc}") from None
+        except RecursionError:  # tomllib recurses once per level of nesting
+            raise ValueError(f"robot file {where!r} nests its arrays or tables too deeply") from None
+        names = [f.name for f in fields(cls)]
+        allowed = ", ".join(names)
+        others = sorted(k for k in data if k != "robot")
+        if others:
+            raise ValueError(
+                f"robot file {where!r} has the top-level key {others[0]!r}; a robot TOML holds "
+                f"only the table [robot] with the fields {allowed}"
+            )
+        table = data.get("robot")
+        if not isinstance(table, dict):
+            found = "no [robot] table" if table is None else f"robot = {table!r}, not a table"
+            raise ValueError(
+                f"robot file {where!r} has {found}; a robot TOML holds [robot] with the "
+                f"fields {allowed}"
+            )
+        unknown = sorted(set(table) - set(names))
+        if unknown:
+            raise ValueError(
+                f"robot file {where!r}: [robot] has no field {unknown[0]!r} "
+                f"(= {table[unknown[0]]!r}); allowed: {allowed}"
+            )
+        values: dict[str, Any] = {}
+        for key, value in table.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(
+                    f"robot file {where!r}: [robot] {key} must be a number, got "
+                    f"{type(value).__name__} {value!r}"
+                )
+            values[key] = float(value)  # an integer in the file is the same number
+        try:
+            return cls(**values)
+        except ValueError as exc:  # the range checks of Validated: field, value, allowed
+            raise ValueError(f"robot file {where!r}: [robot] {exc}") from None
+
+    def to_toml(self, path: str | os.PathLike[str]) -> None:
+        """Write this robot as a robot TOML (SPEC §10) that :meth:`from_toml` reads back.
+
+        Every field is written, each float in its shortest exact form (``repr``), so a round
+        trip gives an equal object; the file is written whole or not at all
+        (:func:`toolbox.files.write_atomically`).
+
+        Parameters
+        ----------
+        path : str or path
+            The file; its folder must exist.
+
+        Raises
+        ------
+        ValueError
+            Where the file cannot be written.
+
+        Examples
+        --------
+        >>> import pathlib, tempfile
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "robot.toml"
+        >>> RobotParams(k_act=2.0).to_toml(path)
+        >>> RobotParams.from_toml(path) == RobotParams(k_act=2.0)
+        True
+        """
+        lines = ["# A robot of arbiter-toolbox (SPEC §1, §10): RobotParams.from_toml reads it.", ""]
+        lines.append("[robot]")
+        for f in fields(self):
+            lines.append(f"{f.name} = {float(getattr(self, f.name))!r}  # {f.metadata['unit']}")
+        content = ("\n".join(lines) + "\n").encode("utf-8")
+        write_atomically(path, lambda stream: stream.write(content))
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
