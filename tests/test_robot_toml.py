@@ -69,7 +69,7 @@ def test_partial_table_takes_spec_defaults_and_integers_are_numbers(tmp_path: Pa
 def _error(tmp_path: Path, content: str) -> str:
     path = tmp_path / "bad.toml"
     path.write_text(content, encoding="utf-8")
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match="robot file") as info:
         RobotParams.from_toml(path)
     message = str(info.value)
     assert str(path) in message  # every error names the file
@@ -125,7 +125,7 @@ def test_a_fifo_is_refused_without_being_opened(tmp_path: Path) -> None:
 
 
 def test_to_toml_into_a_missing_folder_is_a_value_error(tmp_path: Path) -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"robot\.toml"):
         RobotParams().to_toml(tmp_path / "no" / "such" / "robot.toml")
 
 

@@ -271,7 +271,7 @@ class RobotParams(Validated):
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike[str]) -> RobotParams:
-        """Read a robot TOML (SPEC §10): a ``[robot]`` table of this class's fields.
+        r"""Read a robot TOML (SPEC §10): a ``[robot]`` table of this class's fields.
 
         The file is read strictly: a regular file of at most :data:`MAX_ROBOT_TOML_BYTES`,
         valid TOML, one top-level table ``[robot]`` whose keys are fields of this class and
@@ -301,7 +301,7 @@ class RobotParams(Validated):
         --------
         >>> import pathlib, tempfile
         >>> path = pathlib.Path(tempfile.mkdtemp()) / "robot.toml"
-        >>> _ = path.write_text("[robot]\\nk_act = 2.0\\n")
+        >>> _ = path.write_text("[robot]\nk_act = 2.0\n")
         >>> robot = RobotParams.from_toml(path)
         >>> robot.k_act, robot.v_max  # the rest at SPEC's defaults
         (2.0, 1.0)
@@ -313,7 +313,9 @@ class RobotParams(Validated):
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"robot file {where!r} is not valid TOML: {exc}") from None
         except RecursionError:  # tomllib recurses once per level of nesting
-            raise ValueError(f"robot file {where!r} nests its arrays or tables too deeply") from None
+            raise ValueError(
+                f"robot file {where!r} nests its arrays or tables too deeply"
+            ) from None
         names = [f.name for f in fields(cls)]
         allowed = ", ".join(names)
         others = sorted(k for k in data if k != "robot")
