@@ -122,6 +122,37 @@ def test_every_registry_name_has_a_cost_and_unknown_objects_take_the_dearest():
     assert gap == pytest.approx(50 * dearest)
 
 
+def test_filter_costs_are_the_measured_numbers_declared_on_their_classes():
+    # The numbers of the table the classes replaced (budget.py before the move), by hand.
+    seconds = {"none": 0.0, "pf": 100e-6, "dwa": 100e-6, "vfh": 100e-6, "qp": 300e-6}
+    seconds["dwa_classic"] = 200e-6
+    bytes_ = {"none": 0, "pf": 8192, "dwa": 8192, "vfh": 8192, "qp": 49152, "dwa_classic": 16384}
+    for name, cost in seconds.items():
+        assert ROBOT_TICK_SECONDS["filter"][name] == cost
+        assert FILTERS[name].tick_seconds == cost  # on the class, not in a table
+        assert ROBOT_BYTES["filter"][name] == bytes_[name]
+        assert FILTERS[name].robot_bytes == bytes_[name]
+
+
+def test_a_filter_registered_at_run_time_is_costed_from_its_class(monkeypatch):
+    class Costly(PassThrough):
+        name = "costly"
+        tick_seconds = 1e-3
+        robot_bytes = 10**6
+
+    monkeypatch.setitem(FILTERS, "costly", Costly)
+    assert ROBOT_TICK_SECONDS["filter"]["costly"] == 1e-3
+    assert ROBOT_BYTES["filter"]["costly"] == 10**6
+    base = estimate_batch(4, 1.0, "pid", "none", sim=NO_SCANS)
+    costly = estimate_batch(4, 1.0, "pid", "costly", sim=NO_SCANS)
+    assert costly.seconds - base.seconds == pytest.approx(50 * 4 * 1e-3)  # 50 ticks, 4 robots
+    assert costly.bytes - base.bytes == 4 * 10**6
+    # A class that declares no cost is taken at the dearest registered filter.
+    monkeypatch.setitem(FILTERS, "unknown_cost", type("U", (PassThrough,), {"name": "u"}))
+    monkeypatch.setattr(FILTERS["unknown_cost"], "tick_seconds", None)
+    assert "unknown_cost" not in ROBOT_TICK_SECONDS["filter"]
+
+
 @pytest.mark.parametrize(
     ("n", "t_max", "match"),
     [(0, 1.0, "n must be an integer >= 1"), (1, math.inf, "t_max must be finite and > 0")],

@@ -69,20 +69,28 @@ TICK_SECONDS = 100e-6
 
 
 class _DeclaredCosts(Mapping[str, Any]):
-    """Registry controller -> the cost its class declares (``tick_seconds``, ``robot_bytes``).
+    """Registry name -> the cost its class declares (``tick_seconds``, ``robot_bytes``).
 
-    Read from :data:`toolbox.controllers.CONTROLLERS` on every access, so the costs live
-    where each controller is defined; a controller that declares none is not here (and is
-    taken at the dearest).
+    Read from :data:`toolbox.controllers.CONTROLLERS` (``kind="controller"``) or
+    :data:`toolbox.avoidance.FILTERS` (``kind="filter"``, whose entries are the filter
+    classes, or factories that may carry the attributes) on every access, so the costs live
+    where each controller and filter is defined and one registered at run time is costed
+    from its class; one that declares none is not here (and is taken at the dearest).
     """
 
-    def __init__(self, attribute: str) -> None:
-        self.attribute = attribute
+    def __init__(self, kind: str, attribute: str) -> None:
+        self.kind, self.attribute = kind, attribute
 
     def _costs(self) -> dict[str, Any]:
-        from toolbox.controllers import CONTROLLERS
+        if self.kind == "controller":
+            from toolbox.controllers import CONTROLLERS
 
-        found = {k: getattr(cls, self.attribute, None) for k, (cls, _) in CONTROLLERS.items()}
+            classes = {k: cls for k, (cls, _) in CONTROLLERS.items()}
+        else:
+            from toolbox.avoidance import FILTERS
+
+            classes = dict(FILTERS)
+        found = {k: getattr(cls, self.attribute, None) for k, cls in classes.items()}
         return {k: v for k, v in found.items() if v is not None}
 
     def __getitem__(self, name: str) -> Any:
@@ -101,19 +109,12 @@ class _DeclaredCosts(Mapping[str, Any]):
 #: Wall time per robot and tick of each registry controller and filter [s]: measured on the
 #: development machine (2 cores shared by several jobs, so about 3 times slower than
 #: alone) with 16 robots that all run to their time limit (``pid`` 14 µs, ``mpc`` 2 ms;
-#: with ``pid``: ``vfh`` 70 µs, ``qp`` 190 µs more) and rounded up. A controller's is its
-#: class's ``tick_seconds`` (read from the registry); an object outside the registries, or
-#: a controller that declares none, is taken at the dearest of its kind.
+#: with ``pid``: ``vfh`` 70 µs, ``qp`` 190 µs more) and rounded up. A controller's or a
+#: filter's is its class's ``tick_seconds`` (read from the registry); an object outside the
+#: registries, or a class that declares none, is taken at the dearest of its kind.
 ROBOT_TICK_SECONDS: dict[str, Mapping[str, float]] = {
-    "controller": _DeclaredCosts("tick_seconds"),
-    "filter": {
-        "none": 0.0,
-        "pf": 100e-6,
-        "dwa": 100e-6,
-        "vfh": 100e-6,
-        "qp": 300e-6,
-        "dwa_classic": 200e-6,
-    },
+    "controller": _DeclaredCosts("controller", "tick_seconds"),
+    "filter": _DeclaredCosts("filter", "tick_seconds"),
 }
 #: Wall time per robot, tick and obstacle circle [s]: the collision check of the new state
 #: against each circle (:func:`toolbox.kernels.clearances`) and the LiDAR's ray casts at
@@ -125,19 +126,12 @@ OBSTACLE_TICK_SECONDS = 5e-9
 #: (the MPC's OSQP problem per robot is the big one). Measured with tracemalloc as the
 #: peak of runs of 4 and 16 robots less their logs (``mpc`` 150-230 KiB, ``qp`` 29-35 KiB:
 #: its (held_scans + 2) x n_rays held world points, their copy when a scan arrives, and the
-#: temporaries of the points in use; ``vfh`` 5 KiB), rounded up. A controller's is its
-#: class's ``robot_bytes`` (read from the registry); an object outside the registries, or a
-#: controller that declares none, takes the dearest.
+#: temporaries of the points in use; ``vfh`` 5 KiB), rounded up. A controller's or a
+#: filter's is its class's ``robot_bytes`` (read from the registry); an object outside the
+#: registries, or a class that declares none, takes the dearest.
 ROBOT_BYTES: dict[str, Mapping[str, int]] = {
-    "controller": _DeclaredCosts("robot_bytes"),
-    "filter": {
-        "none": 0,
-        "pf": 8192,
-        "dwa": 8192,
-        "vfh": 8192,
-        "qp": 48 * 1024,
-        "dwa_classic": 16384,
-    },
+    "controller": _DeclaredCosts("controller", "robot_bytes"),
+    "filter": _DeclaredCosts("filter", "robot_bytes"),
 }
 #: Default limit of the estimated wall time [s]: two hours. The estimate is an upper bound
 #: (every robot to its time limit), so a refused run is a long one; the limit is there for

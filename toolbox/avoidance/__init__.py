@@ -53,17 +53,11 @@ __all__ = [
 ]
 
 
-def _pass_through(params: Any = None) -> PassThrough:
-    if params is not None:
-        raise ValueError(f"filter 'none' takes no parameters, got {type(params).__name__}")
-    return PassThrough()
-
-
 #: Registry: name -> filter factory taking its optional parameter set. A new filter (the
 #: OSQP safety filter) registers here and every comparison, CLI choice and registry-wide test
 #: picks it up.
 FILTERS: dict[str, Callable[..., Any]] = {
-    "none": _pass_through,
+    "none": PassThrough,
     "pf": PotentialField,
     "dwa": DWA,
     "vfh": VFH,

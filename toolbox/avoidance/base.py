@@ -121,6 +121,13 @@ class PassThrough:
     name = "none"
     #: The identity filter reads no scan, so the simulator takes none unless it records them.
     needs_scan = False
+    #: Budget (:mod:`toolbox.budget`): it costs nothing per robot beyond the loop's tick.
+    tick_seconds: ClassVar[float] = 0.0
+    robot_bytes: ClassVar[int] = 0
+
+    def __init__(self, params: None = None) -> None:
+        if params is not None:
+            raise ValueError(f"filter 'none' takes no parameters, got {type(params).__name__}")
 
     def init(self, n: int) -> PassThroughMemory:
         """Empty memory.
@@ -241,6 +248,10 @@ class ScanFilter(ABC, Generic[M]):
     #: Whether :meth:`step` checks the memory's batch axis (a filter that checks its own
     #: memory, and would pay for the check every tick, says False).
     checks_memory: ClassVar[bool] = True
+    #: Wall time per robot and tick [s] and memory per robot besides the logs [bytes], for
+    #: :mod:`toolbox.budget`; None: taken at the dearest registered filter.
+    tick_seconds: ClassVar[float | None] = None
+    robot_bytes: ClassVar[int | None] = None
     params: Any
 
     @property

@@ -119,6 +119,10 @@ class DWA(ScanFilter[DWAMemory]):
     """
 
     name = "dwa"
+    #: Budget (:mod:`toolbox.budget`): wall time per robot and tick [s] and memory per robot
+    #: besides the logs [bytes], measured and rounded up (see the module's tables).
+    tick_seconds = 100e-6
+    robot_bytes = 8192
 
     def __init__(self, params: DWAParams | None = None) -> None:
         self.params = filter_params(params, DWAParams, "DWA")

@@ -409,6 +409,10 @@ class DWAClassic(ScanFilter[DWAClassicMemory]):
     """
 
     name = "dwa_classic"
+    #: Budget (:mod:`toolbox.budget`): wall time per robot and tick [s] and memory per robot
+    #: besides the logs [bytes], measured and rounded up (see the module's tables).
+    tick_seconds = 200e-6
+    robot_bytes = 16384
 
     def __init__(self, params: DWAClassicParams | None = None) -> None:
         self.params = p = filter_params(params, DWAClassicParams, "DWAClassic")

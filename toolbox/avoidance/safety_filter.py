@@ -1137,6 +1137,10 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
     """
 
     name = "qp"
+    #: Budget (:mod:`toolbox.budget`): wall time per robot and tick [s] and memory per robot
+    #: besides the logs [bytes], measured and rounded up (see the module's tables).
+    tick_seconds = 300e-6
+    robot_bytes = 48 * 1024
     label = "QP safety filter"
     #: The memory's batch is checked by :meth:`rule` (with the rays), once.
     checks_memory = False

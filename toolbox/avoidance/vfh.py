@@ -232,6 +232,10 @@ class VFH(ScanFilter[VFHMemory]):
     """
 
     name = "vfh"
+    #: Budget (:mod:`toolbox.budget`): wall time per robot and tick [s] and memory per robot
+    #: besides the logs [bytes], measured and rounded up (see the module's tables).
+    tick_seconds = 100e-6
+    robot_bytes = 8192
 
     def __init__(self, params: VFHParams | None = None) -> None:
         self.params = params = filter_params(params, VFHParams, "VFH")
