@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -21,6 +23,7 @@ from toolbox.avoidance.dwa_classic import DWAClassic, DWAClassicMemory, DWAPlan
 from toolbox.avoidance.potential_field import PotentialField, PotentialFieldMemory
 from toolbox.avoidance.safety_filter import STATUSES, SafetyFilter, SafetyFilterMemory
 from toolbox.avoidance.vfh import VFH, Gaps, VFHMemory, find_gap, polar_histogram
+from toolbox.params import RobotParams
 
 __all__ = [
     "DWA",
@@ -66,7 +69,9 @@ FILTERS: dict[str, Callable[..., Any]] = {
 }
 
 
-def make_filter(name: str, params: Any = None) -> Any:
+def make_filter(
+    name: str, params: Any = None, *, robot: RobotParams | None = None, model: Any = None
+) -> Any:
     """Build an avoidance filter from the registry.
 
     Parameters
@@ -79,6 +84,16 @@ def make_filter(name: str, params: Any = None) -> Any:
         :class:`~toolbox.params.DWAParams`, :class:`~toolbox.params.VFHParams`,
         :class:`~toolbox.params.QPParams`, :class:`~toolbox.params.DWAClassicParams`); its
         SPEC defaults when omitted.
+    robot : RobotParams, optional
+        The robot the filter runs on: it replaces the ``robot`` field of a parameter set
+        that has one (``qp``, ``dwa_classic``: their barrier and rollouts use its model
+        parameters and limits); the other filters use no robot parameters. ``params``'
+        own robot when omitted.
+    model : Model, optional
+        The dynamics (:mod:`toolbox.model`), handed to a filter whose factory takes a
+        ``model`` keyword (``qp`` predicts with it; ``dwa_classic`` refuses any but SPEC's,
+        which its rollouts are written for); the other filters predict nothing. SPEC's
+        model when omitted.
 
     Returns
     -------
@@ -88,13 +103,35 @@ def make_filter(name: str, params: Any = None) -> Any:
     Raises
     ------
     ValueError
-        On an unknown name or a parameter set of the wrong type.
+        On an unknown name, a parameter set of the wrong type, a ``robot`` that is not a
+        :class:`~toolbox.params.RobotParams`, or a ``params`` whose own robot is not SPEC's
+        and differs from ``robot``.
 
     Examples
     --------
     >>> make_filter("none").name, make_filter("vfh").params.n_bins
     ('none', 36)
+    >>> make_filter("qp", robot=RobotParams(k_act=2.0)).params.robot.k_act
+    2.0
     """
     if name not in FILTERS:
         raise ValueError(f"filter must be one of {', '.join(FILTERS)}, got {name!r}")
-    return FILTERS[name](params)
+    factory = FILTERS[name]
+    if robot is not None and not isinstance(robot, RobotParams):
+        raise ValueError(
+            f"make_filter: robot must be a RobotParams or None, got {type(robot).__name__}"
+        )
+    if robot is not None:
+        if params is None:
+            params = getattr(factory(None), "params", None)
+        own = getattr(params, "robot", None)
+        if isinstance(own, RobotParams) and own != robot:
+            if own != RobotParams():
+                raise ValueError(
+                    f"make_filter: params.robot = {own!r} and robot = {robot!r} differ; pass "
+                    "one robot"
+                )
+            params = dataclasses.replace(params, robot=robot)
+    if model is not None and "model" in inspect.signature(factory).parameters:
+        return factory(params, model=model)
+    return factory(params)

@@ -114,7 +114,15 @@ from toolbox.cache import cached
 from toolbox.codegen import compile_function
 from toolbox.geometry import Input, State, check_robots, wrap_angle
 from toolbox.kernels import rollout_distances
-from toolbox.model import MappedFunction, default_model, linearize, rk4
+from toolbox.model import (
+    MappedFunction,
+    Model,
+    check_model,
+    default_model,
+    linearize,
+    model_key,
+    rk4,
+)
 from toolbox.params import DWAClassicParams
 from toolbox.sensors import Scan
 
@@ -379,6 +387,9 @@ class DWAClassic(ScanFilter[DWAClassicMemory]):
     ----------
     params : DWAClassicParams, optional
         Robot, tick, window, grid, horizon, margin and weights; SPEC defaults when omitted.
+    model : Model, optional
+        SPEC's model (:func:`toolbox.model.default_model`), the only one its rollouts are
+        built for: another is refused with a ``ValueError``.
 
     Attributes
     ----------
@@ -414,8 +425,17 @@ class DWAClassic(ScanFilter[DWAClassicMemory]):
     tick_seconds = 200e-6
     robot_bytes = 16384
 
-    def __init__(self, params: DWAClassicParams | None = None) -> None:
+    def __init__(
+        self, params: DWAClassicParams | None = None, *, model: Model | None = None
+    ) -> None:
         self.params = p = filter_params(params, DWAClassicParams, "DWAClassic")
+        checked = check_model(model, "DWAClassic")
+        if model_key(checked) != model_key(default_model()):
+            # The rollouts and the window's velocity update are written for SPEC's model.
+            raise ValueError(
+                "DWAClassic: model must be SPEC's (toolbox.model.default_model()), which its "
+                f"rollouts are built for; got another (model_key {model_key(checked)[:12]}...)"
+            )
         model = default_model()
         self.plan_every = round(p.window_time / p.dt)
         self.n_hold = round(p.horizon / p.rollout_dt)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -20,6 +21,7 @@ from toolbox.params import (
     PIDParams,
     PParams,
     PurePursuitParams,
+    RobotParams,
     StateMachineParams,
 )
 
@@ -59,7 +61,12 @@ SEED_CONTROLLERS: tuple[str, ...] = ("p", "pid", "pp", "sm")
 
 
 def make_controller(
-    name: str, params: ControllerParams | Sequence[ControllerParams] | None = None, dt: float = DT
+    name: str,
+    params: ControllerParams | Sequence[ControllerParams] | None = None,
+    dt: float = DT,
+    *,
+    robot: RobotParams | None = None,
+    model: Any = None,
 ) -> Any:
     """Build a controller from the registry.
 
@@ -71,6 +78,14 @@ def make_controller(
         Gains (SPEC defaults when omitted), or one set per robot.
     dt : float
         Sample time [s].
+    robot : RobotParams, optional
+        The robot it runs on, handed to a controller whose class takes a ``robot`` keyword
+        (the MPC predicts with its parameters and limits); the laws of SPEC §3 do not use
+        one. SPEC's robot when omitted.
+    model : Model, optional
+        The dynamics (:mod:`toolbox.model`), handed to a controller whose class takes a
+        ``model`` keyword (the MPC); the laws of SPEC §3 predict nothing. SPEC's model when
+        omitted.
 
     Returns
     -------
@@ -88,7 +103,17 @@ def make_controller(
     if name not in CONTROLLERS:
         raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
     cls, _ = CONTROLLERS[name]
-    return cls(params, dt=dt)
+    if robot is not None and not isinstance(robot, RobotParams):
+        raise ValueError(
+            f"make_controller: robot must be a RobotParams or None, got {type(robot).__name__}"
+        )
+    takes = inspect.signature(cls).parameters
+    extra = {
+        key: value
+        for key, value in (("robot", robot), ("model", model))
+        if value is not None and key in takes
+    }
+    return cls(params, dt=dt, **extra)
 
 
 @dataclass(frozen=True)

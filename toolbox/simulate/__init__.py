@@ -40,6 +40,7 @@ from toolbox.simulate.checks import (
     _batch_size,
     _broadcast,
     _check_bounds,
+    _check_controller_matches,
     _check_filter_matches,
     _check_memory,
     _check_step_size,
@@ -117,7 +118,8 @@ def simulate(
     Raises
     ------
     ValueError
-        On mismatched batch sizes, a controller discretised for another ``dt``, a ``dt``
+        On mismatched batch sizes, a controller discretised for another ``dt``, a controller
+        or filter written for another robot (its ``robot``, or its params' ``robot``), a ``dt``
         beyond RK4's stability limit for the robot's actuator, a scan rate that is not a
         whole number of ticks, a start or goal inside an obstacle or beyond
         ``sim.position_bound``, a heading beyond ``MAX_HEADING``, or logs larger than this
@@ -142,6 +144,7 @@ def simulate(
     scenarios = _broadcast(scenario, size, "scenario")
     robots = _broadcast(robot, size, "robot")
     _check_filter_matches(avoidance, robots, sim.dt)
+    _check_controller_matches(controller, robots)
     _check_step_size(sim.dt, robots)
     scan_every_f = 1.0 / (lidar.rate * sim.dt)
     scan_every = round(scan_every_f)

@@ -108,6 +108,19 @@ def _check_filter_matches(avoidance: Any, robots: list[RobotParams], dt: float) 
             )
 
 
+def _check_controller_matches(controller: Any, robots: list[RobotParams]) -> None:
+    """A controller written for a robot (the MPC predicts with its parameters) runs on it."""
+    own = getattr(controller, "robot", None)
+    if isinstance(own, RobotParams):
+        other = next((r for r in robots if r != own), None)
+        if other is not None:
+            raise ValueError(
+                f"controller {controller.name!r} is written for {own!r}, the simulated robot "
+                f"is {other!r}; pass the same RobotParams to both (make_controller(..., "
+                "robot=...))"
+            )
+
+
 def _check_step_size(dt: float, robots: list[RobotParams]) -> None:
     """Refuse a tick beyond RK4's stability limit for the fastest actuator pole."""
     for r in {id(r): r for r in robots}.values():
