@@ -28,6 +28,7 @@ from toolbox.avoidance import FILTERS, make_filter
 from toolbox.budget import Budget, available_memory, check_budget, estimate_batch, total
 from toolbox.controllers import CONTROLLERS, make_controller
 from toolbox.metrics import METRICS, run_metrics
+from toolbox.model import Model, check_model
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
 from toolbox.simulate import OUTCOMES, RunResult, simulate
 from toolbox.sweep import execute
@@ -193,6 +194,7 @@ def compare(
     progress: Callable[[int], object] | None = None,
     workers: int = 1,
     dask: str | None = None,
+    model: Model | None = None,
 ) -> Comparison:
     """Run every controller with every filter on the same worlds, one batch per combination.
 
@@ -208,7 +210,9 @@ def compare(
         Registry names (all of :data:`toolbox.avoidance.FILTERS` when omitted, so a filter that
         registers itself joins every comparison), or ``{label: filter}``.
     robot : RobotParams, optional
-        The robot; SPEC defaults when omitted.
+        The robot; SPEC defaults when omitted. Controllers and filters named from the
+        registries are built for it (:func:`~toolbox.controllers.make_controller`,
+        :func:`~toolbox.avoidance.make_filter`); objects passed in must have been.
     lidar : LidarParams, optional
         The sensor; SPEC defaults when omitted.
     sim : SimParams, optional
@@ -233,6 +237,9 @@ def compare(
     dask : str, optional
         Run the combinations on the Dask scheduler at this address, or ``"local"`` for a
         :class:`distributed.LocalCluster` of ``workers`` processes.
+    model : Model, optional
+        The dynamics the robots are stepped with (:mod:`toolbox.model`), also handed to the
+        registry controllers and filters that predict; SPEC's when omitted.
 
     Returns
     -------
@@ -280,9 +287,17 @@ def compare(
                 f"compare: {name} must be a {params_type.__name__} or None, got {_typed(value)}"
             )
     robot = robot or RobotParams()
+    model = None if model is None else check_model(model, "compare")
     sim = sim or SimParams(record_scans=False)
-    ctrls = _resolve(controllers, CONTROLLERS, make_controller, "controllers")
-    filts = _resolve(filters, FILTERS, make_filter, "filters")
+    ctrls = _resolve(
+        controllers,
+        CONTROLLERS,
+        lambda name: make_controller(name, robot=robot, model=model),
+        "controllers",
+    )
+    filts = _resolve(
+        filters, FILTERS, lambda name: make_filter(name, robot=robot, model=model), "filters"
+    )
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"compare: workers must be an integer >= 1, got {workers!r}")
     metrics: dict[tuple[str, str], dict[str, NDArray[Any]]] = {}
@@ -290,7 +305,7 @@ def compare(
     seconds: dict[tuple[str, str], float] = {}
     extras: dict[tuple[str, str], dict[str, Any]] = {}
     jobs = [
-        (worlds, ctrl, filt, robot, lidar, sim, faults, keep_results, extra)
+        (worlds, ctrl, filt, robot, lidar, sim, faults, keep_results, extra, model)
         for ctrl in ctrls.values()
         for filt in filts.values()
     ]
@@ -378,9 +393,11 @@ class _Done:
 
 def _run_combination(job: tuple[Any, ...]) -> _Done:
     """One (controller, filter) batch: its metrics, and the run and extras when asked."""
-    worlds, ctrl, filt, robot, lidar, sim, faults, keep_results, extra = job
+    worlds, ctrl, filt, robot, lidar, sim, faults, keep_results, extra, model = job
     t0 = time.perf_counter()
-    res = simulate(worlds, ctrl, filt, robot=robot, lidar=lidar, sim=sim, faults=faults)
+    res = simulate(
+        worlds, ctrl, filt, robot=robot, lidar=lidar, sim=sim, faults=faults, model=model
+    )
     seconds = time.perf_counter() - t0
     return _Done(
         seconds=seconds,
@@ -455,6 +472,7 @@ def monte_carlo(
     progress: Callable[[int], object] | None = None,
     workers: int = 1,
     dask: str | None = None,
+    model: Model | None = None,
 ) -> Comparison:
     """The Monte-Carlo sweep: every combination on many seeded worlds, one batch each.
 
@@ -487,6 +505,8 @@ def monte_carlo(
         Processes that run the combinations (1: this process).
     dask : str, optional
         A Dask scheduler's address, or ``"local"``, as for :func:`compare`.
+    model : Model, optional
+        The dynamics, as for :func:`compare`; SPEC's when omitted.
 
     Returns
     -------
@@ -543,6 +563,7 @@ def monte_carlo(
         progress=progress,
         workers=workers,
         dask=dask,
+        model=model,
     )
 
 

@@ -4,7 +4,11 @@
 :class:`~toolbox.simulate.RunResult`; :func:`run_meta` is the record beside them (saved as
 the JSON string array ``meta.json``): the scenario as a dict that rebuilds it, seed
 included, every parameter set (controller, filter, robot, LiDAR, simulation) as
-``dataclasses.asdict`` gives it, the backend the tick ran on and the toolbox version.
+``dataclasses.asdict`` gives it, the model (``"default"`` for SPEC's, else its
+:func:`~toolbox.model.model_key`), the backend the tick ran on and the toolbox version.
+A model is code, not data: the record names it but cannot rebuild it, so :func:`rebuild`
+refuses a record of another model unless that model is handed to it (``arbiter rerun``
+reruns runs of SPEC's model only, and says so).
 :func:`rebuild` turns the record back into the objects of the run and :func:`differing`
 compares two sets of arrays bit for bit, so that ``arbiter rerun FILE`` can say whether a
 saved run reproduces. Nothing here reads or writes a file: the command line does.
@@ -34,11 +38,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.model import Model, check_model, default_model, model_key
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
 from toolbox.simulate import RunResult, simulate
 from toolbox.world import Scenario
 
 __all__ = [
+    "DEFAULT_MODEL",
     "FORMAT",
     "META_KEY",
     "WALL_TIME_FIELDS",
@@ -54,6 +60,10 @@ __all__ = [
 FORMAT = "arbiter-run/1"
 #: Name of the record among the arrays (a 0-d string array holding JSON).
 META_KEY = "meta.json"
+#: The record's ``model`` for SPEC's model (:func:`toolbox.model.default_model`); any other
+#: model is recorded as ``"sha256:"`` and its :func:`~toolbox.model.model_key`. A record
+#: without the entry (written before models were passed in) ran on SPEC's.
+DEFAULT_MODEL = "default"
 #: Memory fields that hold wall time (the OSQP solve time of the MPC and the safety filter):
 #: saved, but a rerun cannot reproduce them, so :func:`differing` reports them apart.
 WALL_TIME_FIELDS = ("solve_time",)
@@ -133,6 +143,7 @@ def run_meta(
     faults: FaultParams | None = None,
     result: RunResult | None = None,
     source: str | None = None,
+    model: Model | None = None,
 ) -> dict[str, Any]:
     """The record that rebuilds ``simulate(scenario, controller, avoidance, ...)``.
 
@@ -153,13 +164,16 @@ def run_meta(
         same code, and the time limit it ran to.
     source : str, optional
         Where the scenario came from (a shipped name or a file), for humans.
+    model : Model, optional
+        The model the run was simulated with; SPEC's when omitted.
 
     Returns
     -------
     dict
         JSON-ready: ``format``, ``toolbox_version``, ``scenario`` (:meth:`Scenario.to_dict`),
         ``scenario_source``, ``seed``, ``controller`` and ``filter`` (``name`` and
-        ``params``), ``robot``, ``lidar``, ``sim``, ``faults``.
+        ``params``), ``robot``, ``lidar``, ``sim``, ``faults``, ``model``
+        (:data:`DEFAULT_MODEL` or ``"sha256:<model_key>"``).
     """
     sim = sim or SimParams()
     sim_dict = dataclasses.asdict(sim)
@@ -185,7 +199,14 @@ def run_meta(
         "lidar": dataclasses.asdict(lidar or LidarParams()),
         "sim": sim_dict,
         "faults": dataclasses.asdict(faults or FaultParams()),
+        "model": _model_entry(check_model(model, "run_meta")),
     }
+
+
+def _model_entry(model: Model) -> str:
+    """The record's name of a model: :data:`DEFAULT_MODEL`, or its key."""
+    key = model_key(model)
+    return DEFAULT_MODEL if key == model_key(default_model()) else f"sha256:{key}"
 
 
 def _from_dict(cls: type, data: Mapping[str, Any], who: str) -> Any:
@@ -226,6 +247,8 @@ class Rebuilt:
         None in a record means none (records from before faults).
     version : str
         The toolbox version that recorded the run.
+    model : Model, optional
+        The model handed to :func:`rebuild` for a record of a user's model; None for SPEC's.
     """
 
     scenario: Scenario
@@ -236,6 +259,7 @@ class Rebuilt:
     sim: SimParams
     version: str
     faults: FaultParams = dataclasses.field(default_factory=FaultParams)
+    model: Model | None = None
 
     def run(self) -> RunResult:
         """Simulate the run again.
@@ -254,16 +278,21 @@ class Rebuilt:
             lidar=self.lidar,
             sim=self.sim,
             faults=self.faults,
+            model=self.model,
         )
 
 
-def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
+def rebuild(meta: Mapping[str, Any], *, model: Model | None = None) -> Rebuilt:
     """The objects of the run a :func:`run_meta` record describes.
 
     Parameters
     ----------
     meta : mapping
         The record, as :func:`run_meta` made it (after a JSON round trip).
+    model : Model, optional
+        The model of a record made with a user's model: it must be that model (its
+        :func:`~toolbox.model.model_key` is checked against the record's). SPEC's when
+        omitted, which a record of another model refuses.
 
     Returns
     -------
@@ -274,8 +303,9 @@ def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
     Raises
     ------
     ValueError
-        On a record of another format, a missing entry, an unknown controller or filter, or
-        a parameter that is no field of its set or out of its range.
+        On a record of another format, a missing entry, an unknown controller or filter, a
+        parameter that is no field of its set or out of its range, or a record whose model
+        is not ``model`` (SPEC's when omitted).
     """
     from toolbox.avoidance import make_filter
     from toolbox.controllers import CONTROLLERS, make_controller
@@ -288,6 +318,19 @@ def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
     ]
     if missing:
         raise ValueError(f"the run record lacks {missing[0]!r}")
+    recorded = meta.get("model", DEFAULT_MODEL)
+    given = check_model(model, "rebuild")
+    if recorded != _model_entry(given):
+        if model is None:
+            raise ValueError(
+                f"the run was simulated with a model other than SPEC's (model {recorded!r:.30}"
+                "...); a model is code the record cannot hold: rerun it from Python with "
+                "toolbox.runfile.rebuild(meta, model=that_model)"
+            )
+        raise ValueError(
+            f"the model passed in ({_model_entry(given)[:19]}...) is not the run's "
+            f"({str(recorded)[:19]}...)"
+        )
     try:
         scenario = Scenario(**meta["scenario"])
     except TypeError as exc:  # a key that is no Scenario field
@@ -301,20 +344,25 @@ def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
     params_type = CONTROLLERS[name][1]
     sets = [_from_dict(params_type, p, "controller.params") for p in ctrl.get("params") or [{}]]
     sim = _from_dict(SimParams, meta["sim"], "sim")
-    controller = make_controller(name, sets[0] if len(sets) == 1 else sets, dt=sim.dt)
-    avoidance = make_filter(filt.get("name"))
+    robot = _from_dict(RobotParams, meta["robot"], "robot")
+    run_model = None if model is None else given
+    controller = make_controller(
+        name, sets[0] if len(sets) == 1 else sets, dt=sim.dt, robot=robot, model=run_model
+    )
+    avoidance = make_filter(filt.get("name"), robot=robot, model=run_model)
     if filt.get("params") is not None:
         params = _from_dict(type(avoidance.params), filt["params"], "filter.params")
-        avoidance = make_filter(filt["name"], params)
+        avoidance = make_filter(filt["name"], params, robot=robot, model=run_model)
     return Rebuilt(
         scenario=scenario,
         controller=controller,
         avoidance=avoidance,
-        robot=_from_dict(RobotParams, meta["robot"], "robot"),
+        robot=robot,
         lidar=_from_dict(LidarParams, meta["lidar"], "lidar"),
         sim=sim,
         version=str(meta.get("toolbox_version", "unknown")),
         faults=_from_dict(FaultParams, meta.get("faults") or {}, "faults"),
+        model=run_model,
     )
 
 

@@ -55,6 +55,7 @@ from numpy.typing import NDArray
 
 from toolbox.budget import Budget, estimate_batch, total
 from toolbox.metrics import METRICS, run_metrics
+from toolbox.model import Model, check_model
 from toolbox.params import LidarParams, RobotParams, SimParams
 from toolbox.world import Scenario, load_scenario
 
@@ -374,31 +375,35 @@ def _world(spec: RunSpec) -> Scenario:
 
 
 def _run_batch(
-    job: tuple[list[RunSpec], list[np.random.SeedSequence], SimParams],
+    job: tuple[list[RunSpec], list[np.random.SeedSequence], SimParams, RobotParams, Model | None],
 ) -> dict[str, Any]:
     """Run one batch of specs that share a group; built from plain data in this process."""
     from toolbox.avoidance import make_filter
     from toolbox.controllers import CONTROLLERS, make_controller
     from toolbox.simulate import simulate
 
-    specs, seeds, sim = job
+    specs, seeds, sim, robot, model = job
     first = specs[0]
     params_type = CONTROLLERS[first.controller][1]
     gains = [params_type(**dict(spec.gains)) for spec in specs]
-    controller = make_controller(first.controller, gains, dt=sim.dt)
-    filt = make_filter(first.filter)
+    controller = make_controller(first.controller, gains, dt=sim.dt, robot=robot, model=model)
+    filter_params = None
     if first.filter_params:
-        filt = make_filter(first.filter, dataclasses.replace(filt.params, **first.filter_params))
+        defaults = _filter_defaults(first.filter)
+        filter_params = dataclasses.replace(defaults, **first.filter_params)
+    filt = make_filter(first.filter, filter_params, robot=robot, model=model)
     lidar = LidarParams(**dict(first.lidar))
     result = simulate(
         [_world(spec) for spec in specs],
         controller,
         filt,
+        robot=robot,
         lidar=lidar,
         sim=sim,
         noise_seeds=seeds,
+        model=model,
     )
-    return run_metrics(result, RobotParams().wheel_base)
+    return run_metrics(result, robot.wheel_base)
 
 
 def execute(
@@ -612,6 +617,8 @@ def sweep(
     batch_size: int = DEFAULT_BATCH,
     sim: SimParams | None = None,
     progress: Callable[[int], object] | None = None,
+    robot: RobotParams | None = None,
+    model: Model | None = None,
 ) -> SweepResult:
     """Run every spec and keep its metrics; the same numbers on every executor.
 
@@ -633,6 +640,13 @@ def sweep(
         and metrics only, ``log_every=0``) when omitted.
     progress : callable, optional
         Called with the number of runs of each finished batch.
+    robot : RobotParams, optional
+        The robot of every run (a user's, :meth:`~toolbox.params.RobotParams.from_toml`):
+        simulated, handed to the controllers and filters that use one (the MPC; ``qp`` and
+        ``dwa_classic``), and its wheel base in the metrics; SPEC's when omitted.
+    model : Model, optional
+        The dynamics of every run (:mod:`toolbox.model`), for the simulation and the
+        controllers and filters that predict (sent to every worker); SPEC's when omitted.
 
     Returns
     -------
@@ -644,8 +658,9 @@ def sweep(
     ValueError
         On no specs, or a bad seed, batch size, worker count or Dask address.
     TypeError
-        On a spec that is not a :class:`RunSpec`, or ``sim`` not a
-        :class:`~toolbox.params.SimParams`.
+        On a spec that is not a :class:`RunSpec`, ``sim`` not a
+        :class:`~toolbox.params.SimParams`, ``robot`` not a
+        :class:`~toolbox.params.RobotParams` or ``model`` not a :class:`~toolbox.model.Model`.
 
     Examples
     --------
@@ -665,6 +680,10 @@ def sweep(
             )
     if sim is not None and not isinstance(sim, SimParams):
         raise TypeError(f"sweep: sim must be a SimParams or None, got {type(sim).__name__}")
+    if robot is not None and not isinstance(robot, RobotParams):
+        raise TypeError(f"sweep: robot must be a RobotParams or None, got {type(robot).__name__}")
+    robot = robot or RobotParams()
+    model = None if model is None else check_model(model, "sweep")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"sweep: seed must be an integer >= 0, got {seed!r}")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
@@ -672,7 +691,7 @@ def sweep(
     sim = sim or DEFAULT_SIM
     children = np.random.SeedSequence(seed).spawn(len(specs))
     batches = _batches(specs, batch_size)
-    jobs = [([specs[i] for i in b], [children[i] for i in b], sim) for b in batches]
+    jobs = [([specs[i] for i in b], [children[i] for i in b], sim, robot, model) for b in batches]
     t0 = time.perf_counter()
     done = execute(
         _run_batch,
