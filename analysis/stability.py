@@ -8,6 +8,7 @@ all of it against the nonlinear closed loop.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 from collections import Counter
 from collections.abc import Sequence
@@ -100,28 +101,30 @@ def _eig(values: Any) -> dict[str, list[float]]:
     return {"real": [float(x) for x in v.real], "imag": [float(x) for x in v.imag]}
 
 
-def _validate(controller: str) -> Any:
+def _validate(job: tuple[str, RobotParams]) -> Any:
     """The nonlinear validation of one controller (a module-level job for the executor)."""
-    return validate(controller, seed=11)
+    controller, robot = job
+    return validate(controller, seed=11, robot=robot)
 
 
 def build(args: argparse.Namespace) -> Report:
-    """Compute the stability report."""
+    """Compute the stability report: for SPEC's robot, or ``args.robot`` (``--robot FILE``)."""
     rng = np.random.default_rng(20240604)
     numbers: dict[str, Any] = {}
     figures: dict[str, Figure] = {}
+    robot: RobotParams = getattr(args, "robot", None) or RobotParams()
 
     # ---- the plant, derived ---------------------------------------------------------------
     plants = {}
     for ch in ("linear", "angular"):
-        pc = channel_plant(ch)
-        pd = channel_plant(ch, dt=DT)
+        pc = channel_plant(ch, robot)
+        pd = channel_plant(ch, robot, dt=DT)
         plants[ch] = {
             "continuous": {"num": list(pc.num[0][0]), "den": list(pc.den[0][0])},
             "discrete": {"num": list(pd.num[0][0]), "den": list(pd.den[0][0])},
         }
     numbers["plant"] = plants
-    robot, sm_params = RobotParams(), StateMachineParams()
+    sm_params = StateMachineParams()
     numbers["parameters"] = {
         "k_act": robot.k_act,
         "beta_lin": robot.beta_lin,
@@ -143,14 +146,14 @@ def build(args: argparse.Namespace) -> Report:
         entry: dict[str, Any] = {"unstable_fraction": {}, "fraction_estimate": {}}
         for dt in (None, DT):
             domain = "continuous" if dt is None else "discrete"
-            est = box_fraction(pid_unstable_indicator(ch, dt), box, line=f"kp_{suffix}")
+            est = box_fraction(pid_unstable_indicator(ch, dt, robot), box, line=f"kp_{suffix}")
             entry["unstable_fraction"][domain] = est.value
             entry["fraction_estimate"][domain] = _fr(est)
         numbers[ch] = {"pid": entry}
     # Where the linear channel's integral gain becomes too large, at Kd = 0 and the lowest Kp:
     # the bound Ki/Kp read off the classifier (Routh gives k + β).
     kp0 = pid_box["kp_lin"][0]
-    ki_crit = integral_gain_limit("linear", kp0)
+    ki_crit = integral_gain_limit("linear", kp0, robot=robot)
     numbers["linear"]["pid"]["critical_ki_over_kp_at_kd0"] = ki_crit / kp0
     decoupled: dict[str, Any] = {}
     for ctrl, params_type, line in (
@@ -162,7 +165,7 @@ def build(args: argparse.Namespace) -> Report:
         decoupled[ctrl] = {}
         for dt in (None, DT):
             domain = "continuous" if dt is None else "discrete"
-            est = box_fraction(static_unstable_indicator(ctrl, dt), box, line=line)
+            est = box_fraction(static_unstable_indicator(ctrl, dt, robot), box, line=line)
             decoupled[ctrl][domain] = _fr(est)
     numbers["decoupled"] = decoupled
 
@@ -171,7 +174,7 @@ def build(args: argparse.Namespace) -> Report:
         panel = []
         for dt in (None, DT):
             for x, y in (("kp", "ki"), ("kp", "kd"), ("ki", "kd")):
-                m = pid_map(ch, f"{x}_{suffix}", f"{y}_{suffix}", dt=dt)  # type: ignore[arg-type]
+                m = pid_map(ch, f"{x}_{suffix}", f"{y}_{suffix}", dt=dt, robot=robot)  # type: ignore[arg-type]
                 panel.append((f"{x}{y}", m))
                 maps[(ch, dt, x, y)] = m
         figures[f"maps_{ch}_pid"] = plot_stability_grid(
@@ -179,7 +182,7 @@ def build(args: argparse.Namespace) -> Report:
             3,
             f"PID {ch} channel: top continuous, bottom discrete (dt = {DT:g} s)",
         )
-    slices = pid_slices("linear", dt=DT) + pid_slices("angular", dt=DT)
+    slices = pid_slices("linear", dt=DT, robot=robot) + pid_slices("angular", dt=DT, robot=robot)
     figures["slices"] = plot_slices(
         slices, 3, "Slices through the SPEC defaults: slowest closed-loop mode along each gain"
     )
@@ -190,10 +193,10 @@ def build(args: argparse.Namespace) -> Report:
             "default_continuous": cont,
             "default_discrete": disc,
         }
-    numbers["crosscheck"] = classifier_crosscheck(rng, CROSSCHECK_POINTS, dt=DT)
+    numbers["crosscheck"] = classifier_crosscheck(rng, CROSSCHECK_POINTS, dt=DT, robot=robot)
     # Its own generator: the draws of everything after it stay as they were.
     numbers["tick_map"] = tick_map_crosscheck(
-        np.random.default_rng(TICK_MAP_SEED), TICK_MAP_POINTS, dt=DT
+        np.random.default_rng(TICK_MAP_SEED), TICK_MAP_POINTS, dt=DT, robot=robot
     )
 
     # ---- coupled approach phase -----------------------------------------------------------
@@ -210,10 +213,10 @@ def build(args: argparse.Namespace) -> Report:
         # Lines along the speed gain cross both boundaries: the existence of the equilibrium
         # (a limit on the speed gain) and the heading condition.
         speed = "kp_lin" if law == "p" else "kp"
-        none = box_fraction(approach_indicator(law, "no_equilibrium"), box, line=speed)
-        uns = box_fraction(approach_indicator(law, "unstable"), box, line=speed)
+        none = box_fraction(approach_indicator(law, "no_equilibrium", robot), box, line=speed)
+        uns = box_fraction(approach_indicator(law, "unstable", robot), box, line=speed)
         _, gains = approach_gains(params)
-        res = approach_equilibrium(law, dict(zip(names, gains, strict=True)))
+        res = approach_equilibrium(law, dict(zip(names, gains, strict=True)), robot=robot)
         coupled[law] = {
             "no_equilibrium_fraction": none.value,
             "unstable_fraction": uns.value,
@@ -225,24 +228,30 @@ def build(args: argparse.Namespace) -> Report:
                 "eigenvalues": _eig(res.eigenvalues),
             },
         }
-        amaps.append((law, approach_map(law)))
+        amaps.append((law, approach_map(law, robot=robot)))
     curvature = PurePursuitParams(steering="curvature")
-    coupled["pp_curvature"]["default"]["critical_distance_m"] = critical_distance(curvature)
+    coupled["pp_curvature"]["default"]["critical_distance_m"] = critical_distance(curvature, robot)
     # The largest speed gain with an approach equilibrium (the distance loop not underdamped).
-    coupled["p"]["kp_lin_limit"] = approach_limit("p", "kp_lin", {"kp_ang": 4.0}, 0.1, 5.0)
-    coupled["pp_seed"]["kp_limit"] = approach_limit("pp_seed", "kp", {"lookahead": 0.5}, 0.1, 3.0)
+    coupled["p"]["kp_lin_limit"] = approach_limit(
+        "p", "kp_lin", {"kp_ang": 4.0}, 0.1, 5.0, robot=robot
+    )
+    coupled["pp_seed"]["kp_limit"] = approach_limit(
+        "pp_seed", "kp", {"lookahead": 0.5}, 0.1, 3.0, robot=robot
+    )
     sm = StateMachineParams()
     law, gains = approach_gains(sm)
-    res = approach_equilibrium(law, {"k_drive_lin": gains[0], "k_drive_ang": gains[1]})
+    res = approach_equilibrium(law, {"k_drive_lin": gains[0], "k_drive_ang": gains[1]}, robot=robot)
     eig = _eig(res.eigenvalues)
     slow = max(eig["real"])
+    # Another robot's DRIVE may have no approach equilibrium (s* = 0, no eigenvalues): then
+    # it has no time constants either.
     coupled["sm_drive"] = {
         "exists": bool(res.exists),
         "stable": bool(res.stable),
         "s": float(res.s),
         "eigenvalues": eig,
-        "slow_time_constant_s": -1.0 / slow,
-        "distance_time_constant_s": 1.0 / float(res.s),
+        "slow_time_constant_s": -1.0 / slow if res.exists else None,
+        "distance_time_constant_s": 1.0 / float(res.s) if res.exists else None,
     }
     numbers["coupled"] = coupled
     figures["coupled"] = plot_stability_grid(
@@ -259,7 +268,7 @@ def build(args: argparse.Namespace) -> Report:
         ("pp_seed", None),
         ("sm_drive", None),
     ):
-        m = robustness_map(loop, dt=dt)
+        m = robustness_map(loop, dt=dt, robot=robot)
         key = loop if dt is None else f"{loop}_discrete"
         robust[key] = {"grid": list(m.stable.shape), "unstable_share": m.unstable_share}
         if m.exists is not None:
@@ -274,7 +283,8 @@ def build(args: argparse.Namespace) -> Report:
 
     # ---- nonlinear validation -------------------------------------------------------------
     # One job of the sweep executor per controller (each a batch and its re-runs).
-    vals = dict(zip(VALIDATED, execute(_validate, list(VALIDATED), workers=WORKERS), strict=True))
+    jobs = [(c, robot) for c in VALIDATED]
+    vals = dict(zip(VALIDATED, execute(_validate, jobs, workers=WORKERS), strict=True))
     numbers["validation"] = {
         **validation_summary(vals),
         "settings": {
@@ -331,12 +341,12 @@ def build(args: argparse.Namespace) -> Report:
     panels: list[tuple[str, Any]] = []
     linear_panels: list[tuple[str, Any]] = []
     for law, x_name, y_name in NONLINEAR_MAPS:
-        nm = nonlinear_map(law, x_name, y_name, n=NONLINEAR_N, workers=WORKERS)
+        nm = nonlinear_map(law, x_name, y_name, n=NONLINEAR_N, workers=WORKERS, robot=robot)
         if law == "pid":
             channel = "linear" if x_name.endswith("_lin") else "angular"
-            lm = pid_map(channel, x_name, y_name, dt=DT, n=NONLINEAR_N)  # type: ignore[arg-type]
+            lm = pid_map(channel, x_name, y_name, dt=DT, n=NONLINEAR_N, robot=robot)  # type: ignore[arg-type]
         else:
-            lm = approach_map(law, n=NONLINEAR_N)
+            lm = approach_map(law, n=NONLINEAR_N, robot=robot)
         key = f"{law}.{x_name}.{y_name}"
         nonlinear[key] = {
             **agreement(nm, lm),
@@ -369,7 +379,7 @@ def build(args: argparse.Namespace) -> Report:
         numbers[ch]["pid"]["default"] = {}
         for dt in (None, DT):
             domain = "continuous" if dt is None else "discrete"
-            mg = margins_sweep(loop_tf(PIDParams(), ch, dt=dt))
+            mg = margins_sweep(loop_tf(PIDParams(), ch, robot, dt=dt))
             numbers[ch]["pid"]["default"][domain] = {
                 k: v
                 for k, v in mg.as_dict().items()
@@ -385,12 +395,12 @@ def build(args: argparse.Namespace) -> Report:
         files=files,
         parameters={
             "dt": DT,
-            "robot": "SPEC defaults",
+            "robot": "SPEC defaults" if robot == RobotParams() else dataclasses.asdict(robot),
             "validation": {
                 "start": "goal 3 m away, 60 deg off the initial heading, at rest",
                 "t_max_s": 90.0,
                 "simulator_goal_tolerance_m": 1e-6,
-                "class_tolerance_m": RobotParams().goal_tolerance,
+                "class_tolerance_m": robot.goal_tolerance,
                 "points_per_controller": 256,
                 "seed": 11,
             },
@@ -516,8 +526,10 @@ def _text(n: dict[str, Any]) -> str:
         "k_drive_ang": f(prm["sm_k_drive_ang"]),
         "sm_s": f(sm["s"]),
         "sm_slow": f(max(sm["eigenvalues"]["real"])),
-        "sm_slow_tc": f(sm["slow_time_constant_s"]),
-        "sm_distance_tc": f(sm["distance_time_constant_s"]),
+        "sm_slow_tc": "-" if sm["slow_time_constant_s"] is None else f(sm["slow_time_constant_s"]),
+        "sm_distance_tc": (
+            "-" if sm["distance_time_constant_s"] is None else f(sm["distance_time_constant_s"])
+        ),
         "sm_tol": f(prm["sm_tol_rad"]),
         "robustness_rows": "\n".join(
             f"| {key} | {f(r['unstable_share'])} | {f(r.get('no_equilibrium_share', 0.0))} |"
@@ -614,7 +626,9 @@ def _text(n: dict[str, Any]) -> str:
         ),
         # "Only just beats": stable, but the heading decays ten times slower than the distance.
         "sm_drive": (
-            "loses"
+            "none"
+            if not sm["exists"]
+            else "loses"
             if not sm["stable"]
             else "slow"
             if sm["slow_time_constant_s"] > 10 * sm["distance_time_constant_s"]
@@ -649,6 +663,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         build,
         TOLERANCES,
         argv,
+        takes_robot=True,
         description="Stability maps of every controller over SPEC's gain boxes (continuous "
         f"and at dt = {DT:g} s as implemented), the coupled approach phase in s = v/d, "
         "robustness to k_act and drag, and validation against the nonlinear closed loop.",

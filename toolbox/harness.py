@@ -113,6 +113,8 @@ def report_main(
     argv: Sequence[str] | None = None,
     description: str = "",
     add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
+    *,
+    takes_robot: bool = False,
 ) -> int:
     """Command-line entry of one report driver: write ``reports/<name>/`` or ``--check`` it.
 
@@ -131,11 +133,18 @@ def report_main(
         Help text.
     add_arguments : callable, optional
         Adds the driver's own options to the parser.
+    takes_robot : bool
+        The driver computes its report for any robot: it takes ``--robot FILE`` (a robot
+        TOML, :meth:`~toolbox.params.RobotParams.from_toml`, handed to ``build`` as
+        ``args.robot``; None without the option) and ``--out DIR`` (the report is written
+        to ``DIR/<name>/``, or checked against it). A report of another robot is never
+        written over the committed ``reports/``: ``--robot`` without ``--out`` is refused.
 
     Returns
     -------
     int
-        0 on success, 1 when ``--check`` finds differences, 2 on bad input.
+        0 on success, 1 when ``--check`` finds differences, 2 on bad input (one line on
+        stderr: a bad argument, an unreadable or invalid robot file).
     """
     parser = OneLineParser(prog=f"arbiter report {name}", description=description)
     parser.add_argument(
@@ -154,9 +163,50 @@ def report_main(
         metavar="DIR",
         help="parent folder of the report folders (default: %(default)s)",
     )
+    if takes_robot:
+        parser.add_argument(
+            "--robot",
+            type=Path,
+            default=None,
+            metavar="FILE",
+            help="compute the report for the robot of a robot TOML (SPEC §10: a [robot] table "
+            "of RobotParams fields, k_act, beta_lin, beta_ang, v_max, omega_max, wheel_base, "
+            "robot_radius, goal_tolerance; a field left out keeps SPEC's value) instead of "
+            "SPEC's; needs --out, so that the committed report is never overwritten",
+        )
+        parser.add_argument(
+            "--out",
+            type=Path,
+            default=None,
+            metavar="DIR",
+            help=f"write the report to DIR/{name}/ (with --check: compare with it) instead of "
+            "the --reports folder",
+        )
     if add_arguments is not None:
         add_arguments(parser)
     args = parser.parse_args(argv)
+    prog = f"arbiter report {name}"
+    if takes_robot:
+        if args.robot is not None and args.out is None:
+            print(
+                f"{prog}: error: --robot needs --out DIR: a report of another robot is not "
+                "written over the committed reports/",
+                file=sys.stderr,
+            )
+            return 2
+        if args.out is not None and args.reports != Path("reports"):
+            print(f"{prog}: error: give --out DIR or --reports DIR, not both", file=sys.stderr)
+            return 2
+        if args.out is not None:
+            args.reports = args.out
+        if args.robot is not None:
+            from toolbox.params import RobotParams
+
+            try:
+                args.robot = RobotParams.from_toml(args.robot)
+            except ValueError as exc:
+                print(f"{prog}: error: --robot: {' '.join(str(exc).split())}", file=sys.stderr)
+                return 2
     try:
         t0 = time.perf_counter()
         report = build(args)
@@ -172,5 +222,5 @@ def report_main(
         print(f"{name}: wrote {path} ({report.seconds:.1f} s)")
         return 0
     except ValueError as exc:
-        print(f"arbiter report {name}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2

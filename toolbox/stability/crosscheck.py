@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from toolbox.linear import CHANNELS, Channel, channel_gain_arrays
 from toolbox.linear.closed_loop import tick_poles
-from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, gain_box
+from toolbox.params import DT, PIDParams, PParams, PurePursuitParams, RobotParams, gain_box
 from toolbox.stability.approach import approach_equilibrium
 from toolbox.stability.channels import pid_characteristic, pid_measure, pid_stable
 
@@ -24,7 +24,7 @@ __all__ = ["classifier_crosscheck", "tick_map_crosscheck"]
 
 
 def classifier_crosscheck(
-    rng: np.random.Generator, n: int = 20000, dt: float = DT
+    rng: np.random.Generator, n: int = 20000, dt: float = DT, *, robot: RobotParams | None = None
 ) -> dict[str, Any]:
     """Closed-form classifiers against batched eigenvalues on random points of the gain boxes.
 
@@ -42,6 +42,8 @@ def classifier_crosscheck(
         Points per check.
     dt : float
         Sample time of the discrete checks [s].
+    robot : RobotParams, optional
+        The plant's robot; SPEC's when omitted.
 
     Returns
     -------
@@ -67,8 +69,8 @@ def classifier_crosscheck(
         g[1][: n // 10] = 0.0  # a tenth of the points on the reduced loop Ki = 0
         for h in (None, dt):
             domain = "continuous" if h is None else "discrete"
-            verdict = pid_stable(channel, *g, dt=h)
-            measure = pid_measure(channel, *g, dt=h)
+            verdict = pid_stable(channel, *g, dt=h, robot=robot)
+            measure = pid_measure(channel, *g, dt=h, robot=robot)
             out[f"{channel}_pid_{domain}"] = {
                 "points": n,
                 "disagreements": int(np.sum(verdict != (measure < 0))),
@@ -78,7 +80,7 @@ def classifier_crosscheck(
     for law, params_type in (("p", PParams), ("pp_seed", PurePursuitParams)):
         b = gain_box(params_type)
         pts = {k: rng.uniform(*v, n) for k, v in b.items()}
-        res = approach_equilibrium(law, pts)
+        res = approach_equilibrium(law, pts, robot=robot)
         eig_stable = res.exists & (np.max(res.eigenvalues.real, axis=-1) < 0)
         out[f"approach_{law}"] = {
             "points": n,
@@ -97,7 +99,7 @@ def _pole_distance(a: NDArray[np.complex128], b: NDArray[np.complex128]) -> floa
 
 
 def tick_map_crosscheck(
-    rng: np.random.Generator, n: int = 200, dt: float = DT
+    rng: np.random.Generator, n: int = 200, dt: float = DT, *, robot: RobotParams | None = None
 ) -> dict[str, dict[str, float]]:
     """The closed-loop poles two ways: the one-tick map's Jacobian and ``1 + C(z) P(z) = 0``.
 
@@ -114,6 +116,9 @@ def tick_map_crosscheck(
         Points per loop.
     dt : float
         Tick [s].
+    robot : RobotParams, optional
+        The plant's robot, in both the tick and the characteristic polynomial; SPEC's when
+        omitted.
 
     Returns
     -------
@@ -155,11 +160,13 @@ def tick_map_crosscheck(
     loops.append(("sm_turn_angular", "sm", "angular", {"k_turn": rng.uniform(0.5, 5.0, n)}, "turn"))
     out: dict[str, dict[str, float]] = {}
     for name, law, channel, pts, mode in loops:
-        poles = tick_poles(law, pts, channel, dt=dt, mode=mode)
+        poles = tick_poles(law, pts, channel, dt=dt, mode=mode, robot=robot)
         kp, ki, kd = channel_gain_arrays(law, pts, channel, mode=mode, dt=dt)
         worst = 0.0
         for i, tick in enumerate(poles):
-            poly = pid_characteristic(channel, kp[i], ki[i], kd[i], dt=dt, integral=ki[i] != 0.0)
+            poly = pid_characteristic(
+                channel, kp[i], ki[i], kd[i], dt=dt, integral=ki[i] != 0.0, robot=robot
+            )
             coeffs = np.trim_zeros(np.asarray(poly, dtype=float), "f")
             # Kd = 0 leaves a root at z = 0 of the z(z - 1) form that the map does not carry.
             roots = np.roots(coeffs)

@@ -358,6 +358,7 @@ def robustness_map(
     k_act: tuple[float, float] = K_ACT_RANGE,
     drag: tuple[float, float] = DRAG_RANGE,
     model: Model | None = None,
+    robot: RobotParams | None = None,
 ) -> StabilityMap:
     """Stability at the default gains over the actuator gain and drag of the plant.
 
@@ -378,6 +379,9 @@ def robustness_map(
     model : Model, optional
         The plant's dynamics, its parameters swept over the map (a user's model of the same
         state and input layout); :func:`toolbox.model.build_model` when omitted.
+    robot : RobotParams, optional
+        The robot marked on the map (its ``k_act`` and ``beta_lin``); SPEC's when omitted.
+        The map itself sweeps the plant's parameters and does not depend on it.
 
     Returns
     -------
@@ -421,7 +425,8 @@ def robustness_map(
     else:
         loops = ["pid_linear", "pid_angular", *APPROACH_LAWS]
         raise ValueError(f"loop must be one of {', '.join(map(repr, loops))}, got {loop!r}")
-    marker = (RobotParams().k_act, RobotParams().beta_lin)
+    marked = robot or RobotParams()
+    marker = (marked.k_act, marked.beta_lin)
     return StabilityMap(
         "k_act",
         "drag",

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.controllers import analysed_law
-from toolbox.params import gain_box
+from toolbox.params import RobotParams, gain_box
 from toolbox.stability.maps import LABELS, StabilityMap
 from toolbox.stability.runs import standard_scenario
 
@@ -112,6 +112,7 @@ def nonlinear_map(
     workers: int = 1,
     dask: str | None = None,
     progress: Callable[[int], object] | None = None,
+    robot: RobotParams | None = None,
 ) -> NonlinearMap:
     """Simulate the closed loop over an ``n x n`` grid of two gains of SPEC's box.
 
@@ -132,6 +133,8 @@ def nonlinear_map(
         Time limit of each run [s].
     workers, dask, progress : as for :func:`toolbox.sweep.sweep`
         As :func:`toolbox.sweep.sweep`.
+    robot : RobotParams, optional
+        The robot simulated; SPEC's when omitted.
 
     Returns
     -------
@@ -163,7 +166,9 @@ def nonlinear_map(
         for xv in x
         for world in worlds
     ]
-    result = sweep(specs, workers=workers, dask=dask, batch_size=1024, progress=progress)
+    result = sweep(
+        specs, workers=workers, dask=dask, batch_size=1024, progress=progress, robot=robot
+    )
     shape = (n, n, len(headings))
     return NonlinearMap(
         controller=controller,
