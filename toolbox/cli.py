@@ -162,6 +162,30 @@ def _cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
     return worst
 
 
+def _add_robot_argument(parser: argparse.ArgumentParser) -> None:
+    """``--robot FILE``: a user's robot (SPEC §10) instead of SPEC's."""
+    parser.add_argument(
+        "--robot",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="simulate the robot of a robot TOML instead of SPEC's: a [robot] table of "
+        "RobotParams fields (k_act, beta_lin, beta_ang, v_max, omega_max, wheel_base, "
+        "robot_radius, goal_tolerance; a field left out keeps SPEC's value), as "
+        "RobotParams.to_toml writes it; the controllers and filters that use a robot (mpc, "
+        "qp, dwa_classic) are built for it",
+    )
+
+
+def _robot(args: argparse.Namespace) -> Any:
+    """The robot of ``--robot FILE`` (a ValueError naming the file on a bad one), or None."""
+    if args.robot is None:
+        return None
+    from toolbox.params import RobotParams
+
+    return RobotParams.from_toml(args.robot)
+
+
 def _add_fault_arguments(parser: argparse.ArgumentParser) -> None:
     """The sensor faults of SPEC §8 as options (toolbox.params.FaultParams)."""
     group = parser.add_argument_group(
@@ -229,11 +253,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             )
     if args.html is not None and args.html.suffix.lower() not in (".html", ".htm"):
         raise ValueError(f"--html must end in .html or .htm, got {str(args.html)!r}")
+    robot = _robot(args)
     scenario = load_scenario(args.scenario, seed=args.seed)
     lidar = LidarParams(noise_std=args.noise)
     sim = SimParams()
     faults = _faults(args)
-    controller, avoidance = make_controller(args.controller), make_filter(args.filter)
+    controller = make_controller(args.controller, robot=robot)
+    avoidance = make_filter(args.filter, robot=robot)
     _within_budget(
         args,
         estimate_simulate(scenario, controller, avoidance, lidar=lidar, sim=sim),
@@ -245,7 +271,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         _writable_folder(args.animate.parent, "--animate's folder")
     if args.html is not None:
         _writable_folder(args.html.parent, "--html's folder")
-    result = simulate(scenario, controller, avoidance, lidar=lidar, sim=sim, faults=faults)
+    result = simulate(
+        scenario, controller, avoidance, robot=robot, lidar=lidar, sim=sim, faults=faults
+    )
     lengths, gaps = path_length(result), min_clearance(result)
     for i in range(result.n):
         gap = "inf" if np.isinf(gaps[i]) else f"{gaps[i]:.3f} m"
@@ -266,6 +294,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             scenario,
             controller,
             avoidance,
+            robot=robot,
             lidar=lidar,
             sim=sim,
             faults=faults,
@@ -389,6 +418,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     controllers = _csv(args.controllers, list(CONTROLLERS), "--controllers")
     filters = _csv(args.filters, list(FILTERS), "--filters")
+    robot = _robot(args)
     lidar = LidarParams(noise_std=args.noise)
     sim = SimParams(record_scans=False, clamp_before_filter=args.pre_clamp)
     faults = _faults(args)
@@ -433,6 +463,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         worlds,
         controllers,
         filters,
+        robot=robot,
         lidar=lidar,
         sim=sim,
         faults=faults,
@@ -522,6 +553,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise ValueError(
             f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and {args.first_seed}"
         )
+    robot = _robot(args)
     if args.out is not None:
         _writable_file(args.out, "--out")
     lidar = {"noise_std": args.noise} if args.noise else {}
@@ -553,6 +585,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         dask=args.dask,
         batch_size=args.batch_size,
         progress=bar,
+        robot=robot,
     )
     # The outcome counts per controller, filter and gain value (one line per grid point).
     outcomes: dict[tuple[str, str, str], dict[str, int]] = {}
@@ -639,6 +672,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="STD",
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
+    _add_robot_argument(sim)
     _add_fault_arguments(sim)
     sim.add_argument(
         "--out",
@@ -738,6 +772,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="STD",
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
+    _add_robot_argument(cmp_)
     _add_fault_arguments(cmp_)
     cmp_.add_argument(
         "--pre-clamp",
@@ -802,6 +837,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="S",
         help="first world seed: S .. S+N-1 (default: %(default)s)",
     )
+    _add_robot_argument(swp)
     swp.add_argument(
         "--noise",
         type=float,
@@ -854,7 +890,10 @@ def _parser() -> argparse.ArgumentParser:
         "swapped into place. With --check, regenerate in memory and compare numbers.json, "
         "report.md and the other text files with the committed ones (manifest.json and "
         "timing.md are not compared). Options after NAME go to the report's driver: `arbiter "
-        "report NAME --help` lists them.",
+        "report NAME --help` lists them. `arbiter report stability --robot FILE --out DIR` "
+        "computes the report for the robot of a robot TOML (SPEC §10) and writes it to "
+        "DIR/stability/, never over the committed reports/ (--robot without --out is "
+        "refused).",
         add_help=True,
     )
     rep.add_argument(

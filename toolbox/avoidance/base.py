@@ -110,6 +110,12 @@ class PassThroughMemory(NamedTuple):
 class PassThrough:
     """The identity filter, registry name ``"none"``: the command passes unchanged.
 
+    Parameters
+    ----------
+    params : None
+        It has no parameters: anything but None is a ``ValueError`` (the registry hands
+        every filter its optional parameter set).
+
     Examples
     --------
     >>> f = PassThrough()
