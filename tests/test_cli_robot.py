@@ -36,6 +36,22 @@ def soft(tmp_path: Path) -> Path:
     return path
 
 
+@pytest.fixture
+def identified(tmp_path: Path) -> Path:
+    # The robot file as `arbiter identify` writes it, from a simulated log of a slow
+    # actuator (k_act = 2 1/s): steps in both commands, odometry noise of 5 mm.
+    from toolbox.identify import simulate_log, write_csv
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0, 30, 0.02)
+    cmd = np.repeat(rng.uniform([-0.8, -1.5], [0.8, 1.5], (25, 2)), t.size // 25, axis=0)
+    log = simulate_log(t, cmd, robot=RobotParams(k_act=2.0), pose_sigma=0.005, seed=7)
+    write_csv(log, tmp_path / "log.csv")
+    path = tmp_path / "identified.toml"
+    assert main(["identify", str(tmp_path / "log.csv"), "--out", str(path)]) == 0
+    return path
+
+
 def _one_error_line(capsys: pytest.CaptureFixture[str], fragment: str) -> None:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0], err
@@ -117,7 +133,9 @@ def test_a_report_of_another_robot_needs_out_and_a_good_file(soft, tmp_path, cap
     assert not (tmp_path / "stability").exists()
 
 
-def test_the_stability_report_of_another_robot_is_its_robots(soft, tmp_path, monkeypatch, capsys):
+def test_the_stability_report_of_an_identified_robot_is_its_robots(
+    identified, tmp_path, monkeypatch, capsys
+):
     # The driver as it runs, on smaller grids and samples (the full one takes minutes).
     monkeypatch.setattr(stability, "WORKERS", 1)
     monkeypatch.setattr(stability, "CROSSCHECK_POINTS", 40)
@@ -133,17 +151,17 @@ def test_the_stability_report_of_another_robot_is_its_robots(soft, tmp_path, mon
         monkeypatch.setattr(stability, name, functools.partial(getattr(stability, name), n=11))
     monkeypatch.setattr(stability, "pid_slices", functools.partial(stability.pid_slices, n=11))
     out = tmp_path / "out"
-    assert main(["report", "stability", "--robot", str(soft), "--out", str(out)]) == 0
+    assert main(["report", "stability", "--robot", str(identified), "--out", str(out)]) == 0
+    robot = RobotParams.from_toml(identified)
+    assert abs(robot.k_act - 2.0) < 0.2  # identified from the log, within its noise
     numbers = json.loads((out / "stability" / "numbers.json").read_text(encoding="utf-8"))
-    assert numbers["parameters"]["k_act"] == 2.0
+    assert numbers["parameters"]["k_act"] == robot.k_act
     # The plant k / (s (s + k + β)) from command to position: its pole from the file's robot.
     den = numbers["plant"]["linear"]["continuous"]["den"]
-    assert den == pytest.approx([1.0, 2.0 + 0.1, 0.0])
-    # A map's number as the library computes it for RobotParams(k_act=2), and not SPEC's.
+    assert den == pytest.approx([1.0, robot.k_act + robot.beta_lin, 0.0])
+    # A map's number as the library computes it for the file's robot, and not SPEC's.
     box = {k: gain_box(PIDParams)[k] for k in ("kp_lin", "ki_lin", "kd_lin")}
-    mine = box_fraction(
-        pid_unstable_indicator("linear", None, RobotParams(k_act=2.0)), box, line="kp_lin"
-    )
+    mine = box_fraction(pid_unstable_indicator("linear", None, robot), box, line="kp_lin")
     spec = box_fraction(pid_unstable_indicator("linear", None, RobotParams()), box, line="kp_lin")
     got = numbers["linear"]["pid"]["unstable_fraction"]["continuous"]
     assert got == pytest.approx(mine.value, rel=1e-12)

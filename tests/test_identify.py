@@ -516,11 +516,17 @@ def test_arbiter_identify_writes_a_robot_toml(tmp_path: Path, capsys) -> None:
     assert "k_act" in stdout and "fit % on held-out data" in stdout
     assert "delay     =    0.0400 s" in stdout
     table = tomllib.loads(out.read_text())["robot"]
-    robot = RobotParams(**table)  # every field, each valid
+    robot = RobotParams.from_toml(out)  # the reader of --robot FILE
+    assert robot == RobotParams(**table)
     assert set(table) == set(RobotParams.__dataclass_fields__)
     assert abs(robot.k_act - 8.0) < 0.5
     assert robot.v_max == pytest.approx(np.abs(log.cmd[:, 0]).max())
-    assert out.read_text().startswith("# Robot identified by `arbiter identify`")
+    assert "# Robot identified by `arbiter identify`" in out.read_text()
+    # The file drives a simulation (the other commands read it as simulate does).
+    assert (
+        main(["simulate", "--robot", str(out), "--scenario", "open_field", "--controller", "pid"])
+        == 0
+    )
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 10_000
 
 

@@ -59,7 +59,7 @@ import itertools
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -1715,22 +1715,6 @@ def write_bag(
         raise ValueError(f"write_bag: cannot write {path}: {exc.strerror or exc}") from exc
 
 
-def _toml_value(value: float) -> str:
-    return repr(float(value))
-
-
-def _write_robot_toml(path: str | os.PathLike[str], robot: RobotParams, header: str) -> None:
-    """Write ``[robot]`` with every field of ``robot``, a comment header above it.
-
-    Private on purpose: the robot file's reader and writer belong to
-    :mod:`toolbox.params` (another branch adds them); this writes the same table.
-    """
-    comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    body = "".join(f"{f.name} = {_toml_value(getattr(robot, f.name))}\n" for f in fields(robot))
-    text = comment + "\n[robot]\n" + body
-    write_atomically(path, lambda stream: stream.write(text.encode()))
-
-
 def plot_identification(result: Identification, *, fig: Any = None) -> Any:
     """Residuals of the fit and, on the held-out data, measured against simulated outputs.
 
@@ -1905,7 +1889,7 @@ def _cli_run(args: Any) -> int:
         )
         + "wheel_base, robot_radius and goal_tolerance are SPEC's defaults (not identified)."
     )
-    _write_robot_toml(out, robot, header)
+    robot.to_toml(out, comment=header)
     print(f"wrote {out}")
     if args.figure is not None:
         from matplotlib.figure import Figure

@@ -350,7 +350,7 @@ class RobotParams(Validated):
         except ValueError as exc:  # the range checks of Validated: field, value, allowed
             raise ValueError(f"robot file {where!r}: [robot] {exc}") from None
 
-    def to_toml(self, path: str | os.PathLike[str]) -> None:
+    def to_toml(self, path: str | os.PathLike[str], comment: str = "") -> None:
         """Write this robot as a robot TOML (SPEC §10) that :meth:`from_toml` reads back.
 
         Every field is written, each float in its shortest exact form (``repr``), so a round
@@ -361,6 +361,9 @@ class RobotParams(Validated):
         ----------
         path : str or path
             The file; its folder must exist.
+        comment : str, optional
+            Lines written as TOML comments above the table (where the robot came from: an
+            identification's estimates and intervals, say).
 
         Raises
         ------
@@ -375,8 +378,9 @@ class RobotParams(Validated):
         >>> RobotParams.from_toml(path) == RobotParams(k_act=2.0)
         True
         """
-        lines = ["# A robot of arbiter-toolbox (SPEC §1, §10): RobotParams.from_toml reads it.", ""]
-        lines.append("[robot]")
+        lines = ["# A robot of arbiter-toolbox (SPEC §1, §10): RobotParams.from_toml reads it."]
+        lines += [f"# {line}".rstrip() for line in comment.splitlines()]
+        lines += ["", "[robot]"]
         for f in fields(self):
             lines.append(f"{f.name} = {float(getattr(self, f.name))!r}  # {f.metadata['unit']}")
         content = ("\n".join(lines) + "\n").encode("utf-8")
