@@ -39,7 +39,7 @@ import stat
 import string
 import subprocess
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -63,8 +63,11 @@ __all__ = [
     "diff_numbers",
     "flatten",
     "format_number",
+    "format_share",
+    "format_shares",
     "git_state",
     "index_page",
+    "join_words",
     "load_numbers",
     "load_template",
     "manifest",
@@ -296,6 +299,108 @@ def format_number(value: Any, digits: int = 3) -> str:
     if math.isinf(x):
         return "∞" if x > 0 else "-∞"
     return f"{x:.{digits}g}"
+
+
+def format_share(rate: float) -> str:
+    """A share as a whole percentage: halves round up, and only none reads 0 % or all 100 %.
+
+    ``round`` rounds halves to even (2.5 % would read 2 %, 3.5 % 4 %); a share above zero that
+    rounds to 0 reads ``< 1 %``, and one below one that rounds to 100 reads ``> 99 %``.
+
+    Parameters
+    ----------
+    rate : float
+        The share, from 0 to 1.
+
+    Returns
+    -------
+    str
+        The share as text, such as ``42 %``.
+
+    Examples
+    --------
+    >>> format_share(0.025), format_share(0.001), format_share(0.999)
+    ('3 %', '< 1 %', '> 99 %')
+    """
+    value = 100.0 * float(rate)
+    whole = math.floor(value + 0.5 + 1e-9)  # 1e-9: 2.5 stored as 2.4999999999999996
+    if value > 0 and whole == 0:
+        return "< 1 %"
+    if value < 100 and whole == 100:
+        return "> 99 %"
+    return f"{whole} %"
+
+
+def format_shares(counts: Mapping[str, int], keys: Sequence[str]) -> dict[str, str]:
+    """The shares of one row of counts as whole percentages that sum to 100.
+
+    Largest remainders: each share is floored, and the points left go to the largest
+    fractional parts (ties to the earlier key), so a row of goal / collision / stalled /
+    timeout sums to 100 % where rounding each would give 99 or 101. A count above zero never
+    reads 0 % (``< 1 %``), nor one short of all 100 % (``> 99 %``).
+
+    Parameters
+    ----------
+    counts : mapping of str to int
+        Every count of the row (the total is their sum).
+    keys : sequence of str
+        The counts to write, in order; a key missing from ``counts`` counts 0.
+
+    Returns
+    -------
+    dict of str to str
+        Per key, its share as text; ``—`` for every key when the row is empty.
+
+    Examples
+    --------
+    >>> format_shares({"goal": 5, "collision": 7, "stalled": 188}, ["goal", "collision"])
+    {'goal': '3 %', 'collision': '3 %'}
+    """
+    total = sum(int(v) for v in counts.values())
+    if total == 0:
+        return {k: "—" for k in keys}
+    exact = {k: 100.0 * int(v) / total for k, v in counts.items()}
+    whole = {k: math.floor(e + 1e-9) for k, e in exact.items()}
+    left = 100 - sum(whole.values())
+    order = sorted(exact, key=lambda k: -(exact[k] - whole[k]))
+    for k in order[:left]:
+        whole[k] += 1
+    out = {}
+    for k in keys:
+        c = int(counts.get(k, 0))
+        if c > 0 and whole.get(k, 0) == 0:
+            out[k] = "< 1 %"
+        elif c < total and whole.get(k, 0) == 100:
+            out[k] = "> 99 %"
+        else:
+            out[k] = f"{whole.get(k, 0)} %"
+    return out
+
+
+def join_words(items: Sequence[str], empty: str = "none") -> str:
+    """A list in words: ``a``, ``a and b``, ``a, b and c``.
+
+    Parameters
+    ----------
+    items : sequence of str
+        The words.
+    empty : str
+        What an empty list reads.
+
+    Returns
+    -------
+    str
+        The words joined.
+
+    Examples
+    --------
+    >>> join_words(["p", "pid", "pp"]), join_words([])
+    ('p, pid and pp', 'none')
+    """
+    items = list(items)
+    if not items:
+        return empty
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
 # ------------------------------------------------------------------------------ templates
