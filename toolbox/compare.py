@@ -817,3 +817,234 @@ def format_table(comparison: Comparison, world: int | str | None = None) -> str:
                 )
             rows.append(row)
     return _align(header, rows) + f"\n({comparison.n} worlds per combination)"
+
+
+# ------------------------------------------------------------------ findings of a comparison
+
+
+def run_numbers(
+    comparison: Comparison, metrics: Iterable[str] | None = None
+) -> dict[str, dict[str, dict[str, dict[str, Any]]]]:
+    """Every run's metrics as plain values, ``[world][controller][filter][metric]``.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        From :func:`compare`.
+    metrics : iterable of str, optional
+        The metrics to keep (names of :data:`toolbox.metrics.METRICS`); all when omitted.
+
+    Returns
+    -------
+    dict
+        ``[world][controller][filter]``: metric name to value, as :meth:`Comparison.run`.
+
+    Examples
+    --------
+    >>> c = Comparison(("w",), ("pid",), ("none",),
+    ...                {("pid", "none"): {"outcome": np.array(["goal"]),
+    ...                                   "path_ratio": np.array([1.25])}})
+    >>> run_numbers(c, ["outcome"])
+    {'w': {'pid': {'none': {'outcome': 'goal'}}}}
+    """
+    keep = None if metrics is None else set(metrics)
+    return {
+        w: {
+            c: {
+                f: {k: v for k, v in comparison.run(c, f, w).items() if keep is None or k in keep}
+                for f in comparison.filters
+            }
+            for c in comparison.controllers
+        }
+        for w in comparison.scenarios
+    }
+
+
+def summary_numbers(
+    comparison: Comparison,
+    metrics: Iterable[str] | None = None,
+    leave_out: Iterable[str] = ("timing",),
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """The summary of every combination with its extras, ``[controller][filter]``.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        From :func:`compare` or :func:`monte_carlo`.
+    metrics : iterable of str, optional
+        The metrics whose medians are kept; all when omitted.
+    leave_out : iterable of str
+        Keys of the extras left out (wall-clock values, which are not deterministic).
+
+    Returns
+    -------
+    dict
+        ``[controller][filter]``: ``n``, ``counts``, ``rates`` and ``success_ci95`` of
+        :func:`summarize`, its ``medians`` of ``metrics``, and ``diagnostics``, the batch's
+        extras without ``leave_out`` (only where the comparison has extras for it).
+
+    Examples
+    --------
+    >>> c = Comparison(("a", "b"), ("pid",), ("none",),
+    ...                {("pid", "none"): {"outcome": np.array(["goal", "collision"]),
+    ...                                   "path_ratio": np.array([1.0, 2.0])}})
+    >>> s = summary_numbers(c)["pid"]["none"]
+    >>> s["counts"]["goal"], s["medians"]["path_ratio"]["median"], "diagnostics" in s
+    (1, 1.0, False)
+    """
+    keep = None if metrics is None else set(metrics)
+    drop = set(leave_out)
+    summary = comparison.summary()
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for c in comparison.controllers:
+        out[c] = {}
+        for f in comparison.filters:
+            s = summary[c][f]
+            entry = {k: s[k] for k in ("n", "counts", "rates", "success_ci95")}
+            entry["medians"] = {k: v for k, v in s["medians"].items() if keep is None or k in keep}
+            if (c, f) in comparison.extras:
+                extras = comparison.extras[(c, f)]
+                entry["diagnostics"] = {k: v for k, v in extras.items() if k not in drop}
+            out[c][f] = entry
+    return out
+
+
+def timing_numbers(comparison: Comparison) -> dict[str, dict[str, dict[str, float | None]]]:
+    """The wall times of a comparison in milliseconds and seconds, to two significant digits.
+
+    Two significant digits are enough for a reader; wall times are not deterministic, so
+    these belong to a report's timing, not its numbers.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        From :func:`compare` or :func:`monte_carlo`; with the extras of
+        :func:`toolbox.diagnostics.batch_diagnostics` (``timing``), the ticks' and solves'
+        medians and 99th percentiles are added.
+
+    Returns
+    -------
+    dict
+        ``tick_ms_per_robot`` (:func:`mean_tick_time` [ms]) and ``batch_s`` (each batch's
+        wall time [s]), ``[controller][filter]``; with extras also ``tick_median_ms``,
+        ``tick_p99_ms``, ``solve_median_ms`` and ``solve_p99_ms`` (None where the batch has
+        no such time).
+
+    Examples
+    --------
+    >>> c = Comparison(("a", "b"), ("pid",), ("none",),
+    ...                {("pid", "none"): {"tick_time_s": np.array([1.234e-4, 1.234e-4])}},
+    ...                seconds={("pid", "none"): 12.34})
+    >>> timing_numbers(c)
+    {'tick_ms_per_robot': {'pid': {'none': 0.12}}, 'batch_s': {'pid': {'none': 12.0}}}
+    """
+
+    def two(x: float) -> float:
+        return float(f"{x:.2g}")
+
+    tick = mean_tick_time(comparison)
+    cs, fs = comparison.controllers, comparison.filters
+
+    def ms(c: str, f: str, key: str) -> float | None:
+        value = comparison.extras.get((c, f), {}).get("timing", {}).get(key)
+        return None if value is None else two(1e3 * value)
+
+    out: dict[str, dict[str, dict[str, float | None]]] = {
+        "tick_ms_per_robot": {c: {f: two(1e3 * tick[c][f]) for f in fs} for c in cs},
+        "batch_s": {c: {f: two(comparison.seconds[(c, f)]) for f in fs} for c in cs},
+    }
+    if comparison.extras:
+        for key in ("tick_median", "tick_p99", "solve_median", "solve_p99"):
+            out[f"{key}_ms"] = {c: {f: ms(c, f, f"{key}_s") for f in fs} for c in cs}
+    return out
+
+
+def rank_controllers(summary: Mapping[str, Mapping[str, Any]], filter: str) -> dict[str, Any]:
+    """The controllers that reach the goal most often behind one filter, and its ties.
+
+    The best is the controller with the most runs at the goal (the earlier one of a tie);
+    every controller whose goal rate lies inside the best's 95 % (Wilson) interval is named
+    with it: the batch cannot tell those apart.
+
+    Parameters
+    ----------
+    summary : mapping
+        ``[controller][filter]`` with ``n``, ``counts``, ``rates`` and ``success_ci95``, as
+        :meth:`Comparison.summary` or :func:`summary_numbers`.
+    filter : str
+        The filter's label.
+
+    Returns
+    -------
+    dict
+        ``best`` (a controller), ``near`` (the controllers inside its interval, the best
+        among them, in the summary's order), ``goals`` (runs at the goal per controller of
+        ``near``), ``rate`` (the best's goal rate) and ``worlds`` (its runs).
+
+    Raises
+    ------
+    ValueError
+        When ``filter`` is not in the summary.
+
+    Examples
+    --------
+    >>> s = {c: {"vfh": {"n": 100, "counts": {"goal": g}, "rates": {"goal": g / 100},
+    ...                  "success_ci95": wilson_interval(g, 100)}}
+    ...      for c, g in (("p", 60), ("pid", 90), ("pp", 88))}
+    >>> r = rank_controllers(s, "vfh")
+    >>> r["best"], r["near"], r["goals"]
+    ('pid', ['pid', 'pp'], {'pid': 90, 'pp': 88})
+    """
+    controllers = list(summary)
+    missing = [c for c in controllers if filter not in summary[c]]
+    if not controllers or missing:
+        known = sorted(set().union(*(summary[c] for c in controllers))) if controllers else []
+        raise ValueError(f"rank_controllers: filter={filter!r} is not in the summary ({known})")
+    goals = {c: int(summary[c][filter]["counts"]["goal"]) for c in controllers}
+    best = max(goals, key=lambda c: goals[c])
+    low = float(summary[best][filter]["success_ci95"][0])
+    near = [c for c in controllers if float(summary[c][filter]["rates"]["goal"]) >= low]
+    return {
+        "best": best,
+        "near": near,
+        "goals": {c: goals[c] for c in near},
+        "rate": float(summary[best][filter]["rates"]["goal"]),
+        "worlds": int(summary[best][filter]["n"]),
+    }
+
+
+def never_collide(
+    summary: Mapping[str, Mapping[str, Any]],
+    runs: Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]],
+    filters: Sequence[str],
+) -> list[str]:
+    """The combinations that collided in none of their runs: the sweep's and every world's.
+
+    Parameters
+    ----------
+    summary : mapping
+        ``[controller][filter]`` with ``counts``, as :func:`summary_numbers`.
+    runs : mapping
+        ``[world][controller][filter]`` with ``outcome``, as :func:`run_numbers`.
+    filters : sequence of str
+        The filters to consider.
+
+    Returns
+    -------
+    list of str
+        ``"controller/filter"`` in the summary's order of controllers, then ``filters``.
+
+    Examples
+    --------
+    >>> s = {"pid": {"qp": {"counts": {"collision": 0}}, "pf": {"counts": {"collision": 3}}}}
+    >>> r = {"w": {"pid": {"qp": {"outcome": "goal"}, "pf": {"outcome": "goal"}}}}
+    >>> never_collide(s, r, ["pf", "qp"])
+    ['pid/qp']
+    """
+    return [
+        f"{c}/{f}"
+        for c in summary
+        for f in filters
+        if summary[c][f]["counts"]["collision"] == 0
+        and all(runs[w][c][f]["outcome"] != "collision" for w in runs)
+    ]

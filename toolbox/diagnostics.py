@@ -24,13 +24,16 @@ from toolbox.simulate import RunResult
 from toolbox.world import Scenario
 
 __all__ = [
+    "batch_diagnostics",
     "braking_distance",
     "collision_totals",
     "emergency_stop_budget",
     "end_contact",
     "failure_diagnostics",
+    "fewest_admissible_tick",
     "filter_statistics",
     "gap_turn_away_share",
+    "qp_stall_hold",
     "side_reversals",
     "stall_check",
     "stall_totals",
@@ -545,3 +548,129 @@ def tick_time_stats(result: RunResult) -> dict[str, Any]:
         out["solve_median_s"] = float(np.median(t)) if t.size else None
         out["solve_p99_s"] = float(np.percentile(t, 99)) if t.size else None
     return out
+
+
+def batch_diagnostics(result: RunResult) -> dict[str, Any]:
+    """What a comparison keeps of each batch besides its metrics (``extra`` of ``compare``).
+
+    Parameters
+    ----------
+    result : RunResult
+        One batch.
+
+    Returns
+    -------
+    dict
+        :func:`failure_diagnostics`, with ``filter`` (:func:`filter_statistics`) and
+        ``timing`` (:func:`tick_time_stats`, wall-clock, not deterministic).
+    """
+    return {
+        **failure_diagnostics(result),
+        "filter": filter_statistics(result),
+        "timing": tick_time_stats(result),
+    }
+
+
+def qp_stall_hold(
+    comparison: Comparison,
+    seeds: Sequence[int],
+    controllers: Sequence[str],
+    label: str = "qp",
+    sim: SimParams | None = None,
+) -> dict[str, Any]:
+    """How held the ``qp`` filter's stalled clutter runs were over their last stall window.
+
+    The stalled runs of each controller's batch under the filter are run again (the same
+    seeded ``clutter`` worlds, the filter with its default parameters) to read the filter's
+    memory: on each tick of the last stall window, whether the filter held the robot (its
+    symmetry rule's ``held`` or a back-off), and the robot's speed.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        A Monte-Carlo comparison over ``clutter`` worlds (:func:`~toolbox.compare.monte_carlo`).
+    seeds : sequence of int
+        The seeds of its worlds, in order.
+    controllers : sequence of str
+        The controllers whose stalled runs are run again (registry names).
+    label : str
+        The filter's label in the comparison.
+    sim : SimParams, optional
+        The stall window's length and the tick; SPEC defaults when omitted.
+
+    Returns
+    -------
+    dict
+        ``stalled_held_share``: the smallest and largest share of held ticks over the runs
+        (empty when none stalled); ``stalled_mean_speed_m_s``: the mean |v| over their
+        windows [m/s] (None when none stalled).
+
+    Raises
+    ------
+    ValueError
+        When ``seeds`` does not give one seed per world of the comparison.
+    """
+    from toolbox.avoidance import SafetyFilter
+    from toolbox.compare import clutter_worlds
+    from toolbox.controllers import make_controller
+    from toolbox.simulate import simulate
+
+    if len(seeds) != comparison.n:
+        raise ValueError(
+            f"qp_stall_hold: seeds has {len(seeds)} seeds; allowed: one per world ({comparison.n})"
+        )
+    sim = sim or SimParams()
+    window = round(sim.stall_window / sim.dt)
+    shares, speeds = [], []
+    for c in controllers:
+        stalled = np.flatnonzero(comparison.metrics[(c, label)]["outcome"] == "stalled")
+        if not stalled.size:
+            continue
+        r = simulate(
+            clutter_worlds([seeds[int(i)] for i in stalled]), make_controller(c), SafetyFilter()
+        )
+        for i in range(r.n):
+            k = int(r.end_tick[i])
+            last = slice(max(k - window, 0), k)
+            held = r.filter_memory["held"][last, i] | (r.filter_memory["back_ticks"][last, i] > 0)
+            shares.append(float(held.mean()))
+            speeds.append(float(np.abs(r.states[last, i, 3]).mean()))
+    return {
+        "stalled_held_share": [min(shares), max(shares)] if shares else [],
+        "stalled_mean_speed_m_s": float(np.mean(speeds)) if speeds else None,
+    }
+
+
+def fewest_admissible_tick(result: RunResult, robot: int = 0) -> int:
+    """The tick of a ``dwa_classic`` run whose plan left the fewest admissible samples, but some.
+
+    Parameters
+    ----------
+    result : RunResult
+        A run of the :class:`~toolbox.avoidance.DWAClassic` filter (memory ``replanned``,
+        ``active`` and ``n_admissible``).
+    robot : int
+        The robot of the batch.
+
+    Returns
+    -------
+    int
+        The tick of the plan, among those where the filter replanned while active and kept at
+        least one sample.
+
+    Raises
+    ------
+    ValueError
+        When the run holds no such memory, or no such plan.
+    """
+    mem = result.filter_memory
+    if not {"replanned", "active", "n_admissible"} <= set(mem):
+        raise ValueError(
+            "fewest_admissible_tick: result is not a dwa_classic run (its filter memory has "
+            f"{sorted(mem)}; allowed: one with replanned, active and n_admissible)"
+        )
+    n = mem["n_admissible"][:, robot]
+    planned = np.flatnonzero(mem["replanned"][:, robot] & mem["active"][:, robot] & (n > 0))
+    if not planned.size:
+        raise ValueError(f"fewest_admissible_tick: robot={robot} never planned with a sample left")
+    return int(planned[np.argmin(n[planned])])

@@ -20,7 +20,16 @@ from toolbox.compare import RESULT_OUTCOMES, compare
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams
 from toolbox.world import Scenario
 
-__all__ = ["FAULTS", "FaultRow", "FaultTable", "fault_setting", "fault_table", "format_fault_table"]
+__all__ = [
+    "FAULTS",
+    "FaultRow",
+    "FaultTable",
+    "fault_numbers",
+    "fault_setting",
+    "fault_table",
+    "format_fault_table",
+    "worst_fault",
+]
 
 #: The faults of SPEC §8 and the severities the table tries, mildest first: shares of rays for
 #: dropout, NaN and spurious returns; the time the scan freezes at [s] (earlier is worse: the
@@ -297,3 +306,112 @@ def format_fault_table(numbers: Mapping[str, Any], filters: Sequence[str]) -> st
                 out.append("/".join(str(c[o]) for o in order) + f", {gap_text}")
             lines.append("| " + " | ".join(out) + " |")
     return "\n".join(lines) + "\n"
+
+
+def fault_numbers(
+    table: FaultTable,
+    seeds: Sequence[int],
+    lidar: LidarParams | None = None,
+    sim: SimParams | None = None,
+    qp: Any = None,
+) -> dict[str, Any]:
+    """A fault table's numbers with the settings a report quotes beside them.
+
+    Parameters
+    ----------
+    table : FaultTable
+        From :func:`fault_table`.
+    seeds : sequence of int
+        The seeds of its worlds.
+    lidar : LidarParams, optional
+        The sensor the runs used (its ``range_min`` and scan rate); SPEC defaults when omitted.
+    sim : SimParams, optional
+        The runs' simulator settings (the scan age that stops the robot); SPEC defaults.
+    qp : QPParams, optional
+        The ``qp`` filter's parameters (held scans, noise margin); its defaults when omitted.
+
+    Returns
+    -------
+    dict
+        ``controller``, ``filters``, ``worlds``, ``seeds`` (first and last),
+        ``runs_per_filter``, ``table`` (:meth:`FaultTable.numbers`), ``collisions`` per
+        filter, ``spurious_range_m``, ``range_min_m``, ``max_scan_age_s``,
+        ``stale_delay_periods`` (the delay in scan periods that is stale) and ``qp``:
+        ``held_scans``, ``noise_margin`` and ``min_clearance_m`` (its smallest clearance over
+        every cell, ``inf`` when the table has no ``qp``).
+
+    Raises
+    ------
+    ValueError
+        When ``seeds`` does not give one seed per world of the table.
+    """
+    from toolbox.params import QPParams
+
+    if len(seeds) != len(table.worlds):
+        raise ValueError(
+            f"fault_numbers: seeds has {len(seeds)} seeds; allowed: one per world "
+            f"({len(table.worlds)})"
+        )
+    lidar, sim, q = lidar or LidarParams(), sim or SimParams(), qp or QPParams()
+    cells = table.numbers()
+    qp_cells = [by_filter["qp"] for by_sev in cells.values() for by_filter in by_sev.values()]
+    return {
+        "controller": table.controller,
+        "filters": list(table.filters),
+        "worlds": len(table.worlds),
+        "seeds": [seeds[0], seeds[-1]],
+        "runs_per_filter": len(table.worlds) * sum(len(v) for v in cells.values()),
+        "table": cells,
+        "collisions": {f: table.collisions(f) for f in table.filters},
+        "spurious_range_m": FaultParams().spurious_range,
+        "range_min_m": lidar.range_min,
+        "max_scan_age_s": sim.max_scan_age,
+        "stale_delay_periods": math.ceil(sim.max_scan_age * lidar.rate),
+        "qp": {
+            "held_scans": q.held_scans,
+            "noise_margin": q.noise_margin,
+            "min_clearance_m": min(c["min_clearance_m"] for c in qp_cells)
+            if "qp" in table.filters
+            else math.inf,
+        },
+    }
+
+
+def worst_fault(numbers: Mapping[str, Any], filter_name: str) -> tuple[str, str]:
+    """The fault and severity under which a filter collided most (the first such cell).
+
+    Parameters
+    ----------
+    numbers : mapping
+        :meth:`FaultTable.numbers`: ``{fault: {severity: {filter: {...}}}}``.
+    filter_name : str
+        A filter of the table.
+
+    Returns
+    -------
+    tuple of str
+        The fault and the severity (as its key), of the faulted cells (``healthy`` left out),
+        in the table's order.
+
+    Raises
+    ------
+    ValueError
+        When the table has no faulted cell of ``filter_name``.
+
+    Examples
+    --------
+    >>> t = {"healthy": {"0": {"pf": {"collision": 9}}},
+    ...      "nan": {"0.05": {"pf": {"collision": 1}}, "0.2": {"pf": {"collision": 3}}}}
+    >>> worst_fault(t, "pf")
+    ('nan', '0.2')
+    """
+    cells = [
+        (kind, sev)
+        for kind in numbers
+        if kind != "healthy"
+        for sev in numbers[kind]
+        if filter_name in numbers[kind][sev]
+    ]
+    if not cells:
+        raise ValueError(f"worst_fault: filter_name={filter_name!r} has no faulted cell")
+    return max(cells, key=lambda ks: int(numbers[ks[0]][ks[1]][filter_name]["collision"]))

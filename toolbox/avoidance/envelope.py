@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, ClassVar, TypeVar
 
@@ -65,6 +65,7 @@ __all__ = [
     "StopClaimResult",
     "closed_loop_check",
     "envelope_families",
+    "envelope_numbers",
     "falsify",
     "filter_range",
     "min_obstacle_radius",
@@ -787,6 +788,24 @@ class StopClaimResult:
     worst_min_h: float
     seconds: float
 
+    def numbers(self) -> dict[str, Any]:
+        """What a report quotes of the check: counts and the smallest clearance.
+
+        Returns
+        -------
+        dict
+            ``states`` (kept), ``drawn``, ``robot_draws``, ``collisions``, ``within_1mm``
+            and ``worst_clearance_m`` [m].
+        """
+        return {
+            "states": self.kept,
+            "drawn": self.drawn,
+            "robot_draws": self.draws,
+            "collisions": self.collisions,
+            "within_1mm": self.within_mm,
+            "worst_clearance_m": self.worst,
+        }
+
 
 def _radii(rng: np.random.Generator, lo: float, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """Obstacle radii log-uniform in [lo, 0.5], a tenth exactly at lo (the hard end)."""
@@ -1054,6 +1073,28 @@ class ClosedLoopResult:
     worst_command: str
     seconds: float
 
+    def numbers(self) -> dict[str, Any]:
+        """What a report quotes of the check: counts, the smallest clearance, the sink.
+
+        Returns
+        -------
+        dict
+            ``states``, ``robots``, ``robot_draws``, ``collisions``, ``worst_clearance_m``
+            [m], ``start_h_negative``, ``inside_margin``, ``inside_sink_m`` [m] and
+            ``by_command``.
+        """
+        return {
+            "states": self.states,
+            "robots": self.robots,
+            "robot_draws": self.draws,
+            "collisions": self.collisions,
+            "worst_clearance_m": self.worst,
+            "start_h_negative": self.start_h_negative,
+            "inside_margin": self.inside,
+            "inside_sink_m": self.sink,
+            "by_command": self.by_command,
+        }
+
 
 def _nominal(
     family: NDArray[np.int_],
@@ -1319,6 +1360,32 @@ class FalsificationResult:
     worst_min_h: float
     history: list[float]
     seconds: float
+
+    def numbers(self) -> dict[str, Any]:
+        """What a report quotes of the search: its size and its worst case.
+
+        Returns
+        -------
+        dict
+            ``evaluations``, ``feasible``, ``restarts``, ``worst_clearance_m`` [m],
+            ``worst_robot`` (its ``k_act``, ``beta_lin``, ``beta_ang``, ``v_max`` and
+            ``omega_max``) and ``worst_state``.
+        """
+        r = self.worst_robot
+        return {
+            "evaluations": self.evaluations,
+            "feasible": self.feasible,
+            "restarts": self.restarts,
+            "worst_clearance_m": self.worst,
+            "worst_robot": {
+                "k_act": r.k_act,
+                "beta_lin": r.beta_lin,
+                "beta_ang": r.beta_ang,
+                "v_max": r.v_max,
+                "omega_max": r.omega_max,
+            },
+            "worst_state": [float(v) for v in self.worst_state],
+        }
 
 
 #: Genes of a case: 5 robot parameters, v, ω, heading, then per obstacle its radius, its
@@ -1794,4 +1861,73 @@ def envelope_families(
         "seeds": [seeds[0], seeds[-1]],
         "n_worlds": count,
         "seconds": time.perf_counter() - t0,
+    }
+
+
+def envelope_numbers(
+    envelope: Envelope,
+    checks: tuple[StopClaimResult, ClosedLoopResult, FalsificationResult],
+    families: Mapping[str, Any],
+    beyond: Envelope,
+    beyond_checks: tuple[StopClaimResult, FalsificationResult],
+) -> dict[str, Any]:
+    """What a report quotes of the checks of an envelope, and of the checks beyond it.
+
+    Parameters
+    ----------
+    envelope : Envelope
+        The envelope the checks ran over.
+    checks : tuple
+        Its :func:`stop_claim_check`, :func:`closed_loop_check` and :func:`falsify`.
+    families : mapping
+        Its :func:`envelope_families`.
+    beyond : Envelope
+        A wider envelope, checked but not claimed.
+    beyond_checks : tuple
+        Its :func:`stop_claim_check` and :func:`falsify`.
+
+    Returns
+    -------
+    dict
+        ``ranges`` (each parameter's range of ``envelope``), ``claim``, ``closed_loop`` and
+        ``falsification`` (the results' ``numbers()``), ``beyond`` (``k_act`` of
+        ``beyond``, its ``claim`` and ``falsification``), and ``families``,
+        ``families_seeds`` and ``families_worlds`` of ``families``.
+
+    Raises
+    ------
+    ValueError
+        When ``checks`` or ``beyond_checks`` are not results of those checks.
+    """
+    kinds = (StopClaimResult, ClosedLoopResult, FalsificationResult)
+    if len(checks) != 3 or not all(isinstance(r, k) for r, k in zip(checks, kinds, strict=True)):
+        raise ValueError(
+            "envelope_numbers: checks must be (StopClaimResult, ClosedLoopResult, "
+            f"FalsificationResult), got {tuple(type(r).__name__ for r in checks)}"
+        )
+    kinds2 = (StopClaimResult, FalsificationResult)
+    if len(beyond_checks) != 2 or not all(
+        isinstance(r, k) for r, k in zip(beyond_checks, kinds2, strict=True)
+    ):
+        raise ValueError(
+            "envelope_numbers: beyond_checks must be (StopClaimResult, FalsificationResult), "
+            f"got {tuple(type(r).__name__ for r in beyond_checks)}"
+        )
+    claim, loop, worst = checks
+    return {
+        "ranges": {
+            name: list(getattr(envelope, name))
+            for name in ("v_max", "omega_max", "k_act", "beta_lin", "beta_ang")
+        },
+        "claim": claim.numbers(),
+        "closed_loop": loop.numbers(),
+        "falsification": worst.numbers(),
+        "beyond": {
+            "k_act": list(beyond.k_act),
+            "claim": beyond_checks[0].numbers(),
+            "falsification": beyond_checks[1].numbers(),
+        },
+        "families": families["families"],
+        "families_seeds": families["seeds"],
+        "families_worlds": families["n_worlds"],
     }

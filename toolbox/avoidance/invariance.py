@@ -11,6 +11,7 @@ where some ``h_i < 0`` and sorts them by the filter's status on that tick.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +54,25 @@ class InvarianceResult:
     status_counts: dict[str, int]
     min_h_after: float
     collisions: int
+
+    def numbers(self) -> dict[str, Any]:
+        """What a report quotes of the check.
+
+        Returns
+        -------
+        dict
+            ``states``, ``drawn``, ``violated``, ``violated_by_status``, ``status_counts``,
+            ``min_h_after_m`` [m] and ``collisions``.
+        """
+        return {
+            "states": self.n,
+            "drawn": self.drawn,
+            "violated": self.violated,
+            "violated_by_status": self.violated_by_status,
+            "status_counts": self.status_counts,
+            "min_h_after_m": self.min_h_after,
+            "collisions": self.collisions,
+        }
 
 
 def _draw(
