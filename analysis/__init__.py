@@ -1,10 +1,11 @@
 """Report drivers, one thin module per folder in ``reports/``.
 
-Each wires toolbox computations to one report and exposes ``main(argv) -> int``. The drivers
-of ``bode``, ``figure-eight``, ``simulation`` and ``stability`` compute the numbers, fill their
-template in ``analysis/templates/`` (the words; each finding's phrase chosen from the numbers,
-:class:`toolbox.reporting.ReportTemplate`) and draw their figures with :mod:`toolbox.plotting`;
-``compare`` still writes its words in code.
+Each wires toolbox computations to one report and exposes ``main(argv) -> int``. Every driver
+computes the numbers with the library, fills its templates in ``analysis/templates/`` (the
+words; each finding's phrase chosen from the numbers, :class:`toolbox.reporting.ReportTemplate`)
+and draws its figures with :mod:`toolbox.plotting`. ``compare``'s templates are many
+(``compare*.md``, a section each), and their values and phrase choices stand apart in
+``analysis/compare_words.py``.
 """
 
 #: Report name -> driver module, in the order ``arbiter report all`` runs them.
