@@ -10,6 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from toolbox.compare import never_collide, rank_controllers
 from toolbox.reporting import (
     format_number,
@@ -507,7 +509,32 @@ def _faults(f: dict[str, Any]) -> str:
         "blind_hits": ", ".join(f"{x} {hit[x]} of {worlds}" for x in filters),
         "blind_list": join_words([x for x in filters if hit[x]]),
     }
+    # The cells where the sensor shows (almost) nothing: the most NaN rays, the earliest
+    # freeze, every delay at or past the age limit.
+    levels = {k: sorted(table[k], key=float) for k in ("nan", "frozen", "delay")}
+    cells = [("nan", levels["nan"][-1]), ("frozen", levels["frozen"][0])]
+    cells += [("delay", d) for d in levels["delay"] if float(d) >= f["stale_delay_periods"]]
+    blind_hits = {x: sum(int(table[k][lv][x]["collision"]) for k, lv in cells) for x in filters}
+    stoppers = [x for x in filters if blind_hits[x] == 0]
+    colliders = [x for x in filters if blind_hits[x]]
+    words = {
+        "nan": lambda lv: f"{float(lv):.0%} of the rays NaN",
+        "frozen": lambda lv: f"frozen at {lv} s",
+        "delay": lambda lv: f"delayed {lv} scan periods",
+    }
+    values.update(
+        {
+            "blinding_cells": ", ".join(words[k](lv) for k, lv in cells),
+            "blinding_stoppers": join_words(stoppers),
+            "blinding_stop_verb": "stops" if len(stoppers) == 1 else "stop",
+            "blinding_colliders": join_words(colliders),
+            "blinding_collide_verb": "collides" if len(colliders) == 1 else "collide",
+            "blinding_hits": ", ".join(f"{x} {blind_hits[x]}" for x in colliders),
+            "blinding_runs": str(len(cells) * worlds),
+        }
+    )
     choices: dict[str, str | bool] = {
+        "blinding": "every" if not colliders else "none" if not stoppers else "some",
         "qp_line": "none" if hits.get("qp", 0) == 0 else "some",
         "blind": ("none" if not any(hit.values()) else "every" if all(hit.values()) else "some"),
     }
@@ -515,6 +542,17 @@ def _faults(f: dict[str, Any]) -> str:
 
 
 # -------------------------------------------------------------------------------- the report
+
+
+def _stall_share(stall: dict[str, Any]) -> float:
+    """Median over the clutter combinations with stalls of stalled end / rerun end times."""
+    shares = [
+        cell["stalled_at_median_s"] / cell["ended_without_median_s"]
+        for per in stall["monte_carlo"].values()
+        for cell in per.values()
+        if cell.get("stalled") and cell.get("ended_without_median_s")
+    ]
+    return float(np.median(shares)) if shares else 1.0
 
 
 def report_text(n: dict[str, Any], filters: list[str], controllers: list[str], dt: float) -> str:
@@ -677,6 +715,9 @@ def report_text(n: dict[str, Any], filters: list[str], controllers: list[str], d
         ),
         "flank": "most" if n["collision_totals"]["outside_share"] > 0.5 else "few",
         "by_design": "some" if setup["stall_check_skips_sm"] else "none",
+        # "early": in the typical combination, the stalled runs ended before half the time
+        # their reruns without the rule took (most of which ran into the time limit).
+        "stall_early": "early" if _stall_share(stall) < 0.5 else "late",
         # "rarely": at most one stalled run in twenty would still have arrived.
         "stall_rarely": (
             "rarely" if totals["goal"] <= 0.05 * max(totals["stalled_runs"], 1) else "not_always"

@@ -4,6 +4,7 @@ phrases chosen by its numbers."""
 from __future__ import annotations
 
 import copy
+import re
 from fractions import Fraction
 from pathlib import Path
 
@@ -127,3 +128,35 @@ def test_a_blind_sensor_without_collisions_says_so(committed):
     for f in n["faults"]["filters"]:
         n["faults"]["blind"]["cells"][f]["collision"] = 0
     assert "; no filter collides." in _text(n)
+
+
+def test_the_blinding_faults_sentence_names_the_filters_that_still_collide(committed):
+    # The cells where the sensor shows nothing: the most NaN rays, the earliest freeze,
+    # delays at or past the age limit. A filter is said to stop the robot only where none
+    # of its runs there collided.
+    n = copy.deepcopy(committed)
+    table, filters = n["faults"]["table"], n["faults"]["filters"]
+    late = [d for d in table["delay"] if float(d) >= n["faults"]["stale_delay_periods"]]
+    cells = [("nan", max(table["nan"], key=float)), ("frozen", min(table["frozen"], key=float))]
+    cells += [("delay", d) for d in late]
+    hits = {f: sum(table[k][lv][f]["collision"] for k, lv in cells) for f in filters}
+    text = _text(n)
+    line = text.split("Where a fault blinds the sensor")[1].split("\n")[0]
+    for f in filters:
+        assert bool(re.search(rf"\b{f} {hits[f]}\b", line)) == (hits[f] > 0), (f, line)
+    for k, lv in cells:
+        for f in filters:
+            table[k][lv][f]["collision"] = 0
+    assert "every filter stops the robot: no run collides" in _text(n)
+
+
+def test_stalls_that_end_late_are_not_called_long_before_their_limit(committed):
+    n = copy.deepcopy(committed)
+    assert "typically long before their time limit" in _text(n)
+    for per in n["stall_check"]["monte_carlo"].values():
+        for cell in per.values():
+            if cell.get("stalled") and cell.get("ended_without_median_s"):
+                cell["stalled_at_median_s"] = 0.9 * cell["ended_without_median_s"]
+    text = _text(n)
+    assert "typically long before" not in text
+    assert "often not long before their reruns end anyway" in text
