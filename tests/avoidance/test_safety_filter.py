@@ -356,6 +356,19 @@ def test_the_per_robot_and_per_pair_pieces_compose_to_the_barrier():
         assert after == pytest.approx(_h(np.array(STEP(x, u, PM)).ravel(), q), abs=1e-12)
 
 
+def test_a_filter_that_has_stepped_pickles_and_steps_alike():
+    # Filters travel to pool and Dask workers after they have run (a comparison reuses its
+    # filter objects): the C entry points looked up on the first step must not stop that.
+    import pickle
+
+    world = load_scenario("slalom")
+    first = SafetyFilter()
+    a = simulate(world, make_controller("pid"), first, sim=SimParams(record_scans=False))
+    copy = pickle.loads(pickle.dumps(first))
+    b = simulate(world, make_controller("pid"), copy, sim=SimParams(record_scans=False))
+    np.testing.assert_array_equal(a.commands_filtered, b.commands_filtered)
+
+
 def test_a_held_scan_s_returns_are_reused_without_changing_a_command():
     # The filter derives a scan's returns once and reuses them while the scan is held (it
     # is taken at 10 Hz, the filter runs at 50 Hz): the commands must be those of a filter

@@ -1182,8 +1182,23 @@ class SafetyFilter(ScanFilter[SafetyFilterMemory]):
         self._side_ticks, self._stuck_ticks = ticks(p.side_memory), max(ticks(p.stuck_time), 1)
         self._back_ticks = ticks(p.back_off_time)
         #: The compiled rows' C entry points, looked up on the first step (``()`` without a
-        #: compiler).
+        #: compiler); never pickled (:meth:`__getstate__`).
         self._entries: tuple[CEntry, ...] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The filter's state for pickling, without the C entry points it looked up.
+
+        A filter travels to pool and Dask workers; ctypes pointers do not pickle, and a
+        worker looks its own entries up on its first step (from its own library cache).
+
+        Returns
+        -------
+        dict
+            The instance's attributes, ``_entries`` reset.
+        """
+        state = dict(self.__dict__)
+        state["_entries"] = None
+        return state
 
     def init(self, n: int) -> SafetyFilterMemory:
         """Memory of ``n`` robots before their first tick.
