@@ -178,6 +178,14 @@ def min_clearance(result: RunResult) -> NDArray[np.float64]:
                 pos = result.states[:, i, :2]
                 d = np.hypot(*(circles[..., :2] - pos[:, None, :]).transpose(2, 0, 1))
                 gaps[:, i] = np.minimum(gaps[:, i], (d - circles[..., 2]).min(axis=1))
+    if result.fleet is not None:  # SPEC §9: the other robots of its world, where they were
+        for w in np.unique(result.fleet):
+            g = np.flatnonzero(result.fleet == w)
+            pos = result.states[:, g, :2]
+            d = np.hypot(*(pos[:, :, None] - pos[:, None]).transpose(3, 0, 1, 2))
+            d = d - result.robot_radius[g][None, None, :]
+            d[:, np.arange(g.size), np.arange(g.size)] = np.inf
+            gaps[:, g] = np.minimum(gaps[:, g], d.min(axis=2))
     gaps = gaps - result.robot_radius[None, :]
     return np.asarray(np.where(_alive(result), gaps, np.inf).min(axis=0))
 

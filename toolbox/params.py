@@ -775,6 +775,12 @@ class QPParams(_FilterParams):
     n_rays : int
         Rays of the LiDAR the derived margin is for (SPEC: 72), 3 to :data:`MAX_RAYS`; a scan
         with another count is refused while ``margin`` is None.
+    obstacle_speed : float
+        Speed of the obstacles the derived margin allows for [m/s] (0: static ones, SPEC's
+        claim). A LiDAR-only filter does not know a return's velocity; for obstacles moving
+        at up to ``v_o`` the derived margin grows by :attr:`moving_margin` ``= v_o
+        (sight_time + dt + 1 / (k_act + β_lin))`` (see :mod:`toolbox.avoidance.safety_filter`,
+        *moving returns*). Only with ``margin`` None.
     """
 
     zones: ZoneParams = field(default_factory=ZoneParams)
@@ -807,6 +813,19 @@ class QPParams(_FilterParams):
     noise_margin: float = nonnegative(0.5, "m/m")
     sight_time: float = positive(0.1, "s")
     n_rays: int = field(default=72, metadata={"int": 3, "int_max": MAX_RAYS})
+    obstacle_speed: float = ranged(0.0, 0.0, 10.0, "m/s")
+
+    @property
+    def moving_margin(self) -> float:
+        """What obstacles moving at up to :attr:`obstacle_speed` add to the margin [m].
+
+        ``v_o (sight_time + dt + 1 / (k_act + β_lin))``: the way such an obstacle moves
+        after the scan that shows it, while the scan is held and the command takes effect,
+        plus the roll of an obstacle that brakes as this robot does (another robot's stop,
+        ``v_o / a``). 0 for static obstacles.
+        """
+        r = self.robot
+        return self.obstacle_speed * (self.sight_time + self.dt + 1.0 / (r.k_act + r.beta_lin))
 
     @property
     def margin_m(self) -> float:
@@ -817,14 +836,16 @@ class QPParams(_FilterParams):
         ``r``; at :attr:`sight_range` ``= R + m + reach + v_max sight_time`` that is the
         first term. The second, :data:`MARGIN_FIXED`, covers a circle's bulge between two
         returns, RK4's deviation from the exact stopping path and the solver's tolerances.
-        ``m = σ (R + m + reach + v_max sight_time) + MARGIN_FIXED`` solved for ``m``.
+        ``m = σ (R + m + reach + v_max sight_time) + MARGIN_FIXED + moving`` solved for
+        ``m``, where ``moving`` is :attr:`moving_margin` (0 for static obstacles).
         """
         if self.margin is not None:
             return float(self.margin)
         r = self.robot
         sigma = math.sin(math.pi / self.n_rays)
         rest = r.robot_radius + self.stop_reach + r.v_max * self.sight_time
-        return (sigma * rest + MARGIN_FIXED) / (1.0 - sigma)
+        fixed = MARGIN_FIXED + self.moving_margin if self.obstacle_speed else MARGIN_FIXED
+        return (sigma * rest + fixed) / (1.0 - sigma)
 
     @property
     def stop_reach(self) -> float:
@@ -863,6 +884,11 @@ class QPParams(_FilterParams):
             or not (math.isfinite(m) and m >= 0)
         ):
             raise ValueError(f"QPParams.margin must be None or finite and >= 0 [m], got {m!r}")
+        if m is not None and self.obstacle_speed:
+            raise ValueError(
+                f"QPParams.obstacle_speed = {self.obstacle_speed!r} m/s needs margin None (the "
+                f"derived margin grows with it), got margin = {m!r}"
+            )
         if self.capsule_max < self.capsule_min:
             raise ValueError(
                 f"QPParams.capsule_max must be >= capsule_min = {self.capsule_min!r}, "

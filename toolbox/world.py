@@ -15,7 +15,7 @@ import re
 import stat
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -46,7 +46,9 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 __all__ = [
     "MAX_CLUTTER_OBSTACLES",
     "MAX_OBSTACLES",
+    "MAX_ROBOTS",
     "MAX_SCENARIO_BYTES",
+    "RobotTask",
     "Scenario",
     "clearance",
     "closed_gap_share",
@@ -234,8 +236,50 @@ def _count(value: Any) -> int:
         return 0
 
 
-#: The fields of SPEC §9's geometry beside the circles.
-_SHAPE_FIELDS = ("polygons", "walls", "grid", "movers")
+#: The fields of SPEC §9's geometry beside the circles, and the further robots.
+_SHAPE_FIELDS = ("polygons", "walls", "grid", "movers", "robots")
+
+#: Most robots of one world, the scenario's own included: each sees every other in its
+#: LiDAR and is checked against every other each tick.
+MAX_ROBOTS = 64
+
+
+@dataclass(frozen=True, eq=False)
+class RobotTask:
+    """A further robot of a world, SPEC §9's ``[[robots]]``: where it starts and its goal.
+
+    It runs the world's controller and filter (one of each for the whole world: a batch
+    runs one law); per-robot controllers, filters or gains are refused.
+
+    Parameters
+    ----------
+    start : array_like, shape (3,)
+        Start pose ``[x, y, θ]`` [m, m, rad]; it starts at rest.
+    goal : array_like, shape (2,)
+        Goal point [m].
+
+    Examples
+    --------
+    >>> RobotTask([1.0, 2.0, 0.0], [3.0, 2.0]).to_dict()
+    {'start': [1.0, 2.0, 0.0], 'goal': [3.0, 2.0]}
+    """
+
+    start: NDArray[np.float64]
+    goal: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _array(self.start, "[x, y, theta]", "robot start", 1, 3))
+        object.__setattr__(self, "goal", _array(self.goal, "[x, y]", "robot goal", 1, 2))
+
+    def to_dict(self) -> dict[str, Any]:
+        """``start`` and ``goal`` as lists; ``RobotTask(**t.to_dict())`` rebuilds ``t``.
+
+        Returns
+        -------
+        dict
+        """
+        return {"start": self.start.tolist(), "goal": self.goal.tolist()}
+
 
 #: What a scenario's name may be: it is used in file names, so no separator, no leading dot.
 _NAME = re.compile(r"[A-Za-z0-9_+#][A-Za-z0-9_.+#-]{0,63}")
@@ -279,6 +323,12 @@ class Scenario:
         Circles moving along paths (:class:`toolbox.shapes.Mover`, or its ``to_dict``),
         each at its path's first point at t = 0; the LiDAR sees them and the robot collides
         with them where they are at each tick.
+    robots : sequence of RobotTask or mapping
+        Further robots of this world (SPEC §9's ``[[robots]]``), each with its start and
+        goal; the scenario's own ``start`` and ``goal`` are the first robot's. At most
+        :data:`MAX_ROBOTS` in all; not with a ``path``. :func:`toolbox.simulate.simulate`
+        runs every robot of the world as a row of its batch: each sees the others' discs in
+        its LiDAR and collides with them.
     """
 
     name: str
@@ -294,6 +344,7 @@ class Scenario:
     walls: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 5)))
     grid: OccupancyGrid | None = None
     movers: tuple[Mover, ...] = ()
+    robots: tuple[RobotTask, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
@@ -369,6 +420,53 @@ class Scenario:
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{who}: movers[{i}]: {exc}") from None
         set_(self, "movers", tuple(movers))
+        if isinstance(self.robots, (str, bytes, Mapping, np.ndarray)) or not isinstance(
+            self.robots, Sequence
+        ):
+            raise ValueError(
+                f"{who}: robots must be a sequence of RobotTask, got {_typed(self.robots)}"
+            )
+        if len(self.robots) + 1 > MAX_ROBOTS:
+            raise ValueError(
+                f"{who}: robots must hold at most {MAX_ROBOTS - 1} further robots "
+                f"(MAX_ROBOTS = {MAX_ROBOTS} in all), got {len(self.robots)}"
+            )
+        robots = []
+        for i, r in enumerate(self.robots):
+            if not isinstance(r, (RobotTask, Mapping)):
+                raise ValueError(
+                    f"{who}: robots[{i}] must be a RobotTask or a mapping with start and goal, "
+                    f"got {_typed(r)}"
+                )
+            try:
+                robots.append(r if isinstance(r, RobotTask) else RobotTask(**r))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{who}: robots[{i}]: {exc}") from None
+        if robots and self.path is not None:
+            raise ValueError(
+                f"{who}: a world with robots runs point-to-point: give each robot a goal, "
+                "not the scenario a path (a batch's path runs share one path)"
+            )
+        set_(self, "robots", tuple(robots))
+
+    @property
+    def n_robots(self) -> int:
+        """Robots of the world: the scenario's own and its :attr:`robots`."""
+        return 1 + len(self.robots)
+
+    @cached_property
+    def robot_scenarios(self) -> tuple[Scenario, ...]:
+        """Each robot of the world as a scenario of its own start and goal, ``(n_robots,)``.
+
+        The first is this scenario's robot; each shares the world (circles, shapes, movers,
+        time limit, seed) and holds no robots of its own. :func:`toolbox.simulate.simulate`
+        runs them as rows of one batch that see each other.
+        """
+        if not self.robots:
+            return (self,)
+        rows = [replace(self, robots=())]
+        rows += [replace(self, start=r.start, goal=r.goal, robots=()) for r in self.robots]
+        return tuple(rows)
 
     @property
     def has_shapes(self) -> bool:
@@ -447,6 +545,8 @@ class Scenario:
                     out[f.name] = value.tolist()
                 elif f.name == "movers" and value:
                     out[f.name] = [m.to_dict() for m in value]
+                elif f.name == "robots" and value:
+                    out[f.name] = [r.to_dict() for r in value]
                 continue
             out[f.name] = value.tolist() if isinstance(value, np.ndarray) else value
         return out
@@ -480,9 +580,25 @@ def validate_scenario(scenario: Scenario, robot: RobotParams | None = None) -> S
     ValueError
         When the robot disc at the start, or at the goal (the last waypoint of a path),
         overlaps an obstacle (a circle, polygon, wall or solid map cell), or at the start a
-        mover where it is at t = 0.
+        mover where it is at t = 0; with :attr:`Scenario.robots`, that for every robot, and
+        when two robots' discs overlap at their starts or at their goals.
     """
     robot = robot or RobotParams()
+    if scenario.robots:
+        for row in scenario.robot_scenarios:
+            validate_scenario(row, robot)
+        for what in ("start", "goal"):
+            points = np.array([getattr(r, what)[:2] for r in scenario.robot_scenarios])
+            d = np.hypot(*(points[:, None] - points[None]).transpose(2, 0, 1))
+            np.fill_diagonal(d, np.inf)
+            if d.min() < 2 * robot.robot_radius:
+                a, b = (int(k) for k in np.unravel_index(int(np.argmin(d)), d.shape))
+                raise ValueError(
+                    f"scenario {scenario.name!r}: the discs (radius {robot.robot_radius:g} m) of "
+                    f"robots {a} and {b} overlap at their {what}s ({d[a, b]:g} m apart, under "
+                    f"{2 * robot.robot_radius:g} m)"
+                )
+        return scenario
     obs = scenario.obstacles
     checks = (("start", scenario.start[:2]), ("goal", scenario.final_point))
     for what, point in checks:
@@ -531,6 +647,7 @@ _SCENARIO_KEYS = {
     "walls",
     "map",
     "movers",
+    "robots",
 }
 _CLUTTER_KEYS = {"n_obstacles", "radius_min", "radius_max", "area", "min_gap", "keep_out"}
 #: Most circles :func:`clutter` places. Each draw is checked against every circle placed, and
@@ -760,6 +877,30 @@ def _shapes_of(data: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
             raise ValueError(f"{source}: movers[{i}]: {exc}") from None
     if movers:
         out["movers"] = tuple(movers)
+    robots = []
+    per_robot = {"controller", "filter", "gains"}
+    for i, t in enumerate(
+        _table_list(data, "robots", {"start", "goal", "path"} | per_robot, source)
+    ):
+        own = sorted(per_robot & set(t))
+        if own:
+            raise ValueError(
+                f"{source}: robots[{i}].{own[0]} is not supported: every robot of a world runs "
+                "the one controller and filter (and gains) the run is given; drop it"
+            )
+        if "path" in t:
+            raise ValueError(
+                f"{source}: robots[{i}].path is not supported: a further robot drives to a goal"
+            )
+        for key in ("start", "goal"):
+            if key not in t:
+                raise ValueError(f"{source}: missing key 'robots[{i}].{key}'")
+        try:
+            robots.append(RobotTask(**t))
+        except ValueError as exc:
+            raise ValueError(f"{source}: robots[{i}]: {exc}") from None
+    if robots:
+        out["robots"] = tuple(robots)
     if "map" in data:
         table = data["map"]
         if not isinstance(table, dict):
@@ -802,7 +943,7 @@ def _from_mapping(
             raise ValueError(
                 f"{source}: a clutter scenario generates its obstacles; drop 'obstacles'"
             )
-        for key in ("polygons", "walls", "map", "movers"):
+        for key in ("polygons", "walls", "map", "movers", "robots"):
             if key in data:
                 raise ValueError(f"{source}: a clutter scenario holds circles only; drop {key!r}")
         extra = {k: data[k] for k in ("t_max",) if k in data}
@@ -817,7 +958,7 @@ def _from_mapping(
             )
         except (TypeError, ValueError) as exc:  # the file's values: name the file
             raise ValueError(f"{source}: {exc}") from None
-    skip = ("clutter", "polygons", "walls", "map", "movers")
+    skip = ("clutter", "polygons", "walls", "map", "movers", "robots")
     kwargs = {k: v for k, v in data.items() if k not in skip}
     kwargs.update(_shapes_of(data, source, base or Path(".")))
     if seed is not None:

@@ -9,6 +9,15 @@ A batch may mix gain sets (a controller built from a sequence of parameter sets)
 sequence of scenarios) and robots (a sequence of :class:`~toolbox.params.RobotParams`); every
 robot's run is exactly what a run of that robot alone gives.
 
+A world with further robots (:attr:`~toolbox.world.Scenario.robots`, SPEC §9) is several
+rows of the batch, one per robot, in order: the scenario's own robot, then its ``robots``.
+The robots of one world see each other's discs in their LiDAR and collide with each other
+(an overlap of two discs ends both runs as a ``collision``); a robot whose run has ended,
+at its goal or a collision, stays where it stopped, its disc an obstacle for the others.
+Worlds of one batch never interact: a world's rows are what a run of that world alone
+gives. Every robot of a batch runs the one controller and filter; per-row arguments (gain
+sets, robot parameters, noise seeds) count the rows.
+
 Examples
 --------
 >>> from toolbox.controllers import PIDController
@@ -29,7 +38,13 @@ from toolbox.avoidance.base import PassThrough
 from toolbox.faults import fault_streams
 from toolbox.model import Model, check_model
 from toolbox.params import FaultParams, LidarParams, RobotParams, SimParams, ZoneParams
-from toolbox.simulate.batch import _Batch, _stack_movers, _stack_obstacles, _stack_shapes
+from toolbox.simulate.batch import (
+    _Batch,
+    _Fleet,
+    _stack_movers,
+    _stack_obstacles,
+    _stack_shapes,
+)
 from toolbox.simulate.checks import (
     MAX_HEADING as MAX_HEADING,
 )
@@ -73,7 +88,7 @@ def simulate(
     ----------
     scenario : Scenario or sequence of Scenario
         One world for every robot, or one per robot (point-to-point and path runs are not
-        mixed; path runs share one path).
+        mixed; path runs share one path). A world with ``robots`` gives a row per robot.
     controller : Controller
         From :mod:`toolbox.controllers`; built from a sequence of gain sets it defines the
         batch size. On a path run, one with a ``with_path`` method (the MPC) is handed the
@@ -133,6 +148,16 @@ def simulate(
     robot = robot or RobotParams()
     faults = faults or FaultParams()
     _check_types(scenario, controller, avoidance, robot, sim, lidar, faults)
+    # SPEC §9's [[robots]]: a world of several robots is a row per robot.
+    given = [scenario] if isinstance(scenario, Scenario) else list(scenario)
+    fleet_world: np.ndarray | None = None
+    parents: list[Scenario] | None = None
+    member: list[int] = []
+    if any(s.robots for s in given):
+        scenario = [row for s in given for row in s.robot_scenarios]
+        fleet_world = np.repeat(np.arange(len(given)), [s.n_robots for s in given])
+        parents = [given[w] for w in fleet_world]
+        member = [j for s in given for j in range(s.n_robots)]
     if abs(controller.dt - sim.dt) > 1e-12:
         raise ValueError(
             f"controller {controller.name!r} is discretised for dt={controller.dt!r}, "
@@ -163,6 +188,10 @@ def simulate(
     # Once per distinct (world, robot): a broadcast batch shares the same objects.
     for s, r in {(id(s), id(r)): (s, r) for s, r in zip(scenarios, robots, strict=True)}.values():
         validate_scenario(s, r)
+    if parents is not None:  # the robots of a world clear of each other at start and goal
+        for s, r in {id(s): (s, r) for s, r in zip(parents, robots, strict=True)}.values():
+            validate_scenario(s, r)
+    worlds = scenarios if parents is None else parents  # the geometry, once per world
     paths = [s.path for s in scenarios]
     is_path = paths[0] is not None
     if any((p is not None) != is_path for p in paths):
@@ -174,9 +203,9 @@ def simulate(
         # A controller that tracks the path itself (the MPC) is handed the scenario's.
         controller = controller.with_path(path)
 
-    obstacles = _stack_obstacles(scenarios)
-    shapes, shape_world = _stack_shapes(scenarios)
-    movers = _stack_movers(scenarios)
+    obstacles = _stack_obstacles(worlds)
+    shapes, shape_world = _stack_shapes(worlds)
+    movers = _stack_movers(worlds)
     goals = np.array([s.final_point for s in scenarios])
     p_model = np.array([r.model_parameters for r in robots])
     v_max = np.array([r.v_max for r in robots])
@@ -190,7 +219,14 @@ def simulate(
         lookahead = np.array([s.lookahead for s in scenarios])
     if noise_seeds is not None and len(noise_seeds) != size:
         raise ValueError(f"simulate: noise_seeds must hold {size} seeds, got {len(noise_seeds)}")
-    seeds = [s.seed for s in scenarios] if noise_seeds is None else list(noise_seeds)
+    seeds: list[Any] = [s.seed for s in scenarios] if noise_seeds is None else list(noise_seeds)
+    if noise_seeds is None and member:
+        # A world's further robots draw streams of their own, children of the world's seed
+        # (the first robot keeps the seed itself, as a world of one robot does).
+        seeds = [
+            seed if j == 0 else np.random.SeedSequence(seed, spawn_key=(j,))
+            for seed, j in zip(seeds, member, strict=True)
+        ]
     rngs = [np.random.default_rng(seed) for seed in seeds] if lidar.noise_std > 0 else None
     # The stall check compares tick k with tick k - window, and k never passes `ticks`: a
     # longer window never fires, so ticks + 1 is the same rule and bounds its ring of
@@ -202,6 +238,7 @@ def simulate(
     tick_fns = _tick_functions(
         controller if symbolic else None, sim.dt, sim.clamp_before_filter, sim.backend, model
     )
+    fleet = None if fleet_world is None else _Fleet(fleet_world, radius)
     start = np.zeros((size, 5))
     start[:, :3] = [s.start for s in scenarios]
     batch = _Batch(
@@ -232,10 +269,12 @@ def simulate(
             shapes,
             shape_world,
             movers,
+            fleet,
         ),
         shapes=shapes,
         shape_world=shape_world,
         movers=movers,
+        fleet=fleet,
     )
     logs = _run(batch, controller, avoidance, tick_fns)
     return RunResult(
@@ -274,4 +313,5 @@ def simulate(
         shapes=shapes,
         shape_world=None if shapes is None else shape_world,
         movers=None if movers is None else tuple(movers.per_robot),
+        fleet=fleet_world,
     )

@@ -93,6 +93,65 @@ def _stack_movers(scenarios: list[Scenario]) -> _Movers | None:
     return _Movers(scenarios) if any(s.movers for s in scenarios) else None
 
 
+class _Fleet:
+    """The robots of each world as circles for one another (SPEC §9's ``[[robots]]``).
+
+    ``world[i]`` is robot ``i``'s world: robots of one world see each other's discs (at
+    their current positions) in their LiDAR and collide with them; robots of different
+    worlds never meet. A robot whose run has ended stays where it stopped, its disc an
+    obstacle for the others. Circles of radius 0 pad a robot's own row and the smaller
+    worlds.
+    """
+
+    def __init__(self, world: NDArray[np.int64], radius: NDArray[np.float64]) -> None:
+        self.world, self.radius = world, radius
+        groups = [np.flatnonzero(world == w) for w in np.unique(world)]
+        self.width = max(g.size for g in groups)
+        members = np.full((world.size, self.width), -1, dtype=np.int64)
+        for g in groups:
+            members[g, : g.size] = g
+        self.members = members
+
+    def circles(self, positions: NDArray[np.float64], rows: Any) -> NDArray[np.float64]:
+        """The other robots' discs for the robots ``rows``, ``(r, K, 3)``.
+
+        ``positions`` holds every robot's ``[x, y, ...]`` (the whole batch, ``(n, >= 2)``).
+        """
+        own = np.arange(self.world.size)[rows]
+        m = self.members[own]
+        safe = np.maximum(m, 0)
+        out = np.empty((*m.shape, 3))
+        out[..., :2] = positions[safe, :2]
+        out[..., 2] = np.where((m >= 0) & (m != own[:, None]), self.radius[safe], 0.0)
+        return out
+
+
+def _circles_at(
+    static: NDArray[np.float64],
+    movers: _Movers | None,
+    fleet: _Fleet | None,
+    t: float,
+    rows: Any,
+    positions: NDArray[np.float64] | None,
+) -> NDArray[np.float64]:
+    """Every circle of the robots ``rows``' worlds at ``t``: static, movers, other robots.
+
+    ``(r, m + M + K, 3)``, one world per row (``static`` alone when nothing moves).
+    """
+    if movers is None and fleet is None:
+        return static
+    if movers is not None:
+        obs = movers.with_static(static, t, rows)
+    else:
+        n = np.arange(fleet.world.size)[rows].size  # type: ignore[union-attr]
+        fixed = static if static.ndim == 3 else static[None]
+        obs = np.broadcast_to(fixed if static.ndim == 2 else fixed[rows], (n, *fixed.shape[1:]))
+    if fleet is None:
+        return obs
+    assert positions is not None
+    return np.concatenate([obs, fleet.circles(positions, rows)], axis=1)
+
+
 @dataclass(frozen=True, eq=False)
 class _Batch:
     """What every robot of a batch run is: per-robot arrays ``(n, ...)`` and the settings."""
@@ -115,11 +174,17 @@ class _Batch:
     shapes: ShapeArrays | None = None
     shape_world: NDArray[np.int64] | None = None
     movers: _Movers | None = None
+    fleet: _Fleet | None = None
 
     @cached_property
     def has_obstacles(self) -> bool:
         """Whether any world holds anything to collide with."""
-        return self.obstacles.shape[-2] > 0 or self.shapes is not None or self.movers is not None
+        return (
+            self.obstacles.shape[-2] > 0
+            or self.shapes is not None
+            or self.movers is not None
+            or self.fleet is not None
+        )
 
     @cached_property
     def state_bounds(self) -> NDArray[np.float64]:
@@ -141,19 +206,27 @@ class _Batch:
             return self.obstacles[None], np.zeros(self.size, dtype=np.int64)
         return self.obstacles, np.arange(self.size, dtype=np.int64)
 
-    def clearance(self, x: NDArray[np.float64], rows: Any, t: float = 0.0) -> NDArray[np.float64]:
+    def clearance(
+        self,
+        x: NDArray[np.float64],
+        rows: Any,
+        t: float = 0.0,
+        positions: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64]:
         """SPEC §7's clearance of the robots ``rows`` at the states ``x`` [m], ``(len(x),)``.
 
         The gap between each robot's disc and the nearest circle of its world; negative is a
         collision. The worlds are arrays, not part of the tick's Functions: a compiled pass
         over the circles (:func:`toolbox.kernels.clearances`, whose reference
-        :func:`toolbox.world.clearance` the tests hold it to).
+        :func:`toolbox.world.clearance` the tests hold it to). With movers, those at ``t``;
+        with several robots in a world, the others' discs at ``positions`` (every robot's,
+        ``(n, >= 2)``, ``x`` among them).
         """
         obs, world = self.worlds
-        if self.movers is None:
+        if self.movers is None and self.fleet is None:
             gap = clearances(x, obs, world[rows], self.radius[rows])
         else:  # the movers where they are at t (SPEC §9), each robot's beside its circles
-            obs = self.movers.with_static(self.obstacles, t, rows)
+            obs = _circles_at(self.obstacles, self.movers, self.fleet, t, rows, positions)
             gap = clearances(x, obs, np.arange(x.shape[0]), self.radius[rows])
         if self.shapes is None:
             return gap

@@ -250,7 +250,11 @@ def _run(b: _Batch, controller: Any, avoidance: Any, tick_fns: _TickFunctions) -
         d_goal = post["d_goal"][:n_live, 0]
         k += 1
         # SPEC §7's collision check, on the new state.
-        gaps = b.clearance(new_x, sel, k * b.sim.dt) if has_obstacles else None
+        positions = None
+        if b.fleet is not None:  # where every robot is after this tick, the others' discs
+            positions = state[:, :2].copy()
+            positions[rows] = new_x[:, :2]
+        gaps = b.clearance(new_x, sel, k * b.sim.dt, positions) if has_obstacles else None
         div = b.diverged(raw, None if fused else filtered, new_x, sel)
         if div is not None:
             # A diverged tick is not executed: the robot keeps its state and memory, its

@@ -100,6 +100,10 @@ class RunResult:
         Each robot's world in ``shapes``.
     movers : tuple of tuple of Mover, optional
         Each robot's movers (SPEC §9); None when no world holds any.
+    fleet : ndarray of int, shape (n,), optional
+        Each robot's world when some world holds several robots (SPEC §9's
+        ``[[robots]]``): robots of the same value saw and collided with each other. None
+        when every world holds one robot.
     """
 
     t: NDArray[np.float64]
@@ -135,6 +139,7 @@ class RunResult:
     shapes: ShapeArrays | None = None
     shape_world: NDArray[np.int64] | None = None
     movers: tuple[tuple[Mover, ...], ...] | None = None
+    fleet: NDArray[np.int64] | None = None
 
     @property
     def n(self) -> int:
@@ -248,6 +253,7 @@ class RunResult:
             shapes=self.shapes,
             shape_world=None if self.shape_world is None else self.shape_world[s],
             movers=None if self.movers is None else (self.movers[i],),
+            fleet=None,  # alone: the others' discs are not in its logs
         )
 
 

@@ -40,11 +40,13 @@ class _Scanner:
         shapes: ShapeArrays | None = None,
         shape_world: NDArray[np.int64] | None = None,
         movers: Any = None,
+        fleet: Any = None,
     ) -> None:
         self.obstacles, self.lidar, self.rngs, self.every = obstacles, lidar, rngs, every
         # SPEC §9's polygons, walls and maps, and each robot's world among them.
         self.shapes, self.shape_world = shapes, shape_world
         self.movers = movers  # SPEC §9's moving circles (toolbox.simulate.batch._Movers)
+        self.fleet = fleet  # the other robots of each world (toolbox.simulate.batch._Fleet)
         self.needed, self.record, self.dt = needed, record, dt
         self.faults = faults or FaultParams()
         self.fault_rngs = fault_rngs
@@ -69,7 +71,7 @@ class _Scanner:
             rngs = None if self.rngs is None else [self.rngs[i] for i in rows]
             f_rngs = None if self.fault_rngs is None else [self.fault_rngs[i] for i in rows]
             x = state[rows]
-        new = self._scan(x, obs, rngs, t, rows)
+        new = self._scan(x, obs, rngs, t, rows, state)
         if self.faults.per_ray:
             assert f_rngs is not None
             new = corrupt(new, self.faults, f_rngs)
@@ -82,11 +84,23 @@ class _Scanner:
         rngs: Any,
         t: float | None,
         rows: Any,
+        everyone: NDArray[np.float64] | None = None,
     ) -> Scan:
-        """The LiDAR of the robots ``rows`` (all when None) at the states ``x``."""
-        if self.movers is not None:  # the movers where they are at t
-            obs = self.movers.with_static(
-                self.obstacles, 0.0 if t is None else t, slice(None) if rows is None else rows
+        """The LiDAR of the robots ``rows`` (all when None) at the states ``x``.
+
+        ``everyone`` is the whole batch's state, where the other robots of a world are.
+        """
+        if self.movers is not None or self.fleet is not None:
+            # The movers where they are at t, the other robots where they are now.
+            from toolbox.simulate.batch import _circles_at  # batch imports this module
+
+            obs = _circles_at(
+                self.obstacles,
+                self.movers,
+                self.fleet,
+                0.0 if t is None else t,
+                slice(None) if rows is None else rows,
+                x if everyone is None else everyone,
             )
         if self.shapes is None:
             return lidar_scan(x, obs, self.lidar, rngs, time=t)
@@ -127,7 +141,7 @@ class _Scanner:
         if self.needed:
             new = self._take(0, state, None)
             if new is None:  # frozen from the start: the filter never sees a scan
-                new = self._scan(state, self.obstacles, self.rngs, 0.0, None)
+                new = self._scan(state, self.obstacles, self.rngs, 0.0, None, state)
                 self.latest, self.scan = new, unknown_scan(new)
             elif self.faults.delay:
                 # Nothing has reached the filter yet; the scan of tick 0 arrives `delay`
@@ -190,5 +204,5 @@ class _Scanner:
     def final(self, state: NDArray[np.float64]) -> Scan:
         """The last scan of the run; one from the final state if none was needed."""
         if self.scan is None:
-            self.scan = self._scan(state, self.obstacles, self.rngs, None, None)
+            self.scan = self._scan(state, self.obstacles, self.rngs, None, None, state)
         return self.scan
