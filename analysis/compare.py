@@ -1537,7 +1537,8 @@ def build(args: argparse.Namespace) -> Report:
     """Compute the comparison report."""
     robot, lidar, zones, sim = RobotParams(), LidarParams(), ZoneParams(), SimParams()
     controllers, filters = list(REPORT_CONTROLLERS), list(FILTERS)
-    shipped = [load_scenario(name) for name in scenario_names()]
+    # The worlds of circles: SPEC §9's new worlds join the report after its rewrite.
+    shipped = [load_scenario(name) for name in scenario_names(circles_only=True)]
     worlds = [*shipped, _probe(load_scenario("u_trap"))]
     avoiding = [f for f in filters if f != "none"]
     seed_filters = [f for f in SEED_FILTERS if f in filters]

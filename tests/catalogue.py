@@ -438,8 +438,8 @@ LIBRARY: list[Case] = [
         '`load_scenario("nope")`',
         lambda: load_scenario("nope"),
         ValueError,
-        "scenario must be one of clutter, goal_behind, narrow_gap, open_field, single_obstacle, "
-        "slalom, u_trap or a .toml file, got 'nope'",
+        "scenario must be one of clutter, corridor_crossing, goal_behind, narrow_gap, office, "
+        "open_field, polygons, single_obstacle, slalom, swap, u_trap or a .toml file, got 'nope'",
     ),
     _lib(
         "`Scenario(start=[0, 0])`",

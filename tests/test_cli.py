@@ -16,7 +16,7 @@ from toolbox.simulate import simulate
 from toolbox.world import load_scenario, scenario_names
 
 
-@pytest.mark.parametrize("scenario", scenario_names())
+@pytest.mark.parametrize("scenario", scenario_names(circles_only=True))
 def test_simulate_every_controller_on_every_scenario(scenario, capsys):
     for ctrl in CONTROLLERS:
         assert main(["simulate", "--scenario", scenario, "--controller", ctrl]) == 0

@@ -81,7 +81,7 @@ yaml = "maps/room.yaml"
 
 def test_circle_worlds_keep_their_dict():
     # No polygons, walls or map: the dict (a run file's scenario) is as it always was.
-    for name in scenario_names():
+    for name in scenario_names(circles_only=True):
         s = load_scenario(name)
         assert not s.has_shapes and s.shapes is None
         assert set(s.to_dict()) == {

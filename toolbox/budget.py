@@ -438,7 +438,9 @@ def estimate_simulate(
     1500
     """
     worlds = list(scenario) if isinstance(scenario, Sequence) else [scenario]
-    size = max(len(worlds), getattr(controller, "batch_size", None) or 1, n or 1)
+    # A world of several robots (SPEC §9) is a row per robot, each seeing the others.
+    rows = sum(getattr(w, "n_robots", 1) for w in worlds)
+    size = max(rows, getattr(controller, "batch_size", None) or 1, n or 1)
     return estimate_batch(
         size,
         max(float(w.t_max) for w in worlds),
@@ -446,7 +448,7 @@ def estimate_simulate(
         "none" if avoidance is None else avoidance,
         lidar=lidar,
         sim=sim,
-        n_obstacles=max(len(w.obstacles) for w in worlds),
+        n_obstacles=max(len(w.obstacles) + getattr(w, "n_robots", 1) - 1 for w in worlds),
     )
 
 

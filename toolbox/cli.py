@@ -249,8 +249,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     lengths, gaps = path_length(result), min_clearance(result)
     for i in range(result.n):
         gap = "inf" if np.isinf(gaps[i]) else f"{gaps[i]:.3f} m"
+        who = result.scenario_names[i]
+        if result.fleet is not None:  # a world of several robots: which one
+            who += f" robot {i - int(np.argmax(result.fleet == result.fleet[i]))}"
         print(
-            f"{result.scenario_names[i]} {result.controller}/{result.filter}: "
+            f"{who} {result.controller}/{result.filter}: "
             f"{result.outcome[i]} at t = {result.end_time[i]:.2f} s, "
             f"path {lengths[i]:.2f} m, min clearance {gap}"
         )

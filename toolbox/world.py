@@ -48,6 +48,7 @@ __all__ = [
     "MAX_OBSTACLES",
     "MAX_ROBOTS",
     "MAX_SCENARIO_BYTES",
+    "WORLDS_BEYOND_CIRCLES",
     "RobotTask",
     "Scenario",
     "clearance",
@@ -803,8 +804,21 @@ def _scenario_dir() -> Path:
     return Path(str(resources.files("toolbox") / "scenarios"))
 
 
-def scenario_names() -> list[str]:
+#: The shipped scenarios of SPEC §9's worlds: a map, polygons, walls and movers, several
+#: robots. They are kept out of :func:`scenario_names` ``(circles_only=True)``, the catalogue
+#: the committed reports iterate over (the comparison report's tables per scenario), so that
+#: adding them changed no report.
+WORLDS_BEYOND_CIRCLES = ("corridor_crossing", "office", "polygons", "swap")
+
+
+def scenario_names(*, circles_only: bool = False) -> list[str]:
     """Names of the scenarios shipped with the toolbox.
+
+    Parameters
+    ----------
+    circles_only : bool
+        Leave out :data:`WORLDS_BEYOND_CIRCLES` (the worlds of circles that the committed
+        reports iterate over).
 
     Returns
     -------
@@ -813,10 +827,13 @@ def scenario_names() -> list[str]:
 
     Examples
     --------
-    >>> "open_field" in scenario_names()
-    True
+    >>> "open_field" in scenario_names(), "swap" in scenario_names(circles_only=True)
+    (True, False)
     """
-    return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
+    names = sorted(p.stem for p in _scenario_dir().glob("*.toml"))
+    if circles_only:
+        return [n for n in names if n not in WORLDS_BEYOND_CIRCLES]
+    return names
 
 
 def _table_list(

@@ -251,7 +251,9 @@ def test_the_invariance_check_finds_no_collision_and_counts_its_states():
 
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
 def test_no_collision_with_any_controller_on_any_shipped_scenario(controller):
-    worlds = [load_scenario(name) for name in scenario_names()]
+    # The worlds of circles, the claim's (the default qp assumes static obstacles: the
+    # movers and robots of SPEC §9's worlds are tested in tests/test_world_robots.py).
+    worlds = [load_scenario(name) for name in scenario_names(circles_only=True)]
     r = simulate(worlds, make_controller(controller), make_filter("qp"))
     assert "collision" not in set(r.outcome.tolist())
     assert np.all(np.isfinite(r.commands))
