@@ -45,6 +45,8 @@ __all__ = [
     "mover_circles",
     "pack_shapes",
     "read_pgm",
+    "unpack_world",
+    "world_corners",
 ]
 
 #: Most cells of a map: 4096 × 4096 (16.8 million, 16 MB as bytes). A 20 m square at 5 cm
@@ -619,6 +621,92 @@ class ShapeArrays:
     def n_worlds(self) -> int:
         """Worlds packed."""
         return int(self.grids.shape[0])
+
+
+def unpack_world(
+    shapes: ShapeArrays, world: int
+) -> tuple[
+    list[NDArray[np.float64]], NDArray[np.float64], NDArray[np.bool_] | None, NDArray[np.float64]
+]:
+    """World ``world``'s geometry back out of :class:`ShapeArrays`, for drawing.
+
+    Parameters
+    ----------
+    shapes : ShapeArrays
+        As :func:`pack_shapes` packed them.
+    world : int
+        Index of the world, ``0 <= world < shapes.n_worlds``.
+
+    Returns
+    -------
+    polygons : list of ndarray, shape (k, 2)
+        Each polygon's ring [m].
+    walls : ndarray, shape (m, 5)
+        ``[ax, ay, bx, by, thickness]`` [m].
+    blocked : ndarray of bool, shape (rows, cols), or None
+        The map's solid cells, row 0 at the bottom; None without a map.
+    frame : ndarray, shape (4,)
+        The map's ``[x0, y0, yaw, resolution]`` (zeros without a map).
+
+    Examples
+    --------
+    >>> square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    >>> polys, walls, blocked, _ = unpack_world(
+    ...     pack_shapes([([square], np.array([[0.0, 2.0, 1.0, 2.0, 0.2]]), None)]), 0)
+    >>> polys[0].tolist() == square.tolist(), walls.tolist(), blocked
+    (True, [[0.0, 2.0, 1.0, 2.0, 0.2]], None)
+    """
+    if not 0 <= world < shapes.n_worlds:
+        raise ValueError(f"world must be in [0, {shapes.n_worlds}), got {world!r}")
+    p0, p1 = shapes.world_polygons[world]
+    polygons = [shapes.segments[a:b, :2].copy() for a, b in shapes.polygons[p0:p1]]
+    w0, w1 = shapes.world_walls[world]
+    walls = shapes.segments[w0:w1].copy()
+    walls[:, 4] *= 2.0  # packed as half thicknesses
+    start, cols, rows = (int(v) for v in shapes.grids[world])
+    blocked = None
+    if cols:
+        blocked = shapes.cells[start : start + rows * cols].reshape(rows, cols).astype(bool)
+    return polygons, walls, blocked, shapes.grid_frames[world].copy()
+
+
+def world_corners(shapes: ShapeArrays, world: int) -> NDArray[np.float64]:
+    """Points whose bounding box holds world ``world``'s polygons, walls and map [m].
+
+    Parameters
+    ----------
+    shapes : ShapeArrays
+        As :func:`pack_shapes` packed them.
+    world : int
+        Index of the world.
+
+    Returns
+    -------
+    ndarray, shape (k, 2)
+        Polygon points, wall ends pushed out by half their thickness, the map's four corners.
+
+    Examples
+    --------
+    >>> walls = np.array([[0.0, 0.0, 2.0, 0.0, 0.2]])
+    >>> world_corners(pack_shapes([([], walls, None)]), 0).min(axis=0).tolist()
+    [-0.1, -0.1]
+    """
+    polygons, walls, blocked, frame = unpack_world(shapes, world)
+    pts = [np.zeros((0, 2)), *polygons]
+    for ax, ay, bx, by, thickness in walls:
+        h = thickness / 2.0
+        pts.append(np.array([[ax, ay], [bx, by]])[:, None, :] + h * _SQUARE[None])
+    if blocked is not None:
+        x0, y0, yaw, res = frame
+        rows, cols = blocked.shape
+        local = np.array([[0.0, 0.0], [cols, 0.0], [cols, rows], [0.0, rows]]) * res
+        c, s = math.cos(yaw), math.sin(yaw)
+        pts.append(local @ np.array([[c, s], [-s, c]]) + [x0, y0])
+    return np.concatenate([p.reshape(-1, 2) for p in pts])
+
+
+#: The corners of the unit square about 0: a disc of radius h lies within h times them.
+_SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
 def pack_shapes(

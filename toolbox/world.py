@@ -278,6 +278,7 @@ class RobotTask:
         Returns
         -------
         dict
+            ``{"start": [x, y, theta], "goal": [x, y]}``.
         """
         return {"start": self.start.tolist(), "goal": self.goal.tolist()}
 

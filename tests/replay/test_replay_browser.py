@@ -20,7 +20,7 @@ import pytest
 
 from toolbox.avoidance import make_filter
 from toolbox.controllers import make_controller
-from toolbox.replay import replay_html
+from toolbox.replay import replay_data, replay_html
 from toolbox.simulate import simulate
 from toolbox.world import load_scenario
 
@@ -297,4 +297,36 @@ def test_the_panel_shows_the_state_machines_mode_and_the_mpcs_plan(open_page):
     horizon = mpc.controller_memory["plan_x"].shape[2]
     assert page.text("#controller-plan").startswith(f"{horizon} steps to (")
     assert page.text("#controller-status") == "solved"
+    assert page.errors == [] and page.requests == []
+
+
+def test_a_replay_draws_polygons_walls_maps_and_movers_where_they_are(open_page):
+    # Points inside each geometry are drawn dark (a world of circles drew nothing there).
+    dark = lambda rgb: sum(rgb) < 400  # noqa: E731
+    office = simulate(load_scenario("office"), make_controller("pid"), make_filter("qp"))
+    page = open_page(replay_html(office), viewport={"width": 1200, "height": 800})
+    assert dark(page.pixel(4.05, 1.0))  # the wall between the first two south rooms
+    assert dark(page.pixel(1.0, 3.45))  # the corridor's south wall, beside the door
+    assert not dark(page.pixel(1.95, 3.45))  # the door itself is open
+    assert page.errors == []
+    world = load_scenario("polygons")
+    run = simulate(world, make_controller("pid"), make_filter("qp"))
+    page = open_page(replay_html(run), viewport={"width": 1200, "height": 800})
+    assert dark(page.pixel(2.3, 1.5))  # the L's upright
+    assert dark(page.pixel(6.0, 1.0))  # the star's centre
+    assert not dark(page.pixel(8.0, -1.6))  # inside the C's opening
+    world = load_scenario("corridor_crossing")
+    run = simulate(world, make_controller("pid"), make_filter("qp"))
+    page = open_page(replay_html(run), viewport={"width": 1200, "height": 800})
+    assert dark(page.pixel(2.0, 1.0)) and dark(page.pixel(4.6, 2.0))  # walls
+    # The first mover starts at (4, -3): drawn there at frame 0, gone from there later.
+    assert sum(page.pixel(4.0, -3.0)) < 600  # the mover's grey
+    frame = page.page.evaluate("Math.round(window.replay.frames / 2)")
+    page.page.evaluate(f"window.replay.seek({frame})")
+    assert sum(page.pixel(4.0, -3.0)) > 700  # background or grid line
+    # ... and drawn where its path puts it at that frame's time.
+    assert page.page.evaluate("window.replay.frame()") == frame
+    t = replay_data(run)["frame_ticks"][frame] * run.dt
+    x, y, _ = world.movers[0].circle(t)
+    assert sum(page.pixel(x, y)) < 600
     assert page.errors == [] and page.requests == []

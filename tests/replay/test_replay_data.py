@@ -223,3 +223,37 @@ def test_a_run_without_scans_has_no_rays():
         load_scenario("single_obstacle"), make_controller("p"), sim=SimParams(record_scans=False)
     )
     assert replay_data(run)["robots"][0]["scans"] is None
+
+
+def test_a_world_of_circles_embeds_the_world_it_always_did(slalom_run):
+    # No polygons, walls, map or movers: the world's keys are as before SPEC §9's worlds.
+    assert set(replay_data(slalom_run)["world"]) == {"obstacles", "zones", "path", "bounds"}
+
+
+def test_polygons_walls_maps_and_movers_are_embedded():
+    import base64
+
+    from toolbox.shapes import mover_circles
+
+    office = simulate(load_scenario("office"), make_controller("pid"))
+    data = replay_data(office)["world"]
+    grid = load_scenario("office").grid
+    cells = np.frombuffer(base64.b64decode(data["map"]["cells"]), dtype=np.uint8)
+    assert (data["map"]["rows"], data["map"]["cols"]) == grid.shape
+    np.testing.assert_array_equal(cells.reshape(grid.shape).astype(bool), grid.blocked)
+    assert data["map"]["resolution"] == grid.resolution
+    assert data["bounds"][:2] <= [-0.8 + 1e-9, -0.8 + 1e-9]  # the whole map, with its margin
+    world = load_scenario("polygons")
+    data = replay_data(simulate(world, make_controller("pid")))["world"]
+    assert [np.array(p).tolist() for p in data["polygons"]] == [p.tolist() for p in world.polygons]
+    world = load_scenario("corridor_crossing")
+    run = simulate(world, make_controller("pid"))
+    full = replay_data(run)
+    data = full["world"]
+    assert np.allclose(data["walls"], world.walls)
+    # Each mover where its path puts it at each frame's time.
+    for f in (0, len(full["frame_ticks"]) // 2, -1):
+        t = full["frame_ticks"][f] * run.dt
+        want = mover_circles(world.movers, t)
+        got = [[m["x"][f], m["y"][f], m["radius"]] for m in data["movers"]]
+        np.testing.assert_allclose(got, want, atol=1e-4)

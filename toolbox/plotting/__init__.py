@@ -29,7 +29,13 @@ from toolbox.plotting.linear import (
     plot_validation,
     plot_validation_grid,
 )
-from toolbox.plotting.runs import plot_obstacles, plot_run, plot_runs_grid, plot_tracking_errors
+from toolbox.plotting.runs import (
+    plot_obstacles,
+    plot_run,
+    plot_runs_grid,
+    plot_shapes,
+    plot_tracking_errors,
+)
 from toolbox.plotting.tracking import (
     plot_curvature_profile,
     plot_tracking_along,
@@ -56,6 +62,7 @@ __all__ = [
     "plot_qp_plane",
     "plot_run",
     "plot_runs_grid",
+    "plot_shapes",
     "plot_slice",
     "plot_slices",
     "plot_stability_grid",

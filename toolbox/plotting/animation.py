@@ -5,8 +5,10 @@
 :func:`save_animation` writes it as a GIF (Pillow, always there with matplotlib) or an MP4
 (where ffmpeg is found). Like every figure of the toolbox it is built without pyplot.
 
-Each frame shows, per robot: the obstacles; the avoidance zones ``r_crit`` and ``r_warn`` as
-rings about the robot (SPEC §4 measures them as LiDAR range); the rays of the scan the filter
+Each frame shows, per robot: the obstacles (circles, and SPEC §9's polygons, walls and map;
+its movers and the other robots of its world where they are at that tick); the avoidance
+zones ``r_crit`` and ``r_warn`` as rings about the robot (SPEC §4 measures them as LiDAR
+range); the rays of the scan the filter
 is handed at that tick, to their returns; the reference path and the path driven so far; the
 goal and the target handed to the controller (the look-ahead point of a path run); the robot
 disc with its heading; and a controller's predicted plan where its memory logs one
@@ -29,7 +31,8 @@ from numpy.typing import NDArray
 
 from toolbox.files import replacing
 from toolbox.params import ZoneParams
-from toolbox.plotting.runs import plot_obstacles
+from toolbox.plotting.runs import MovingCircles, plot_obstacles, plot_shapes
+from toolbox.shapes import world_corners
 from toolbox.simulate import RunResult
 
 __all__ = ["MAX_PANELS", "MIN_WIDTH_PX", "animate_run", "frame_ticks", "save_animation"]
@@ -150,6 +153,8 @@ def _extent(
         pts.append(path)
     if live.size:
         pts += [live[:, :2] + live[:, 2:3], live[:, :2] - live[:, 2:3]]
+    if result.shapes is not None and result.shape_world is not None:
+        pts.append(world_corners(result.shapes, int(result.shape_world[i])))
     allp = np.concatenate(pts)
     return allp.min(axis=0) - 0.8, allp.max(axis=0) + 0.8
 
@@ -165,6 +170,8 @@ def _panel(
     """Draw robot ``i``'s static layers on ``ax``; return the per-tick updater."""
     obstacles = result.obstacles[i] if result.obstacles.ndim == 3 else result.obstacles
     plot_obstacles(obstacles, ax)
+    plot_shapes(result, i, ax)
+    moving = MovingCircles(result, i, ax)
     xy = result.states[:, i, :2]
     end = int(result.end_tick[i])
     if path is not None:
@@ -198,6 +205,7 @@ def _panel(
     ax.legend(loc="upper right", fontsize="x-small")
 
     def update(k: int) -> None:
+        moving.at(k)
         k_i = min(k, end)  # a finished robot stays where it ended
         x, y, theta = result.states[k_i, i, :3]
         trail.set_data(xy[: k_i + 1, 0], xy[: k_i + 1, 1])

@@ -8,13 +8,22 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
+from matplotlib.patches import Circle, Polygon
+from matplotlib.transforms import Affine2D
 
 from toolbox.geometry import tracking_errors
 from toolbox.plotting.base import figure_axes
+from toolbox.shapes import mover_circles, unpack_world
 from toolbox.simulate import RunResult
 
-__all__ = ["plot_obstacles", "plot_run", "plot_runs_grid", "plot_tracking_errors"]
+__all__ = [
+    "MovingCircles",
+    "plot_obstacles",
+    "plot_run",
+    "plot_runs_grid",
+    "plot_shapes",
+    "plot_tracking_errors",
+]
 
 
 def plot_obstacles(obstacles: np.ndarray, ax: Axes, **style: Any) -> None:
@@ -35,6 +44,110 @@ def plot_obstacles(obstacles: np.ndarray, ax: Axes, **style: Any) -> None:
             ax.add_patch(Circle((x, y), r, **kw))
 
 
+def plot_shapes(result: RunResult, robot: int, ax: Axes) -> None:
+    """Draw robot ``robot``'s polygons, walls and map (SPEC §9) on ``ax``; nothing if none.
+
+    The map is an image of its solid cells (occupied and unknown) in its frame, the
+    polygons and walls filled like the circles of :func:`plot_obstacles`.
+
+    Parameters
+    ----------
+    result : RunResult
+        A simulation result.
+    robot : int
+        Which robot of the batch (its world).
+    ax : matplotlib Axes
+        Where to draw.
+    """
+    if result.shapes is None or result.shape_world is None:
+        return
+    polygons, walls, blocked, frame = unpack_world(result.shapes, int(result.shape_world[robot]))
+    kw = {"facecolor": "0.55", "edgecolor": "0.25", "linewidth": 0.8}
+    if blocked is not None:
+        x0, y0, yaw, res = (float(v) for v in frame)
+        rows, cols = blocked.shape
+        image = ax.imshow(
+            np.where(blocked, 0.35, np.nan),
+            cmap="gray",
+            vmin=0.0,
+            vmax=1.0,
+            origin="lower",
+            interpolation="nearest",
+            extent=(x0, x0 + cols * res, y0, y0 + rows * res),
+            zorder=0.5,
+        )
+        image.set_transform(Affine2D().rotate_around(x0, y0, yaw) + ax.transData)
+    for ring in polygons:
+        ax.add_patch(Polygon(ring, closed=True, **kw))
+    for ax_, ay, bx, by, thickness in walls:
+        if thickness <= 0:
+            ax.plot([ax_, bx], [ay, by], color="0.25", linewidth=1.2)
+            continue
+        h = thickness / 2.0
+        length = float(np.hypot(bx - ax_, by - ay))
+        n = np.array([ay - by, bx - ax_]) / length * h if length else np.zeros(2)
+        a, b = np.array([ax_, ay]), np.array([bx, by])
+        ax.add_patch(Polygon([a + n, b + n, b - n, a - n], closed=True, **kw))
+        for end in (a, b):
+            ax.add_patch(Circle(tuple(end), h, **kw))
+
+
+class MovingCircles:
+    """The movers and the other robots of robot ``robot``'s world, drawn where they are.
+
+    :meth:`at` moves them to tick ``k``: the movers where their paths put them at
+    ``k dt``, the other robots of a world of several (SPEC §9) where they were then (a robot
+    that ended stays where it stopped).
+
+    Parameters
+    ----------
+    result : RunResult
+        A simulation result.
+    robot : int
+        Which robot of the batch.
+    ax : matplotlib Axes
+        Where to draw.
+    """
+
+    def __init__(self, result: RunResult, robot: int, ax: Axes) -> None:
+        self.result, self.robot = result, robot
+        self.movers = () if result.movers is None else result.movers[robot]
+        self.others: list[int] = []
+        if result.fleet is not None:
+            same = np.flatnonzero(result.fleet == result.fleet[robot])
+            self.others = [int(j) for j in same if j != robot]
+        style = {"facecolor": "C7", "edgecolor": "0.3", "alpha": 0.6, "linewidth": 0.8}
+        self.mover_patches = [Circle((0.0, 0.0), m.radius, **style) for m in self.movers]
+        self.robot_patches = [
+            Circle(
+                (0.0, 0.0),
+                float(result.robot_radius[j]),
+                facecolor="none",
+                edgecolor="C5",
+                linewidth=1.2,
+            )
+            for j in self.others
+        ]
+        for patch in self.mover_patches + self.robot_patches:
+            ax.add_patch(patch)
+
+    def at(self, k: int) -> None:
+        """Place them at tick ``k``.
+
+        Parameters
+        ----------
+        k : int
+            Tick, ``0 <= k <= T``.
+        """
+        if self.movers:
+            circles = mover_circles(self.movers, k * self.result.dt)
+            for patch, (x, y, _) in zip(self.mover_patches, circles, strict=True):
+                patch.center = (float(x), float(y))
+        for patch, j in zip(self.robot_patches, self.others, strict=True):
+            x, y = self.result.states[min(k, int(self.result.end_tick[j])), j, :2]
+            patch.center = (float(x), float(y))
+
+
 def plot_run(
     result: RunResult,
     robot: int = 0,
@@ -44,6 +157,9 @@ def plot_run(
     title: str | None = None,
 ) -> Figure:
     """World, obstacles, path, start, goal and final LiDAR scan of one robot's run.
+
+    The world's polygons, walls and map are drawn too, and its movers and other robots
+    where they were at the robot's end.
 
     Parameters
     ----------
@@ -66,6 +182,9 @@ def plot_run(
     fig, ax = figure_axes(ax, (6.0, 5.0))
     one = result.robot(robot)
     plot_obstacles(one.obstacles[0] if one.obstacles.ndim == 3 else one.obstacles, ax)
+    plot_shapes(result, robot, ax)
+    # The movers and the other robots where they were when this robot's run ended.
+    MovingCircles(result, robot, ax).at(int(result.end_tick[robot]))
     xy = one.states[:, 0, :2]
     ax.plot(xy[:, 0], xy[:, 1], color="C0", linewidth=1.6, label="path")
     if scan:

@@ -1,7 +1,8 @@
 """The data a replay embeds: one run's or several runs' logs, decimated, as plain JSON values.
 
 :func:`replay_data` turns :class:`~toolbox.simulate.RunResult` logs into the dictionary the
-viewer (``viewer.js``) reads: the world (obstacles, zones, reference path, bounds), the LiDAR's
+viewer (``viewer.js``) reads: the world (obstacles, zones, reference path, bounds, and where a
+world holds them SPEC §9's polygons, walls, map and movers), the LiDAR's
 ray angles, and per robot its frames (pose, speeds, commands, target), the held scans, the
 controller's and the filter's logged memory (the state machine's mode, the MPC's plan and
 status, VFH's histogram and gap, the safety filter's status and active rows) and its outcome
@@ -21,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from toolbox.params import ZoneParams
+from toolbox.shapes import mover_circles, unpack_world, world_corners
 from toolbox.simulate import RunResult
 
 __all__ = [
@@ -297,6 +299,43 @@ def _robot(
     return out
 
 
+def _shapes(r: RunResult, ticks: NDArray[np.int_]) -> dict[str, Any]:
+    """SPEC §9's geometry of a robot's world, only what it holds (none: an empty dict).
+
+    ``polygons`` (rings of ``[x, y]``), ``walls`` (``[ax, ay, bx, by, thickness]``), ``map``
+    (``origin``, ``resolution``, ``cols``, ``rows`` and ``cells``: base64 of one byte per
+    cell, 1 solid, row 0 at the bottom) and ``movers`` (``radius`` and ``x``, ``y`` per
+    frame).
+    """
+    out: dict[str, Any] = {}
+    if r.shapes is not None and r.shape_world is not None:
+        polygons, walls, blocked, frame = unpack_world(r.shapes, int(r.shape_world[0]))
+        if polygons:
+            out["polygons"] = [_plain(p, _DIGITS_STATE) for p in polygons]
+        if walls.shape[0]:
+            out["walls"] = _plain(walls, _DIGITS_STATE)
+        if blocked is not None:
+            out["map"] = {
+                "origin": [float(v) for v in frame[:3]],
+                "resolution": float(frame[3]),
+                "cols": int(blocked.shape[1]),
+                "rows": int(blocked.shape[0]),
+                "cells": base64.b64encode(blocked.astype(np.uint8).tobytes()).decode("ascii"),
+            }
+    if r.movers is not None and r.movers[0]:
+        movers = r.movers[0]
+        at = np.stack([mover_circles(movers, float(k) * r.dt) for k in ticks])  # (F, M, 3)
+        out["movers"] = [
+            {
+                "radius": float(m.radius),
+                "x": _plain(at[:, j, 0], _DIGITS_STATE),
+                "y": _plain(at[:, j, 1], _DIGITS_STATE),
+            }
+            for j, m in enumerate(movers)
+        ]
+    return out
+
+
 def _bounds(robots: list[RunResult], path: NDArray[np.float64] | None) -> list[float]:
     pts = [r.states[: int(r.end_tick[0]) + 1, 0, :2] for r in robots]
     pts += [r.goals for r in robots]
@@ -305,6 +344,9 @@ def _bounds(robots: list[RunResult], path: NDArray[np.float64] | None) -> list[f
     live = _live_obstacles(robots[0].obstacles)
     if live.size:
         pts += [live[:, :2] + live[:, 2:3], live[:, :2] - live[:, 2:3]]
+    first = robots[0]
+    if first.shapes is not None and first.shape_world is not None:
+        pts.append(world_corners(first.shapes, int(first.shape_world[0])))
     allp = np.concatenate(pts)
     allp = allp[np.all(np.isfinite(allp), axis=1)]
     if allp.size == 0:
@@ -376,7 +418,9 @@ def replay_data(
     dict
         JSON-ready: ``version``, ``title``, ``dt``, ``stride``, ``frame_ticks`` (the tick of
         each frame, the last run's end included), ``world`` (``obstacles`` as ``[x, y, r]``
-        rows, ``zones``, ``path``, ``bounds`` ``[x_min, y_min, x_max, y_max]``), ``lidar``
+        rows, ``zones``, ``path``, ``bounds`` ``[x_min, y_min, x_max, y_max]``, and only
+        where the world holds them ``polygons``, ``walls``, ``map`` and ``movers`` at each
+        frame, SPEC §9), ``lidar``
         (``angles``, ``range_max``) and ``robots`` (one record each, arrays per frame up to
         the robot's end: a robot's last entry holds after it ended; scan ranges encoded by
         :func:`encode_ranges`).
@@ -427,6 +471,7 @@ def replay_data(
             "zones": {"r_det": zones.r_det, "r_warn": zones.r_warn, "r_crit": zones.r_crit},
             "path": None if path is None else _plain(path, _DIGITS_STATE),
             "bounds": _bounds(robots, path),
+            **_shapes(robots[0], ticks),
         },
         "lidar": {
             "angles": _plain(robots[0].final_scan.angles, 6),

@@ -151,7 +151,71 @@
     ctx.arc(X(x), Y(y), Math.max(r * geo.s, 0.5), 0, 2 * Math.PI);
   }
 
+  // SPEC §9's map as an image of one pixel per cell, drawn scaled into its frame.
+  var mapImage = null;
+  if (world.map) {
+    var m = world.map;
+    var bytes = atob(m.cells);
+    mapImage = document.createElement('canvas');
+    mapImage.width = m.cols;
+    mapImage.height = m.rows;
+    var mctx = mapImage.getContext('2d');
+    var pixels = mctx.createImageData(m.cols, m.rows);
+    for (var c = 0; c < bytes.length; c++) {
+      // Row 0 of the cells is the map's bottom; the image's row 0 is drawn at its origin.
+      pixels.data[4 * c] = pixels.data[4 * c + 1] = pixels.data[4 * c + 2] = 74;
+      pixels.data[4 * c + 3] = bytes.charCodeAt(c) ? 255 : 0;
+    }
+    mctx.putImageData(pixels, 0, 0);
+  }
+
+  function drawShapes() {
+    if (mapImage) {
+      var m = world.map;
+      ctx.save();
+      ctx.translate(X(m.origin[0]), Y(m.origin[1]));
+      ctx.rotate(-m.origin[2]);
+      ctx.scale(m.resolution * geo.s, -m.resolution * geo.s);
+      ctx.imageSmoothingEnabled = false;
+      ctx.drawImage(mapImage, 0, 0);
+      ctx.restore();
+    }
+    ctx.fillStyle = '#4a4f55';
+    (world.polygons || []).forEach(function (ring) {
+      ctx.beginPath();
+      ring.forEach(function (p, k) {
+        if (k === 0) { ctx.moveTo(X(p[0]), Y(p[1])); } else { ctx.lineTo(X(p[0]), Y(p[1])); }
+      });
+      ctx.closePath();
+      ctx.fill();
+    });
+    ctx.strokeStyle = '#4a4f55';
+    ctx.lineCap = 'round';  // a thick wall is a capsule: round ends
+    (world.walls || []).forEach(function (w) {
+      ctx.lineWidth = Math.max(w[4] * geo.s, 1.5);
+      ctx.beginPath();
+      ctx.moveTo(X(w[0]), Y(w[1]));
+      ctx.lineTo(X(w[2]), Y(w[3]));
+      ctx.stroke();
+    });
+    ctx.lineCap = 'butt';
+  }
+
+  function drawMovers() {
+    (world.movers || []).forEach(function (m) {
+      var f = Math.min(st.frame, m.x.length - 1);
+      circle(m.x[f], m.y[f], m.radius);
+      ctx.fillStyle = 'rgba(127,127,127,0.65)';
+      ctx.fill();
+      ctx.strokeStyle = '#4a4f55';
+      ctx.lineWidth = 1;
+      ctx.stroke();
+    });
+  }
+
   function drawWorld() {
+    drawShapes();
+    drawMovers();
     var z = world.zones;
     if (world.path) {
       ctx.strokeStyle = '#b4b9be';

@@ -73,6 +73,7 @@ def office_pgm() -> bytes:
     Returns
     -------
     bytes
+        The P5 file's contents.
     """
     pixels = np.where(office_cells()[::-1], 0, 255).astype(np.uint8)
     return f"P5\n{WIDTH} {HEIGHT}\n255\n".encode() + pixels.tobytes()
