@@ -104,9 +104,38 @@ the fault table's severities (held scans and the stop on untrusted rays), and ch
 against the true geometry in the comparison report. Outside it what still holds: the stop is
 always feasible, every applied command keeps ``h`` of the returns the filter has, and a row
 below zero never sinks; what is lost is that the returns show every surface in time. A
-thinner pole can fall between two rays; a moving obstacle is not modelled; and a slower
-actuator stops over metres, farther than its margin was derived for (the report runs the
-checks beyond the envelope too: the barrier models what the scan shows, not what it hides).
+thinner pole can fall between two rays; a moving obstacle is not modelled by the claim (see
+*moving returns*, next); and a slower actuator stops over metres, farther than its margin was
+derived for (the report runs the checks beyond the envelope too: the barrier models what the
+scan shows, not what it hides).
+
+**Moving returns** (SPEC §9's movers and other robots). The filter reads the LiDAR only, so
+it does not know a return's velocity: it holds every return as a fixed world point from the
+pose it was taken at. An obstacle moving at up to ``v_o`` has moved up to ``v_o τ`` since
+the scan the filter holds, ``τ <= sight_time + dt`` (the held scan's age, one period at
+10 Hz, and the tick the command takes to act); one that brakes as this robot does (another
+robot under this filter) rolls a further ``v_o / a`` once it stops. With
+:attr:`~toolbox.params.QPParams.obstacle_speed` ``= v_o`` the derived margin grows by
+:attr:`~toolbox.params.QPParams.moving_margin` ``Δm = v_o (sight_time + dt + 1 / a)``
+(0.158 m at 0.5 m/s for SPEC's robot, 0.316 m at its top speed 1 m/s; the margin is then
+0.19 m and 0.36 m). What it buys: ``h >= 0`` on the held returns keeps the stopping path's
+disc clear of every place the obstacle can have reached before the next scan replaces them,
+so the robot does not drive into an obstacle slower than ``v_o``: it brakes or turns away
+first. What it cannot buy: an obstacle that keeps coming at a robot that has braked (a
+mover crossing where the robot waits) can still run into it; the barrier's fallback is the
+stop, not an escape, and an escape needs the obstacle's velocity. What it costs: the margin
+holds against every return, static ones too; a gap narrower than ``2 (R + m)`` closes
+(``narrow_gap``'s 0.70 m stops the robot from ``v_o = 0.5`` m/s, 0.78 m needed).
+Measured (``tests/avoidance/test_moving_returns.py``: 32 seeded crossings of a mover of
+radius 0.25 m across PID's way, the robot's own speed toward the mover at each contact):
+with ``obstacle_speed = 0.5`` and movers at 0.3 and 0.5 m/s, 3 contacts each, every one
+with the robot at most 0.02 m/s toward the mover (the mover ran into it); with the default
+0 and movers at 0.5 m/s, 10 contacts, the robot driving into the mover at up to 0.25 m/s.
+Above the bound (movers at 1 and 1.5 m/s, ``obstacle_speed = 0.5``) the robot drives into
+them at up to 0.10 and 0.23 m/s. Two robots under this filter with ``obstacle_speed`` their
+top speed never touched over the seeded crossings of ``tests/test_world_robots.py``; with
+the default they touch by millimetres (each treats the other as standing where it was
+seen).
 
 **The shadows.** A slow actuator's stop at speed runs over a metre and turns by up to
 ``ω / b`` (2 rad and more at k_act 1 1/s): it can curl around a circle into the region
