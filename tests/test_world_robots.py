@@ -183,3 +183,25 @@ def test_worlds_of_one_batch_do_not_interact(filtered):
         np.testing.assert_array_equal(both.outcome[rows], alone.outcome)
         np.testing.assert_array_equal(both.end_tick[rows], alone.end_tick)
         np.testing.assert_array_equal(both.commands[: ticks - 1, rows], alone.commands)
+
+
+def test_a_sweep_refuses_a_world_of_several_robots():
+    from toolbox.sweep import RunSpec, sweep
+
+    with pytest.raises(ValueError, match=r"specs\[1\]\.scenario 'swap' holds 4 robots"):
+        sweep([RunSpec("open_field", "pid"), RunSpec("swap", "pid")])
+    with pytest.raises(ValueError, match="'head_on' holds 2 robots"):
+        sweep([RunSpec(head_on(), "pid")])
+
+
+def test_a_run_file_of_several_robots_reruns_bit_for_bit(tmp_path, capsys):
+    from toolbox.cli import main
+
+    assert (
+        main(["simulate", "--scenario", "swap", "--controller", "pid", "--out", str(tmp_path)]) == 0
+    )
+    files = sorted(tmp_path.glob("*.npz"))
+    assert len(files) == 1
+    capsys.readouterr()
+    assert main(["rerun", str(files[0])]) == 0
+    assert "reproduced bit for bit" in capsys.readouterr().out

@@ -642,7 +642,8 @@ def sweep(
     Raises
     ------
     ValueError
-        On no specs, or a bad seed, batch size, worker count or Dask address.
+        On no specs, a scenario of several robots (SPEC §9's ``[[robots]]``: a sweep runs
+        one robot a spec), or a bad seed, batch size, worker count or Dask address.
     TypeError
         On a spec that is not a :class:`RunSpec`, or ``sim`` not a
         :class:`~toolbox.params.SimParams`.
@@ -665,6 +666,20 @@ def sweep(
             )
     if sim is not None and not isinstance(sim, SimParams):
         raise TypeError(f"sweep: sim must be a SimParams or None, got {type(sim).__name__}")
+    # One robot a spec: a world of several (SPEC §9's [[robots]]) runs with simulate.
+    read: set[str] = set()
+    for i, spec in enumerate(specs):
+        world = spec.scenario
+        if isinstance(world, str):
+            if world in read:
+                continue  # a name read once
+            read.add(world)
+            world = load_scenario(world)
+        if world.robots:
+            raise ValueError(
+                f"sweep: specs[{i}].scenario {world.name!r} holds {world.n_robots} robots; a "
+                "sweep runs one robot a spec (run a world of several with simulate)"
+            )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"sweep: seed must be an integer >= 0, got {seed!r}")
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
