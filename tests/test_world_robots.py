@@ -205,3 +205,18 @@ def test_a_run_file_of_several_robots_reruns_bit_for_bit(tmp_path, capsys):
     capsys.readouterr()
     assert main(["rerun", str(files[0])]) == 0
     assert "reproduced bit for bit" in capsys.readouterr().out
+
+
+def test_a_file_of_too_many_robots_is_refused_before_its_tables_are_read(tmp_path):
+    from toolbox.world import MAX_ROBOTS
+
+    body = "[[robots]]\nstart = [1.0, 1.0, 0.0]\ngoal = [2.0, 2.0]\n" * MAX_ROBOTS
+    with pytest.raises(ValueError, match=f"at most {MAX_ROBOTS - 1} further robots"):
+        load_scenario(write_scenario(tmp_path, body))
+    with pytest.raises(ValueError, match=f"at most {MAX_ROBOTS - 1} further robots"):
+        Scenario(
+            name="w",
+            start=[0, 0, 0],
+            goal=[1, 0],
+            robots=[RobotTask([0, 1, 0], [1, 1])] * MAX_ROBOTS,
+        )

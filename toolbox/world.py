@@ -897,6 +897,11 @@ def _shapes_of(data: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
         out["movers"] = tuple(movers)
     robots = []
     per_robot = {"controller", "filter", "gains"}
+    if isinstance(data.get("robots"), list) and len(data["robots"]) + 1 > MAX_ROBOTS:
+        raise ValueError(  # before a table is read
+            f"{source}: robots must hold at most {MAX_ROBOTS - 1} further robots "
+            f"(MAX_ROBOTS = {MAX_ROBOTS} in all), got {len(data['robots'])}"
+        )
     for i, t in enumerate(
         _table_list(data, "robots", {"start", "goal", "path"} | per_robot, source)
     ):
