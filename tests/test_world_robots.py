@@ -160,6 +160,15 @@ def test_qp_with_the_robots_speed_keeps_robots_apart(seed):
     assert np.all(min_clearance(r) > 0)
 
 
+def test_qp_without_the_robots_speed_lets_crossing_robots_touch():
+    # The reference for the margin: qp's static claim holds each robot's stopping path clear
+    # of where the other was seen, not of where it is going (measured: by millimetres).
+    worlds = [duel(seed) for seed in range(4)]
+    r = simulate(worlds, PIDController(), SafetyFilter())
+    assert "collision" in r.outcome.tolist()
+    assert min_clearance(r).min() > -0.02
+
+
 @pytest.mark.parametrize("filtered", [False, True])
 def test_worlds_of_one_batch_do_not_interact(filtered):
     # Two worlds whose robots would meet if they shared a world: the batch's rows of each
