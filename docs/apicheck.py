@@ -41,6 +41,7 @@ PUBLIC_MODULES = (
     "toolbox.avoidance",
     "toolbox.linear",
     "toolbox.stability",
+    "toolbox.tune",
     "toolbox.plotting",
     "toolbox.sweep",
     "toolbox.compare",
