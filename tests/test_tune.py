@@ -2,14 +2,32 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+import warnings
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 
-from toolbox.linear import channel_plant
-from toolbox.tune import DesignError, design_channel, design_loop, pid_tf
+from toolbox.cli import main
+from toolbox.linear import channel_plant, loop_tf
+from toolbox.params import PParams
+from toolbox.tune import (
+    DesignError,
+    TuneResult,
+    design_channel,
+    design_loop,
+    held_out,
+    linear_margins,
+    margin_shortfall,
+    mean_interval,
+    path_distance,
+    pid_tf,
+    read_gains,
+    tune,
+)
 
 DT = 0.02
 
@@ -152,3 +170,142 @@ def test_bad_arguments_are_refused(kwargs: dict, words: str) -> None:
     with pytest.raises(ValueError, match=r".") as info:
         design_loop(channel_plant("linear"), **kwargs)
     assert words in str(info.value)
+
+
+# --------------------------------------------------------------------------------------------
+# Tuning through the nonlinear loop
+# --------------------------------------------------------------------------------------------
+
+#: A small search: P with the DWA filter on clutter worlds 0-3 (SPEC's defaults collide in
+#: most of them), 3 x 2 members over 3 generations.
+SMALL = {"filter": "dwa", "seeds": range(4), "popsize": 3, "generations": 3, "seed": 7}
+
+
+@pytest.fixture(scope="module")
+def small_tune() -> TuneResult:
+    return tune("p", **SMALL)
+
+
+def test_the_same_seed_gives_the_same_gains(small_tune: TuneResult) -> None:
+    again = tune("p", **SMALL)
+    assert again.gains == small_tune.gains
+    assert np.array_equal(again.history, small_tune.history)
+    other = tune("p", **{**SMALL, "seed": 8})
+    assert other.gains != small_tune.gains
+
+
+def test_the_history_is_a_best_so_far_and_ends_at_the_result(small_tune: TuneResult) -> None:
+    h = small_tune.history
+    assert h.shape == (SMALL["generations"] + 1,)
+    assert np.all(np.diff(h) <= 0.0)
+    assert h[-1] == small_tune.cost <= small_tune.default_cost  # the defaults are a member
+
+
+def test_tuning_improves_on_held_out_worlds(small_tune: TuneResult) -> None:
+    seeds = range(100, 130)  # distinct from the tuning seeds 0-3
+    assert not set(seeds) & set(small_tune.seeds)
+    h = held_out(
+        {"spec": small_tune.default, "tuned": small_tune.params}, "p", seeds=seeds, filter="dwa"
+    )
+    gain = h.improvement("spec", "tuned")
+    assert gain["n"] == 30
+    assert gain["low"] is not None and gain["low"] > 0.0  # the 95 % interval excludes 0
+    assert h.summary("tuned")["goal_rate"] > h.summary("spec")["goal_rate"]
+
+
+@pytest.mark.parametrize("pm", [45.0, 75.0])
+def test_tuned_gains_never_break_the_margins(pm: float) -> None:
+    r = tune("p", filter="dwa", seeds=range(2), popsize=3, generations=2, phase_margin_deg=pm)
+    for m in r.margins.values():
+        assert m.gain_margin_db >= 6.0 and m.phase_margin_deg >= pm
+    # Independently: python-control's margins of the tuned loops at the simulator's dt.
+    for ch in ("linear", "angular"):
+        # python-control warns of its division at z = 1 (the pitfall margins_control notes).
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            _, pms, _, _, _, _ = control.stability_margins(
+                loop_tf(r.params, ch, dt=DT), returnall=True, method="poly"
+            )
+        assert np.min(pms) >= pm - 1e-9
+
+
+def test_margins_no_gain_set_can_meet_are_refused() -> None:
+    with pytest.raises(ValueError, match="no gain set of 'p' tried") as info:
+        tune("p", seeds=range(1), popsize=2, generations=1, phase_margin_deg=95.0)
+    assert "phase margin >= 95 deg" in str(info.value)
+
+
+def test_margin_shortfall_counts_what_is_missing() -> None:
+    m = linear_margins(PParams(kp_lin=5.0, kp_ang=8.0))
+    need = 180.0  # more phase margin than any loop has
+    short = margin_shortfall(m, 6.0, need)
+    assert short == pytest.approx(sum(need - x.phase_margin_deg for x in m.values()))
+    assert margin_shortfall(m, 6.0, 1.0) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"objective": "speed"}, "objective must be one of"),
+        ({"filter": "nope"}, "filter must be one of"),
+        ({"popsize": 1}, "popsize must be an integer >= 2"),
+        ({"generations": 0}, "generations must be an integer >= 1"),
+        ({"seed": -1}, "seed must be an integer >= 0"),
+    ],
+)
+def test_tune_refuses_bad_arguments(kwargs: dict, words: str) -> None:
+    with pytest.raises(ValueError, match=r".") as info:
+        tune("p", seeds=range(1), **kwargs)
+    assert words in str(info.value)
+
+
+def test_path_distance_against_brute_force() -> None:
+    rng = np.random.default_rng(3)
+    path = rng.uniform(-1, 1, (6, 2))
+    points = rng.uniform(-2, 2, (50, 2))
+    s = np.linspace(0.0, 1.0, 20001)
+    dense = np.concatenate([a + s[:, None] * (b - a) for a, b in itertools.pairwise(path)])
+    brute = np.min(np.linalg.norm(points[:, None] - dense[None], axis=2), axis=1)
+    assert np.allclose(path_distance(points, path), brute, atol=1e-4)
+
+
+def test_mean_interval_against_scipy() -> None:
+    from scipy import stats
+
+    v = np.array([1.0, 4.0, 2.5, 3.0, np.inf])
+    r = mean_interval(v)
+    lo, hi = stats.t.interval(0.95, 3, loc=np.mean(v[:4]), scale=stats.sem(v[:4]))
+    assert (r["low"], r["high"], r["n"]) == (pytest.approx(lo), pytest.approx(hi), 4)
+
+
+def test_cli_tune_writes_a_gain_file_that_reads_back(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "gains.toml"
+    argv = ["tune", "--controller", "p", "--filter", "dwa", "--seeds", "2", "--popsize", "2"]
+    assert main([*argv, "--generations", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    params = read_gains(out, "p")
+    assert f"kp_lin = {params.kp_lin:.6g}" in printed
+    assert tune("p", filter="dwa", seeds=range(2), popsize=2, generations=1).params == params
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--seeds", "0"], "--seeds must be >= 1"),
+        (["--objective", "speed"], "invalid choice: 'speed'"),
+        (["--phase-margin", "120"], "no gain set of 'p' tried"),
+    ],
+)
+def test_cli_tune_user_errors_are_one_line(
+    extra: list[str], words: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["tune", "--controller", "p", "--seeds", "1", "--popsize", "2", "--generations", "1"]
+    try:
+        code = main([*argv, *extra])
+    except SystemExit as exc:  # argparse's own errors exit from the parser
+        code = int(exc.code or 0)
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert words in err[-1] and err[-1].startswith("arbiter tune: error:")

@@ -580,6 +580,57 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from toolbox.tune import OBJECTIVES, gains_toml, tune
+
+    if args.seeds < 1 or args.first_seed < 0:
+        raise ValueError(
+            f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and {args.first_seed}"
+        )
+    if args.out is not None:
+        _writable_file(args.out, "--out")
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    progress = Progress(args.generations + 1, label=f"tune {args.controller}")
+    result = tune(
+        args.controller,
+        filter=args.filter,
+        objective=args.objective,
+        scenario=args.scenario,
+        seeds=seeds,
+        popsize=args.popsize,
+        generations=args.generations,
+        seed=args.seed,
+        gain_margin_db=args.gain_margin,
+        phase_margin_deg=args.phase_margin,
+        progress=progress,
+    )
+    unit = OBJECTIVES[args.objective][0]
+    print(
+        f"{args.controller} with {args.filter} on {args.seeds} {args.scenario} world(s) "
+        f"(seeds {seeds.start}..{seeds.stop - 1}), objective {args.objective} [{unit}]: "
+        f"tuned {result.cost:.6g}, SPEC defaults {result.default_cost:.6g}"
+    )
+    for name, value in result.gains.items():
+        print(f"  {name} = {value:.6g}")
+    for ch, m in result.margins.items():
+        print(
+            f"  {ch} loop: gain margin {m.gain_margin_db:.3g} dB, phase margin "
+            f"{m.phase_margin_deg:.3g} deg, crossover {m.crossover_rad_s:.3g} rad/s"
+        )
+    if args.out is not None:
+        comment = (
+            f"arbiter tune --controller {args.controller} --filter {args.filter} --objective "
+            f"{args.objective} --scenario {args.scenario} --seeds {args.seeds} --first-seed "
+            f"{args.first_seed} --popsize {args.popsize} --generations {args.generations} "
+            f"--seed {args.seed}\nobjective on the tuning worlds: {result.cost:.6g} {unit} "
+            f"(SPEC defaults: {result.default_cost:.6g} {unit})"
+        )
+        text = gains_toml(result.params, comment).encode("utf-8")
+        write_atomically(args.out, lambda stream: stream.write(text))
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     from toolbox.avoidance import FILTERS
     from toolbox.controllers import CONTROLLERS
@@ -846,6 +897,91 @@ def _parser() -> argparse.ArgumentParser:
     )
     _add_budget_arguments(swp)
 
+    tun = sub.add_parser(
+        "tune",
+        help="tune a controller's gains through the nonlinear closed loop on seeded worlds",
+        description="Minimise an objective over the controller's gain box (SPEC's ranges) by "
+        "differential evolution (SciPy, vectorised: one generation is one batch of the "
+        "simulator), subject to the linear loops' margins (every channel, at the simulator's "
+        "dt) and penalising collisions above any other failure. Objectives: time (mean time "
+        "to goal, a failed run costs twice its time limit), tracking (RMS distance from the "
+        "path, or from the straight line start to goal), effort (integrated squared wheel "
+        "speeds). Reproducible: the same arguments give the same gains. Progress shows on "
+        "stderr.",
+    )
+    tun.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    tun.add_argument(
+        "--filter",
+        default="none",
+        choices=list(FILTERS),
+        help="obstacle-avoidance filter (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--objective",
+        default="time",
+        choices=["time", "tracking", "effort"],
+        help="what to minimise (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--scenario",
+        default="clutter",
+        metavar="NAME|FILE",
+        help="a shipped scenario or a scenario TOML file; its seeded worlds are the tuning "
+        "worlds (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--seeds", type=int, default=8, metavar="N", help="tuning worlds (default: %(default)s)"
+    )
+    tun.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="first world seed: S .. S+N-1 (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--popsize",
+        type=_integer_at_least(2),
+        default=4,
+        metavar="K",
+        help="population per tuned gain (SciPy's popsize; default: %(default)s)",
+    )
+    tun.add_argument(
+        "--generations",
+        type=_integer_at_least(1),
+        default=10,
+        metavar="G",
+        help="generations after the first population (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--seed",
+        type=_integer_at_least(0),
+        default=0,
+        metavar="SEED",
+        help="the optimiser's seed (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--gain-margin",
+        type=float,
+        default=6.0,
+        metavar="DB",
+        help="least gain margin of every channel's linear loop [dB] (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--phase-margin",
+        type=float,
+        default=45.0,
+        metavar="DEG",
+        help="least phase margin of every channel's linear loop [deg] (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="write the tuned gains as a gain file ([controller] table) for --gains",
+    )
+
     rep = sub.add_parser(
         "report",
         help="regenerate a report in reports/, or --check it against the committed one",
@@ -902,6 +1038,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "rerun": lambda: _cmd_rerun(args),
             "compare": lambda: _cmd_compare(args),
             "sweep": lambda: _cmd_sweep(args),
+            "tune": lambda: _cmd_tune(args),
             "scenarios": _cmd_scenarios,
         }
         if args.command not in commands:
