@@ -53,7 +53,9 @@ PUBLIC_MODULES = (
     "toolbox.codegen",
     "toolbox.cache",
     "toolbox.kernels",
+    "toolbox.shapes",
     "toolbox.avoidance.envelope",
+    "toolbox.identify",
 )
 
 
