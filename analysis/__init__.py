@@ -14,4 +14,5 @@ REPORTS: dict[str, str] = {
     "stability": "analysis.stability",
     "bode": "analysis.bode",
     "figure-eight": "analysis.figure_eight",
+    "tuning": "analysis.tuning",
 }

@@ -680,7 +680,7 @@ CLI: list[Case] = [
         "`arbiter report nope`",
         ["report", "nope"],
         "arbiter report: error: report must be one of simulation, compare, stability, bode, "
-        "figure-eight or all, got 'nope'",
+        "figure-eight, tuning or all, got 'nope'",
     ),
     _cli(
         "`arbiter simulate ... --noise -1`",

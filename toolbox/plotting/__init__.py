@@ -35,12 +35,14 @@ from toolbox.plotting.tracking import (
     plot_tracking_along,
     plot_tracking_grid,
 )
+from toolbox.plotting.tuning import plot_convergence, plot_tuned_point
 
 __all__ = [
     "plot_barrier_history",
     "plot_bode",
     "plot_bode_channels",
     "plot_comparison_grid",
+    "plot_convergence",
     "plot_curvature_profile",
     "plot_dt_convergence",
     "plot_dwa_fan",
@@ -63,6 +65,7 @@ __all__ = [
     "plot_tracking_along",
     "plot_tracking_errors",
     "plot_tracking_grid",
+    "plot_tuned_point",
     "plot_validation",
     "plot_validation_grid",
     "plot_vfh_internals",
