@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from toolbox.cli import main
+from toolbox.controllers import CONTROLLERS
 from toolbox.linear import channel_plant, loop_tf
 from toolbox.params import PParams
 from toolbox.tune import (
@@ -19,10 +20,12 @@ from toolbox.tune import (
     TuneResult,
     design_channel,
     design_loop,
+    gains_toml,
     held_out,
     linear_margins,
     margin_shortfall,
     mean_interval,
+    parse_gains,
     path_distance,
     pid_tf,
     read_gains,
@@ -309,3 +312,102 @@ def test_cli_tune_user_errors_are_one_line(
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert words in err[-1] and err[-1].startswith("arbiter tune: error:")
+
+
+# --------------------------------------------------------------------------------------------
+# Gain files
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_a_gain_file_round_trips_every_registered_controller(controller: str) -> None:
+    params = CONTROLLERS[controller][1]()
+    assert parse_gains(gains_toml(params, "a comment\nover two lines"), controller) == params
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("[pid]\nkq = 1.0\n", "[pid] unknown key 'kq' = 1.0; allowed: kp_lin, ki_lin"),
+        ("[pid]\nkp_lin = 'a'\n", "kp_lin = 'a' has the wrong type (str); allowed: a number"),
+        ("[pid]\nkp_lin = true\n", "kp_lin = True has the wrong type (bool)"),
+        ("[pid]\nkp_lin = nan\n", "kp_lin = nan; allowed: a number in [0.1, 5]"),
+        ("[pid]\nkp_lin = inf\n", "kp_lin = inf is out of range; allowed: a number in [0.1, 5]"),
+        ("[pid]\nki_ang = -0.1\n", "ki_ang = -0.1 is out of range; allowed: a number in [0, 1]"),
+        ("[p]\nkp_lin = 1.0\n", "no table [pid] for controller 'pid'; the file has [p]"),
+        ("kp_lin = 1.0\n", "unknown top-level key 'kp_lin' = 1.0; allowed: a table named"),
+        ("[robot]\nk_act = 1.0\n", "unknown top-level key 'robot'"),
+        ("[pid\n", "not valid TOML"),
+    ],
+)
+def test_a_bad_gain_file_names_file_key_value_and_allowed(text: str, words: str) -> None:
+    with pytest.raises(ValueError, match=r".") as info:
+        parse_gains(text, "pid", "my.toml")
+    assert str(info.value).startswith("my.toml: ")
+    assert words in str(info.value)
+
+
+def test_gain_files_take_integers_for_numbers_and_check_the_other_kinds() -> None:
+    assert parse_gains("[pid]\nkp_lin = 2\n", "pid").kp_lin == 2.0
+    assert parse_gains('[pp]\nsteering = "curvature"\n', "pp").steering == "curvature"
+    with pytest.raises(ValueError, match=r"steering = 'x' is out of range; allowed: one of"):
+        parse_gains('[pp]\nsteering = "x"\n', "pp")
+    with pytest.raises(ValueError, match=r"horizon = 2.5 has the wrong type \(float\)"):
+        parse_gains("[mpc]\nhorizon = 2.5\n", "mpc")
+    with pytest.raises(ValueError, match=r"\[sm\] StateMachineParams.hysteresis must be < tol"):
+        parse_gains("[sm]\ntol = 0.2\nhysteresis = 0.25\n", "sm")
+
+
+def test_read_gains_refuses_what_is_not_a_gain_file(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="does not exist"):
+        read_gains(tmp_path / "none.toml", "p")
+    with pytest.raises(ValueError, match="it is a folder"):
+        read_gains(tmp_path, "p")
+    big = tmp_path / "big.toml"
+    big.write_text("[p]\n" + "#" * 70000 + "\n")
+    with pytest.raises(ValueError, match="holds more than 65,536 bytes"):
+        read_gains(big, "p")
+
+
+def test_simulate_runs_the_gains_of_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from toolbox import PController, load_scenario, simulate
+
+    path = tmp_path / "g.toml"
+    path.write_text("[p]\nkp_lin = 0.33\nkp_ang = 0.6\n")
+    argv = ["simulate", "--scenario", "open_field", "--controller", "p"]
+    assert main([*argv, "--gains", str(path)]) == 0
+    with_file = capsys.readouterr().out
+    r = simulate(load_scenario("open_field"), PController(PParams(kp_lin=0.33, kp_ang=0.6)))
+    assert f"at t = {r.end_time[0]:.2f} s" in with_file
+    assert main(argv) == 0
+    assert capsys.readouterr().out != with_file  # SPEC's gains run otherwise
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--scenario", "open_field", "--controller", "pid"],
+        ["compare", "--controllers", "pid", "--filters", "none"],
+        ["sweep", "--controllers", "pid,p", "--filters", "none"],
+    ],
+)
+def test_a_bad_gain_file_is_one_line_and_exit_2(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "g.toml"
+    path.write_text("[pid]\nkp_lin = 9.0\n")
+    assert main([*argv, "--gains", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"gain file {str(path)!r}: [pid] kp_lin = 9.0 is out of range" in err
+
+
+def test_compare_and_sweep_need_a_table_for_one_listed_controller(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "g.toml"
+    path.write_text("[sm]\ntol = 0.4\n")
+    assert main(["sweep", "--controllers", "pid,p", "--gains", str(path)]) == 2
+    assert "has no table for any of the controllers pid, p" in capsys.readouterr().err

@@ -12,6 +12,7 @@ written beside its target and renamed into place, so a failure never leaves half
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import math
@@ -186,6 +187,51 @@ def _robot(args: argparse.Namespace) -> Any:
     return RobotParams.from_toml(args.robot)
 
 
+def _add_gains_argument(parser: argparse.ArgumentParser, several: bool) -> None:
+    """``--gains FILE``: a gain file (``arbiter tune --out``) instead of SPEC's gains."""
+    parser.add_argument(
+        "--gains",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="gains from a gain file instead of SPEC's: a table named after the controller "
+        "([pid] with kp_lin = ..., a field left out keeps SPEC's value), as `arbiter tune "
+        "--out` writes it"
+        + (
+            "; each controller listed takes its own table, and one at least must have one"
+            if several
+            else ""
+        ),
+    )
+
+
+def _gains(args: argparse.Namespace, controllers: Sequence[str]) -> dict[str, Any]:
+    """The gain sets of ``--gains FILE`` by controller (only those with a table), or none.
+
+    A ValueError naming the file, the key, the value and what is allowed on a bad file; and
+    where no listed controller has a table in it.
+    """
+    if args.gains is None:
+        return {}
+    from toolbox.tune import read_gains
+
+    if len(controllers) == 1:  # its table must be there: read_gains says so if not
+        return {controllers[0]: read_gains(args.gains, controllers[0])}
+    out: dict[str, Any] = {}
+    for name in controllers:
+        try:
+            out[name] = read_gains(args.gains, name)
+        except ValueError as exc:
+            if f"no table [{name}]" not in str(exc):
+                raise
+    if not out:
+        raise ValueError(
+            f"gain file {str(args.gains)!r} has no table for any of the controllers "
+            f"{', '.join(controllers)}"
+        )
+    return out
+
+
 def _add_fault_arguments(parser: argparse.ArgumentParser) -> None:
     """The sensor faults of SPEC §8 as options (toolbox.params.FaultParams)."""
     group = parser.add_argument_group(
@@ -258,7 +304,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     lidar = LidarParams(noise_std=args.noise)
     sim = SimParams()
     faults = _faults(args)
-    controller = make_controller(args.controller, robot=robot)
+    gains = _gains(args, [args.controller]).get(args.controller)
+    controller = make_controller(args.controller, gains, robot=robot)
     avoidance = make_filter(args.filter, robot=robot)
     _within_budget(
         args,
@@ -459,9 +506,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
     progress = Progress(len(controllers) * len(filters), label="compare")
+    gains = _gains(args, controllers)
+    chosen: Any = controllers
+    if gains:
+        from toolbox.controllers import make_controller
+
+        # Every controller as an object, so that those with a table in the file take it.
+        chosen = {c: make_controller(c, gains.get(c), robot=robot) for c in controllers}
     comparison = compare(
         worlds,
-        controllers,
+        chosen,
         filters,
         robot=robot,
         lidar=lidar,
@@ -571,8 +625,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         [None] if args.seeds is None else list(range(args.first_seed, args.first_seed + args.seeds))
     )
     grid = _gain_grid(axes)
+    # A gain file's fields that differ from SPEC's are each controller's base; --gain axes
+    # override them.
+    base: dict[str, dict[str, Any]] = {}
+    for ctrl, params in _gains(args, controllers).items():
+        defaults = type(params)()
+        base[ctrl] = {
+            f.name: getattr(params, f.name)
+            for f in dataclasses.fields(params)
+            if getattr(params, f.name) != getattr(defaults, f.name)
+        }
     specs = [
-        RunSpec(args.scenario, ctrl, gains=gains, filter=filt, seed=seed, lidar=lidar)
+        RunSpec(
+            args.scenario,
+            ctrl,
+            gains={**base.get(ctrl, {}), **gains},
+            filter=filt,
+            seed=seed,
+            lidar=lidar,
+        )
         for ctrl, filt in itertools.product(controllers, filters)
         for gains in grid
         for seed in seeds
@@ -724,6 +795,7 @@ def _parser() -> argparse.ArgumentParser:
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
     _add_robot_argument(sim)
+    _add_gains_argument(sim, several=False)
     _add_fault_arguments(sim)
     sim.add_argument(
         "--out",
@@ -824,6 +896,7 @@ def _parser() -> argparse.ArgumentParser:
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
     _add_robot_argument(cmp_)
+    _add_gains_argument(cmp_, several=True)
     _add_fault_arguments(cmp_)
     cmp_.add_argument(
         "--pre-clamp",
@@ -889,6 +962,7 @@ def _parser() -> argparse.ArgumentParser:
         help="first world seed: S .. S+N-1 (default: %(default)s)",
     )
     _add_robot_argument(swp)
+    _add_gains_argument(swp, several=True)
     swp.add_argument(
         "--noise",
         type=float,

@@ -19,7 +19,7 @@ from toolbox.tune.design import (
     pid_tf,
 )
 from toolbox.tune.evaluate import HeldOut, held_out, mean_interval
-from toolbox.tune.gains import gains_toml, parse_gains, read_gains
+from toolbox.tune.gains import MAX_GAINS_TOML_BYTES, gains_toml, parse_gains, read_gains
 from toolbox.tune.optimise import (
     INFEASIBLE,
     OBJECTIVES,
@@ -36,6 +36,7 @@ from toolbox.tune.optimise import (
 __all__ = [
     "FORMS",
     "INFEASIBLE",
+    "MAX_GAINS_TOML_BYTES",
     "OBJECTIVES",
     "ChannelDesign",
     "DesignError",

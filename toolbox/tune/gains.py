@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["gains_toml", "parse_gains", "read_gains"]
+__all__ = ["MAX_GAINS_TOML_BYTES", "gains_toml", "parse_gains", "read_gains"]
 
 
 def _allowed(f: dataclasses.Field[Any]) -> tuple[str, tuple[type, ...]]:
@@ -112,6 +113,8 @@ def parse_gains(text: str, controller: str, source: str = "<gains>") -> Controll
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per level of nesting
+        raise ValueError(f"{source}: nests its arrays or tables too deeply") from None
     for key, value in data.items():
         if key not in CONTROLLERS or not isinstance(value, dict):
             raise ValueError(
@@ -153,8 +156,15 @@ def parse_gains(text: str, controller: str, source: str = "<gains>") -> Controll
         raise ValueError(f"{source}: [{controller}] {exc}") from None
 
 
+#: Most bytes a gain file may hold (a table of a few gains is a few hundred bytes).
+MAX_GAINS_TOML_BYTES = 65536
+
+
 def read_gains(path: str | Path, controller: str) -> ControllerParams:
     """The parameter set of ``controller`` from a gain file (see :func:`parse_gains`).
+
+    Read as the robot TOML is (:meth:`toolbox.params.RobotParams.from_toml`): a regular file
+    (a FIFO is refused before it is opened) of at most :data:`MAX_GAINS_TOML_BYTES`, UTF-8.
 
     Parameters
     ----------
@@ -171,14 +181,26 @@ def read_gains(path: str | Path, controller: str) -> ControllerParams:
     Raises
     ------
     ValueError
-        As :func:`parse_gains`, and on a file that cannot be read (naming it).
+        As :func:`parse_gains`, and on a file that does not exist, is not a regular file, is
+        too large or cannot be read (naming it).
     """
     p = Path(path)
+    where = f"gain file {str(p)!r}"
     try:
-        text = p.read_text(encoding="utf-8")
+        info = p.stat()
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise ValueError(f"{where} cannot be read: it is {kind}")
+        with p.open("rb") as stream:
+            raw = stream.read(MAX_GAINS_TOML_BYTES + 1)
+        if len(raw) > MAX_GAINS_TOML_BYTES:
+            raise ValueError(f"{where} holds more than {MAX_GAINS_TOML_BYTES:,} bytes")
+        text = raw.decode("utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"{where} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{p}: cannot read the gain file: {exc}") from None
-    return parse_gains(text, controller, str(p))
+        raise ValueError(f"{where} cannot be read: {exc}") from None
+    return parse_gains(text, controller, where)
 
 
 def gains_toml(params: ControllerParams, comment: str = "") -> str:
