@@ -14,12 +14,13 @@ import pytest
 from toolbox.cli import main
 from toolbox.controllers import CONTROLLERS
 from toolbox.linear import channel_plant, loop_tf
-from toolbox.params import PParams
+from toolbox.params import PParams, gain_box
 from toolbox.tune import (
     DesignError,
     TuneResult,
     design_channel,
     design_loop,
+    design_params,
     gains_toml,
     held_out,
     linear_margins,
@@ -43,7 +44,8 @@ def _oracle(loop: control.TransferFunction) -> tuple[float, float]:
     with an integrator (where ``|L| >> 1``) can be set aside here as the docs of
     :func:`toolbox.stability.margins_control` describe; the smallest phase margin is kept.
     """
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)  # its division at z = 1
         _, pm, _, _, wgc, _ = control.stability_margins(loop, returnall=True, method="poly")
     pm, wgc = np.atleast_1d(pm), np.atleast_1d(wgc)
     j = int(np.argmin(pm))
@@ -133,6 +135,40 @@ def test_fastest_crossover_meets_the_margins_and_is_the_edge() -> None:
     # 1 % faster is refused: the edge was found, not a point below it.
     with pytest.raises(DesignError):
         design_channel("linear", "pid", crossover=1.01 * wc, dt=DT, bounds=box)
+
+
+@pytest.mark.parametrize(
+    ("controller", "form", "crossover"),
+    [
+        ("p", None, None),
+        ("pid", None, None),
+        ("pid", "pi", {"linear": 1.0, "angular": 2.0}),
+        ("pid", "pid", {"angular": 2.5}),
+    ],
+)
+def test_designed_parameter_sets_run_as_designed(
+    controller: str, form: str | None, crossover: dict | None
+) -> None:
+    params, designs = design_params(controller, crossover, form=form)  # type: ignore[arg-type]
+    box = gain_box(type(params))
+    for name, (lo, hi) in box.items():
+        assert lo <= getattr(params, name) <= hi
+    for ch, d in designs.items():
+        # The loop of the parameter set as the analysis reads the law (loop_tf), by
+        # python-control: the design's crossover and margin.
+        pm, wc = _oracle(loop_tf(params, ch, dt=DT))
+        assert pm == pytest.approx(60.0, abs=1.0)
+        target = (crossover or {}).get(ch)
+        assert wc == pytest.approx(target if target else d.crossover_target_rad_s, rel=0.02)
+
+
+def test_design_params_refuses_what_it_does_not_cover() -> None:
+    with pytest.raises(ValueError, match="controller must be one of 'p', 'pid'"):
+        design_params("pp")
+    with pytest.raises(ValueError, match="takes form 'p' only"):
+        design_params("p", form="pi")
+    with pytest.raises(DesignError, match=r"ki = 1.063 outside \[0, 1\]"):
+        design_params("pid", {"linear": 3.0})
 
 
 @pytest.mark.parametrize(

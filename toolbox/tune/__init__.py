@@ -16,6 +16,7 @@ from toolbox.tune.design import (
     DesignError,
     design_channel,
     design_loop,
+    design_params,
     pid_tf,
 )
 from toolbox.tune.evaluate import HeldOut, held_out, mean_interval
@@ -46,6 +47,7 @@ __all__ = [
     "cross_track_rms",
     "design_channel",
     "design_loop",
+    "design_params",
     "gains_toml",
     "held_out",
     "linear_margins",

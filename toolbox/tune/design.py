@@ -38,10 +38,18 @@ from numpy.typing import NDArray
 
 from toolbox.linear import Channel, channel_plant, pid_polynomials
 from toolbox.model import Model
-from toolbox.params import RobotParams, check_dt
+from toolbox.params import DT, ControllerParams, RobotParams, check_dt
 from toolbox.stability.margins import Margins, margins_control
 
-__all__ = ["FORMS", "ChannelDesign", "DesignError", "design_channel", "design_loop", "pid_tf"]
+__all__ = [
+    "FORMS",
+    "ChannelDesign",
+    "DesignError",
+    "design_channel",
+    "design_loop",
+    "design_params",
+    "pid_tf",
+]
 
 #: The forms of channel law a design may choose.
 Form = Literal["p", "pi", "pid"]
@@ -522,3 +530,125 @@ def design_channel(
         bounds=bounds,
         omega_range=omega_range,
     )
+
+
+#: The parameter-set fields of each channel's PID-form gains, per controller whose channels
+#: are of PID form with gains that are fields (the mapping is checked against the law's own
+#: Jacobians by :func:`design_params`, never assumed).
+_CHANNEL_FIELDS: dict[str, dict[str, tuple[str | None, str | None, str | None]]] = {
+    "p": {"linear": ("kp_lin", None, None), "angular": ("kp_ang", None, None)},
+    "pid": {"linear": ("kp_lin", "ki_lin", "kd_lin"), "angular": ("kp_ang", "ki_ang", "kd_ang")},
+}
+
+
+def design_params(
+    controller: str,
+    crossover: Mapping[str, float | None] | None = None,
+    *,
+    form: Form | None = None,
+    phase_margin: float = 60.0,
+    gain_margin_db: float = 6.0,
+    dt: float = DT,
+    robot: RobotParams | None = None,
+    integral_ratio: float = 0.1,
+) -> tuple[ControllerParams, dict[str, ChannelDesign]]:
+    """A controller's parameter set from a design of each channel, within its gain box.
+
+    Each channel is designed on the model's discrete plant at ``dt`` (:func:`design_channel`)
+    with the gain box of the controller's parameter class as bounds
+    (:func:`toolbox.params.gain_box`); the gains are written into the parameter set, and the
+    law's own PID-form gains, read off its CasADi Jacobians
+    (:func:`toolbox.linear.channel_gains`), are checked to be the designed ones.
+
+    Parameters
+    ----------
+    controller : {"p", "pid"}
+        Registry name of a controller whose channel gains are fields.
+    crossover : mapping of str to float or None, optional
+        Target crossover per channel [rad/s] (``{"linear": 1.0, "angular": 3.0}``); a channel
+        left out (or None) gets the fastest crossover that meets the margins in the box.
+    form : {"p", "pi", "pid"}, optional
+        The channels' form; ``"p"`` for the P controller, ``"pid"`` for the PID by default.
+    phase_margin : float
+        Target phase margin [deg] (60 by default).
+    gain_margin_db : float
+        Least gain margin [dB] (6 by default).
+    dt : float
+        Sample time [s] of the plant and the law (the simulator's tick by default).
+    robot : RobotParams, optional
+        Model parameters; SPEC defaults when omitted.
+    integral_ratio : float
+        PID only: ``Ki = r ω_c Kp``, as for :func:`design_loop`.
+
+    Returns
+    -------
+    params : ControllerParams
+        SPEC's defaults with the designed gains.
+    designs : dict of str to ChannelDesign
+        Per channel.
+
+    Raises
+    ------
+    DesignError
+        Where a channel's target cannot be met within the box.
+    ValueError
+        On a controller this design does not cover, or a form it cannot take.
+
+    Examples
+    --------
+    >>> params, designs = design_params("pid", {"linear": 1.0, "angular": 2.0}, form="pi")
+    >>> pm = designs["angular"].margins.phase_margin_deg
+    >>> round(params.kp_ang, 4), params.kd_ang, round(pm, 1)
+    (2.1786, 0.0, 60.0)
+    """
+    from toolbox.controllers import CONTROLLERS
+    from toolbox.linear import channel_gains
+    from toolbox.params import gain_box
+
+    if controller not in _CHANNEL_FIELDS:
+        raise ValueError(
+            f"design_params: controller must be one of {', '.join(map(repr, _CHANNEL_FIELDS))} "
+            f"(channel gains that are fields of their parameter set), got {controller!r}"
+        )
+    chosen: Form = form or ("p" if controller == "p" else "pid")
+    if controller == "p" and chosen != "p":
+        raise ValueError(f"design_params: the P controller takes form 'p' only, got {chosen!r}")
+    targets = dict(crossover or {})
+    unknown = [k for k in targets if k not in ("linear", "angular")]
+    if unknown:
+        raise ValueError(
+            f"design_params: crossover has no channel {unknown[0]!r}; allowed: 'linear', 'angular'"
+        )
+    params_type = CONTROLLERS[controller][1]
+    box = gain_box(params_type)
+    values: dict[str, float] = {}
+    designs: dict[str, ChannelDesign] = {}
+    for ch, names in _CHANNEL_FIELDS[controller].items():
+        bounds = {
+            g: box[n] if n is not None else (0.0, 0.0)
+            for g, n in zip(("kp", "ki", "kd"), names, strict=True)
+        }
+        d = design_channel(
+            ch,  # type: ignore[arg-type]
+            chosen,
+            crossover=targets.get(ch),
+            phase_margin=phase_margin,
+            gain_margin_db=gain_margin_db,
+            dt=dt,
+            robot=robot,
+            integral_ratio=integral_ratio,
+            bounds=bounds,
+        )
+        designs[ch] = d
+        for n, g in zip(names, d.gains, strict=True):
+            if n is not None:
+                values[n] = g
+    params = params_type(**values)
+    for ch, d in designs.items():
+        read = channel_gains(params, ch)  # type: ignore[arg-type]
+        if not np.allclose(read, d.gains, rtol=1e-12, atol=1e-15):
+            raise ValueError(
+                f"design_params: the law of {controller!r} reads gains {read} on the {ch} "
+                f"channel, not the designed {d.gains}"
+            )
+    return params, designs
