@@ -2,7 +2,8 @@
 
 Per controller: the gains :func:`toolbox.tune.tune` finds on a few seeded clutter worlds with
 the DWA filter, then SPEC's defaults and the tuned gains on held-out worlds (seeds the tuning
-never saw), their linear margins, the tuned point on a stability map, and the optimiser's
+never saw), beside the frequency-domain design of :func:`toolbox.tune.design_params`, their
+linear margins, the tuned point on a stability map, and the optimiser's
 convergence. Small on purpose: ``make test`` regenerates every report, so the search is a few
 generations of a small population (stated in the report).
 """
@@ -34,6 +35,9 @@ POPSIZE = {"p": 4, "pid": 2}
 GENERATIONS = 4
 SEED = 0
 GAIN_MARGIN_DB = 6.0
+#: The frequency-domain design beside them: each channel at the fastest crossover with this
+#: phase margin (and the gain margin above) that the gain box allows (toolbox.tune.design_params).
+DESIGN_PM_DEG = 60.0
 PHASE_MARGIN_DEG = 45.0
 #: The two gains of each controller's stability map (the others at SPEC's defaults).
 MAP_AXES = {"p": ("kp_lin", "kp_ang"), "pid": ("kp_lin", "kp_ang")}
@@ -42,6 +46,8 @@ MAP_POINTS = 41
 #: absorb last-digit differences between NumPy/CasADi/SciPy builds.
 TOLERANCES = {"*": Tolerance(rtol=1e-6, atol=1e-9)}
 TEMPLATES = Path(__file__).resolve().parent / "templates"
+#: The gain sets of the tables, in order.
+LABELS = {"spec": "SPEC defaults", "designed": "designed (PM 60°)", "tuned": "tuned"}
 
 
 def _margins(m: Any) -> dict[str, float]:
@@ -54,8 +60,9 @@ def _margins(m: Any) -> dict[str, float]:
 
 def _controller(name: str) -> tuple[dict[str, Any], Any]:
     """One controller's numbers, and its tuning result (for the figures)."""
-    from toolbox.tune import linear_margins
+    from toolbox.tune import design_params, linear_margins
 
+    designed, _ = design_params(name, phase_margin=DESIGN_PM_DEG, gain_margin_db=GAIN_MARGIN_DB)
     r = tune(
         name,
         filter=FILTER,
@@ -69,7 +76,7 @@ def _controller(name: str) -> tuple[dict[str, Any], Any]:
         phase_margin_deg=PHASE_MARGIN_DEG,
     )
     h = held_out(
-        {"spec": r.default, "tuned": r.params},
+        {"spec": r.default, "designed": designed, "tuned": r.params},
         name,
         seeds=HELD_OUT_SEEDS,
         filter=FILTER,
@@ -78,10 +85,12 @@ def _controller(name: str) -> tuple[dict[str, Any], Any]:
     )
     tuned_margins = {ch: _margins(m) for ch, m in r.margins.items()}
     default_margins = {ch: _margins(m) for ch, m in linear_margins(r.default).items()}
+    designed_margins = {ch: _margins(m) for ch, m in linear_margins(designed).items()}
     numbers = {
         "gains": {
             "spec": {n: float(getattr(r.default, n)) for n in r.names},
             "tuned": r.gains,
+            "designed": {n: float(getattr(designed, n)) for n in r.names},
             "box": {n: list(b) for n, b in r.box.items()},
         },
         "tuning": {
@@ -92,15 +101,17 @@ def _controller(name: str) -> tuple[dict[str, Any], Any]:
             "evaluations": r.evaluations,
             "runs_simulated": r.simulated,
         },
-        "margins": {"spec": default_margins, "tuned": tuned_margins},
+        "margins": {"spec": default_margins, "designed": designed_margins, "tuned": tuned_margins},
         "margins_met": all(
             m["gain_margin_db"] >= GAIN_MARGIN_DB and m["phase_margin_deg"] >= PHASE_MARGIN_DEG
             for m in tuned_margins.values()
         ),
         "held_out": {
             "spec": h.summary("spec"),
+            "designed": h.summary("designed"),
             "tuned": h.summary("tuned"),
             "improvement": h.improvement("spec", "tuned"),
+            "improvement_designed": h.improvement("spec", "designed"),
         },
     }
     return numbers, r
@@ -124,6 +135,7 @@ def build(args: argparse.Namespace) -> Report:
         "seed": SEED,
         "gain_margin_db": GAIN_MARGIN_DB,
         "phase_margin_deg": PHASE_MARGIN_DEG,
+        "design_phase_margin_deg": DESIGN_PM_DEG,
         "dt": DT,
     }
     numbers = {"settings": settings, "controllers": per}
@@ -166,11 +178,11 @@ def _ci(summary: dict[str, Any], digits: int = 3) -> str:
 def _held_out_rows(per: dict[str, dict[str, Any]]) -> str:
     rows = []
     for name, c in per.items():
-        for label in ("spec", "tuned"):
+        for label in LABELS:
             s = c["held_out"][label]
             lo, hi = s["goal_rate_ci95"]
             rows.append(
-                f"| {name} | {'SPEC defaults' if label == 'spec' else 'tuned'} | "
+                f"| {name} | {LABELS[label]} | "
                 f"{format_number(s['goal_rate'])} [{format_number(lo)}, {format_number(hi)}] | "
                 f"{format_number(s['collision_rate'])} | {_ci(s['time_to_goal_s'])} | "
                 f"{_ci(s['min_clearance_m'])} | {_ci(s['cross_track_rms_m'])} | {_ci(s['cost'])} |"
@@ -187,7 +199,7 @@ def _gain_rows(per: dict[str, dict[str, Any]]) -> str:
             lo, hi = c["gains"]["box"][g]
             rows.append(
                 f"| {name} | {g} | {f(lo)}–{f(hi)} | {f(c['gains']['spec'][g])} | "
-                f"{f(c['gains']['tuned'][g])} |"
+                f"{f(c['gains']['designed'][g])} | {f(c['gains']['tuned'][g])} |"
             )
     return "\n".join(rows)
 
@@ -196,15 +208,24 @@ def _margin_rows(per: dict[str, dict[str, Any]]) -> str:
     f = format_number
     rows = []
     for name, c in per.items():
-        for label in ("spec", "tuned"):
+        for label in LABELS:
             for ch in ("linear", "angular"):
                 m = c["margins"][label][ch]
                 rows.append(
-                    f"| {name} | {'SPEC defaults' if label == 'spec' else 'tuned'} | {ch} | "
+                    f"| {name} | {LABELS[label]} | {ch} | "
                     f"{f(m['gain_margin_db'])} | {f(m['phase_margin_deg'])} | "
                     f"{f(m['crossover_rad_s'])} |"
                 )
     return "\n".join(rows)
+
+
+def _verdict(imp: dict[str, Any]) -> str:
+    """Whether a paired improvement's 95 % interval lies above 0, below it, or holds it."""
+    if imp["low"] is not None and imp["low"] > 0:
+        return "excludes_zero"
+    if imp["high"] is not None and imp["high"] < 0:
+        return "worse"
+    return "unclear"
 
 
 def _text(n: dict[str, Any]) -> str:
@@ -229,6 +250,7 @@ def _text(n: dict[str, Any]) -> str:
         "seed": str(s["seed"]),
         "gm": f(s["gain_margin_db"]),
         "pm": f(s["phase_margin_deg"]),
+        "design_pm": f(s["design_phase_margin_deg"]),
         "gain_rows": _gain_rows(per),
         "held_rows": _held_out_rows(per),
         "margin_rows": _margin_rows(per),
@@ -240,6 +262,7 @@ def _text(n: dict[str, Any]) -> str:
         values[f"{c}_gain"] = f(imp["mean"])
         values[f"{c}_gain_lo"] = f(imp["low"])
         values[f"{c}_gain_hi"] = f(imp["high"])
+        values[f"{c}_gain_rise"] = f(-imp["mean"])
         values[f"{c}_goal_spec"] = f(ho["spec"]["goal_rate"])
         values[f"{c}_goal_tuned"] = f(ho["tuned"]["goal_rate"])
         values[f"{c}_coll_spec"] = f(ho["spec"]["collision_rate"])
@@ -248,14 +271,21 @@ def _text(n: dict[str, Any]) -> str:
         values[f"{c}_cost_tuned"] = f(per[c]["tuning"]["cost_tuned"])
         values[f"{c}_kp_ang_spec"] = f(per[c]["gains"]["spec"]["kp_ang"])
         values[f"{c}_kp_ang_tuned"] = f(per[c]["gains"]["tuned"]["kp_ang"])
-        low = imp["low"]
-        choices[f"{c}_improves"] = (
-            "excludes_zero"
-            if low is not None and low > 0
-            else ("worse" if imp["high"] is not None and imp["high"] < 0 else "unclear")
-        )
+        choices[f"{c}_improves"] = _verdict(imp)
+        des = per[c]["held_out"]["improvement_designed"]
+        values[f"{c}_dgain"] = f(des["mean"])
+        values[f"{c}_dgain_lo"] = f(des["low"])
+        values[f"{c}_dgain_hi"] = f(des["high"])
+        values[f"{c}_dgain_rise"] = f(-des["mean"])
+        values[f"{c}_goal_designed"] = f(ho["designed"]["goal_rate"])
+        choices[f"{c}_designed"] = _verdict(des)
         choices[f"{c}_margins"] = bool(per[c]["margins_met"])
         choices[f"{c}_goal"] = ho["tuned"]["goal_rate"] > ho["spec"]["goal_rate"]
+    choices["designed_margins"] = all(
+        abs(m["phase_margin_deg"] - s["design_phase_margin_deg"]) <= 1.0
+        for c in CONTROLLERS
+        for m in per[c]["margins"]["designed"].values()
+    )
     lower = {
         c: per[c]["gains"]["tuned"]["kp_ang"] < per[c]["gains"]["spec"]["kp_ang"]
         for c in CONTROLLERS

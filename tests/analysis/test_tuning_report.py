@@ -43,9 +43,12 @@ def test_the_findings_follow_the_numbers() -> None:
     m = copy.deepcopy(n)
     imp = m["controllers"]["p"]["held_out"]["improvement"]
     imp["low"], imp["mean"] = -1.0, 2.0
-    assert "p: the mean cost changes by 2 s per world" in tuning._text(m)
+    assert "p: the mean cost falls by 2 s per world (a negative value is a rise)" in tuning._text(m)
     imp["high"], imp["mean"] = -0.5, -3.0
+    assert "raise the mean cost by 3 s per world" in tuning._text(m)
     assert "they do worse on unseen worlds" in tuning._text(m)
+    m["controllers"]["pid"]["margins"]["designed"]["linear"]["phase_margin_deg"] = 50.0
+    assert "The designed gains miss their design's phase margin" in tuning._text(m)
     m["controllers"]["pid"]["margins_met"] = False
     assert "The tuned pid gains miss a margin" in tuning._text(m)
     m["controllers"]["p"]["gains"]["tuned"]["kp_ang"] = 5.0
