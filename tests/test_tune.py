@@ -447,3 +447,29 @@ def test_compare_and_sweep_need_a_table_for_one_listed_controller(
     path.write_text("[sm]\ntol = 0.4\n")
     assert main(["sweep", "--controllers", "pid,p", "--gains", str(path)]) == 2
     assert "has no table for any of the controllers pid, p" in capsys.readouterr().err
+
+
+def test_run_costs_follow_their_stated_definitions() -> None:
+    from toolbox import PController, load_scenario, simulate
+    from toolbox.metrics import control_effort
+    from toolbox.tune import run_costs
+
+    worlds = [load_scenario("open_field"), load_scenario("single_obstacle")]
+    r = simulate(worlds, PController())
+    assert r.outcome.tolist() == ["goal", "collision"]
+    t_max = np.array([w.t_max for w in worlds])
+    time = run_costs(r, worlds, "time")
+    assert time["cost"][0] == r.end_time[0]  # the time to the goal
+    assert time["cost"][1] == 2 * t_max[1] + 10 * t_max[1]  # a failure, and a collision
+    effort = run_costs(r, worlds, "effort")
+    assert np.allclose(effort["cost"], control_effort(r) + np.array([0.0, 10.0 + 100.0]))
+    track = run_costs(r, worlds, "tracking")
+    # open_field: from the origin to (4, 3), the line along (0.8, 0.6): the distance from it
+    # is |0.6 x - 0.8 y| where the foot lies between start and goal (it does all the way).
+    end = int(r.end_tick[0])
+    x, y = r.states[: end + 1, 0, 0], r.states[: end + 1, 0, 1]
+    foot = 0.8 * x + 0.6 * y
+    assert np.all((foot >= 0.0) & (foot <= 5.0))
+    expected = np.sqrt(np.mean((0.6 * x - 0.8 * y) ** 2))
+    assert track["cost"][0] == pytest.approx(expected, abs=1e-12)
+    assert track["cost"][1] == pytest.approx(track["cross_track_rms_m"][1] + 1.0 + 10.0)
