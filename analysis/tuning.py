@@ -1,11 +1,12 @@
 """Driver of ``reports/tuning/``: SPEC's gains against gains tuned on other worlds.
 
-Per controller: the gains :func:`toolbox.tune.tune` finds on a few seeded clutter worlds with
-the DWA filter, then SPEC's defaults and the tuned gains on held-out worlds (seeds the tuning
-never saw), beside the frequency-domain design of :func:`toolbox.tune.design_params`, their
-linear margins, the tuned point on a stability map, and the optimiser's
-convergence. Small on purpose: ``make test`` regenerates every report, so the search is a few
-generations of a small population (stated in the report).
+Per controller (p, pid, pp): the gains :func:`toolbox.tune.tune` finds on a few seeded clutter
+worlds with the DWA filter, then SPEC's defaults and the tuned gains on held-out worlds (seeds
+the tuning never saw), beside the frequency-domain design of
+:func:`toolbox.tune.design_params` (p and pid), their linear margins, the tuned point on a
+stability map, and the optimiser's convergence. Small on purpose: ``make test`` regenerates
+every report, so the search is a few generations of a small population (stated in the
+report).
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ from toolbox.stability import law_map
 from toolbox.tune import OBJECTIVES, held_out, tune
 
 NAME = "tuning"
-CONTROLLERS = ("p", "pid")
+CONTROLLERS = ("p", "pid", "pp")
+#: The controllers the frequency-domain design covers (channel gains that are fields).
+DESIGNED = ("p", "pid")
 FILTER = "dwa"
 SCENARIO = "clutter"
 OBJECTIVE = "time"
@@ -31,7 +34,7 @@ OBJECTIVE = "time"
 TUNING_SEEDS = range(0, 6)
 HELD_OUT_SEEDS = range(1000, 1030)
 #: SciPy's popsize (members per tuned gain) per controller, and the generations.
-POPSIZE = {"p": 4, "pid": 2}
+POPSIZE = {"p": 4, "pid": 2, "pp": 3}
 GENERATIONS = 4
 SEED = 0
 GAIN_MARGIN_DB = 6.0
@@ -40,7 +43,9 @@ GAIN_MARGIN_DB = 6.0
 DESIGN_PM_DEG = 60.0
 PHASE_MARGIN_DEG = 45.0
 #: The two gains of each controller's stability map (the others at SPEC's defaults).
-MAP_AXES = {"p": ("kp_lin", "kp_ang"), "pid": ("kp_lin", "kp_ang")}
+MAP_AXES = {"p": ("kp_lin", "kp_ang"), "pid": ("kp_lin", "kp_ang"), "pp": ("lookahead", "kp")}
+#: The analysed law of each controller (pure pursuit with SPEC's seed steering).
+MAP_LAW = {"p": "p", "pid": "pid", "pp": "pp_seed"}
 MAP_POINTS = 41
 #: Declared once: the search and the runs are deterministic on one platform; the tolerances
 #: absorb last-digit differences between NumPy/CasADi/SciPy builds.
@@ -62,7 +67,11 @@ def _controller(name: str) -> tuple[dict[str, Any], Any]:
     """One controller's numbers, and its tuning result (for the figures)."""
     from toolbox.tune import design_params, linear_margins
 
-    designed, _ = design_params(name, phase_margin=DESIGN_PM_DEG, gain_margin_db=GAIN_MARGIN_DB)
+    designed = (
+        design_params(name, phase_margin=DESIGN_PM_DEG, gain_margin_db=GAIN_MARGIN_DB)[0]
+        if name in DESIGNED
+        else None
+    )
     r = tune(
         name,
         filter=FILTER,
@@ -76,7 +85,7 @@ def _controller(name: str) -> tuple[dict[str, Any], Any]:
         phase_margin_deg=PHASE_MARGIN_DEG,
     )
     h = held_out(
-        {"spec": r.default, "designed": designed, "tuned": r.params},
+        {"spec": r.default, "tuned": r.params, **({"designed": designed} if designed else {})},
         name,
         seeds=HELD_OUT_SEEDS,
         filter=FILTER,
@@ -85,12 +94,11 @@ def _controller(name: str) -> tuple[dict[str, Any], Any]:
     )
     tuned_margins = {ch: _margins(m) for ch, m in r.margins.items()}
     default_margins = {ch: _margins(m) for ch, m in linear_margins(r.default).items()}
-    designed_margins = {ch: _margins(m) for ch, m in linear_margins(designed).items()}
-    numbers = {
+
+    numbers: dict[str, Any] = {
         "gains": {
             "spec": {n: float(getattr(r.default, n)) for n in r.names},
             "tuned": r.gains,
-            "designed": {n: float(getattr(designed, n)) for n in r.names},
             "box": {n: list(b) for n, b in r.box.items()},
         },
         "tuning": {
@@ -101,19 +109,24 @@ def _controller(name: str) -> tuple[dict[str, Any], Any]:
             "evaluations": r.evaluations,
             "runs_simulated": r.simulated,
         },
-        "margins": {"spec": default_margins, "designed": designed_margins, "tuned": tuned_margins},
+        "margins": {"spec": default_margins, "tuned": tuned_margins},
         "margins_met": all(
             m["gain_margin_db"] >= GAIN_MARGIN_DB and m["phase_margin_deg"] >= PHASE_MARGIN_DEG
             for m in tuned_margins.values()
         ),
         "held_out": {
             "spec": h.summary("spec"),
-            "designed": h.summary("designed"),
             "tuned": h.summary("tuned"),
             "improvement": h.improvement("spec", "tuned"),
-            "improvement_designed": h.improvement("spec", "designed"),
         },
     }
+    if designed is not None:
+        numbers["gains"]["designed"] = {n: float(getattr(designed, n)) for n in r.names}
+        numbers["margins"]["designed"] = {
+            ch: _margins(m) for ch, m in linear_margins(designed).items()
+        }
+        numbers["held_out"]["designed"] = h.summary("designed")
+        numbers["held_out"]["improvement_designed"] = h.improvement("spec", "designed")
     return numbers, r
 
 
@@ -153,7 +166,7 @@ def build(args: argparse.Namespace) -> Report:
     )
     for n in CONTROLLERS:
         x, y = MAP_AXES[n]
-        m = law_map(n, x, y, dt=DT, n=MAP_POINTS)
+        m = law_map(MAP_LAW[n], x, y, dt=DT, n=MAP_POINTS)
         tuned = results[n].gains
         figures[f"map_{n}"] = plot_tuned_point(m, (tuned[x], tuned[y]))
     return Report(
@@ -178,7 +191,7 @@ def _ci(summary: dict[str, Any], digits: int = 3) -> str:
 def _held_out_rows(per: dict[str, dict[str, Any]]) -> str:
     rows = []
     for name, c in per.items():
-        for label in LABELS:
+        for label in (k for k in LABELS if k in c["held_out"]):
             s = c["held_out"][label]
             lo, hi = s["goal_rate_ci95"]
             rows.append(
@@ -199,7 +212,8 @@ def _gain_rows(per: dict[str, dict[str, Any]]) -> str:
             lo, hi = c["gains"]["box"][g]
             rows.append(
                 f"| {name} | {g} | {f(lo)}–{f(hi)} | {f(c['gains']['spec'][g])} | "
-                f"{f(c['gains']['designed'][g])} | {f(c['gains']['tuned'][g])} |"
+                f"{f(c['gains']['designed'][g]) if 'designed' in c['gains'] else '–'} | "
+                f"{f(c['gains']['tuned'][g])} |"
             )
     return "\n".join(rows)
 
@@ -208,7 +222,7 @@ def _margin_rows(per: dict[str, dict[str, Any]]) -> str:
     f = format_number
     rows = []
     for name, c in per.items():
-        for label in LABELS:
+        for label in (k for k in LABELS if k in c["margins"]):
             for ch in ("linear", "angular"):
                 m = c["margins"][label][ch]
                 rows.append(
@@ -269,9 +283,13 @@ def _text(n: dict[str, Any]) -> str:
         values[f"{c}_coll_tuned"] = f(ho["tuned"]["collision_rate"])
         values[f"{c}_cost_spec"] = f(per[c]["tuning"]["cost_spec"])
         values[f"{c}_cost_tuned"] = f(per[c]["tuning"]["cost_tuned"])
+        choices[f"{c}_improves"] = _verdict(imp)
+        choices[f"{c}_margins"] = bool(per[c]["margins_met"])
+        choices[f"{c}_goal"] = ho["tuned"]["goal_rate"] > ho["spec"]["goal_rate"]
+        if c not in DESIGNED:
+            continue
         values[f"{c}_kp_ang_spec"] = f(per[c]["gains"]["spec"]["kp_ang"])
         values[f"{c}_kp_ang_tuned"] = f(per[c]["gains"]["tuned"]["kp_ang"])
-        choices[f"{c}_improves"] = _verdict(imp)
         des = per[c]["held_out"]["improvement_designed"]
         values[f"{c}_dgain"] = f(des["mean"])
         values[f"{c}_dgain_lo"] = f(des["low"])
@@ -279,16 +297,14 @@ def _text(n: dict[str, Any]) -> str:
         values[f"{c}_dgain_rise"] = f(-des["mean"])
         values[f"{c}_goal_designed"] = f(ho["designed"]["goal_rate"])
         choices[f"{c}_designed"] = _verdict(des)
-        choices[f"{c}_margins"] = bool(per[c]["margins_met"])
-        choices[f"{c}_goal"] = ho["tuned"]["goal_rate"] > ho["spec"]["goal_rate"]
     choices["designed_margins"] = all(
         abs(m["phase_margin_deg"] - s["design_phase_margin_deg"]) <= 1.0
-        for c in CONTROLLERS
+        for c in DESIGNED
         for m in per[c]["margins"]["designed"].values()
     )
     lower = {
         c: per[c]["gains"]["tuned"]["kp_ang"] < per[c]["gains"]["spec"]["kp_ang"]
-        for c in CONTROLLERS
+        for c in ("p", "pid")  # the two with a heading gain kp_ang
     }
     choices["kp_ang"] = {
         (True, True): "both",
@@ -307,6 +323,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         TOLERANCES,
         argv,
         description="Gains tuned by differential evolution through the nonlinear closed loop "
-        "(p and pid, DWA filter, clutter worlds), against SPEC's defaults on held-out worlds, "
+        "(p, pid and pp, DWA filter, clutter worlds), against SPEC's defaults on held-out worlds, "
         "with their margins, stability maps and the optimiser's convergence.",
     )

@@ -26,7 +26,7 @@ def test_the_committed_report_holds_what_the_issue_asks() -> None:
     tuning_seeds = set(range(s["tuning_seeds"][0], s["tuning_seeds"][1] + 1))
     held = set(range(s["held_out_seeds"][0], s["held_out_seeds"][1] + 1))
     assert not tuning_seeds & held  # held-out worlds the tuning never saw
-    for c in ("p", "pid"):
+    for c in ("p", "pid", "pp"):
         per = n["controllers"][c]
         assert per["held_out"]["improvement"]["low"] > 0.0  # the interval excludes 0
         for m in per["margins"]["tuned"].values():
