@@ -12,6 +12,7 @@ written beside its target and renamed into place, so a failure never leaves half
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import math
@@ -186,6 +187,51 @@ def _robot(args: argparse.Namespace) -> Any:
     return RobotParams.from_toml(args.robot)
 
 
+def _add_gains_argument(parser: argparse.ArgumentParser, several: bool) -> None:
+    """``--gains FILE``: a gain file (``arbiter tune --out``) instead of SPEC's gains."""
+    parser.add_argument(
+        "--gains",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="gains from a gain file instead of SPEC's: a table named after the controller "
+        "([pid] with kp_lin = ..., a field left out keeps SPEC's value), as `arbiter tune "
+        "--out` writes it"
+        + (
+            "; each controller listed takes its own table, and one at least must have one"
+            if several
+            else ""
+        ),
+    )
+
+
+def _gains(args: argparse.Namespace, controllers: Sequence[str]) -> dict[str, Any]:
+    """The gain sets of ``--gains FILE`` by controller (only those with a table), or none.
+
+    A ValueError naming the file, the key, the value and what is allowed on a bad file; and
+    where no listed controller has a table in it.
+    """
+    if args.gains is None:
+        return {}
+    from toolbox.tune import read_gains
+
+    if len(controllers) == 1:  # its table must be there: read_gains says so if not
+        return {controllers[0]: read_gains(args.gains, controllers[0])}
+    out: dict[str, Any] = {}
+    for name in controllers:
+        try:
+            out[name] = read_gains(args.gains, name)
+        except ValueError as exc:
+            if f"no table [{name}]" not in str(exc):
+                raise
+    if not out:
+        raise ValueError(
+            f"gain file {str(args.gains)!r} has no table for any of the controllers "
+            f"{', '.join(controllers)}"
+        )
+    return out
+
+
 def _add_fault_arguments(parser: argparse.ArgumentParser) -> None:
     """The sensor faults of SPEC §8 as options (toolbox.params.FaultParams)."""
     group = parser.add_argument_group(
@@ -258,7 +304,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     lidar = LidarParams(noise_std=args.noise)
     sim = SimParams()
     faults = _faults(args)
-    controller = make_controller(args.controller, robot=robot)
+    gains = _gains(args, [args.controller]).get(args.controller)
+    controller = make_controller(args.controller, gains, robot=robot)
     avoidance = make_filter(args.filter, robot=robot)
     _within_budget(
         args,
@@ -462,9 +509,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
     progress = Progress(len(controllers) * len(filters), label="compare")
+    gains = _gains(args, controllers)
+    chosen: Any = controllers
+    if gains:
+        from toolbox.controllers import make_controller
+
+        # Every controller as an object, so that those with a table in the file take it.
+        chosen = {c: make_controller(c, gains.get(c), robot=robot) for c in controllers}
     comparison = compare(
         worlds,
-        controllers,
+        chosen,
         filters,
         robot=robot,
         lidar=lidar,
@@ -574,8 +628,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         [None] if args.seeds is None else list(range(args.first_seed, args.first_seed + args.seeds))
     )
     grid = _gain_grid(axes)
+    # A gain file's fields that differ from SPEC's are each controller's base; --gain axes
+    # override them.
+    base: dict[str, dict[str, Any]] = {}
+    for ctrl, params in _gains(args, controllers).items():
+        defaults = type(params)()
+        base[ctrl] = {
+            f.name: getattr(params, f.name)
+            for f in dataclasses.fields(params)
+            if getattr(params, f.name) != getattr(defaults, f.name)
+        }
     specs = [
-        RunSpec(args.scenario, ctrl, gains=gains, filter=filt, seed=seed, lidar=lidar)
+        RunSpec(
+            args.scenario,
+            ctrl,
+            gains={**base.get(ctrl, {}), **gains},
+            filter=filt,
+            seed=seed,
+            lidar=lidar,
+        )
         for ctrl, filt in itertools.product(controllers, filters)
         for gains in grid
         for seed in seeds
@@ -613,6 +684,57 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         text = result.to_csv().encode("utf-8")
         write_atomically(out, lambda f: f.write(text))
         print(f"wrote {out} (one row per run, every metric)")
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from toolbox.tune import OBJECTIVES, gains_toml, tune
+
+    if args.seeds < 1 or args.first_seed < 0:
+        raise ValueError(
+            f"--seeds must be >= 1 and --first-seed >= 0, got {args.seeds} and {args.first_seed}"
+        )
+    if args.out is not None:
+        _writable_file(args.out, "--out")
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    progress = Progress(args.generations + 1, label=f"tune {args.controller}")
+    result = tune(
+        args.controller,
+        filter=args.filter,
+        objective=args.objective,
+        scenario=args.scenario,
+        seeds=seeds,
+        popsize=args.popsize,
+        generations=args.generations,
+        seed=args.seed,
+        gain_margin_db=args.gain_margin,
+        phase_margin_deg=args.phase_margin,
+        progress=progress,
+    )
+    unit = OBJECTIVES[args.objective][0]
+    print(
+        f"{args.controller} with {args.filter} on {args.seeds} {args.scenario} world(s) "
+        f"(seeds {seeds.start}..{seeds.stop - 1}), objective {args.objective} [{unit}]: "
+        f"tuned {result.cost:.6g}, SPEC defaults {result.default_cost:.6g}"
+    )
+    for name, value in result.gains.items():
+        print(f"  {name} = {value:.6g}")
+    for ch, m in result.margins.items():
+        print(
+            f"  {ch} loop: gain margin {m.gain_margin_db:.3g} dB, phase margin "
+            f"{m.phase_margin_deg:.3g} deg, crossover {m.crossover_rad_s:.3g} rad/s"
+        )
+    if args.out is not None:
+        comment = (
+            f"arbiter tune --controller {args.controller} --filter {args.filter} --objective "
+            f"{args.objective} --scenario {args.scenario} --seeds {args.seeds} --first-seed "
+            f"{args.first_seed} --popsize {args.popsize} --generations {args.generations} "
+            f"--seed {args.seed}\nobjective on the tuning worlds: {result.cost:.6g} {unit} "
+            f"(SPEC defaults: {result.default_cost:.6g} {unit})"
+        )
+        text = gains_toml(result.params, comment).encode("utf-8")
+        write_atomically(args.out, lambda stream: stream.write(text))
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -676,6 +798,7 @@ def _parser() -> argparse.ArgumentParser:
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
     _add_robot_argument(sim)
+    _add_gains_argument(sim, several=False)
     _add_fault_arguments(sim)
     sim.add_argument(
         "--out",
@@ -776,6 +899,7 @@ def _parser() -> argparse.ArgumentParser:
         help="Gaussian LiDAR range noise, standard deviation in m (default: off)",
     )
     _add_robot_argument(cmp_)
+    _add_gains_argument(cmp_, several=True)
     _add_fault_arguments(cmp_)
     cmp_.add_argument(
         "--pre-clamp",
@@ -841,6 +965,7 @@ def _parser() -> argparse.ArgumentParser:
         help="first world seed: S .. S+N-1 (default: %(default)s)",
     )
     _add_robot_argument(swp)
+    _add_gains_argument(swp, several=True)
     swp.add_argument(
         "--noise",
         type=float,
@@ -884,6 +1009,91 @@ def _parser() -> argparse.ArgumentParser:
         help="write one CSV row per run: its label and every metric",
     )
     _add_budget_arguments(swp)
+
+    tun = sub.add_parser(
+        "tune",
+        help="tune a controller's gains through the nonlinear closed loop on seeded worlds",
+        description="Minimise an objective over the controller's gain box (SPEC's ranges) by "
+        "differential evolution (SciPy, vectorised: one generation is one batch of the "
+        "simulator), subject to the linear loops' margins (every channel, at the simulator's "
+        "dt) and penalising collisions above any other failure. Objectives: time (mean time "
+        "to goal, a failed run costs twice its time limit), tracking (RMS distance from the "
+        "path, or from the straight line start to goal), effort (integrated squared wheel "
+        "speeds). Reproducible: the same arguments give the same gains. Progress shows on "
+        "stderr.",
+    )
+    tun.add_argument("--controller", required=True, choices=list(CONTROLLERS))
+    tun.add_argument(
+        "--filter",
+        default="none",
+        choices=list(FILTERS),
+        help="obstacle-avoidance filter (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--objective",
+        default="time",
+        choices=["time", "tracking", "effort"],
+        help="what to minimise (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--scenario",
+        default="clutter",
+        metavar="NAME|FILE",
+        help="a shipped scenario or a scenario TOML file; its seeded worlds are the tuning "
+        "worlds (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--seeds", type=int, default=8, metavar="N", help="tuning worlds (default: %(default)s)"
+    )
+    tun.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="first world seed: S .. S+N-1 (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--popsize",
+        type=_integer_at_least(2),
+        default=4,
+        metavar="K",
+        help="population per tuned gain (SciPy's popsize; default: %(default)s)",
+    )
+    tun.add_argument(
+        "--generations",
+        type=_integer_at_least(1),
+        default=10,
+        metavar="G",
+        help="generations after the first population (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--seed",
+        type=_integer_at_least(0),
+        default=0,
+        metavar="SEED",
+        help="the optimiser's seed (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--gain-margin",
+        type=float,
+        default=6.0,
+        metavar="DB",
+        help="least gain margin of every channel's linear loop [dB] (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--phase-margin",
+        type=float,
+        default=45.0,
+        metavar="DEG",
+        help="least phase margin of every channel's linear loop [deg] (default: %(default)s)",
+    )
+    tun.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="write the tuned gains as a gain file ([controller] table) for --gains",
+    )
 
     rep = sub.add_parser(
         "report",
@@ -947,6 +1157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "rerun": lambda: _cmd_rerun(args),
             "compare": lambda: _cmd_compare(args),
             "sweep": lambda: _cmd_sweep(args),
+            "tune": lambda: _cmd_tune(args),
             "scenarios": _cmd_scenarios,
             "identify": lambda: _cmd_identify(args),
         }
