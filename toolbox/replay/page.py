@@ -3,7 +3,8 @@
 The page needs nothing but a browser: no network, no external script, style sheet or font
 (the text uses the system's own sans-serif). :func:`replay_html` embeds the data of
 :func:`~toolbox.replay.data.replay_data` as JSON in a ``<script type="application/json">``
-element, and ``viewer.js`` and ``viewer.css`` (package data beside this module) inline.
+element, and ``draw.js`` (the 2-D drawing the live page of ``arbiter serve`` shares),
+``viewer.js`` and ``viewer.css`` (package data beside this module) inline.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ def render_page(data: dict[str, Any]) -> str:
     for key, value in (
         ("{{title}}", html.escape(str(data.get("title", "replay")))),
         ("{{css}}", _asset("viewer.css")),
-        ("{{js}}", _asset("viewer.js")),
+        ("{{js}}", _asset("draw.js") + "\n" + _asset("viewer.js")),
     ):
         page = page.replace(key, value)
     return page.replace("{{data}}", _json_for_script(data))

@@ -1,5 +1,6 @@
 // arbiter-toolbox replay viewer. Reads the JSON of the element #replay-data (written by
-// toolbox/replay/data.py) and draws it on a canvas in metres; fetches nothing.
+// toolbox/replay/data.py) and draws it on a canvas in metres with ArbiterDraw (draw.js,
+// inlined before this script); fetches nothing.
 (function () {
   'use strict';
 
@@ -28,7 +29,8 @@
   var $ = function (id) { return document.getElementById(id); };
   var view = $('view');
   var wrap = $('view-wrap');
-  var ctx = view.getContext('2d');
+  var plot = new ArbiterDraw.Plot(view, MARGIN);
+  var ctx = plot.ctx;
   var hist = $('histogram');
   var histWrap = $('histogram-wrap');
   var hctx = hist.getContext('2d');
@@ -47,26 +49,7 @@
   // ----------------------------------------------------------------- geometry
 
   function layout() {
-    var w = Math.max(1, wrap.clientWidth);
-    var h = Math.max(1, wrap.clientHeight);
-    var dpr = window.devicePixelRatio || 1;
-    view.style.width = w + 'px';
-    view.style.height = h + 'px';
-    // Backing store at device pixels: sharp on a high-density screen.
-    view.width = Math.max(1, Math.round(w * dpr));
-    view.height = Math.max(1, Math.round(h * dpr));
-    var b = world.bounds;
-    var pw = Math.max(10, w - MARGIN.l - MARGIN.r);
-    var ph = Math.max(10, h - MARGIN.t - MARGIN.b);
-    var s = Math.min(pw / (b[2] - b[0]), ph / (b[3] - b[1]));
-    var cx = (b[0] + b[2]) / 2;
-    var cy = (b[1] + b[3]) / 2;
-    geo = {
-      w: w, h: h, dpr: dpr, s: s, pw: pw, ph: ph,
-      ox: MARGIN.l + pw / 2 - cx * s, oy: MARGIN.t + ph / 2 + cy * s,
-      x0: cx - pw / (2 * s), x1: cx + pw / (2 * s),
-      y0: cy - ph / (2 * s), y1: cy + ph / (2 * s)
-    };
+    geo = plot.layout(world.bounds, Math.max(1, wrap.clientWidth), Math.max(1, wrap.clientHeight));
   }
 
   // The histogram's box exists only while it is shown: size its canvas when it is drawn.
@@ -82,116 +65,12 @@
     }
   }
 
-  function X(x) { return geo.ox + x * geo.s; }
-  function Y(y) { return geo.oy - y * geo.s; }
-
-  function niceStep(span, count) {
-    var raw = span / Math.max(1, count);
-    var p = Math.pow(10, Math.floor(Math.log10(raw)));
-    var m = raw / p;
-    return (m < 1.5 ? 1 : m < 3 ? 2 : m < 7 ? 5 : 10) * p;
-  }
-
-  function tickValues(lo, hi, step) {
-    var out = [];
-    for (var v = Math.ceil(lo / step - 1e-9) * step; v <= hi + 1e-9; v += step) {
-      out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
-    }
-    return out;
-  }
+  function X(x) { return plot.X(x); }
+  function Y(y) { return plot.Y(y); }
 
   // ----------------------------------------------------------------- drawing
 
-  function drawGrid(xs, ys) {
-    ctx.lineWidth = 1;
-    ctx.strokeStyle = '#eceff2';
-    ctx.beginPath();
-    xs.forEach(function (v) { ctx.moveTo(X(v), MARGIN.t); ctx.lineTo(X(v), MARGIN.t + geo.ph); });
-    ys.forEach(function (v) { ctx.moveTo(MARGIN.l, Y(v)); ctx.lineTo(MARGIN.l + geo.pw, Y(v)); });
-    ctx.stroke();
-  }
-
-  function drawAxes(xs, ys, step) {
-    var digits = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
-    ctx.strokeStyle = '#6b737b';
-    ctx.lineWidth = 1;
-    ctx.strokeRect(MARGIN.l, MARGIN.t, geo.pw, geo.ph);
-    ctx.fillStyle = '#3b434b';
-    ctx.font = '11px system-ui, sans-serif';
-    ctx.textAlign = 'center';
-    ctx.textBaseline = 'top';
-    ctx.beginPath();
-    xs.forEach(function (v) {
-      ctx.moveTo(X(v), MARGIN.t + geo.ph);
-      ctx.lineTo(X(v), MARGIN.t + geo.ph + 4);
-      ctx.fillText(v.toFixed(digits), X(v), MARGIN.t + geo.ph + 6);
-    });
-    ctx.textAlign = 'right';
-    ctx.textBaseline = 'middle';
-    ys.forEach(function (v) {
-      ctx.moveTo(MARGIN.l - 4, Y(v));
-      ctx.lineTo(MARGIN.l, Y(v));
-      ctx.fillText(v.toFixed(digits), MARGIN.l - 6, Y(v));
-    });
-    ctx.stroke();
-    ctx.font = '12px system-ui, sans-serif';
-    ctx.textAlign = 'center';
-    ctx.textBaseline = 'bottom';
-    ctx.fillText('x [m]', MARGIN.l + geo.pw / 2, geo.h - 3);
-    ctx.save();
-    ctx.translate(13, MARGIN.t + geo.ph / 2);
-    ctx.rotate(-Math.PI / 2);
-    ctx.textBaseline = 'middle';
-    ctx.fillText('y [m]', 0, 0);
-    ctx.restore();
-  }
-
-  function circle(x, y, r) {
-    ctx.beginPath();
-    ctx.arc(X(x), Y(y), Math.max(r * geo.s, 0.5), 0, 2 * Math.PI);
-  }
-
-  function drawWorld() {
-    var z = world.zones;
-    if (world.path) {
-      ctx.strokeStyle = '#b4b9be';
-      ctx.lineWidth = 1.2;
-      ctx.setLineDash([6, 4]);
-      polyline(world.path.map(function (p) { return p[0]; }),
-        world.path.map(function (p) { return p[1]; }), world.path.length - 1);
-      ctx.setLineDash([]);
-    }
-    var rings = [[z.r_det, '#6b8fb3', 'rgba(107,143,179,0.06)'],
-      [z.r_warn, '#e08a00', 'rgba(224,138,0,0.07)'],
-      [z.r_crit, '#d62728', 'rgba(214,39,40,0.08)']];
-    world.obstacles.forEach(function (o) {
-      rings.forEach(function (ring) {
-        circle(o[0], o[1], o[2] + ring[0]);
-        ctx.fillStyle = ring[2];
-        ctx.fill();
-        ctx.setLineDash([4, 3]);
-        ctx.strokeStyle = ring[1];
-        ctx.lineWidth = 1;
-        ctx.stroke();
-        ctx.setLineDash([]);
-      });
-    });
-    world.obstacles.forEach(function (o) {
-      circle(o[0], o[1], o[2]);
-      ctx.fillStyle = '#4a4f55';
-      ctx.fill();
-    });
-  }
-
-  function polyline(xs, ys, upto) {
-    ctx.beginPath();
-    var pen = false;
-    for (var k = 0; k <= upto; k++) {
-      if (xs[k] === null || ys[k] === null) { pen = false; continue; }
-      if (pen) { ctx.lineTo(X(xs[k]), Y(ys[k])); } else { ctx.moveTo(X(xs[k]), Y(ys[k])); pen = true; }
-    }
-    ctx.stroke();
-  }
+  function polyline(xs, ys, upto) { plot.polyline(xs, ys, upto); }
 
   function running(r, f) { return ticks[f] < r.end_tick; }
 
@@ -221,43 +100,7 @@
     if (!sc) { return; }
     var s = sc.frame_scan[idx(r, st.frame)];
     if (s < 0) { return; }
-    var pose = sc.poses[s];
-    var ranges = sc.rangeRows[s];
-    var angles = data.lidar.angles;
-    var rmax = data.lidar.range_max;
-    ctx.lineWidth = 0.8;
-    for (var k = 0; k < angles.length; k++) {
-      var a = pose[2] + angles[k];
-      var rk = ranges[k];
-      var valid = rk !== null && rk < rmax - 1e-9;
-      var len = valid ? rk : rmax;
-      ctx.strokeStyle = valid ? 'rgba(214,39,40,0.55)' : 'rgba(130,130,130,0.14)';
-      ctx.beginPath();
-      ctx.moveTo(X(pose[0]), Y(pose[1]));
-      ctx.lineTo(X(pose[0] + len * Math.cos(a)), Y(pose[1] + len * Math.sin(a)));
-      ctx.stroke();
-      if (valid) {
-        ctx.fillStyle = 'rgba(214,39,40,0.8)';
-        ctx.fillRect(X(pose[0] + len * Math.cos(a)) - 1.2, Y(pose[1] + len * Math.sin(a)) - 1.2, 2.4, 2.4);
-      }
-    }
-  }
-
-  function star(x, y, size, fill) {
-    ctx.beginPath();
-    for (var k = 0; k < 10; k++) {
-      var rad = k % 2 === 0 ? size : size * 0.45;
-      var a = -Math.PI / 2 + k * Math.PI / 5;
-      var px = X(x) + rad * Math.cos(a);
-      var py = Y(y) + rad * Math.sin(a);
-      if (k === 0) { ctx.moveTo(px, py); } else { ctx.lineTo(px, py); }
-    }
-    ctx.closePath();
-    ctx.fillStyle = fill;
-    ctx.fill();
-    ctx.strokeStyle = '#222';
-    ctx.lineWidth = 0.6;
-    ctx.stroke();
+    plot.rays(sc.poses[s], data.lidar.angles, sc.rangeRows[s], data.lidar.range_max);
   }
 
   function drawRobot(r, i) {
@@ -265,7 +108,7 @@
     var g = idx(r, f);
     var c = color(i);
     var x = r.x[g], y = r.y[g], th = r.theta[g];
-    star(r.goal[0], r.goal[1], 7, c);
+    plot.star(r.goal[0], r.goal[1], 7, c);
     if (x === null || y === null) { return; }
     var live = running(r, f);
     var cv = r.controller_vectors || {};
@@ -276,15 +119,7 @@
       polyline(cv.plan_x[g], cv.plan_y[g], cv.plan_x[g].length - 1);
       ctx.setLineDash([]);
     }
-    if (live && r.target) {
-      var tx = X(r.target[0][g]), ty = Y(r.target[1][g]);
-      ctx.strokeStyle = c;
-      ctx.lineWidth = 2;
-      ctx.beginPath();
-      ctx.moveTo(tx - 5, ty - 5); ctx.lineTo(tx + 5, ty + 5);
-      ctx.moveTo(tx - 5, ty + 5); ctx.lineTo(tx + 5, ty - 5);
-      ctx.stroke();
-    }
+    if (live && r.target) { plot.cross(r.target[0][g], r.target[1][g], c); }
     var fm = r.filter_memory || {};
     if (live && i === st.focus && fm.gap_angle && fm.active && fm.active.values[g] &&
         fm.gap_width && fm.gap_width.values[g] > 0) {
@@ -296,38 +131,13 @@
       ctx.lineTo(X(x + 0.8 * Math.cos(ga)), Y(y + 0.8 * Math.sin(ga)));
       ctx.stroke();
     }
-    var rad = Math.max(r.radius * geo.s, 3);
-    ctx.beginPath();
-    ctx.arc(X(x), Y(y), rad, 0, 2 * Math.PI);
-    ctx.globalAlpha = 0.45;
-    ctx.fillStyle = c;
-    ctx.fill();
-    ctx.globalAlpha = 1;
-    ctx.lineWidth = i === st.focus ? 2.2 : 1.2;
-    ctx.strokeStyle = i === st.focus ? '#111' : c;
-    ctx.stroke();
-    ctx.strokeStyle = '#111';
-    ctx.lineWidth = 1.6;
-    ctx.beginPath();
-    ctx.moveTo(X(x), Y(y));
-    ctx.lineTo(X(x) + 1.7 * rad * Math.cos(th), Y(y) - 1.7 * rad * Math.sin(th));
-    ctx.stroke();
+    plot.robot(x, y, th, r.radius, c, i === st.focus);
   }
 
   function draw() {
     if (!geo) { return; }
-    ctx.setTransform(geo.dpr, 0, 0, geo.dpr, 0, 0);
-    ctx.fillStyle = BACKGROUND;
-    ctx.fillRect(0, 0, geo.w, geo.h);
-    var step = niceStep(Math.max(geo.x1 - geo.x0, geo.y1 - geo.y0), Math.max(geo.pw, geo.ph) / 80);
-    var xs = tickValues(geo.x0, geo.x1, step);
-    var ys = tickValues(geo.y0, geo.y1, step);
-    ctx.save();
-    ctx.beginPath();
-    ctx.rect(MARGIN.l, MARGIN.t, geo.pw, geo.ph);
-    ctx.clip();
-    drawGrid(xs, ys);
-    drawWorld();
+    plot.begin(BACKGROUND);
+    plot.world(world.obstacles, world.zones, world.path);
     robots.forEach(function (r, i) {
       ctx.strokeStyle = color(i);
       ctx.lineWidth = 1.6;
@@ -337,8 +147,7 @@
       if (st.allRays || i === st.focus) { drawRays(r); }
     });
     robots.forEach(drawRobot);
-    ctx.restore();
-    drawAxes(xs, ys, step);
+    plot.end();
     drawHistogram();
   }
 
