@@ -41,17 +41,22 @@ from toolbox.world import Scenario
 __all__ = [
     "FORMAT",
     "META_KEY",
+    "SESSION_FORMAT",
     "WALL_TIME_FIELDS",
     "Rebuilt",
     "differing",
     "rebuild",
     "run_arrays",
     "run_meta",
+    "session_meta",
     "toolbox_version",
 ]
 
 #: The record's format; :func:`rebuild` refuses another.
 FORMAT = "arbiter-run/1"
+#: The record of a live session (``arbiter serve``): a run's record, its start configuration,
+#: with the events the user made (targets, configurations, resets) and the ticks it ran.
+SESSION_FORMAT = "arbiter-session/1"
 #: Name of the record among the arrays (a 0-d string array holding JSON).
 META_KEY = "meta.json"
 #: Memory fields that hold wall time (the OSQP solve time of the MPC and the safety filter):
@@ -188,6 +193,53 @@ def run_meta(
     }
 
 
+def session_meta(stepper: Any, source: str | None = None) -> dict[str, Any]:
+    """The record that rebuilds a live session of :class:`~toolbox.simulate.live.Stepper`.
+
+    Parameters
+    ----------
+    stepper : Stepper
+        The session, as it ran.
+    source : str, optional
+        Where its first scenario came from, for humans.
+
+    Returns
+    -------
+    dict
+        JSON-ready: :func:`run_meta` of its start configuration, ``format`` set to
+        :data:`SESSION_FORMAT`, ``events`` (:attr:`Stepper.events`) and ``ticks``.
+
+    Examples
+    --------
+    >>> import json
+    >>> from toolbox.controllers import make_controller
+    >>> from toolbox.simulate.live import Stepper
+    >>> from toolbox.world import load_scenario
+    >>> live = Stepper(load_scenario("open_field"), make_controller("p"))
+    >>> live.set_target(1.0, 2.0)
+    >>> _ = live.step()
+    >>> meta = json.loads(json.dumps(session_meta(live)))
+    >>> again = rebuild(meta).run()
+    >>> differing(run_arrays(live.result()), run_arrays(again))
+    ([], [])
+    """
+    scenario, controller, avoidance = stepper.initial
+    meta = run_meta(
+        scenario,
+        controller,
+        avoidance,
+        robot=stepper.robot,
+        lidar=stepper.lidar,
+        sim=stepper.sim,
+        result=stepper.result(),
+        source=source,
+    )
+    meta["format"] = SESSION_FORMAT
+    meta["events"] = list(stepper.events)
+    meta["ticks"] = int(stepper.tick)
+    return meta
+
+
 def _from_dict(cls: type, data: Mapping[str, Any], who: str) -> Any:
     """A parameter dataclass from ``dataclasses.asdict`` output, nested sets included.
 
@@ -226,6 +278,10 @@ class Rebuilt:
         None in a record means none (records from before faults).
     version : str
         The toolbox version that recorded the run.
+    events : tuple of dict
+        A live session's events (:data:`SESSION_FORMAT`); empty for a run.
+    ticks : int or None
+        The ticks a live session ran; None for a run.
     """
 
     scenario: Scenario
@@ -236,6 +292,8 @@ class Rebuilt:
     sim: SimParams
     version: str
     faults: FaultParams = dataclasses.field(default_factory=FaultParams)
+    events: tuple[dict[str, Any], ...] = ()
+    ticks: int | None = None
 
     def run(self) -> RunResult:
         """Simulate the run again.
@@ -244,8 +302,21 @@ class Rebuilt:
         -------
         RunResult
             The run of :func:`toolbox.simulate.simulate` with the recorded scenario,
-            controller, filter and parameter sets.
+            controller, filter and parameter sets; for a live session, the session replayed
+            tick by tick with its events (:func:`toolbox.simulate.live.replay`).
         """
+        if self.ticks is not None:
+            from toolbox.simulate.live import Stepper, replay
+
+            live = Stepper(
+                self.scenario,
+                self.controller,
+                self.avoidance,
+                robot=self.robot,
+                lidar=self.lidar,
+                sim=self.sim,
+            )
+            return replay(live, self.events, self.ticks).result()
         return simulate(
             self.scenario,
             self.controller,
@@ -280,9 +351,20 @@ def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
     from toolbox.avoidance import make_filter
     from toolbox.controllers import CONTROLLERS, make_controller
 
-    if not isinstance(meta, Mapping) or meta.get("format") != FORMAT:
+    if not isinstance(meta, Mapping) or meta.get("format") not in (FORMAT, SESSION_FORMAT):
         found = meta.get("format") if isinstance(meta, Mapping) else meta
-        raise ValueError(f"the run record must be of format {FORMAT!r}, got {found!r}")
+        raise ValueError(
+            f"the run record must be of format {FORMAT!r}, got {found!r} (a live session's "
+            f"is {SESSION_FORMAT!r})"
+        )
+    session = meta["format"] == SESSION_FORMAT
+    if session and (
+        not isinstance(meta.get("events"), list)
+        or isinstance(meta.get("ticks"), bool)
+        or not isinstance(meta.get("ticks"), int)
+        or meta["ticks"] < 0
+    ):
+        raise ValueError("a session record needs a list of events and a count of ticks >= 0")
     missing = [
         k for k in ("scenario", "controller", "filter", "robot", "lidar", "sim") if k not in meta
     ]
@@ -315,6 +397,8 @@ def rebuild(meta: Mapping[str, Any]) -> Rebuilt:
         sim=sim,
         version=str(meta.get("toolbox_version", "unknown")),
         faults=_from_dict(FaultParams, meta.get("faults") or {}, "faults"),
+        events=tuple(meta["events"]) if session else (),
+        ticks=int(meta["ticks"]) if session else None,
     )
 
 

@@ -114,7 +114,9 @@ class Stepper:
         self._states: list[NDArray[np.float64]] = []
         self._outcomes: list[int] = []
         self._scan_ticks: list[int] = []
-        self._controller, self._avoidance = controller, PassThrough()
+        self._controller = controller
+        #: The start configuration, which a session's record begins with.
+        self.initial = (scenario, controller, PassThrough() if avoidance is None else avoidance)
         self._configure(scenario, controller, PassThrough() if avoidance is None else avoidance)
         self._start()
         self._states.append(self.x[0].copy())
