@@ -368,6 +368,27 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from toolbox.serve import LiveSession, is_loopback, serve
+
+    if not is_loopback(args.host) and not args.allow_remote:
+        raise ValueError(
+            f"--host {args.host!r} is not a loopback address: anyone who can reach it could "
+            "drive the session and write files in --out; add --allow-remote to mean it"
+        )
+    if not 0 <= args.port <= 65535:
+        raise ValueError(f"--port must be in [0, 65535], got {args.port}")
+    _writable_folder(args.out, "--out")
+    session = LiveSession(args.scenario, args.controller, args.filter, args.out)
+
+    def announce(url: str) -> None:
+        print(url, flush=True)  # the first line on stdout: the tests and scripts read it
+        print(f"serving the live page at {url} (Ctrl-C stops)", file=sys.stderr, flush=True)
+
+    serve(session, args.host, args.port, announce)
+    return 0
+
+
 def _csv(text: str, allowed: Sequence[str], option: str) -> list[str]:
     items = [item.strip() for item in text.split(",") if item.strip()]
     bad = [item for item in items if item not in allowed]
@@ -861,6 +882,34 @@ def _parser() -> argparse.ArgumentParser:
         "name", metavar="NAME", help="one of: " + ", ".join(_report_modules()) + ", all"
     )
 
+    srv = sub.add_parser(
+        "serve",
+        help="run the closed loop live at 50 Hz and serve its page and JSON API (SPEC §11)",
+        description="Run the pipeline of SPEC §7 live at 50 Hz and serve a page at / (the "
+        "world in 2-D and 3-D, click to set the target, scenario, controller, filter and gains "
+        "live, pause, step, speed, live plots of v and ω) and a JSON API under /api/ with a "
+        "WebSocket at /ws (docs: the live page guide). The page's URL is the first line on "
+        "stdout. Loopback only unless --host names another address and --allow-remote is given.",
+    )
+    srv.add_argument("--port", type=int, default=8050, help="0 picks a free port (%(default)s)")
+    srv.add_argument("--host", default="127.0.0.1", help="address to listen on (%(default)s)")
+    srv.add_argument(
+        "--allow-remote",
+        action="store_true",
+        help="listen on a non-loopback --host: whoever reaches it drives the session and "
+        "saves files into --out",
+    )
+    srv.add_argument("--scenario", default="single_obstacle", choices=scenario_names())
+    srv.add_argument("--controller", default="pid", choices=list(CONTROLLERS))
+    srv.add_argument("--filter", default="vfh", choices=list(FILTERS))
+    srv.add_argument(
+        "--out",
+        type=Path,
+        default=Path("."),
+        metavar="DIR",
+        help="folder the page's Save writes sessions to (.npz for arbiter rerun; %(default)s)",
+    )
+
     sub.add_parser("scenarios", help="list the shipped scenarios")
     return parser
 
@@ -903,6 +952,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "compare": lambda: _cmd_compare(args),
             "sweep": lambda: _cmd_sweep(args),
             "scenarios": _cmd_scenarios,
+            "serve": lambda: _cmd_serve(args),
         }
         if args.command not in commands:
             parser.error(f"unknown command {args.command!r}")
