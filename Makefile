@@ -12,13 +12,35 @@ export PYTHONDONTWRITEBYTECODE := 1
 help:  ## list the targets
 	@grep -E '^[a-z]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
+# The live page's 3-D view: Three.js from the npm registry at a pinned version, unpacked
+# into a git-ignored folder that `arbiter serve` serves itself (never a CDN). Without npm
+# (or offline) the install goes on: the page says Three.js is missing, the 2-D view works.
+THREE_VERSION := 0.170.0
+THREE_DIR     := toolbox/serve/vendor
+THREE_STAMP   := $(THREE_DIR)/.three-$(THREE_VERSION)
+
+$(THREE_STAMP):
+	@if command -v npm >/dev/null 2>&1; then \
+	  mkdir -p $(THREE_DIR) && cd $(THREE_DIR) && rm -rf three.new && mkdir three.new && \
+	  if npm pack --silent three@$(THREE_VERSION) >/dev/null && \
+	    tar -xzf three-$(THREE_VERSION).tgz -C three.new --strip-components=1 \
+	      package/build/three.module.min.js package/package.json package/LICENSE; then \
+	    rm -rf three .three-* && mv three.new three && touch .three-$(THREE_VERSION); \
+	  else \
+	    echo "make: npm pack three@$(THREE_VERSION) failed: the live page's 3-D view is left out"; \
+	  fi; \
+	  rm -rf three.new three-$(THREE_VERSION).tgz; \
+	else \
+	  echo "make: npm not found: the live page's 3-D view (Three.js) is left out; the 2-D view works"; \
+	fi
+
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-install: $(STAMP)  ## create .venv and install the toolbox with its dev tools
+install: $(STAMP) $(THREE_STAMP)  ## create .venv and install the toolbox with its dev tools (and Three.js, with npm)
 
 report: $(STAMP)  ## regenerate every report in reports/
 	$(BIN)/arbiter report all
