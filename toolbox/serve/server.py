@@ -319,7 +319,8 @@ class LiveSession:
         dict
             ``version``, ``scenario``, ``obstacles`` (rows ``[x, y, r]``), ``zones`` (the
             filter's, or SPEC's), ``path``, ``start``, ``goal``, ``bounds``, ``robot_radius``,
-            ``lidar`` (``angles``, ``range_max``), ``dt`` and ``choices``: the scenarios,
+            ``lidar`` (``angles``, ``range_max``), ``dt``, ``three`` (whether Three.js is
+            installed for the 3-D view) and ``choices``: the scenarios,
             the filters, and per controller its gains with their ranges (``lo``, ``hi``,
             ``value``, ``unit``) where its parameter class declares one.
         """
@@ -368,6 +369,7 @@ class LiveSession:
             "robot_radius": live.robot.robot_radius,
             "lidar": {"angles": live.lidar.angles.tolist(), "range_max": live.lidar.range_max},
             "dt": live.sim.dt,
+            "three": (three_folder() / "build" / "three.module.min.js").is_file(),
             "choices": {
                 "scenarios": scenario_names(),
                 "controllers": list(CONTROLLERS),
