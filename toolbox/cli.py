@@ -385,8 +385,14 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         print(url, flush=True)  # the first line on stdout: the tests and scripts read it
         print(f"serving the live page at {url} (Ctrl-C stops)", file=sys.stderr, flush=True)
 
-    serve(session, args.host, args.port, announce)
-    return 0
+    import signal
+
+    # Stopped by Ctrl-C or SIGTERM, once every connection is closed: as any command is.
+    if serve(session, args.host, args.port, announce) == signal.SIGTERM:
+        print("arbiter: terminated", file=sys.stderr)
+        return 143
+    print("arbiter: interrupted", file=sys.stderr)
+    return 130
 
 
 def _csv(text: str, allowed: Sequence[str], option: str) -> list[str]:

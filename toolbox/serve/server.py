@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import contextlib
 import dataclasses
 import ipaddress
 import json
 import math
+import signal
 import time
 from collections.abc import Callable
 from importlib import resources
@@ -548,7 +550,7 @@ def make_app(session: LiveSession, *, loopback: bool = True) -> web.Application:
 
 async def _serve(
     session: LiveSession, host: str, port: int, announce: Callable[[str], None]
-) -> None:
+) -> int:
     app = make_app(session, loopback=is_loopback(host))
     runner = web.AppRunner(app, access_log=None, handle_signals=False)
     await runner.setup()
@@ -556,17 +558,31 @@ async def _serve(
     await site.start()
     server: Any = site._server  # an asyncio.Server: its sockets say the port picked
     bound = server.sockets[0].getsockname() if server is not None and server.sockets else None
+    # Ctrl-C and SIGTERM stop the loop between two callbacks (not inside a socket write):
+    # the connections are closed and the runner cleaned up before serve() returns.
+    stopped: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+    loop = asyncio.get_running_loop()
+
+    def stop(signum: int) -> None:
+        if not stopped.done():
+            stopped.set_result(signum)
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+            loop.add_signal_handler(signum, stop, signum)  # (not in the main thread: none)
     shown = f"[{host}]" if ":" in host else host
     announce(f"http://{shown}:{bound[1] if bound else port}/")
     try:
-        await asyncio.Event().wait()
+        return await stopped
     finally:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(signum)
         await runner.cleanup()
 
 
 def serve(
     session: LiveSession, host: str, port: int, announce: Callable[[str], None] = print
-) -> None:
+) -> int:
     """Serve ``session`` until interrupted; ``announce`` is handed the page's URL first.
 
     Parameters
@@ -579,5 +595,16 @@ def serve(
         The port; 0 picks a free one (the URL says which).
     announce : callable
         Called once with the page's URL when the server listens.
+
+    Returns
+    -------
+    int
+        The signal that stopped it (``signal.SIGINT`` or ``signal.SIGTERM``).
     """
-    asyncio.run(_serve(session, host, port, announce))
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return asyncio.run(_serve(session, host, port, announce))
+    finally:
+        for signum, handler in previous.items():  # asyncio leaves them at the default
+            if handler is not None:
+                signal.signal(signum, handler)
