@@ -395,6 +395,36 @@ def main() -> int:
             target=150e-6,
         )
 
+    # Issue 26: the live loop of `arbiter serve` (PID + VFH on single_obstacle) streaming to
+    # four WebSocket clients: it must hold 50 Hz.
+    from bench.live import live_loop
+
+    live = live_loop(clients=4, seconds=10.0)
+    fig.add(
+        "arbiter serve, 4 WebSocket clients: loop rate over 10 s",
+        live["rate_hz"],
+        "Hz",
+        target=49.5,
+        at_least=True,
+        tick_ms=live.get("tick_ms"),
+    )
+    fig.add(
+        "  period jitter (standard deviation of the 20 ms periods)",
+        live["jitter_ms"] / 1e3,
+        "ms",
+        scale=1e3,
+        target=5e-3,
+        p99_ms=live["p99_ms"],
+        late_ms=live["late_ms"],
+    )
+    fig.add(
+        "  states streamed to the slowest client",
+        live["stream_hz_min"],
+        "Hz",
+        target=25.0 * 0.95,
+        at_least=True,
+    )
+
     # Throughput against batch size, each robot counted while its run lasts.
     sizes = (1, 10, 100, 1000) if args.quick else (1, 10, 100, 1000, 10000)
     for n, rate in scale.vfh_batches(world, sizes).items():
