@@ -53,6 +53,8 @@ PUBLIC_MODULES = (
     "toolbox.cache",
     "toolbox.kernels",
     "toolbox.avoidance.envelope",
+    "toolbox.simulate.live",
+    "toolbox.serve",
 )
 
 

@@ -247,8 +247,9 @@ class LiveSession:
         -------
         dict
             ``rate_hz`` (periods per second), ``jitter_ms`` (standard deviation of the
-            periods), ``late_ms`` (the longest period less ``dt``), ``tick_ms`` (mean compute
-            time of a tick), ``clients`` (WebSockets connected).
+            periods), ``p99_ms`` (99th percentile of a period's distance from ``dt``),
+            ``late_ms`` (the longest period less ``dt``), ``tick_ms`` (mean compute time of a
+            tick), ``clients`` (WebSockets connected).
         """
         wakes = np.array(self.wakes)
         out: dict[str, Any] = {"clients": len(self.clients)}
@@ -257,6 +258,8 @@ class LiveSession:
             out["rate_hz"] = round(float(1.0 / gaps.mean()), 3)
             out["jitter_ms"] = round(float(gaps.std() * 1e3), 3)
             out["late_ms"] = round(float((gaps.max() - self.stepper.sim.dt) * 1e3), 3)
+            error = np.abs(gaps - self.stepper.sim.dt)
+            out["p99_ms"] = round(float(np.percentile(error, 99) * 1e3), 3)
         if self.tick_seconds:
             out["tick_ms"] = round(float(np.mean(self.tick_seconds) * 1e3), 3)
         return out
