@@ -110,6 +110,12 @@ def test_a_remote_host_needs_allow_remote(capsys):
 # ---------------------------------------------------------------------- the JSON API
 
 
+def test_the_toolbox_under_test_is_this_trees():
+    import toolbox.serve
+
+    assert Path(toolbox.serve.__file__).resolve().is_relative_to(ROOT)
+
+
 def test_state_says_what_spec_11_lists(server):
     url, _, _ = server
     status, state = call(url, "api/state")
