@@ -493,3 +493,25 @@ def test_the_page_sets_a_target_by_click_and_switches_the_filter(server, browser
     page.close()
     assert problems == []
     assert requests and all(u.startswith(url) for u in requests), requests
+
+
+def test_a_tick_that_raises_pauses_the_loop_and_says_so(tmp_path, monkeypatch, capsys):
+    from toolbox.serve import LiveSession
+
+    session = LiveSession("open_field", "p", "none", tmp_path)
+    session.period(0.0)
+    assert session.stepper.tick == 1
+
+    def broken():
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(session.stepper, "step", broken)
+    session.period(0.02)
+    state = json.loads(session.state_json())
+    assert state["paused"] and state["fault"] == "RuntimeError: solver exploded"
+    assert "a tick failed, paused" in capsys.readouterr().err
+    monkeypatch.undo()
+    session.apply("reset", {})
+    session.apply("pause", {"paused": False})
+    session.period(0.04)
+    assert session.fault is None and session.stepper.tick == 2

@@ -25,6 +25,7 @@ import ipaddress
 import json
 import math
 import signal
+import sys
 import time
 from collections.abc import Callable
 from importlib import resources
@@ -125,6 +126,7 @@ class LiveSession:
         self.clients: dict[web.WebSocketResponse, asyncio.Event] = {}
         self.latest = ""
         self.saved = 0
+        self.fault: str | None = None  # a tick that raised: the loop is paused, the page says
 
     # ------------------------------------------------------------------ changes
 
@@ -154,6 +156,7 @@ class LiveSession:
             live.set_target(fields["x"], fields["y"])
         elif kind == "reset":
             live.reset()
+            self.fault = None
             self.world_version += 1
         elif kind == "pause":
             self.paused = fields["paused"]
@@ -221,7 +224,13 @@ class LiveSession:
     def _tick(self, n: int) -> None:
         for _ in range(n):
             t0 = time.perf_counter()
-            self.stepper.step()
+            try:
+                self.stepper.step()
+            except Exception as exc:  # a bug in a tick must not end the server: pause, say so
+                self.paused = True
+                self.fault = f"{type(exc).__name__}: {exc}"[:300]
+                print(f"arbiter serve: a tick failed, paused: {self.fault}", file=sys.stderr)
+                return
             self.tick_seconds.append(time.perf_counter() - t0)
 
     def period(self, now: float) -> None:
@@ -274,7 +283,8 @@ class LiveSession:
             ``omega``; ``command``: the last tick's ``raw``, ``filtered`` and ``applied``
             ``[v, ω]``; ``target``; ``scenario``, ``controller``, ``filter``, ``gains``;
             ``outcome``; ``paused``, ``speed``; ``scan`` (``pose`` and ``ranges``, None for
-            unknown); ``world`` (bumped when ``GET /api/world`` changes); ``loop``.
+            unknown); ``world`` (bumped when ``GET /api/world`` changes); ``loop``;
+            ``fault``: None, or the error of a tick that raised (the loop is paused then).
         """
         live = self.stepper
         x = _finite(live.state)
@@ -304,6 +314,7 @@ class LiveSession:
             else {"pose": _finite(scan.poses[0]), "ranges": _finite(scan.ranges[0], 4)},
             "world": self.world_version,
             "loop": self.loop_stats(),
+            "fault": self.fault,
         }
 
     def state_json(self) -> str:
