@@ -124,6 +124,8 @@ def test_state_says_what_spec_11_lists(server):
         assert key in state
     assert set(state["robots"][0]) == {"x", "y", "theta", "v", "omega"}
     assert set(state["command"]) == {"raw", "filtered", "applied"}
+    r, (tx, ty) = state["robots"][0], state["target"]
+    assert abs(state["errors"]["distance"] - math.hypot(tx - r["x"], ty - r["y"])) < 1e-5
     world = call(url, "api/world")[1]
     assert world["choices"]["gains"]["pid"]["kp_lin"]["hi"] == 5.0  # PIDParams' declared range
 

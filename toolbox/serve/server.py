@@ -281,14 +281,18 @@ class LiveSession:
         dict
             ``t`` [s] and ``tick``; ``robots``: each robot's ``x``, ``y``, ``theta``, ``v``,
             ``omega``; ``command``: the last tick's ``raw``, ``filtered`` and ``applied``
-            ``[v, ω]``; ``target``; ``scenario``, ``controller``, ``filter``, ``gains``;
+            ``[v, ω]``; ``target``; ``errors``: SPEC (7)-(8)'s ``distance`` [m] and
+            ``heading`` error [rad] to it; ``scenario``, ``controller``, ``filter``, ``gains``;
             ``outcome``; ``paused``, ``speed``; ``scan`` (``pose`` and ``ranges``, None for
             unknown); ``world`` (bumped when ``GET /api/world`` changes); ``loop``;
             ``fault``: None, or the error of a tick that raised (the loop is paused then).
         """
+        from toolbox.geometry import tracking_errors
+
         live = self.stepper
         x = _finite(live.state)
         last = live.last
+        distance, heading = tracking_errors(live.state[None], live.target[None])
         scan = live.scan
         config = live.config()
         return {
@@ -302,6 +306,7 @@ class LiveSession:
                 "applied": _finite(last[3]),
             },
             "target": _finite(live.target),
+            "errors": {"distance": _finite(distance)[0], "heading": _finite(heading)[0]},
             "scenario": config["scenario"],
             "controller": config["controller"],
             "filter": config["filter"],

@@ -16,7 +16,7 @@
   var world = null;
   var state = null;
   var trail = { xs: [], ys: [] };
-  var samples = [];  // [t, v, ω, v_cmd, ω_cmd]
+  var samples = [];  // [t, v, ω, v_cmd, ω_cmd, d, α]
   var socket = null;
   var gainsFor = null;
   var three = { ready: false, frames: 0, note: null };
@@ -82,7 +82,8 @@
       trail.ys.push(r.y);
       if (trail.xs.length > 20000) { trail.xs.shift(); trail.ys.shift(); }
     }
-    samples.push([s.t, r.v, r.omega, s.command.applied[0], s.command.applied[1]]);
+    samples.push([s.t, r.v, r.omega, s.command.applied[0], s.command.applied[1],
+      s.errors.distance, s.errors.heading]);
     while (samples.length && samples[0][0] < s.t - PLOT_SECONDS) { samples.shift(); }
     if (samples.length && samples[samples.length - 1][0] < samples[0][0]) { samples = [samples.pop()]; }
     if (first || document.activeElement === document.body) { syncControls(); }
@@ -217,6 +218,7 @@
     var s = state, r = s.robots[0];
     $('clock').textContent = 't = ' + fmt(s.t, 2) + ' s' + (s.paused ? ' (paused)' : '') + ' · ' + s.speed + '×';
     $('outcome').textContent = s.outcome;
+    if (s.fault) { showError('the loop is paused: a tick failed (' + s.fault + '); Reset clears it'); }
     $('f-pose').textContent = 'x ' + fmt(r.x, 3) + ', y ' + fmt(r.y, 3) + ' m, θ ' + fmt(r.theta, 3) + ' rad';
     $('f-speeds').textContent = fmt(r.v, 3) + ' m/s, ' + fmt(r.omega, 3) + ' rad/s';
     $('f-command').textContent = fmt(s.command.applied[0], 3) + ' m/s, ' + fmt(s.command.applied[1], 3) +
@@ -227,8 +229,9 @@
       l.clients + ' client' + (l.clients === 1 ? '' : 's');
   }
 
-  // v or ω against time: the measured state (solid) and the applied command (dashed).
-  function plotOne(canvas, col, cmdCol, label) {
+  // Two quantities against time, solid and dashed: v or ω as measured and as commanded, or
+  // the tracking errors the server computes (SPEC (7)-(8): distance and heading error).
+  function plotOne(canvas, col, cmdCol, label, legend) {
     var dpr = window.devicePixelRatio || 1;
     var w = canvas.clientWidth, h = canvas.clientHeight;
     if (canvas.width !== Math.round(w * dpr)) { canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr); }
@@ -268,12 +271,13 @@
     ctx.fillText(fmt(lo, 2), L - 3, h - B);
     ctx.textAlign = 'left';
     ctx.textBaseline = 'top';
-    ctx.fillText(label + ' (solid: state, dashed: command; last ' + PLOT_SECONDS + ' s)', L + 4, T);
+    ctx.fillText(label + ' (' + legend + '; last ' + PLOT_SECONDS + ' s)', L + 4, T);
   }
 
   function plots() {
-    plotOne($('plot-v'), 1, 3, 'v [m/s]');
-    plotOne($('plot-w'), 2, 4, 'ω [rad/s]');
+    plotOne($('plot-v'), 1, 3, 'v [m/s]', 'solid: state, dashed: command');
+    plotOne($('plot-w'), 2, 4, 'ω [rad/s]', 'solid: state, dashed: command');
+    plotOne($('plot-e'), 5, 6, 'errors', 'solid: distance d [m], dashed: heading α [rad]');
   }
 
   // ----------------------------------------------------------------- 3-D view
