@@ -56,6 +56,8 @@ PUBLIC_MODULES = (
     "toolbox.shapes",
     "toolbox.avoidance.envelope",
     "toolbox.identify",
+    "toolbox.simulate.live",
+    "toolbox.serve",
 )
 
 
