@@ -141,11 +141,13 @@ def test_a_batch_keeps_every_robot_and_its_own_end():
 def test_the_page_stays_below_its_size_limit_by_thinning_frames(slalom_run):
     full = replay_html(slalom_run)
     assert len(full.encode()) < MAX_BYTES
-    cap = len(full.encode()) // 3
+    # Half the page: its frames must give way (the viewer's code, about 36 kB with the
+    # shared drawing and the worlds beyond circles, is the part that cannot).
+    cap = len(full.encode()) // 2
     thin = replay_html(slalom_run, max_bytes=cap)
     assert len(thin.encode()) <= cap
     data = embedded_data(thin)
-    assert data["stride"] > 2
+    assert data["stride"] >= 2
     assert data["frame_ticks"][-1] == int(slalom_run.end_tick[0])  # the end is always a frame
     with pytest.raises(ValueError, match="max_bytes"):
         replay_html(slalom_run, max_bytes=20_000)
