@@ -56,7 +56,7 @@ lint: $(VENV)/.docs  ## ruff (lint and format), mypy, and numpydoc's validation 
 types: $(STAMP)  ## mypy alone
 	$(BIN)/mypy
 
-pytest: $(STAMP)  ## the test suite
+pytest: $(STAMP) $(THREE_STAMP)  ## the test suite (with Three.js, where npm can fetch it: the live page's 3-D test draws)
 	$(BIN)/pytest -q
 
 check: $(STAMP)  ## regenerate every report in memory and compare its numbers and text with reports/
