@@ -602,7 +602,7 @@ def qp_stall_hold(
     -------
     dict
         ``stalled_held_share``: the smallest and largest share of held ticks over the runs
-        (empty when none stalled); ``stalled_mean_speed_m_s``: the mean |v| over their
+        (empty when none stalled); ``stalled_mean_speed_m_s``: the mean ``|v|`` over their
         windows [m/s] (None when none stalled).
 
     Raises

@@ -51,8 +51,8 @@ __all__ = [
     "pid_tf",
 ]
 
-#: The forms of channel law a design may choose.
 Form = Literal["p", "pi", "pid"]
+#: The forms of channel law a design may choose: proportional, PI, PID.
 FORMS: tuple[Form, ...] = ("p", "pi", "pid")
 #: Tolerances of a design on its own targets: the achieved phase margin [deg] and the relative
 #: crossover error. A solution of the two equations meets both to rounding; a design that
