@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import contextlib
 import dataclasses
 import ipaddress
 import json
 import math
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from importlib import resources
@@ -586,15 +586,16 @@ async def _serve(
         if not stopped.done():
             stopped.set_result(signum)
 
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
-            loop.add_signal_handler(signum, stop, signum)  # (not in the main thread: none)
+    # Signal handlers exist only in the main thread, and not on Windows' event loops.
+    handles = sys.platform != "win32" and threading.current_thread() is threading.main_thread()
+    for signum in (signal.SIGINT, signal.SIGTERM) if handles else ():
+        loop.add_signal_handler(signum, stop, signum)
     shown = f"[{host}]" if ":" in host else host
     announce(f"http://{shown}:{bound[1] if bound else port}/")
     try:
         return await stopped
     finally:
-        for signum in (signal.SIGINT, signal.SIGTERM):
+        for signum in (signal.SIGINT, signal.SIGTERM) if handles else ():
             loop.remove_signal_handler(signum)
         await runner.cleanup()
 
